@@ -8,7 +8,16 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
-from service import errors, routes_docs, routes_ops, routes_plans, routes_terrains, routes_wind, uploads
+from service import (
+    errors,
+    routes_docs,
+    routes_fleet,
+    routes_ops,
+    routes_plans,
+    routes_terrains,
+    routes_wind,
+    uploads,
+)
 from service.metrics import Metrics
 from service.middleware import ServiceMiddleware
 from service.planning import PlanService
@@ -83,7 +92,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
     app.state.settings = settings
     app.state.metrics = metrics
     errors.install(app)
-    for module in (routes_terrains, routes_plans, routes_wind, routes_ops):
+    for module in (routes_terrains, routes_plans, routes_fleet, routes_wind, routes_ops):
         app.include_router(module.router)
     routes_docs.install(app)
     uploads.install_openapi(app)

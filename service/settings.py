@@ -63,6 +63,12 @@ class Settings(BaseSettings):
     queue_size: int = Field(64, ge=0, description="Plans that may wait for a worker before 503 overloaded.")
     retry_after_s: int = Field(1, ge=1, description="Retry-After of a 503 overloaded.")
     log_level: str = Field("info", description="Log level of the service's loggers.")
+    batch_max_items: int = Field(500, gt=0, description="Most items in a synchronous `POST /v1/plans/batch`.")
+    matrix_max_pairs: int = Field(
+        2500, gt=0, description="Most source x destination pairs in a synchronous `POST /v1/matrix`."
+    )
+    job_max_items: int = Field(10_000, gt=0, description="Most items in an async batch job.")
+    job_max_pairs: int = Field(40_000, gt=0, description="Most pairs in an async matrix job.")
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod

@@ -89,9 +89,11 @@ def _terrain(ref: TerrainRef) -> VoxelTerrain:
     return terrain
 
 
-def _snap(
+def snap(
     terrain: VoxelTerrain, georef: Georeference | None, spec: dict[str, Any], what: str
 ) -> tuple[tuple[int, int, int], list | None]:
+    """A point of a request as a voxel index, and the position asked for (m) when it came as
+    ``position_m`` (the response says where it snapped)."""
     if spec.get("index") is not None:
         return terrain.check_index(tuple(spec["index"]), what), None
     if spec.get("lonlat") is not None:
@@ -118,44 +120,67 @@ def run_plan(ref: TerrainRef, plan_id: str, request: dict[str, Any]) -> tuple[st
     """
     try:
         terrain = _terrain(ref)
-        georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
-        start, start_m = _snap(terrain, georef, request["start"], "start")
-        goal, goal_m = _snap(terrain, georef, request["goal"], "goal")
-        wind = None
-        if request.get("wind"):
-            w = request["wind"]
-            wind = WindSeries.from_samples(
-                [(s["t_s"], tuple(s["vector_mps"])) for s in w["samples"]], w.get("interpolation", "step")
-            )
-        weights = request.get("weights") or {}
-        options = PlanOptions(
-            objective=request["objective"],
-            lambda1=weights.get("lambda1", 1.0),
-            lambda2=weights.get("lambda2", 0.0),
-            heuristic=request["heuristic"],
-            wind_cost=request["wind_cost"],
-            neighborhood=request["neighborhood"],
-            flight_model=request["flight_model"],
-            aircraft=Aircraft(**request["aircraft"]),
-            max_expansions=request["max_expansions"],
-            deadline_s=request["deadline_s"],
-        )
+    except PlanningError as exc:
+        return "error", problem_of(exc)
+    georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
+    return plan_on(terrain, ref.terrain_id, georef, plan_id, request)
+
+
+def problem_of(exc: PlanningError) -> dict[str, Any]:
+    """A core exception as an ApiError's fields (code, detail, errors, extra): picklable."""
+    err = from_core(exc)
+    return {"code": err.code, "detail": err.detail, "errors": err.errors, "extra": err.extra}
+
+
+def plan_options(request: dict[str, Any]) -> PlanOptions:
+    """The core options of a validated plan request (a ``PlanRequest`` dump with the server's caps)."""
+    weights = request.get("weights") or {}
+    return PlanOptions(
+        objective=request["objective"],
+        lambda1=weights.get("lambda1", 1.0),
+        lambda2=weights.get("lambda2", 0.0),
+        heuristic=request["heuristic"],
+        wind_cost=request["wind_cost"],
+        neighborhood=request["neighborhood"],
+        flight_model=request["flight_model"],
+        aircraft=Aircraft(**request["aircraft"]),
+        max_expansions=request["max_expansions"],
+        deadline_s=request["deadline_s"],
+    )
+
+
+def wind_of(request: dict[str, Any]) -> WindSeries | None:
+    """The request's wind series, or None for calm air."""
+    w = request.get("wind")
+    if not w:
+        return None
+    return WindSeries.from_samples(
+        [(s["t_s"], tuple(s["vector_mps"])) for s in w["samples"]], w.get("interpolation", "step")
+    )
+
+
+def plan_on(
+    terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
+) -> tuple[str, Any]:
+    """Plan one request on a terrain already in this process; returns as :func:`run_plan`."""
+    try:
+        start, start_m = snap(terrain, georef, request["start"], "start")
+        goal, goal_m = snap(terrain, georef, request["goal"], "goal")
         result = plan(
             terrain,
             start,
             goal,
-            wind,
-            options,
+            wind_of(request),
+            plan_options(request),
             compare_classic=request["compare_classic"],
             keep_all_voxels=request["path"] == "voxels",
         )
     except PlanningError as exc:
-        err = from_core(exc)
-        return "error", {"code": err.code, "detail": err.detail, "errors": err.errors, "extra": err.extra}
+        return "error", problem_of(exc)
     body = formatter.plan(
         result,
         plan_id=plan_id,
-        terrain_id=ref.terrain_id,
+        terrain_id=terrain_id,
         terrain=terrain,
         path=request["path"],
         requested_start_m=start_m,
