@@ -167,7 +167,9 @@ def _workspace(terrain: VoxelTerrain) -> kernel.Workspace:
     return ws
 
 
-def _checked_endpoint(terrain: VoxelTerrain, index: Index, what: str) -> Index:
+def checked_endpoint(terrain: VoxelTerrain, index: Index, what: str) -> Index:
+    """``index`` if it is a free voxel of ``terrain``; else OutOfBounds, or StartBlocked /
+    GoalBlocked (``what`` is "start" or "goal") with the reason."""
     index = terrain.check_index(index, what)
     if not terrain.is_free(index):
         error = StartBlocked if what == "start" else GoalBlocked
@@ -420,8 +422,8 @@ def plan(
     """
     options.validate()
     wind = wind or WindSeries.constant()
-    start = _checked_endpoint(terrain, start, "start")
-    goal = _checked_endpoint(terrain, goal, "goal")
+    start = checked_endpoint(terrain, start, "start")
+    goal = checked_endpoint(terrain, goal, "goal")
     voxels, stats = search_path(terrain, start, goal, wind, options)
     metrics, arrival = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
     keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
