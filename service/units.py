@@ -21,6 +21,7 @@ from core.matrix import plan_many
 from service import formatter
 from service.errors import ApiError
 
+
 def problem_body(problem: dict[str, Any]) -> dict[str, Any]:
     """The problem object (RFC 9457) of a worker's error fields (code, detail, errors, extra)."""
     return ApiError(
@@ -29,22 +30,42 @@ def problem_body(problem: dict[str, Any]) -> dict[str, Any]:
 
 
 def plan_unit(
-    index: int, item_id: str, plan_id: str, request: dict[str, Any] | None, detail: str,
+    index: int,
+    item_id: str,
+    plan_id: str,
+    request: dict[str, Any] | None,
+    detail: str,
     problem: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """A batch item as a unit.  ``request`` is the validated plan request with the server's caps;
     an item that failed validation comes with ``problem`` (its problem object) instead."""
-    return {"type": "plan", "index": index, "id": item_id, "plan_id": plan_id, "request": request,
-            "detail": detail, "problem": problem}
+    return {
+        "type": "plan",
+        "index": index,
+        "id": item_id,
+        "plan_id": plan_id,
+        "request": request,
+        "detail": detail,
+        "problem": problem,
+    }
 
 
 def matrix_row_unit(
-    row: int, source: dict[str, Any], destinations: list[dict[str, Any]], request: dict[str, Any],
+    row: int,
+    source: dict[str, Any],
+    destinations: list[dict[str, Any]],
+    request: dict[str, Any],
     method: str,
 ) -> dict[str, Any]:
     """A matrix row as a unit: one source, every destination, the plan fields (with the caps)."""
-    return {"type": "matrix_row", "row": row, "source": source, "destinations": destinations,
-            "request": request, "method": method}
+    return {
+        "type": "matrix_row",
+        "row": row,
+        "source": source,
+        "destinations": destinations,
+        "request": request,
+        "method": method,
+    }
 
 
 def unit_weight(unit: dict[str, Any]) -> int:
@@ -121,7 +142,9 @@ def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeferen
         row["destinations"] = destinations_out  # every row snaps them alike; the first tells
     try:
         start, asked = snap(terrain, georef, unit["source"], "start")
-        many = plan_many(terrain, start, goals, wind_of(request), plan_options(request), method=unit["method"])
+        many = plan_many(
+            terrain, start, goals, wind_of(request), plan_options(request), method=unit["method"]
+        )
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
         row["source"] = None
         reason = _reason(exc)
@@ -158,8 +181,13 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
     """
     if kind == "batch":
         ok = sum(1 for r in results if r["ok"])
-        return {"terrain_id": context["terrain_id"], "count": len(results), "succeeded": ok,
-                "failed": len(results) - ok, "results": results}
+        return {
+            "terrain_id": context["terrain_id"],
+            "count": len(results),
+            "succeeded": ok,
+            "failed": len(results) - ok,
+            "results": results,
+        }
     if kind == "matrix":
         methods = {r["method"] for r in results if r["source"] is not None}
         method = methods.pop() if len(methods) == 1 else ("mixed" if methods else "pairwise")
