@@ -36,24 +36,30 @@ class PlanService:
         self._settings, self._metrics = settings, metrics
         self._local: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
 
-    def _task(self, req: PlanRequest) -> dict:
+    def task(self, req: PlanRequest) -> dict:
+        """The worker's task for a plan request: its fields with the server's caps."""
+        return self.task_fields(req.model_dump())
+
+    def task_fields(self, fields: dict) -> dict:
+        """Plan fields (a request's dump) with the server's caps; 413 for a wind over the sample limit."""
         s = self._settings
-        if req.wind is not None and len(req.wind.samples) > s.max_wind_samples:
+        samples = len(fields["wind"]["samples"]) if fields.get("wind") else 0
+        if samples > s.max_wind_samples:
             raise ApiError(
                 "too_large",
-                f"the wind has {len(req.wind.samples)} samples, over the limit of {s.max_wind_samples}",
+                f"the wind has {samples} samples, over the limit of {s.max_wind_samples}",
                 limit=s.max_wind_samples,
-                value=len(req.wind.samples),
+                value=samples,
             )
-        task = req.model_dump()
+        task = dict(fields)
         # The server's caps bound every search, whatever the request asks (enforced inside the kernel).
-        task["deadline_s"] = min(req.deadline_s or s.default_deadline_s, s.max_deadline_s)
-        task["max_expansions"] = min(req.max_expansions or s.max_expansions, s.max_expansions)
+        task["deadline_s"] = min(fields.get("deadline_s") or s.default_deadline_s, s.max_deadline_s)
+        task["max_expansions"] = min(fields.get("max_expansions") or s.max_expansions, s.max_expansions)
         return task
 
     async def create(self, req: PlanRequest) -> bytes:
         """Plan ``req`` and return the response's JSON bytes."""
-        task = self._task(req)
+        task = self.task(req)
         local = await self._terrains.acquire(req.terrain_id)
         plan_id = "p_" + secrets.token_hex(12)
         try:
@@ -76,10 +82,11 @@ class PlanService:
         self._metrics.plans.labels("ok").inc()
         self._metrics.search_time.labels(req.objective).observe(elapsed_ms / 1000.0)
         self._metrics.expansions.observe(expanded)
-        await self._keep(plan_id, body)
+        await self.keep(plan_id, body)
         return body
 
-    async def _keep(self, plan_id: str, body: bytes) -> None:
+    async def keep(self, plan_id: str, body: bytes) -> None:
+        """Keep a finished plan for ``GET /v1/plans/{plan_id}`` (store and local LRU)."""
         ttl = self._settings.plan_ttl_s
         if self._settings.local_plans:
             self._local[plan_id] = (body, time.monotonic() + ttl)

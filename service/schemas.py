@@ -350,20 +350,9 @@ class AircraftIn(_Model):
     power_w: Finite | None = Field(None, ge=0, description="Power, W; gives `energy_j` = power x time.")
 
 
-class PlanRequest(_Model):
-    """A transit to plan.  Only `terrain_id`, `start` and `goal` are required; defaults are the paper's."""
+class SearchFields(_Model):
+    """The fields of a plan that shape the search: wind, objective, weights, aircraft and budget."""
 
-    model_config = ConfigDict(
-        extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}
-    )
-
-    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
-    start: PointIn = Field(
-        description="Start voxel: by index, position, lon/lat (georeferenced terrain) or CRS coordinates."
-    )
-    goal: PointIn = Field(
-        description="Goal voxel: by index, position, lon/lat (georeferenced terrain) or CRS coordinates."
-    )
     wind: WindIn | None = Field(None, description="Wind over time; none means calm.")
     objective: Literal["weighted", "time", "distance"] = Field(
         "weighted",
@@ -384,15 +373,38 @@ class PlanRequest(_Model):
         "wind_triangle", description="Ground speed model."
     )
     aircraft: AircraftIn = Field(default_factory=AircraftIn)
-    compare_classic: bool = Field(False, description="Also plan with the classic A* and report savings.")
-    path: Literal["waypoints", "voxels"] = Field(
-        "waypoints", description="Turning points only, or every voxel."
-    )
     deadline_s: Finite | None = Field(
         None, gt=0, description="Search time budget, seconds (capped by the server)."
     )
     max_expansions: int | None = Field(
         None, ge=1, le=2**62, description="Expansion budget (capped by the server)."
+    )
+
+
+class PlanFields(SearchFields):
+    """Every field of a plan request but the terrain and the two points: a batch's `defaults`."""
+
+    compare_classic: bool = Field(False, description="Also plan with the classic A* and report savings.")
+    path: Literal["waypoints", "voxels"] = Field(
+        "waypoints", description="Turning points only, or every voxel."
+    )
+
+
+class _Transit(_Model):
+    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    start: PointIn = Field(
+        description="Start voxel: by index, position, lon/lat (georeferenced terrain) or CRS coordinates."
+    )
+    goal: PointIn = Field(
+        description="Goal voxel: by index, position, lon/lat (georeferenced terrain) or CRS coordinates."
+    )
+
+
+class PlanRequest(PlanFields, _Transit):  # this base order puts terrain_id, start and goal first
+    """A transit to plan.  Only `terrain_id`, `start` and `goal` are required; defaults are the paper's."""
+
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}
     )
 
 
@@ -484,6 +496,140 @@ class PlanOut(_Model):
     waypoints: list[WaypointOut]
     search: SearchOut
     classic: ClassicOut | None = None
+
+
+# ------------------------------------------------------------------------------------------------ fleet
+
+
+class BatchItem(BaseModel):
+    """One transit of a batch: an `id`, `start`, `goal` and any plan field, which replaces the default's.
+
+    Only `id` is checked with the batch; the rest is checked item by item, so that a bad item fails only
+    itself (its result is then an `invalid_request` problem).
+    """
+
+    model_config = ConfigDict(
+        extra="allow",
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [
+                {"id": "plot3->plot7", "start": {"index": [0, 5, 6]}, "goal": {"index": [20, 17, 17]}}
+            ]
+        },
+    )
+
+    id: str = Field(min_length=1, max_length=100, description="The item's id, unique within the batch.")
+
+
+class BatchRequest(_Model):
+    """Many transits on one terrain (docs/fleet.md)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        populate_by_name=True,
+        json_schema_extra={
+            "examples": [
+                {
+                    "terrain_id": PAPER_TERRAIN_ID,
+                    "defaults": {"wind": PAPER_VARIABLE["wind"], "objective": "time"},
+                    "items": [
+                        {"id": "a", "start": {"index": [4, 4, 7]}, "goal": {"index": [19, 19, 14]}},
+                        {
+                            "id": "b",
+                            "start": {"index": [0, 5, 6]},
+                            "goal": {"index": [20, 17, 17]},
+                            "objective": "distance",
+                        },
+                    ],
+                    "detail": "summary",
+                }
+            ]
+        },
+    )
+
+    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    defaults: PlanFields = Field(
+        default_factory=PlanFields, description="Plan fields for every item (an item's own field wins)."
+    )
+    items: list[BatchItem] = Field(min_length=1, description="The transits; results come back in this order.")
+    detail: Literal["full", "summary"] = Field(
+        "full", description="`full`: each plan as `POST /v1/plans` returns it; `summary`: id and metrics."
+    )
+    run_async: bool = Field(
+        False, alias="async", description="Answer 202 with a job at once instead of waiting for the results."
+    )
+
+
+class BatchOut(_Model):
+    """A batch's results, in the items' order: a plan (`ok: true`) or a problem object (`ok: false`)."""
+
+    terrain_id: str
+    count: int
+    succeeded: int
+    failed: int
+    results: list[dict] = Field(
+        description="Each carries `id` and `ok`, then the plan (or its summary) or the problem's fields."
+    )
+
+
+class MatrixRequest(SearchFields):
+    """Flight time, distance energy and track length between many points (docs/fleet.md)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        populate_by_name=True,
+        json_schema_extra={
+            "examples": [
+                {
+                    "terrain_id": PAPER_TERRAIN_ID,
+                    "points": [{"index": [4, 4, 7]}, {"index": [19, 19, 14]}, {"index": [0, 5, 6]}],
+                    "wind": PAPER_VARIABLE["wind"],
+                    "objective": "time",
+                    "neighborhood": "full26",
+                }
+            ]
+        },
+    )
+
+    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    points: list[PointIn] | None = Field(None, min_length=1, description="Sources and destinations alike.")
+    sources: list[PointIn] | None = Field(None, min_length=1, description="Rows (with `destinations`).")
+    destinations: list[PointIn] | None = Field(None, min_length=1, description="Columns (with `sources`).")
+    method: Literal["auto", "pairwise"] = Field(
+        "auto", description="`auto`: one-to-many searches where they are exact; `pairwise`: one per pair."
+    )
+    run_async: bool = Field(
+        False, alias="async", description="Answer 202 with a job at once instead of waiting for the matrix."
+    )
+
+
+class UnreachableOut(_Model):
+    """A pair without a result, and why: the code a single plan would answer."""
+
+    source: int
+    destination: int
+    code: str
+    detail: str
+
+
+class MatrixOut(_Model):
+    """Matrices with a row per source and a column per destination; null where a pair has no path."""
+
+    terrain_id: str
+    method: Literal["one_to_many", "pairwise", "mixed"] = Field(
+        description="How the rows ran: one-to-many searches, one search per pair, or some of each."
+    )
+    searches: int = Field(description="Kernel searches run.")
+    sources: list[PointOut | None] = Field(description="Each source as snapped; null where it is bad.")
+    destinations: list[PointOut | None] = Field(description="Each destination as snapped; null where bad.")
+    flight_time_s: list[list[float | None]]
+    distance_energy_j: list[list[float | None]]
+    length_m: list[list[float | None]]
+    unreachable: list[UnreachableOut]
+    expanded: int = Field(description="Expansions of all searches.")
+    elapsed_ms: float = Field(description="Wall time of the whole matrix, milliseconds.")
 
 
 # ------------------------------------------------------------------------------------------ wind estimate
