@@ -2,9 +2,56 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+import json
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Request, Response
 
 from service.deps import require_api_key
+from service.fleet import FleetService
 from service.responses import problems
+from service.schemas import BatchOut, BatchRequest, MatrixOut, MatrixRequest
 
 router = APIRouter(tags=["fleet"], dependencies=[Depends(require_api_key)], responses=problems(401))
+
+_ACCEPTED = {
+    202: {
+        "description": 'With `"async": true`: the job, `queued`; `Location` is `/v1/jobs/{job_id}`.',
+        "headers": {"Location": {"schema": {"type": "string"}, "description": "The job's URL."}},
+    }
+}
+
+
+async def _fleet(request: Request) -> FleetService:
+    state = request.app.state
+    fleet = getattr(state, "fleet", None)
+    if fleet is None:  # built on first use from what the lifespan made
+        fleet = state.fleet = FleetService(
+            state.plans, state.terrains, state.pool, getattr(state, "jobs", None), state.settings
+        )
+    return fleet
+
+
+FleetDep = Annotated[FleetService, Depends(_fleet)]
+
+
+def _answer(status: int, body: dict[str, Any]) -> Response:
+    headers = {"Location": f"/v1/jobs/{body['job_id']}"} if status == 202 else None
+    data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
+    return Response(data, status_code=status, media_type="application/json", headers=headers)
+
+
+@router.post(
+    "/v1/plans/batch",
+    response_model=BatchOut,
+    responses={**_ACCEPTED, **problems(404, 413, 422, 503)},
+)
+async def plan_batch(fleet: FleetDep, body: BatchRequest) -> Response:
+    """Plan many transits on one terrain; one bad item fails only itself."""
+    return _answer(*await fleet.batch(body))
+
+
+@router.post("/v1/matrix", response_model=MatrixOut, responses={**_ACCEPTED, **problems(404, 413, 422, 503)})
+async def transit_matrix(fleet: FleetDep, body: MatrixRequest) -> Response:
+    """Flight time, distance energy and track length between every source and destination."""
+    return _answer(*await fleet.matrix(body))

@@ -1,0 +1,155 @@
+"""Batches and matrices: requests become work units (service/units.py), run now or as a job."""
+
+from __future__ import annotations
+
+import secrets
+import time
+from typing import Any
+
+from pydantic import ValidationError
+
+from service import units
+from service.errors import ApiError
+from service.planning import PlanService
+from service.schemas import BatchRequest, MatrixRequest, PlanRequest
+from service.settings import Settings
+from service.terrains import TerrainService
+
+
+def _too_large(what: str, value: int, limit: int, setting: str) -> ApiError:
+    return ApiError(
+        "too_large", f"{what} is {value}, over the limit of {limit} ({setting})", limit=limit, value=value
+    )
+
+
+class FleetService:
+    """Turns batch and matrix requests into units and runs them.
+
+    Synchronous calls run the units on the in-process pool, at most one per
+    worker at a time; ``"async": true`` hands them to the job service.
+    """
+
+    def __init__(self, plans: PlanService, terrains: TerrainService, pool, jobs, settings: Settings) -> None:
+        self._plans, self._terrains, self._pool = plans, terrains, pool
+        self._jobs, self._settings = jobs, settings
+
+    async def _run(self, terrain_id: str, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        from service.jobs import run_units_locally  # noqa: PLC0415 - jobs imports this module's neighbours
+
+        return await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
+
+    # ------------------------------------------------------------------------------------- batch
+
+    def batch_units(self, req: BatchRequest) -> list[dict[str, Any]]:
+        """One unit per item; an item that is not a valid plan request carries its problem instead."""
+        s = self._settings
+        limit, setting = (
+            (s.job_max_items, "DOWNWIND_JOB_MAX_ITEMS")
+            if req.run_async
+            else (s.batch_max_items, "DOWNWIND_BATCH_MAX_ITEMS")
+        )
+        if len(req.items) > limit:
+            raise _too_large("the number of items", len(req.items), limit, setting)
+        seen: dict[str, int] = {}
+        for n, item in enumerate(req.items):
+            if item.id in seen:
+                raise ApiError(
+                    "invalid_request",
+                    f"items {seen[item.id]} and {n} share the id {item.id!r}: ids must be unique",
+                    errors=[{"loc": ["body", "items", n, "id"], "msg": "duplicate id"}],
+                )
+            seen[item.id] = n
+        defaults = req.defaults.model_dump(exclude_unset=True)
+        out = []
+        for n, item in enumerate(req.items):
+            body = {**defaults, **(item.model_extra or {}), "terrain_id": req.terrain_id}
+            plan_id = "p_" + secrets.token_hex(12)
+            try:
+                task = self._plans.task(PlanRequest.model_validate(body))
+            except ValidationError as exc:
+                problem = _item_problem(n, exc)
+                out.append(units.plan_unit(n, item.id, plan_id, None, req.detail, problem=problem))
+                continue
+            except ApiError as exc:  # e.g. a wind with too many samples
+                out.append(units.plan_unit(n, item.id, plan_id, None, req.detail, problem=exc.body()))
+                continue
+            out.append(units.plan_unit(n, item.id, plan_id, task, req.detail))
+        return out
+
+    async def batch(self, req: BatchRequest) -> tuple[int, dict[str, Any]]:
+        """``(200, results)``, or ``(202, job)`` for an async batch."""
+        await self._terrains.acquire(req.terrain_id)  # 404 for the whole batch if the terrain is unknown
+        work = self.batch_units(req)
+        context = {"terrain_id": req.terrain_id}
+        if req.run_async:
+            return 202, await self._jobs.submit("batch", context, work)
+        results = await self._run(req.terrain_id, work)
+        return 200, units.assemble("batch", context, results)
+
+    # ------------------------------------------------------------------------------------ matrix
+
+    def matrix_units(self, req: MatrixRequest) -> list[dict[str, Any]]:
+        """One unit per source row."""
+        if req.points is not None and (req.sources is not None or req.destinations is not None):
+            raise ApiError(
+                "invalid_request",
+                "give either points, or sources and destinations, not both",
+                errors=[{"loc": ["body", "points"], "msg": "points excludes sources/destinations"}],
+            )
+        if req.points is not None:
+            sources = destinations = req.points
+        elif req.sources is not None and req.destinations is not None:
+            sources, destinations = req.sources, req.destinations
+        else:
+            raise ApiError(
+                "invalid_request",
+                "a matrix needs points, or both sources and destinations",
+                errors=[{"loc": ["body", "points"], "msg": "field required"}],
+            )
+        s = self._settings
+        limit, setting = (
+            (s.job_max_pairs, "DOWNWIND_JOB_MAX_PAIRS")
+            if req.run_async
+            else (s.matrix_max_pairs, "DOWNWIND_MATRIX_MAX_PAIRS")
+        )
+        pairs = len(sources) * len(destinations)
+        if pairs > limit:
+            raise _too_large(
+                f"the number of pairs ({len(sources)} x {len(destinations)})", pairs, limit, setting
+            )
+        fields = req.model_dump(
+            include=set(type(req).model_fields)
+            - {"terrain_id", "points", "sources", "destinations", "method", "run_async"}
+        )
+        task = self._plans.task_fields(fields)
+        targets = [p.model_dump(exclude_none=True) for p in destinations]
+        return [
+            units.matrix_row_unit(row, p.model_dump(exclude_none=True), targets, task, req.method)
+            for row, p in enumerate(sources)
+        ]
+
+    async def matrix(self, req: MatrixRequest) -> tuple[int, dict[str, Any]]:
+        """``(200, matrix)``, or ``(202, job)`` for an async matrix."""
+        await self._terrains.acquire(req.terrain_id)
+        work = self.matrix_units(req)
+        context = {"terrain_id": req.terrain_id}
+        if req.run_async:
+            return 202, await self._jobs.submit("matrix", context, work)
+        began = time.perf_counter()
+        rows = await self._run(req.terrain_id, work)
+        context["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
+        return 200, units.assemble("matrix", context, rows)
+
+
+def _item_problem(n: int, exc: ValidationError) -> dict[str, Any]:
+    """An item's validation errors as an ``invalid_request`` problem, located within the batch."""
+    errors = [
+        {
+            "loc": ["body", "items", n, *(str(x) if not isinstance(x, int) else x for x in e.get("loc", ()))],
+            "msg": str(e.get("msg", "invalid")),
+        }
+        for e in exc.errors()
+    ]
+    first = errors[0]
+    where = ".".join(str(x) for x in first["loc"])
+    return ApiError("invalid_request", f"{where}: {first['msg']}", errors=errors).body()
