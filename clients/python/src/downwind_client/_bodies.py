@@ -83,10 +83,7 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
     return {"interpolation": interpolation, "samples": samples}
 
 
-def plan_body(
-    terrain_id: str,
-    start: Point,
-    goal: Point,
+def plan_fields(
     *,
     wind: WindLike = None,
     interpolation: str = "step",
@@ -104,9 +101,10 @@ def plan_body(
     path: str | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``POST /v1/plans`` body.  Options left ``None`` are omitted, so
+    """The plan fields of a ``POST /v1/plans`` body (all but ``terrain_id``, ``start`` and
+    ``goal``), from :meth:`Client.plan`'s keyword arguments.  ``None`` ones are omitted, so
     the service's defaults (the paper's) apply.  ``lambdas`` is (λ1, λ2)."""
-    body: dict[str, Any] = {"terrain_id": terrain_id, "start": point_body(start), "goal": point_body(goal)}
+    body: dict[str, Any] = {}
     w = wind_body(wind, interpolation)
     if w is not None:
         body["wind"] = w
@@ -138,6 +136,158 @@ def plan_body(
         body["aircraft"] = aircraft
     if extra:
         body.update(extra)
+    return body
+
+
+#: :meth:`Client.plan`'s keyword arguments that :func:`plan_fields` turns into API fields.
+PLAN_KWARGS = frozenset(
+    {
+        "wind",
+        "interpolation",
+        "objective",
+        "lambdas",
+        "heuristic",
+        "wind_cost",
+        "neighborhood",
+        "flight_model",
+        "airspeed_mps",
+        "r1_j_per_m",
+        "r2_j_per_m",
+        "power_w",
+        "compare_classic",
+        "path",
+        "extra",
+    }
+)
+
+
+def fields_of(values: Mapping[str, Any], where: str = "fields") -> dict[str, Any]:
+    """Plan fields from a mapping that mixes :meth:`Client.plan`'s keyword arguments
+    (``wind="1,1,1"``, ``lambdas=(0.6, 0.4)``, ``airspeed_mps=7``) and API fields as they
+    are (``weights``, ``aircraft``, ``max_expansions``, ``deadline_s``, ...).  A field given
+    both ways (``lambdas`` and ``weights``) is a ``ValueError``."""
+    kwargs = {k: v for k, v in values.items() if k in PLAN_KWARGS}
+    raw = {k: v for k, v in values.items() if k not in PLAN_KWARGS}
+    built = plan_fields(**kwargs)
+    twice = sorted(set(built) & set(raw))
+    if twice:
+        raise ValueError(f"{where}: {', '.join(twice)} given twice (as an API field and a plan() argument)")
+    return {**raw, **built}
+
+
+def plan_body(
+    terrain_id: str,
+    start: Point,
+    goal: Point,
+    *,
+    wind: WindLike = None,
+    interpolation: str = "step",
+    objective: str | None = None,
+    lambdas: Sequence[float] | None = None,
+    heuristic: str | None = None,
+    wind_cost: str | None = None,
+    neighborhood: str | None = None,
+    flight_model: str | None = None,
+    airspeed_mps: float | None = None,
+    r1_j_per_m: float | None = None,
+    r2_j_per_m: float | None = None,
+    power_w: float | None = None,
+    compare_classic: bool | None = None,
+    path: str | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The ``POST /v1/plans`` body.  Options left ``None`` are omitted, so
+    the service's defaults (the paper's) apply.  ``lambdas`` is (λ1, λ2)."""
+    body: dict[str, Any] = {"terrain_id": terrain_id, "start": point_body(start), "goal": point_body(goal)}
+    body.update(
+        plan_fields(
+            wind=wind,
+            interpolation=interpolation,
+            objective=objective,
+            lambdas=lambdas,
+            heuristic=heuristic,
+            wind_cost=wind_cost,
+            neighborhood=neighborhood,
+            flight_model=flight_model,
+            airspeed_mps=airspeed_mps,
+            r1_j_per_m=r1_j_per_m,
+            r2_j_per_m=r2_j_per_m,
+            power_w=power_w,
+            compare_classic=compare_classic,
+            path=path,
+            extra=extra,
+        )
+    )
+    return body
+
+
+def batch_item(item: Mapping[str, Any], n: int = 0) -> dict[str, Any]:
+    """One ``items`` entry of ``POST /v1/plans/batch``: ``id`` (default: ``str(n)``), ``start``
+    and ``goal`` as :func:`point_body` takes them, and overrides as :func:`fields_of` takes them.
+    An override replaces the default's field whole (an item's ``airspeed_mps`` gives it its own
+    ``aircraft``, without the default's other aircraft fields)."""
+    rest = dict(item)
+    item_id = rest.pop("id", None)
+    item_id = str(n) if item_id is None else str(item_id)
+    missing = [k for k in ("start", "goal") if k not in rest]
+    if missing:
+        raise ValueError(f"batch item {item_id!r}: no {' and no '.join(missing)}")
+    start, goal = point_body(rest.pop("start")), point_body(rest.pop("goal"))
+    return {"id": item_id, "start": start, "goal": goal, **fields_of(rest, f"batch item {item_id!r}")}
+
+
+def batch_body(
+    terrain_id: str,
+    items: Iterable[Mapping[str, Any]],
+    *,
+    defaults: Mapping[str, Any] | None = None,
+    detail: str = "full",
+    async_: bool = False,
+) -> dict[str, Any]:
+    """The ``POST /v1/plans/batch`` body (docs/fleet.md); see :func:`batch_item`.  ``defaults``
+    are plan fields as :func:`fields_of` takes them."""
+    body: dict[str, Any] = {
+        "terrain_id": terrain_id,
+        "items": [batch_item(item, n) for n, item in enumerate(items)],
+        "detail": detail,
+    }
+    if not body["items"]:
+        raise ValueError("a batch needs at least one item")
+    if defaults:
+        body["defaults"] = fields_of(defaults, "defaults")
+    if async_:
+        body["async"] = True
+    return body
+
+
+def matrix_body(
+    terrain_id: str,
+    points: Iterable[Point] | None = None,
+    *,
+    sources: Iterable[Point] | None = None,
+    destinations: Iterable[Point] | None = None,
+    method: str = "auto",
+    async_: bool = False,
+    **fields: Any,
+) -> dict[str, Any]:
+    """The ``POST /v1/matrix`` body (docs/fleet.md): ``points`` (both sources and destinations),
+    or ``sources`` and ``destinations``; points as :func:`point_body` takes them; ``fields`` the
+    plan fields that apply, as :func:`fields_of` takes them (``wind``, ``objective``, ``lambdas``,
+    ``neighborhood``, ``airspeed_mps``, ``max_expansions``, ``deadline_s``, ...)."""
+    body: dict[str, Any] = {"terrain_id": terrain_id}
+    if points is not None:
+        if sources is not None or destinations is not None:
+            raise ValueError("give points, or sources and destinations, not both")
+        body["points"] = [point_body(p) for p in points]
+    elif sources is not None and destinations is not None:
+        body["sources"] = [point_body(p) for p in sources]
+        body["destinations"] = [point_body(p) for p in destinations]
+    else:
+        raise ValueError("a matrix needs points, or both sources and destinations")
+    body.update(fields_of(fields, "matrix"))
+    body["method"] = method
+    if async_:
+        body["async"] = True
     return body
 
 

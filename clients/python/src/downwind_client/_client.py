@@ -12,7 +12,7 @@ import email.utils
 import json as jsonlib
 import os
 import time
-from collections.abc import AsyncIterator, Callable, Iterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, cast
@@ -24,11 +24,22 @@ from downwind_client._errors import (
     DownwindConnectionError,
     DownwindError,
     DownwindTimeoutError,
+    JobCancelledError,
+    JobFailedError,
     error_from_response,
 )
-from downwind_client._models import Health, Plan, TelemetrySample, TerrainInfo, WindEstimate
+from downwind_client._models import (
+    BatchResults,
+    Health,
+    Job,
+    Matrix,
+    Plan,
+    TelemetrySample,
+    TerrainInfo,
+    WindEstimate,
+)
 
-__all__ = ["AsyncClient", "Client", "DEFAULT_BASE_URL", "ProgressCallback"]
+__all__ = ["AsyncClient", "Client", "DEFAULT_BASE_URL", "JobProgressCallback", "ProgressCallback"]
 
 DEFAULT_BASE_URL = "http://127.0.0.1:8000"
 DEFAULT_TIMEOUT_S = 60.0
@@ -40,7 +51,58 @@ USER_AGENT = "downwind-client/0.1.0"
 #: ``progress(sent_bytes, total_bytes)``, called as an upload body is sent.
 ProgressCallback = Callable[[int, int], None]
 
+#: ``on_progress(done, total, state)``, called by ``wait_for_job`` when a job's progress or state changes.
+JobProgressCallback = Callable[[int, int, str], None]
+
+JobRef = str | Mapping[str, Any]
+
 _MULTIPART_SUFFIXES = {".asc", ".tif", ".tiff"}
+
+
+def _job_id(job: JobRef) -> str:
+    """A job's id, from the id itself or a job body (the 202 of an async call)."""
+    if isinstance(job, Mapping):
+        if not isinstance(job.get("job_id"), str):
+            raise ValueError(f"not a job: {dict(job)!r}")
+        return cast(str, job["job_id"])
+    return job
+
+
+class _JobWatch:
+    """The bookkeeping of ``wait_for_job``, shared by the sync and async clients."""
+
+    def __init__(self, job: JobRef, poll_s: float, timeout_s: float | None, clock: Callable[[], float]):
+        if poll_s < 0:
+            raise ValueError("poll_s must be >= 0")
+        self.job_id = _job_id(job)
+        self.poll_s, self.timeout_s, self.clock = poll_s, timeout_s, clock
+        self.deadline = None if timeout_s is None else clock() + timeout_s
+        self.seen: tuple[int, int, str] | None = None
+
+    def step(self, job: Job, on_progress: JobProgressCallback | None) -> tuple[bool, float]:
+        """``(finished, seconds to wait)`` after one poll; raises when the job failed, was
+        cancelled, or the deadline passed."""
+        state = str(job.get("state"))
+        progress = job.get("progress") or {}
+        now = (int(progress.get("done") or 0), int(progress.get("total") or 0), state)
+        if on_progress is not None and now != self.seen:
+            on_progress(*now)
+        self.seen = now
+        if state == "done":
+            return True, 0.0
+        if state == "failed":
+            raise JobFailedError(dict(job))
+        if state == "cancelled":
+            raise JobCancelledError(dict(job))
+        if self.deadline is None:
+            return False, self.poll_s
+        remaining = self.deadline - self.clock()
+        if remaining <= 0:
+            raise DownwindTimeoutError(
+                f"job {self.job_id} is still {state} ({now[0]} of {now[1]} done) after {self.timeout_s} s; "
+                "it goes on running on the service (cancel_job stops it)"
+            )
+        return False, min(self.poll_s, remaining)
 
 
 def _retry_after_s(response: httpx.Response) -> float | None:
@@ -207,6 +269,11 @@ class _BaseClient:
         self.max_retries = max_retries
         self.max_retry_wait_s = max_retry_wait_s
         self._extra_headers = dict(headers or {})
+
+    @staticmethod
+    def _clock() -> float:
+        """Monotonic seconds, for ``wait_for_job``'s deadline (tests replace it)."""
+        return time.monotonic()
 
     def _headers(self, extra: Mapping[str, str] | None = None) -> dict[str, str]:
         h = {"Accept": "application/json, application/problem+json", "User-Agent": USER_AGENT}
@@ -547,6 +614,96 @@ class Client(_BaseClient):
         result = self._request("GET", f"/v1/plans/{plan_id}/export", params={"format": format})
         return result if isinstance(result, str) else jsonlib.dumps(result, indent=2)
 
+    # -- many transits (docs/fleet.md) ------------------------------------------------------------
+    def plan_batch(
+        self,
+        terrain_id: str,
+        items: Iterable[Mapping[str, Any]],
+        *,
+        defaults: Mapping[str, Any] | None = None,
+        detail: str = "full",
+        async_: bool = False,
+    ) -> BatchResults | Job:
+        """Plan many transits on one terrain (``POST /v1/plans/batch``).
+
+        ``items``: mappings with ``id`` (default: the item's position), ``start`` and ``goal``
+        (as :meth:`plan` takes them: ``(i, j, k)`` or a point object) and any plan field that
+        replaces the default's, either as :meth:`plan`'s keyword (``objective="time"``,
+        ``lambdas=(0.6, 0.4)``, ``airspeed_mps=7``) or as the API field (``weights``,
+        ``aircraft``, ``max_expansions``).  ``defaults``: plan fields for every item, the same way.
+        ``detail``: ``full`` (each plan as :meth:`plan` returns it) or ``summary``
+        (``plan_id``, ``metrics``, ``search``).
+
+        Returns the results (``results`` in the items' order, each with ``id`` and ``ok``; a
+        failed item is a problem object in its slot, not an exception), or with
+        ``async_=True`` the queued job: pass it to :meth:`wait_for_job`.
+        """
+        body = _bodies.batch_body(terrain_id, items, defaults=defaults, detail=detail, async_=async_)
+        return cast("BatchResults | Job", self._request("POST", "/v1/plans/batch", json=body))
+
+    def matrix(
+        self,
+        terrain_id: str,
+        points: Iterable[_bodies.Point] | None = None,
+        *,
+        sources: Iterable[_bodies.Point] | None = None,
+        destinations: Iterable[_bodies.Point] | None = None,
+        method: str = "auto",
+        async_: bool = False,
+        **plan_fields: Any,
+    ) -> Matrix | Job:
+        """Flight time (s), distance energy (J) and track length (m) between every source and
+        destination (``POST /v1/matrix``): ``points`` serve as both, or give ``sources`` and
+        ``destinations``.  ``plan_fields``: :meth:`plan`'s keywords that apply (``wind``,
+        ``interpolation``, ``objective``, ``lambdas``, ``heuristic``, ``wind_cost``,
+        ``neighborhood``, ``flight_model``, ``airspeed_mps``, ``r1_j_per_m``, ``r2_j_per_m``,
+        ``power_w``) or API fields (``max_expansions``, ``deadline_s``).  ``method``: ``auto``
+        or ``pairwise``.  Returns the matrices (``None`` where a pair has no result, the reason
+        in ``unreachable``), or with ``async_=True`` the queued job.
+        """
+        body = _bodies.matrix_body(
+            terrain_id,
+            points,
+            sources=sources,
+            destinations=destinations,
+            method=method,
+            async_=async_,
+            **plan_fields,
+        )
+        return cast("Matrix | Job", self._request("POST", "/v1/matrix", json=body))
+
+    def get_job(self, job_id: JobRef) -> Job:
+        """An async job's state, progress and, once done, result (``GET /v1/jobs/{id}``);
+        ``job_id`` is the id or the job body."""
+        return cast(Job, self._request("GET", f"/v1/jobs/{_job_id(job_id)}"))
+
+    def cancel_job(self, job_id: JobRef) -> Job:
+        """Cancel a queued or running job (``DELETE /v1/jobs/{id}``); returns the job (``cancelled``,
+        or as it was if it had finished)."""
+        return cast(Job, self._request("DELETE", f"/v1/jobs/{_job_id(job_id)}"))
+
+    def wait_for_job(
+        self,
+        job_id: JobRef,
+        *,
+        poll_s: float = 0.5,
+        timeout_s: float | None = None,
+        on_progress: JobProgressCallback | None = None,
+    ) -> BatchResults | Matrix:
+        """Poll a job every ``poll_s`` seconds until it finishes; return its ``result`` (what the
+        synchronous call returns).  ``on_progress(done, total, state)`` is called whenever the
+        progress or the state changes.  Raises :class:`JobFailedError` (with the job's problem)
+        if it failed, :class:`JobCancelledError` if it was cancelled, and
+        :class:`DownwindTimeoutError` after ``timeout_s`` seconds (the job goes on; see
+        :meth:`cancel_job`)."""
+        watch = _JobWatch(job_id, poll_s, timeout_s, self._clock)
+        while True:
+            job = self.get_job(watch.job_id)
+            finished, wait = watch.step(job, on_progress)
+            if finished:
+                return cast("BatchResults | Matrix", job.get("result"))
+            self._sleep(wait)
+
     # -- wind & operations ------------------------------------------------------------------------
     def estimate_wind(
         self, samples: Sequence[TelemetrySample | Mapping[str, Any]], *, bin_s: float | None = None
@@ -783,6 +940,67 @@ class AsyncClient(_BaseClient):
         """See :meth:`Client.export_plan`."""
         result = await self._request("GET", f"/v1/plans/{plan_id}/export", params={"format": format})
         return result if isinstance(result, str) else jsonlib.dumps(result, indent=2)
+
+    async def plan_batch(
+        self,
+        terrain_id: str,
+        items: Iterable[Mapping[str, Any]],
+        *,
+        defaults: Mapping[str, Any] | None = None,
+        detail: str = "full",
+        async_: bool = False,
+    ) -> BatchResults | Job:
+        """See :meth:`Client.plan_batch`."""
+        body = _bodies.batch_body(terrain_id, items, defaults=defaults, detail=detail, async_=async_)
+        return cast("BatchResults | Job", await self._request("POST", "/v1/plans/batch", json=body))
+
+    async def matrix(
+        self,
+        terrain_id: str,
+        points: Iterable[_bodies.Point] | None = None,
+        *,
+        sources: Iterable[_bodies.Point] | None = None,
+        destinations: Iterable[_bodies.Point] | None = None,
+        method: str = "auto",
+        async_: bool = False,
+        **plan_fields: Any,
+    ) -> Matrix | Job:
+        """See :meth:`Client.matrix` (s, J, m)."""
+        body = _bodies.matrix_body(
+            terrain_id,
+            points,
+            sources=sources,
+            destinations=destinations,
+            method=method,
+            async_=async_,
+            **plan_fields,
+        )
+        return cast("Matrix | Job", await self._request("POST", "/v1/matrix", json=body))
+
+    async def get_job(self, job_id: JobRef) -> Job:
+        """See :meth:`Client.get_job`."""
+        return cast(Job, await self._request("GET", f"/v1/jobs/{_job_id(job_id)}"))
+
+    async def cancel_job(self, job_id: JobRef) -> Job:
+        """See :meth:`Client.cancel_job`."""
+        return cast(Job, await self._request("DELETE", f"/v1/jobs/{_job_id(job_id)}"))
+
+    async def wait_for_job(
+        self,
+        job_id: JobRef,
+        *,
+        poll_s: float = 0.5,
+        timeout_s: float | None = None,
+        on_progress: JobProgressCallback | None = None,
+    ) -> BatchResults | Matrix:
+        """See :meth:`Client.wait_for_job` (seconds)."""
+        watch = _JobWatch(job_id, poll_s, timeout_s, self._clock)
+        while True:
+            job = await self.get_job(watch.job_id)
+            finished, wait = watch.step(job, on_progress)
+            if finished:
+                return cast("BatchResults | Matrix", job.get("result"))
+            await self._sleep(wait)
 
     async def estimate_wind(
         self, samples: Sequence[TelemetrySample | Mapping[str, Any]], *, bin_s: float | None = None

@@ -75,6 +75,48 @@ class APIStatusError(DownwindError):
         self.response = response
 
 
+class JobError(DownwindError):
+    """An async job (``/v1/jobs/{id}``) ended without a result; ``job`` is its last state."""
+
+    code = "job_error"
+
+    def __init__(self, detail: str, *, job: dict[str, Any] | None = None, code: str | None = None) -> None:
+        super().__init__(detail, code=code)
+        self.job: dict[str, Any] = dict(job or {})
+        self.job_id: str | None = self.job.get("job_id")
+
+
+class JobFailedError(JobError):
+    """The job's state is ``failed``: ``problem`` is its ``error`` (a problem object, with
+    ``code``, ``detail`` and maybe ``errors``), ``problem_code`` that code.  ``status`` stays
+    ``None``: the service answered the poll, the job itself failed."""
+
+    code = "job_failed"
+
+    def __init__(self, job: dict[str, Any]) -> None:
+        problem = job.get("error") if isinstance(job.get("error"), dict) else {}
+        self.problem: dict[str, Any] = dict(problem or {})
+        self.problem_code: str | None = self.problem.get("code")
+        self.errors: list[dict[str, Any]] = list(self.problem.get("errors") or [])
+        reason = self.problem.get("detail") or self.problem.get("title") or "no reason given"
+        where = f"{self.problem_code}: " if self.problem_code else ""
+        super().__init__(f"job {job.get('job_id', '?')} failed: {where}{reason}", job=job)
+
+
+class JobCancelledError(JobError):
+    """The job's state is ``cancelled`` (``DELETE /v1/jobs/{id}``, by this client or another)."""
+
+    code = "job_cancelled"
+
+    def __init__(self, job: dict[str, Any]) -> None:
+        progress = job.get("progress") or {}
+        super().__init__(
+            f"job {job.get('job_id', '?')} was cancelled after {progress.get('done', '?')} of "
+            f"{progress.get('total', '?')}",
+            job=job,
+        )
+
+
 # One base per HTTP status, so that a code added to the API later still lands
 # on a class a caller can catch.
 class BadRequestError(APIStatusError):

@@ -184,3 +184,92 @@ class Health(TypedDict, total=False):
     """``GET /healthz``: liveness, ``{"status": "ok"}``."""
 
     status: str
+
+
+# -- many transits (docs/fleet.md) ------------------------------------------------------------------
+JobState = Literal["queued", "running", "done", "failed", "cancelled"]
+MatrixMethod = Literal["one_to_many", "pairwise", "mixed"]
+
+
+class BatchResult(TypedDict, total=False):
+    """One slot of a batch's ``results``: ``id`` and ``ok``, then a plan (``ok: True``; with
+    ``detail: "summary"`` only ``plan_id``, ``metrics``, ``search``) or a problem's fields
+    (``ok: False``: ``type``, ``title``, ``status``, ``code``, ``detail``, maybe ``errors``)."""
+
+    id: str
+    ok: bool
+    # a plan (see Plan)
+    plan_id: str
+    terrain_id: str
+    objective: str
+    path: str
+    start: PointOut
+    goal: PointOut
+    metrics: Metrics
+    waypoints: list[Waypoint]
+    search: SearchInfo
+    classic: Classic | None
+    # a problem
+    type: str
+    title: str
+    status: int
+    code: str
+    detail: str
+    errors: list[dict[str, object]]
+
+
+class BatchResults(TypedDict, total=False):
+    """``POST /v1/plans/batch`` (200): the results in the items' order."""
+
+    terrain_id: str
+    count: int
+    succeeded: int
+    failed: int
+    results: list[BatchResult]
+
+
+class Unreachable(TypedDict, total=False):
+    """A matrix pair without a result: indices into sources/destinations, and the plan's code."""
+
+    source: int
+    destination: int
+    code: str
+    detail: str
+
+
+class Matrix(TypedDict, total=False):
+    """``POST /v1/matrix`` (200): rows are sources, columns destinations; ``None`` where no result
+    (s, J, m)."""
+
+    terrain_id: str
+    method: str
+    searches: int
+    sources: list[PointOut | None]
+    destinations: list[PointOut | None]
+    flight_time_s: list[list[float | None]]
+    distance_energy_j: list[list[float | None]]
+    length_m: list[list[float | None]]
+    unreachable: list[Unreachable]
+    expanded: int
+    elapsed_ms: float
+
+
+class JobProgress(TypedDict):
+    """Items of a batch, or pairs of a matrix, done so far of ``total``."""
+
+    done: int
+    total: int
+
+
+class Job(TypedDict, total=False):
+    """``202`` of an async batch or matrix, and ``GET``/``DELETE /v1/jobs/{id}``.  ``result`` is
+    the synchronous call's body once ``state`` is ``done``; ``error`` a problem when ``failed``."""
+
+    job_id: str
+    kind: str
+    state: str
+    progress: JobProgress
+    created_at: str
+    updated_at: str
+    result: BatchResults | Matrix | None
+    error: dict[str, object] | None
