@@ -88,13 +88,7 @@ def _heap_push(heap, size, f, track, node):
 
 
 @njit(cache=True)
-def _heap_pop(heap, size):
-    """Remove the root; return the new size.  The caller reads heap[0] first."""
-    size -= 1
-    heap[0, 0] = heap[size, 0]
-    heap[0, 1] = heap[size, 1]
-    heap[0, 2] = heap[size, 2]
-    i = 0
+def _sift_down(heap, size, i):
     while True:
         child = 2 * i + 1
         if child >= size:
@@ -105,6 +99,16 @@ def _heap_pop(heap, size):
             break
         _swap(heap, i, child)
         i = child
+
+
+@njit(cache=True)
+def _heap_pop(heap, size):
+    """Remove the root; return the new size.  The caller reads heap[0] first."""
+    size -= 1
+    heap[0, 0] = heap[size, 0]
+    heap[0, 1] = heap[size, 1]
+    heap[0, 2] = heap[size, 2]
+    _sift_down(heap, size, 0)
     return size
 
 
@@ -140,7 +144,47 @@ def _heuristic(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
 @njit(cache=True)
 def astar(shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
           label, columns, meta, generation, heap, max_expansions, deadline_s):
-    """Run one A* search on the flat voxel grid.
+    """Run one A* search from ``start`` to ``goal``; see :func:`search`.
+
+    Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``.
+    """
+    status, expanded, infeasible, heap, size, peak = search(
+        shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
+        label, columns, meta, generation, heap, 0, False, -1, 0, 0, max_expansions, deadline_s)[:6]
+    return status, expanded, infeasible, heap, peak
+
+
+@njit(cache=True)
+def _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns, params,
+         seg_start, seg_wind, strong_wind):
+    """The open list's (f, second key) of ``node`` from its labels, for the goal ``(gi, gj, gk)``."""
+    col_g, col_t, col_l = columns
+    rx = (gi - node // (ny * nz)) * cell
+    ry = (gj - (node // nz) % ny) * cell
+    rz = (gk - node % nz) * dz
+    h = _heuristic(heuristic, rx, ry, rz, label[node, col_t], params, seg_start, seg_wind, strong_wind)
+    if objective == OBJ_DISTANCE:
+        second = h  # the cost is the track itself: among equal f, go deepest first
+    else:
+        second = label[node, col_l] + math.sqrt(rx * rx + ry * ry + rz * rz)
+    return label[node, col_g] + h, second
+
+
+@njit(cache=True)
+def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
+           label, columns, meta, generation, heap, size, resume, carry, expanded, infeasible,
+           max_expansions, deadline_s):
+    """Run an A* search on the flat voxel grid, or go on with one toward another goal.
+
+    A new search passes ``resume=False``.  To go on toward a new ``goal`` with
+    the same generation, pass ``resume=True``, the open list's ``size`` and the
+    ``carry`` the last call returned: the open list is re-keyed
+    for the new goal (every closed voxel keeps its final label), the carried
+    voxel, closed but not yet expanded, is expanded first, and the search
+    resumes.  With a consistent heuristic each goal gets the labels a fresh
+    A* would give it, and the voxels expanded for one goal serve the next
+    (docs/fleet.md, one-to-many).  ``expanded`` and ``infeasible`` carry the
+    counts on, and ``max_expansions`` bounds their total.
 
     ``shape`` is ``(nx, ny, nz)``; ``start``/``goal`` are flat indices.
     ``moves`` is ``(di, dj, dk, length_m, energy_j)``, one entry per move;
@@ -160,8 +204,9 @@ def astar(shape, start, goal, moves, wind, objective, heuristic, strong_wind, pa
     expands those on the straight line first instead of sweeping the whole
     plateau.
 
-    Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``; the heap
-    is returned because it may have grown.
+    Returns ``(status, expanded, infeasible_steps, heap, size, heap_peak,
+    carry)``; the heap is returned because it may have grown, and ``carry`` is
+    the voxel closed but not expanded (the goal found), or -1.
     """
     nx, ny, nz = shape
     move_di, move_dj, move_dk, move_len, move_energy = moves
@@ -188,31 +233,52 @@ def astar(shape, start, goal, moves, wind, objective, heuristic, strong_wind, pa
     gk = goal % nz
 
     col_g, col_t, col_l = columns
-    label[start, col_g] = 0.0
-    label[start, col_t] = 0.0
-    label[start, col_l] = 0.0
-    meta[start] = (seen << MOVE_BITS) | NO_MOVE
-    h0 = _heuristic(heuristic, (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell,
-                    (gk - start % nz) * dz, 0.0, params, seg_start, seg_wind, strong_wind)
-    size = _heap_push(heap, 0, h0, 0.0, start)  # the start's second key is never compared
-    peak = 1
-    expanded = 0
-    infeasible = 0
+    if not resume:
+        label[start, col_g] = 0.0
+        label[start, col_t] = 0.0
+        label[start, col_l] = 0.0
+        meta[start] = (seen << MOVE_BITS) | NO_MOVE
+        h0 = _heuristic(heuristic, (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell,
+                        (gk - start % nz) * dz, 0.0, params, seg_start, seg_wind, strong_wind)
+        size = _heap_push(heap, 0, h0, 0.0, start)  # the start's second key is never compared
+    else:
+        if (meta[goal] >> MOVE_BITS) == closed:
+            return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
+        # Re-key the open list for the new goal; entries of closed voxels go.
+        kept = 0
+        for e in range(size):
+            node = np.int64(heap[e, 2])
+            if (meta[node] >> MOVE_BITS) == closed:
+                continue
+            f, second = _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns,
+                             params, seg_start, seg_wind, strong_wind)
+            heap[kept, 0] = f
+            heap[kept, 1] = second
+            heap[kept, 2] = node
+            kept += 1
+        size = kept
+        for e in range(size // 2 - 1, -1, -1):
+            _sift_down(heap, size, e)
+    peak = size
 
-    while size > 0:
-        node = np.int64(heap[0, 2])
-        size = _heap_pop(heap, size)
-        node_meta = meta[node]
-        if (node_meta >> MOVE_BITS) == closed:
-            continue  # a stale entry: the node was closed from a better one
-        meta[node] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
-        if node == goal:
-            return FOUND, expanded, infeasible, heap, peak
+    while size > 0 or carry >= 0:
+        if carry >= 0:
+            node = carry  # the previous goal: closed when found, expanded now
+            carry = -1
+        else:
+            node = np.int64(heap[0, 2])
+            size = _heap_pop(heap, size)
+            node_meta = meta[node]
+            if (node_meta >> MOVE_BITS) == closed:
+                continue  # a stale entry: the node was closed from a better one
+            meta[node] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
+            if node == goal:
+                return FOUND, expanded, infeasible, heap, size, peak, node
         if expanded >= max_expansions:
-            return EXPANSION_LIMIT, expanded, infeasible, heap, peak
+            return EXPANSION_LIMIT, expanded, infeasible, heap, size, peak, -1
         expanded += 1
         if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
-            return DEADLINE, expanded, infeasible, heap, peak
+            return DEADLINE, expanded, infeasible, heap, size, peak, -1
 
         i = node // nyz
         j = (node // nz) % ny
@@ -282,7 +348,7 @@ def astar(shape, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             size = _heap_push(heap, size, g1 + h, second, nb)
             if size > peak:
                 peak = size
-    return EXHAUSTED, expanded, infeasible, heap, peak
+    return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
 
 
 @njit(cache=True)

@@ -9,10 +9,25 @@ one :func:`core.planner.plan` returns for that pair.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
-from core.errors import PlanningError
-from core.planner import CLASSIC, Index, PathMetrics, PlanOptions, checked_endpoint, path_metrics, search_path
+import numpy as np
+
+from core import kernel
+from core.errors import InvalidRequest, PlanningError
+from core.neighborhoods import main_axis
+from core.planner import (
+    CLASSIC,
+    Index,
+    PathMetrics,
+    PlanOptions,
+    checked_endpoint,
+    path_metrics,
+    prepare_search,
+    search_path,
+    workspace,
+)
 from core.terrain import VoxelTerrain
 from core.wind import WindSeries
 
@@ -32,6 +47,19 @@ class ManyResult:
     expanded: int
 
 
+def one_to_many_exact(options: PlanOptions) -> bool:
+    """Whether one search from a source gives every destination the single plan's path.
+
+    It does where the single search is exact, which needs a consistent
+    heuristic: the time and distance objectives, and the weighted one with the
+    admissible heuristic (the paper's equals it for λ1 = 1).  The paper's
+    heuristic with λ1 < 1 overestimates, so its path depends on the search order.
+    """
+    if options.objective != "weighted":
+        return True
+    return options.heuristic == "admissible" or options.lambda1 == 1.0
+
+
 def plan_many(
     terrain: VoxelTerrain,
     start: Index,
@@ -42,24 +70,128 @@ def plan_many(
 ) -> ManyResult:
     """Measure the transits from ``start`` to each of ``goals`` (voxel indices).
 
-    ``method`` is ``auto`` (one-to-many where exact) or ``pairwise``.  Raises
-    for a bad start or bad options (as :func:`core.planner.plan`); a bad or
-    unreachable goal is that goal's error.
+    ``method`` is ``auto`` (one-to-many where :func:`one_to_many_exact`) or
+    ``pairwise``.  Raises for a bad start or bad options (as
+    :func:`core.planner.plan`); a bad or unreachable goal is that goal's error.
     """
+    if method not in ("auto", "pairwise"):
+        raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
     options.validate()
     wind = wind or WindSeries.constant()
     start = checked_endpoint(terrain, start, "start")
-    metrics: list[PathMetrics | None] = [None] * len(goals)
-    errors: list[PlanningError | None] = [None] * len(goals)
-    expanded = 0
+    result = _Row(len(goals))
+    valid: list[tuple[int, Index]] = []
     for n, goal in enumerate(goals):
         try:
-            goal = checked_endpoint(terrain, goal, "goal")
+            valid.append((n, checked_endpoint(terrain, goal, "goal")))
+        except PlanningError as exc:
+            result.errors[n] = exc
+    if method == "pairwise" or not one_to_many_exact(options):
+        for n, goal in valid:
+            result.pairwise(terrain, start, n, goal, wind, options)
+        return result.done("pairwise")
+    # forward17's moves depend on the main axis toward the goal: one search per axis.
+    groups: dict[tuple | None, list[tuple[int, Index]]] = {}
+    for n, goal in valid:
+        axis = main_axis(start, goal) if options.neighborhood == "forward17" else None
+        groups.setdefault(axis, []).append((n, goal))
+    for group in groups.values():
+        _one_to_many(terrain, start, group, wind, options, result)
+    return result.done("one_to_many")
+
+
+class _Row:
+    """The results of one source, filled in destination by destination."""
+
+    def __init__(self, n: int) -> None:
+        self.metrics: list[PathMetrics | None] = [None] * n
+        self.errors: list[PlanningError | None] = [None] * n
+        self.searches = 0
+        self.expanded = 0
+
+    def measure(self, terrain: VoxelTerrain, n: int, voxels, wind: WindSeries, options: PlanOptions) -> None:
+        self.metrics[n], _ = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
+
+    def pairwise(self, terrain, start, n, goal, wind, options) -> None:
+        self.searches += 1
+        try:
             voxels, stats = search_path(terrain, start, goal, wind, options)
         except PlanningError as exc:
-            errors[n] = exc
-            expanded += int(exc.figures.get("expanded", 0) or 0)
+            self.errors[n] = exc
+            self.expanded += int(exc.figures.get("expanded", 0) or 0)
+            return
+        self.expanded += stats.expanded
+        self.measure(terrain, n, voxels, wind, options)
+
+    def done(self, method: str) -> ManyResult:
+        return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded)
+
+
+def _one_to_many(
+    terrain: VoxelTerrain,
+    start: Index,
+    group: list[tuple[int, Index]],
+    wind: WindSeries,
+    options: PlanOptions,
+    row: _Row,
+) -> None:
+    """One search from ``start`` settling each goal of ``group`` in turn (all on one main axis).
+
+    The nearest goal (straight line) comes first, so that the voxels settled
+    for it lie on the way to the next.  Goals the search cannot reach within
+    its budget get single searches, each with the full budget.
+    """
+    prep = prepare_search(terrain, start, group[0][1], wind, options)
+    ws = workspace(terrain)
+    p = terrain.params
+    scale = np.array([p.cell_m, p.cell_m, p.dz_m])
+    order = sorted(
+        group,
+        key=lambda item: (float(np.linalg.norm((np.subtract(item[1], start)) * scale)), prep.flat(item[1])),
+    )
+    generation = ws.next_generation()
+    labels, columns = ws.labels(prep.objective)
+    size, carry, expanded, infeasible = 0, -1, 0, 0
+    began = time.perf_counter()
+    row.searches += 1
+    for position, (n, goal) in enumerate(order):
+        flat_goal = prep.flat(goal)
+        status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
+            terrain.shape,
+            prep.flat(start),
+            flat_goal,
+            prep.kernel_moves,
+            prep.wind_tables,
+            prep.objective,
+            prep.h_kind,
+            prep.strong_wind,
+            prep.params,
+            labels,
+            columns,
+            ws.meta,
+            generation,
+            ws.heap,
+            size,
+            position > 0,
+            carry,
+            expanded,
+            infeasible,
+            prep.max_expansions,
+            prep.deadline(began),
+        )
+        if status == kernel.FOUND:
+            row.measure(terrain, n, prep.path(ws, flat_goal), wind, options)
             continue
-        expanded += stats.expanded
-        metrics[n], _ = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
-    return ManyResult(metrics, errors, "pairwise", len(goals), expanded)
+        if status == kernel.EXHAUSTED:
+            try:  # every voxel the source reaches is settled: this goal is not among them
+                prep.raise_for(status, expanded, infeasible, (time.perf_counter() - began) * 1000.0)
+            except PlanningError as exc:
+                row.errors[n] = exc
+            size, carry = 0, -1
+            continue
+        # Out of budget: the paths found so far stand; the rest get searches of their own.
+        row.expanded += int(expanded)
+        for m, other in order[position:]:
+            row.pairwise(terrain, start, m, other, wind, options)
+        return
+    row.expanded += int(expanded)

@@ -159,14 +159,6 @@ class Plan:
     classic: ClassicComparison | None = None
 
 
-def _workspace(terrain: VoxelTerrain) -> kernel.Workspace:
-    ws = terrain._workspace
-    if not isinstance(ws, kernel.Workspace) or ws.voxels != terrain.free.size:
-        ws = kernel.Workspace(terrain.free)
-        terrain._workspace = ws
-    return ws
-
-
 def checked_endpoint(terrain: VoxelTerrain, index: Index, what: str) -> Index:
     """``index`` if it is a free voxel of ``terrain``; else OutOfBounds, or StartBlocked /
     GoalBlocked (``what`` is "start" or "goal") with the reason."""
@@ -274,19 +266,82 @@ def _heuristic_setup(options: PlanOptions, seg_wind: np.ndarray) -> tuple[int, f
     return kernel.H_ZERMELO, 1.0, straight_speed, zermelo_va, strong
 
 
-def search_path(
-    terrain: VoxelTerrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
-) -> tuple[np.ndarray, SearchStats]:
-    """Run the kernel and return the voxel path ``(n, 3)`` and search statistics.
+@dataclass(frozen=True)
+class PreparedSearch:
+    """A search's tables, ready for the kernel: moves, wind tables, heuristic and budget.
 
-    Raises :class:`NoPath` or :class:`SearchLimit`; the endpoints must already
-    be checked.
+    Built by :func:`prepare_search`; the moves depend on the goal only through
+    forward17's main axis, so one prepared search serves every goal on that axis.
     """
-    nx, ny, nz = terrain.shape
+
+    terrain: VoxelTerrain
+    options: PlanOptions
+    moves: Moves
+    kernel_moves: tuple
+    wind_tables: tuple
+    objective: int
+    h_kind: int
+    strong_wind: bool
+    params: np.ndarray
+    max_expansions: int
+
+    def flat(self, index: Index) -> int:
+        """The flat voxel index of ``[i, j, k]``."""
+        return int(np.ravel_multi_index(index, self.terrain.shape))
+
+    def deadline(self, began: float) -> float:
+        """The kernel's deadline (``time.perf_counter`` seconds) for a search begun at ``began``."""
+        return math.inf if self.options.deadline_s is None else began + self.options.deadline_s
+
+    def path(self, ws: kernel.Workspace, flat_goal: int) -> np.ndarray:
+        """The voxel path ``(n, 3)`` to a goal the last search closed."""
+        nx, ny, nz = self.terrain.shape
+        d = self.moves.delta
+        offsets = d[:, 0] * ny * nz + d[:, 1] * nz + d[:, 2]
+        flat_path = kernel.trace_back(ws.meta, offsets, flat_goal)
+        return np.stack(np.unravel_index(flat_path, (nx, ny, nz)), axis=1).astype(np.int64)
+
+    def raise_for(self, status: int, expanded: int, infeasible: int, elapsed_ms: float) -> None:
+        """Raise the :class:`SearchLimit` or :class:`NoPath` of a kernel status other than FOUND."""
+        if status == kernel.EXPANSION_LIMIT:
+            raise SearchLimit(
+                f"the search used its budget of {self.max_expansions} expansions without reaching the goal",
+                "expansions",
+                max_expansions=self.max_expansions,
+                expanded=int(expanded),
+                elapsed_ms=elapsed_ms,
+            )
+        if status == kernel.DEADLINE:
+            raise SearchLimit(
+                f"the search ran past its deadline of {self.options.deadline_s:g} s after {expanded} "
+                "expansions",
+                "deadline",
+                deadline_s=self.options.deadline_s,
+                expanded=int(expanded),
+                elapsed_ms=elapsed_ms,
+            )
+        if infeasible:
+            raise NoPath(
+                f"no feasible path: the wind rules out {infeasible} steps it is stronger than "
+                f"the {self.options.aircraft.airspeed_mps:g} m/s airspeed can fly against, and the rest do "
+                f"not reach the goal",
+                "wind",
+                expanded=int(expanded),
+                infeasible_steps=int(infeasible),
+            )
+        raise NoPath(
+            f"no path: the free voxels do not connect start and goal (neighbourhood {self.moves.name})",
+            "terrain",
+            expanded=int(expanded),
+        )
+
+
+def prepare_search(
+    terrain: VoxelTerrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+) -> PreparedSearch:
+    """The kernel's tables for a search from ``start`` toward ``goal`` (Eqs. 7-8, 11-15 tabulated)."""
     p, a = terrain.params, options.aircraft
-    moves: Moves = build_moves(
-        options.neighborhood, start, goal, p.cell_m, p.dz_m, a.r1_j_per_m, a.r2_j_per_m
-    )
+    moves = build_moves(options.neighborhood, start, goal, p.cell_m, p.dz_m, a.r1_j_per_m, a.r2_j_per_m)
     seg_start, seg_wind = wind.segments()
     speeds = speed_table(seg_wind, moves.unit, a.airspeed_mps, FLIGHT_MODELS[options.flight_model])
     wcost = wind_cost_table(seg_wind, moves.unit)
@@ -296,65 +351,63 @@ def search_path(
     objective = {"weighted": kernel.OBJ_WEIGHTED, "time": kernel.OBJ_TIME, "distance": kernel.OBJ_DISTANCE}[
         options.objective
     ]
-    ws = _workspace(terrain)
-    flat_start = int(np.ravel_multi_index(start, (nx, ny, nz)))
-    flat_goal = int(np.ravel_multi_index(goal, (nx, ny, nz)))
-    max_expansions = terrain.free.size if options.max_expansions is None else options.max_expansions
-    began = time.perf_counter()
-    deadline = math.inf if options.deadline_s is None else began + options.deadline_s
     params = kernel.pack_params(cell_m=p.cell_m, dz_m=p.dz_m, lambda1=options.lambda1,
                                 lambda2=options.lambda2, h_weight=h_weight, r1_j_per_m=a.r1_j_per_m,
                                 r2_j_per_m=a.r2_j_per_m, h_speed_mps=h_speed,
                                 zermelo_airspeed_mps=zermelo_va)
     kernel_moves = (np.ascontiguousarray(moves.delta[:, 0]), np.ascontiguousarray(moves.delta[:, 1]),
                     np.ascontiguousarray(moves.delta[:, 2]), moves.length_m, moves.energy_j)
+    return PreparedSearch(
+        terrain=terrain,
+        options=options,
+        moves=moves,
+        kernel_moves=kernel_moves,
+        wind_tables=(seg_start, seg_wind, speeds, wcost),
+        objective=objective,
+        h_kind=h_kind,
+        strong_wind=strong_wind,
+        params=params,
+        max_expansions=terrain.free.size if options.max_expansions is None else options.max_expansions,
+    )
+
+
+def workspace(terrain: VoxelTerrain) -> kernel.Workspace:
+    """The kernel's state for ``terrain``, made once and kept on it."""
+    ws = terrain._workspace
+    if not isinstance(ws, kernel.Workspace) or ws.voxels != terrain.free.size:
+        ws = kernel.Workspace(terrain.free)
+        terrain._workspace = ws
+    return ws
+
+
+def search_path(
+    terrain: VoxelTerrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+) -> tuple[np.ndarray, SearchStats]:
+    """Run the kernel and return the voxel path ``(n, 3)`` and search statistics.
+
+    Raises :class:`NoPath` or :class:`SearchLimit`; the endpoints must already
+    be checked.
+    """
+    prep = prepare_search(terrain, start, goal, wind, options)
+    ws = workspace(terrain)
+    flat_goal = prep.flat(goal)
+    began = time.perf_counter()
     status, expanded, infeasible, ws.heap, peak = kernel.astar(
-        (nx, ny, nz), flat_start, flat_goal, kernel_moves, (seg_start, seg_wind, speeds, wcost),
-        objective, h_kind, strong_wind, params,
-        *ws.labels(objective), ws.meta, ws.next_generation(), ws.heap, max_expansions, deadline)
+        terrain.shape, prep.flat(start), flat_goal, prep.kernel_moves, prep.wind_tables,
+        prep.objective, prep.h_kind, prep.strong_wind, prep.params,
+        *ws.labels(prep.objective), ws.meta, ws.next_generation(), ws.heap, prep.max_expansions,
+        prep.deadline(began))
     elapsed_ms = (time.perf_counter() - began) * 1000.0
+    if status != kernel.FOUND:
+        prep.raise_for(status, expanded, infeasible, elapsed_ms)
     stats = SearchStats(
-        neighborhood=moves.name,
-        main_axis=moves.main_axis,
+        neighborhood=prep.moves.name,
+        main_axis=prep.moves.main_axis,
         expanded=int(expanded),
         elapsed_ms=elapsed_ms,
         heap_peak=int(peak),
     )
-    if status == kernel.EXPANSION_LIMIT:
-        raise SearchLimit(
-            f"the search used its budget of {max_expansions} expansions without reaching the goal",
-            "expansions",
-            max_expansions=max_expansions,
-            expanded=int(expanded),
-            elapsed_ms=elapsed_ms,
-        )
-    if status == kernel.DEADLINE:
-        raise SearchLimit(
-            f"the search ran past its deadline of {options.deadline_s:g} s after {expanded} expansions",
-            "deadline",
-            deadline_s=options.deadline_s,
-            expanded=int(expanded),
-            elapsed_ms=elapsed_ms,
-        )
-    if status == kernel.EXHAUSTED:
-        if infeasible:
-            raise NoPath(
-                f"no feasible path: the wind rules out {infeasible} steps it is stronger than "
-                f"the {a.airspeed_mps:g} m/s airspeed can fly against, and the rest do not reach "
-                f"the goal",
-                "wind",
-                expanded=int(expanded),
-                infeasible_steps=int(infeasible),
-            )
-        raise NoPath(
-            f"no path: the free voxels do not connect start and goal (neighbourhood {moves.name})",
-            "terrain",
-            expanded=int(expanded),
-        )
-    offsets = moves.delta[:, 0] * ny * nz + moves.delta[:, 1] * nz + moves.delta[:, 2]
-    flat_path = kernel.trace_back(ws.meta, offsets, flat_goal)
-    voxels = np.stack(np.unravel_index(flat_path, (nx, ny, nz)), axis=1).astype(np.int64)
-    return voxels, stats
+    return prep.path(ws, flat_goal), stats
 
 
 def savings_pct(classic: PathMetrics, improved: PathMetrics) -> dict[str, float | None]:
