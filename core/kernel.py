@@ -6,7 +6,7 @@ searches share a column, see :meth:`Workspace.labels`) and one int32 that
 packs a generation stamp with the move that reached the voxel: 28 bytes.  The
 stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
-is a binary heap of (f, second key, node) rows with lazy deletion, kept
+is a binary heap of (f, second key, track, node) rows with lazy deletion, kept
 between searches and grown only when needed.
 """
 
@@ -54,30 +54,54 @@ def monotonic_s() -> float:
     return now
 
 
+#: Heap keys within this relative distance count as equal: sums of the same
+#: steps in another order, or f = g + h along a step where h is tight, differ
+#: only by rounding, and must not decide which of two tied voxels comes first.
+KEY_TIE = 1e-11
+
+
 @njit(cache=True, inline="always")
 def _entry_less(heap, a, b) -> bool:
-    # Rows are (f, second key, node), compared lexicographically; the second
-    # key breaks ties towards the shorter track (see astar), the node index
-    # last, which makes every search deterministic (model.md "Ties").
-    if heap[a, 0] != heap[b, 0]:
-        return heap[a, 0] < heap[b, 0]
-    if heap[a, 1] != heap[b, 1]:
-        return heap[a, 1] < heap[b, 1]
-    return heap[a, 2] < heap[b, 2]
+    # Rows are (f, second key, track, node), compared lexicographically, f and
+    # the second key up to rounding (KEY_TIE).  The track decides between
+    # otherwise equal entries, so a voxel always comes after every predecessor
+    # that ties with it on (f, second key): its parent among equal-cost paths
+    # is then chosen from all of them, whatever order the search ran in
+    # (model.md "Ties"; this is what lets one-to-many searches give each goal
+    # the single plan's path).  The node index last keeps every search
+    # deterministic.
+    fa = heap[a, 0]
+    fb = heap[b, 0]
+    tol = KEY_TIE * (abs(fa) + 1.0)
+    if fa < fb - tol:
+        return True
+    if fa > fb + tol:
+        return False
+    sa = heap[a, 1]
+    sb = heap[b, 1]
+    tol = KEY_TIE * (abs(sa) + 1.0)
+    if sa < sb - tol:
+        return True
+    if sa > sb + tol:
+        return False
+    if heap[a, 2] != heap[b, 2]:
+        return heap[a, 2] < heap[b, 2]
+    return heap[a, 3] < heap[b, 3]
 
 
 @njit(cache=True, inline="always")
 def _swap(heap, a, b):
-    for c in range(3):
+    for c in range(4):
         heap[a, c], heap[b, c] = heap[b, c], heap[a, c]
 
 
 @njit(cache=True)
-def _heap_push(heap, size, f, track, node):
+def _heap_push(heap, size, f, second, track, node):
     i = size
     heap[i, 0] = f
-    heap[i, 1] = track
-    heap[i, 2] = node
+    heap[i, 1] = second
+    heap[i, 2] = track
+    heap[i, 3] = node
     while i > 0:
         parent = (i - 1) >> 1
         if not _entry_less(heap, i, parent):
@@ -105,9 +129,8 @@ def _sift_down(heap, size, i):
 def _heap_pop(heap, size):
     """Remove the root; return the new size.  The caller reads heap[0] first."""
     size -= 1
-    heap[0, 0] = heap[size, 0]
-    heap[0, 1] = heap[size, 1]
-    heap[0, 2] = heap[size, 2]
+    for c in range(4):
+        heap[0, c] = heap[size, c]
     _sift_down(heap, size, 0)
     return size
 
@@ -163,11 +186,17 @@ def _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, column
     ry = (gj - (node // nz) % ny) * cell
     rz = (gk - node % nz) * dz
     h = _heuristic(heuristic, rx, ry, rz, label[node, col_t], params, seg_start, seg_wind, strong_wind)
+    return label[node, col_g] + h, _second_key(objective, label[node, col_l], rx, ry, rz)
+
+
+@njit(cache=True, inline="always")
+def _second_key(objective, track, rx, ry, rz):
+    """The heap's second key: the track plus the straight line to the goal, an
+    admissible and consistent estimate of the final track.  For the distance
+    objective that is f itself, so 0 (the track then decides)."""
     if objective == OBJ_DISTANCE:
-        second = h  # the cost is the track itself: among equal f, go deepest first
-    else:
-        second = label[node, col_l] + math.sqrt(rx * rx + ry * ry + rz * rz)
-    return label[node, col_g] + h, second
+        return 0.0
+    return track + math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
 @njit(cache=True)
@@ -196,13 +225,15 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     the stamp and parent move, or ``BLOCKED`` (see :class:`Workspace`);
     ``generation`` must be new for every search.
 
-    The open list is ordered by (f, second key, node).  The second key is the
-    track plus the straight-line distance to the goal, an admissible and
-    consistent heuristic for the track, so the search is A* on the
+    The open list is ordered by (f, second key, track, node).  The second key
+    is the track plus the straight-line distance to the goal, an admissible
+    and consistent heuristic for the track, so the search is A* on the
     lexicographic cost (g, track): of the paths of equal cost it returns the
     shortest track (model.md "Ties"), and among the many nodes of equal f it
     expands those on the straight line first instead of sweeping the whole
-    plateau.
+    plateau.  The track as third key puts every tied predecessor of a voxel
+    before it (see ``_entry_less``), so that among paths equal in (g, track)
+    the parent with the lower index wins whatever the search order.
 
     Returns ``(status, expanded, infeasible_steps, heap, size, heap_peak,
     carry)``; the heap is returned because it may have grown, and ``carry`` is
@@ -240,21 +271,22 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
         meta[start] = (seen << MOVE_BITS) | NO_MOVE
         h0 = _heuristic(heuristic, (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell,
                         (gk - start % nz) * dz, 0.0, params, seg_start, seg_wind, strong_wind)
-        size = _heap_push(heap, 0, h0, 0.0, start)  # the start's second key is never compared
+        size = _heap_push(heap, 0, h0, 0.0, 0.0, start)  # the start's keys are never compared
     else:
         if (meta[goal] >> MOVE_BITS) == closed:
             return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
         # Re-key the open list for the new goal; entries of closed voxels go.
         kept = 0
         for e in range(size):
-            node = np.int64(heap[e, 2])
+            node = np.int64(heap[e, 3])
             if (meta[node] >> MOVE_BITS) == closed:
                 continue
             f, second = _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns,
                              params, seg_start, seg_wind, strong_wind)
             heap[kept, 0] = f
             heap[kept, 1] = second
-            heap[kept, 2] = node
+            heap[kept, 2] = label[node, col_l]
+            heap[kept, 3] = node
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
@@ -266,7 +298,7 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             node = carry  # the previous goal: closed when found, expanded now
             carry = -1
         else:
-            node = np.int64(heap[0, 2])
+            node = np.int64(heap[0, 3])
             size = _heap_pop(heap, size)
             node_meta = meta[node]
             if (node_meta >> MOVE_BITS) == closed:
@@ -337,15 +369,11 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             ry = (gj - nj) * cell
             rz = (gk - nk) * dz
             h = _heuristic(heuristic, rx, ry, rz, t1, params, seg_start, seg_wind, strong_wind)
-            if objective == OBJ_DISTANCE:
-                second = h  # the cost is the track itself: among equal f, go deepest first
-            else:
-                second = l1 + math.sqrt(rx * rx + ry * ry + rz * rz)
             if size == heap.shape[0]:
-                grown = np.empty((2 * size, 3), dtype=heap.dtype)
+                grown = np.empty((2 * size, 4), dtype=heap.dtype)
                 grown[:size] = heap[:size]
                 heap = grown
-            size = _heap_push(heap, size, g1 + h, second, nb)
+            size = _heap_push(heap, size, g1 + h, _second_key(objective, l1, rx, ry, rz), l1, nb)
             if size > peak:
                 peak = size
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
@@ -391,7 +419,7 @@ class Workspace:
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
         self.generation = 0
-        self.heap = np.empty((self.INITIAL_HEAP, 3), dtype=np.float64)
+        self.heap = np.empty((self.INITIAL_HEAP, 4), dtype=np.float64)
 
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.
