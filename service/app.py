@@ -12,12 +12,14 @@ from service import (
     errors,
     routes_docs,
     routes_fleet,
+    routes_jobs,
     routes_ops,
     routes_plans,
     routes_terrains,
     routes_wind,
     uploads,
 )
+from service.jobs import JobService
 from service.metrics import Metrics
 from service.middleware import ServiceMiddleware
 from service.planning import PlanService
@@ -69,11 +71,15 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         terrains = TerrainService(store, settings, metrics)
         app.state.store, app.state.pool, app.state.terrains = store, planner, terrains
         app.state.plans = PlanService(store, planner, terrains, settings, metrics)
+        # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
+        jobs = JobService.build(settings, planner, terrains, app.state.plans.keep)
+        app.state.jobs = jobs
         log.info("downwind ready: %d workers, %s store", planner.size, store.name)
         try:
             yield
         finally:
             # uvicorn has already let in-flight requests finish (SIGTERM); now stop the workers.
+            await jobs.close()
             if pool is None:
                 await planner.close()
             terrains.close()
@@ -92,7 +98,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
     app.state.settings = settings
     app.state.metrics = metrics
     errors.install(app)
-    for module in (routes_terrains, routes_plans, routes_fleet, routes_wind, routes_ops):
+    for module in (routes_terrains, routes_plans, routes_fleet, routes_jobs, routes_wind, routes_ops):
         app.include_router(module.router)
     routes_docs.install(app)
     uploads.install_openapi(app)

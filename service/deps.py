@@ -13,6 +13,7 @@ from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
 from service.errors import ApiError
+from service.jobs import JobService
 from service.metrics import Metrics
 from service.planning import PlanService
 from service.pool import PlannerPool
@@ -41,6 +42,10 @@ async def _plans(request: Request) -> PlanService:
     return request.app.state.plans
 
 
+async def _jobs(request: Request) -> JobService:
+    return request.app.state.jobs
+
+
 async def _metrics(request: Request) -> Metrics:
     return request.app.state.metrics
 
@@ -51,6 +56,7 @@ PoolDep = Annotated[PlannerPool, Depends(_pool)]
 TerrainsDep = Annotated[TerrainService, Depends(_terrains)]
 PlansDep = Annotated[PlanService, Depends(_plans)]
 MetricsDep = Annotated[Metrics, Depends(_metrics)]
+JobsDep = Annotated[JobService, Depends(_jobs)]
 
 _api_key_header = APIKeyHeader(
     name="X-API-Key", auto_error=False, description="An API key (when the server sets DOWNWIND_API_KEYS)."

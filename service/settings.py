@@ -69,6 +69,21 @@ class Settings(BaseSettings):
     )
     job_max_items: int = Field(10_000, gt=0, description="Most items in an async batch job.")
     job_max_pairs: int = Field(40_000, gt=0, description="Most pairs in an async matrix job.")
+    broker_url: str | None = Field(
+        None,
+        description="Redis URL of the job broker (dramatiq); unset means async jobs run on the in-process "
+        "pool. Set, it needs `DOWNWIND_REDIS_URL` too, and `downwind-worker` processes run the jobs.",
+    )
+    job_ttl_s: int = Field(24 * 3600, gt=0, description="How long a finished job and its result stay.")
+    job_max_age_s: int = Field(
+        7 * 24 * 3600, gt=0, description="How long an unfinished job is kept at most (a safety TTL)."
+    )
+    job_heartbeat_timeout_s: float = Field(
+        30.0,
+        gt=0,
+        description="Silence after which a `downwind-worker` process counts as dead and its items go "
+        "to another worker.",
+    )
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod

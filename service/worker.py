@@ -189,3 +189,18 @@ def plan_on(
     )
     data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
     return "ok", (data, result.search.elapsed_ms, result.search.expanded)
+
+
+def run_unit(ref: TerrainRef, unit: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Run one work unit of a batch or matrix (:func:`service.units.execute_unit`) on a shared terrain.
+
+    Returns the unit's result and the plan bodies to store, by plan id.
+    """
+    from service import units  # units imports this module
+
+    try:
+        terrain = _terrain(ref)
+    except PlanningError as exc:  # core exceptions do not pickle
+        raise RuntimeError(f"terrain {ref.terrain_id} could not be attached: {exc}") from None
+    georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
+    return units.execute_unit(unit, terrain, ref.terrain_id, georef)

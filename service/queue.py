@@ -1,0 +1,250 @@
+"""The job queue: dramatiq on Redis, and the actor that runs one unit of a job in a ``downwind-worker``.
+
+A job's units are messages ``run_unit(job_id, index)`` on the queue
+``downwind`` (Redis keys under ``downwind:v1:dramatiq:``).  dramatiq acks a
+message only after the actor returns; a worker process that dies leaves its
+unacked messages behind, and once its heartbeat is older than
+``DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S`` another worker's maintenance puts them
+back on the queue.  Each worker process beats (and runs that maintenance)
+every third of the timeout from a thread of its own, also while its only
+worker thread is busy with a long unit.
+
+The actor reads the unit from the job store (:class:`service.jobs.RedisJobStore`),
+the terrain from the Redis store (the same bytes the API keeps), runs
+:func:`service.units.execute_unit`, stores the plans as ``GET /v1/plans/{id}``
+expects them, and records the result in one atomic step: a redelivered unit
+counts once.  Redis errors raise, and dramatiq retries the unit with backoff.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import OrderedDict
+
+import dramatiq
+import numpy as np
+import redis
+from dramatiq.brokers.redis import RedisBroker
+from dramatiq.common import dq_name
+from dramatiq.middleware import Middleware
+from redis.exceptions import RedisError
+
+from core import VoxelParams, VoxelTerrain
+from core.geo import Georeference
+from service import codec, units
+from service.errors import ApiError
+from service.jobs import FINISHED, RedisJobStore
+from service.settings import Settings
+from service.store import PREFIX, plan_key, terrain_key
+
+log = logging.getLogger("service.queue")
+
+QUEUE = "downwind"
+NAMESPACE = f"{PREFIX}dramatiq"
+ACTOR = "downwind_run_unit"
+#: Retries of a unit whose Redis calls failed, with backoff from 0.5 s up to 30 s.
+MAX_RETRIES = 10
+#: How often an idle or fully busy worker process asks the queue for a unit, milliseconds.
+POLL_MS = 100
+#: A unit runs at most this long (dramatiq's time limit; each search also has its own deadline).
+TIME_LIMIT_MS = 6 * 3600 * 1000
+
+
+class DownwindBroker(RedisBroker):
+    """dramatiq's Redis broker; the heartbeat's queue-size call always runs the maintenance
+    (requeueing dead workers' unacked messages), instead of one call in a thousand."""
+
+    def _should_do_maintenance(self, command: str) -> int:
+        if command == "qsize":
+            return 1
+        return super()._should_do_maintenance(command)
+
+
+class Heartbeat(Middleware):
+    """A thread per worker process that beats every ``interval_s``, with the maintenance."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._stop = threading.Event()
+
+    def before_worker_boot(self, broker, worker) -> None:
+        # One unit in hand per worker thread and none waiting, so that an idle worker takes the next
+        # one; a consumer that holds its full share asks again after at most worker_timeout (ms).
+        worker.queue_prefetch = worker.worker_threads
+        worker.worker_timeout = POLL_MS
+
+    def after_worker_boot(self, broker, worker) -> None:
+        self._stop.clear()
+        threading.Thread(target=self._beat, args=(broker,), name="downwind-heartbeat", daemon=True).start()
+
+    def after_worker_shutdown(self, broker, worker) -> None:
+        self._stop.set()
+
+    def _beat(self, broker) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                broker.do_qsize(QUEUE)
+                broker.do_qsize(dq_name(QUEUE))
+            except Exception as exc:  # Redis down: the next beat tries again
+                log.warning("heartbeat failed: %s", exc)
+
+
+class Warm(Middleware):
+    """Load the compiled kernel once per worker process, before it takes a unit."""
+
+    def after_process_boot(self, broker) -> None:
+        from service.worker import warm
+
+        warm()
+
+
+def _retry_when(retries: int, exc: BaseException) -> bool:
+    return retries < MAX_RETRIES and isinstance(exc, RedisError | OSError)
+
+
+def build_broker(settings: Settings) -> DownwindBroker:
+    """The broker at ``settings.broker_url`` (default: the Redis store), with the actor declared."""
+    url = settings.broker_url or settings.redis_url
+    if not url:
+        raise RuntimeError("the job broker needs DOWNWIND_BROKER_URL or DOWNWIND_REDIS_URL")
+    if not url.startswith(("redis://", "rediss://", "unix://")):
+        raise RuntimeError(f"DOWNWIND_BROKER_URL must be a Redis URL (redis://...), not {url!r}")
+    client = redis.Redis.from_url(url, socket_connect_timeout=5, socket_timeout=30, health_check_interval=30)
+    timeout_ms = int(settings.job_heartbeat_timeout_s * 1000)
+    broker = DownwindBroker(client=client, namespace=NAMESPACE, heartbeat_timeout=timeout_ms)
+    broker.add_middleware(Heartbeat(settings.job_heartbeat_timeout_s / 3))
+    broker.add_middleware(Warm())
+    dramatiq.actor(
+        run_unit,
+        broker=broker,
+        actor_name=ACTOR,
+        queue_name=QUEUE,
+        max_retries=MAX_RETRIES,
+        min_backoff=500,
+        max_backoff=30_000,
+        retry_when=_retry_when,
+        time_limit=TIME_LIMIT_MS,
+    )
+    return broker
+
+
+class JobQueue:
+    """The API's side: enqueue a job's units."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.broker = build_broker(settings)
+        self.actor = self.broker.get_actor(ACTOR)
+
+    def enqueue(self, job_id: str, count: int) -> None:
+        """One message per unit (blocking: call it from a thread)."""
+        for index in range(count):
+            self.actor.send(job_id, index)
+
+    def close(self) -> None:
+        self.broker.client.close()
+
+
+# ------------------------------------------------------------------------------- the worker's side
+
+
+class TerrainGone(Exception):
+    """The job's terrain is not in the store (deleted, or never stored)."""
+
+
+class _Worker:
+    """What a worker process keeps: its clients and an LRU of terrains."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.jobs = RedisJobStore(settings.broker_url or settings.redis_url, timeout_s=10.0)
+        self.store = redis.Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
+        self.terrains: OrderedDict[str, tuple[VoxelTerrain, Georeference | None]] = OrderedDict()
+        self.lock = threading.Lock()
+
+    def terrain(self, terrain_id: str) -> tuple[VoxelTerrain, Georeference | None]:
+        from service.terrains import _params_of, georeference_of, tombstone_key
+
+        with self.lock:
+            hit = self.terrains.get(terrain_id)
+            if hit is not None:
+                if self.store.exists(tombstone_key(terrain_id)):
+                    del self.terrains[terrain_id]
+                    raise TerrainGone(terrain_id)
+                self.terrains.move_to_end(terrain_id)
+                return hit
+        data = self.store.get(terrain_key(terrain_id))
+        if data is None:
+            raise TerrainGone(terrain_id)
+        try:
+            meta, (heights, free) = codec.decode(data, codec.KIND_TERRAIN)
+            if meta.get("terrain_id") != terrain_id or heights.ndim != 2 or free.ndim != 3:
+                raise codec.CorruptValue("terrain value does not match its key")
+            if free.shape[:2] != heights.shape[::-1]:
+                raise codec.CorruptValue("heights and voxel grid disagree in shape")
+        except (codec.CorruptValue, ValueError) as exc:
+            log.warning("corrupt terrain value for %s: %s", terrain_id, exc)
+            raise TerrainGone(terrain_id) from exc
+        params: VoxelParams = _params_of(meta)
+        terrain = VoxelTerrain(heights_m=np.array(heights), params=params, free=np.array(free))
+        loaded = (terrain, georeference_of(meta))
+        with self.lock:
+            self.terrains[terrain_id] = loaded
+            while len(self.terrains) > self.settings.worker_terrains:
+                self.terrains.popitem(last=False)
+        return loaded
+
+    def put_plan(self, plan_id: str, body: bytes) -> None:
+        """As :meth:`service.store.Store.put_plan` encodes it."""
+        data = codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
+        self.store.set(plan_key(plan_id), data, ex=self.settings.plan_ttl_s)
+
+
+_worker: _Worker | None = None
+
+
+def configure() -> None:
+    """Entry point of dramatiq's CLI in each worker process: the broker from the DOWNWIND_* settings."""
+    global _worker
+    settings = Settings()
+    if not settings.redis_url:
+        raise RuntimeError("downwind-worker needs DOWNWIND_REDIS_URL (the store of terrains and plans)")
+    _worker = _Worker(settings)
+    dramatiq.set_broker(build_broker(settings))
+
+
+def run_unit(job_id: str, index: int) -> None:
+    """The actor: run unit ``index`` of job ``job_id`` once, whatever the number of deliveries."""
+    w = _worker
+    if w is None:
+        raise RuntimeError("service.queue.configure() has not run in this process")
+    ttl = w.settings.job_ttl_s
+    record = w.jobs.get(job_id)
+    if record is None or record["state"] in FINISHED or w.jobs.has_result(job_id, index):
+        return  # cancelled, finished, expired, or this unit is already in
+    unit = w.jobs.unit(job_id, index)
+    if unit is None:
+        return
+    if w.jobs.start(job_id) in FINISHED:
+        return
+    terrain_id = record["context"]["terrain_id"]
+    try:
+        terrain, georef = w.terrain(terrain_id)
+    except TerrainGone:
+        problem = ApiError(
+            "terrain_not_found",
+            f"terrain {terrain_id} is no longer in the store: upload it again and resubmit the job",
+            terrain_id=terrain_id,
+        ).body()
+        w.jobs.fail(job_id, problem, ttl)
+        return
+    try:
+        result, plans = units.execute_unit(unit, terrain, terrain_id, georef)
+    except Exception as exc:  # a bug, not the request: the job says so instead of retrying forever
+        log.exception("job %s unit %d failed", job_id, index)
+        problem = ApiError("unavailable", f"a worker failed on unit {index}: {type(exc).__name__}: {exc}")
+        w.jobs.fail(job_id, problem.body(), ttl)
+        return
+    for plan_id, body in plans.items():
+        w.put_plan(plan_id, body)
+    w.jobs.record(job_id, index, result, units.unit_weight(unit), ttl)

@@ -1,0 +1,293 @@
+"""Jobs through the broker, with real processes: a Redis, API servers (`python -m service`) and
+`downwind-worker`s, all started here on loopback.
+
+The whole life of a job across two APIs and two workers, a cancel, a worker SIGKILLed mid-job
+(its unit goes to another worker, every item is there exactly once) and an API restarted mid-job.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+import redis
+
+from core.scenarios import hilly_heights
+from service.queue import NAMESPACE, QUEUE
+from tests.conftest import RedisProcess, free_port
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(shutil.which("redis-server") is None, reason="redis-server is not on PATH"),
+]
+
+REPO = Path(__file__).resolve().parents[2]
+HEARTBEAT_S = "3"
+FINISHED = ("done", "failed", "cancelled")
+#: Searches of about 0.1 s each: λ = (0, 1) with the admissible heuristic is blind.
+TERRAIN = {"heights_m": hilly_heights(60, 60, 200.0, hills=8, seed=3).tolist(), "z_max_m": 260}
+SLOW = {
+    "weights": {"lambda1": 0, "lambda2": 1},
+    "heuristic": "admissible",
+    "neighborhood": "full26",
+    "wind": {"samples": [{"t_s": 0, "vector_mps": [-3, -3, 0]}]},
+}
+
+
+def batch(tid: str, n: int) -> dict:
+    items = [
+        {"id": f"item-{j}", "start": {"index": [1, 1 + j % 5, 8]}, "goal": {"index": [58, 57 - j, 8]}}
+        for j in range(n)
+    ]
+    return {"terrain_id": tid, "defaults": SLOW, "items": items, "detail": "summary"}
+
+
+def comparable(result: dict) -> list[dict]:
+    """Results without what differs between two runs (plan ids, timings)."""
+    out = []
+    for r in result["results"]:
+        r = {k: v for k, v in r.items() if k != "plan_id"}
+        if "search" in r:
+            r["search"] = {k: v for k, v in r["search"].items() if not k.endswith("_ms")}
+        out.append(r)
+    return out
+
+
+def env_for(redis_url: str, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DOWNWIND_")}
+    env.update(
+        DOWNWIND_REDIS_URL=redis_url,
+        DOWNWIND_BROKER_URL=redis_url,
+        DOWNWIND_WORKERS="1",
+        DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S=HEARTBEAT_S,
+        PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+        **extra,
+    )
+    return env
+
+
+class Proc:
+    """A subprocess in a session of its own (so that its whole group can be killed), logging to a file."""
+
+    def __init__(self, args: list[str], env: dict[str, str], log: Path) -> None:
+        self.log = log
+        with open(log, "ab") as out:
+            self.proc = subprocess.Popen(
+                args, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+            )
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def wait_for(self, ready, what: str, timeout_s: float = 90) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not ready():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.kill()
+                raise RuntimeError(f"{what} did not start:\n{self.text()[-3000:]}")
+            time.sleep(0.1)
+
+    def terminate(self, timeout_s: float = 30) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(timeout=timeout_s)
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group, as a crashed machine would."""
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(timeout=10)
+
+    def stop(self) -> None:
+        try:
+            self.terminate()
+        except subprocess.TimeoutExpired:
+            pass
+        self.kill()
+
+
+class Api(Proc):
+    def __init__(self, tmp: Path, redis_url: str, port: int | None = None) -> None:
+        self.port = port or free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = env_for(redis_url, DOWNWIND_HOST="127.0.0.1", DOWNWIND_PORT=str(self.port))
+        super().__init__([sys.executable, "-m", "service"], env, tmp / f"api-{self.port}.log")
+        self.wait_for(self._ready, "the API")
+
+    def _ready(self) -> bool:
+        try:
+            return httpx.get(self.url + "/readyz", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+
+class Worker(Proc):
+    count = 0
+
+    def __init__(self, tmp: Path, redis_url: str) -> None:
+        Worker.count += 1
+        args = [sys.executable, "-m", "service.jobworker", "--processes", "1", "--threads", "1"]
+        super().__init__(args, env_for(redis_url), tmp / f"worker-{Worker.count}.log")
+        self.wait_for(lambda: "Worker process is ready for action" in self.text(), "downwind-worker")
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A Redis, two API processes on it, the terrain uploaded, and the batch computed synchronously."""
+    tmp = tmp_path_factory.mktemp("jobs")
+    server = RedisProcess()
+    apis: list[Api] = []
+    try:
+        apis = [Api(tmp, server.url), Api(tmp, server.url)]
+        with httpx.Client(timeout=120) as c:
+            up = c.post(apis[0].url + "/v1/terrains", json=TERRAIN)
+            assert up.status_code == 201, up.text
+            tid = up.json()["terrain_id"]
+            body = batch(tid, 16)
+            sync = c.post(apis[0].url + "/v1/plans/batch", json=body)
+            assert sync.status_code == 200, sync.text
+        assert sync.json()["succeeded"] >= 8, sync.json()  # most items are real searches
+        yield {"tmp": tmp, "redis": server, "apis": apis, "tid": tid, "body": body, "sync": sync.json()}
+    finally:
+        for api in apis:
+            api.stop()
+        server.kill()
+
+
+@pytest.fixture
+def workers(cluster):
+    started: list[Worker] = []
+
+    def start() -> Worker:
+        w = Worker(cluster["tmp"], cluster["redis"].url)
+        started.append(w)
+        return w
+
+    yield start
+    for w in started:
+        w.stop()
+
+
+def submit(c: httpx.Client, api: Api, body: dict) -> str:
+    r = c.post(api.url + "/v1/plans/batch", json={**body, "async": True})
+    assert r.status_code == 202, r.text
+    assert r.json()["state"] == "queued" and r.json()["progress"]["done"] == 0
+    return r.headers["location"]
+
+
+def poll(c: httpx.Client, url: str, until, timeout_s: float = 60) -> tuple[dict, list[dict]]:
+    """GET the job until ``until(job)``; returns it and every answer seen."""
+    seen = []
+    deadline = time.monotonic() + timeout_s
+    while True:
+        r = c.get(url)
+        assert r.status_code == 200, r.text
+        seen.append(r.json())
+        if until(seen[-1]):
+            return seen[-1], seen
+        assert time.monotonic() < deadline, f"timed out: {seen[-1]}"
+        time.sleep(0.02)
+
+
+def test_job_life_two_apis_two_workers(cluster, workers):
+    a, b = cluster["apis"]
+    workers(), workers()
+    with httpx.Client(timeout=30) as c:
+        location = submit(c, a, cluster["body"])
+        job, seen = poll(c, b.url + location, lambda j: j["state"] in FINISHED)  # read from the other API
+        assert job["state"] == "done", job
+        assert job["progress"] == {"done": 16, "total": 16} and job["error"] is None
+        running = [s["progress"]["done"] for s in seen if s["state"] == "running"]
+        assert running and any(0 < d < 16 for d in running), [(s["state"], s["progress"]) for s in seen]
+        dones = [s["progress"]["done"] for s in seen]
+        assert dones == sorted(dones)  # progress only rises
+        assert job["created_at"] <= job["updated_at"]
+        assert comparable(job["result"]) == comparable(cluster["sync"])
+        # A plan a worker made is served by either API.
+        plan_id = next(r["plan_id"] for r in job["result"]["results"] if r["ok"])
+        for api in (a, b):
+            plan = c.get(api.url + f"/v1/plans/{plan_id}")
+            assert plan.status_code == 200 and plan.json()["plan_id"] == plan_id
+
+        # A matrix as a job equals the synchronous matrix.
+        points = [{"index": [1, 1, 8]}, {"index": [58, 50, 8]}, {"index": [30, 5, 12]}]
+        matrix = {"terrain_id": cluster["tid"], "points": points, "objective": "time"}
+        r = c.post(b.url + "/v1/matrix", json={**matrix, "async": True})
+        assert r.status_code == 202 and r.json()["progress"] == {"done": 0, "total": 9}
+        job, _ = poll(c, a.url + r.headers["location"], lambda j: j["state"] in FINISHED)
+        sync = c.post(a.url + "/v1/matrix", json=matrix).json()
+        assert job["state"] == "done"
+        for key in ("flight_time_s", "distance_energy_j", "length_m", "unreachable", "sources"):
+            assert job["result"][key] == sync[key], key
+
+
+def test_cancel_skips_the_rest(cluster, workers):
+    a, b = cluster["apis"]
+    workers()
+    body = batch(cluster["tid"], 40)
+    with httpx.Client(timeout=30) as c:
+        location = submit(c, a, body)
+        poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
+        r = c.delete(b.url + location)
+        assert r.status_code == 200, r.text
+        cancelled = r.json()
+        assert cancelled["state"] == "cancelled" and cancelled["result"] is None
+        queue = redis.Redis.from_url(cluster["redis"].url)
+        deadline = time.monotonic() + 20
+        while queue.llen(f"{NAMESPACE}:{QUEUE}") and time.monotonic() < deadline:
+            time.sleep(0.05)  # the worker takes the remaining messages and skips them at once
+        assert queue.llen(f"{NAMESPACE}:{QUEUE}") == 0
+        queue.close()
+        later = c.get(a.url + location).json()
+        assert later["state"] == "cancelled" and later["progress"] == cancelled["progress"]
+        assert later["progress"]["done"] < 40
+        # DELETE again: nothing changes.
+        assert c.delete(a.url + location).json()["state"] == "cancelled"
+
+
+def test_worker_killed_mid_job_is_redelivered(cluster, workers):
+    a, _ = cluster["apis"]
+    doomed = workers()
+    broker = redis.Redis.from_url(cluster["redis"].url)
+    with httpx.Client(timeout=30) as c:
+        location = submit(c, a, cluster["body"])
+        poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
+        deadline = time.monotonic() + 5
+        while not [k for k in broker.keys(f"{NAMESPACE}:__acks__.*") if broker.scard(k)]:
+            assert time.monotonic() < deadline, "the worker holds no unit: nothing would test the redelivery"
+            time.sleep(0.005)
+        doomed.kill()
+        at_kill = c.get(a.url + location).json()
+        assert at_kill["state"] == "running" and at_kill["progress"]["done"] < 16
+        workers()  # another worker; the dead one's unacked unit comes back after the heartbeat timeout
+        job, _ = poll(c, a.url + location, lambda j: j["state"] in FINISHED, timeout_s=60)
+    broker.close()
+    assert job["state"] == "done" and job["progress"] == {"done": 16, "total": 16}
+    results = job["result"]["results"]
+    assert [r["id"] for r in results] == [f"item-{j}" for j in range(16)]  # each item exactly once
+    assert comparable(job["result"]) == comparable(cluster["sync"])
+
+
+def test_api_restarted_mid_job(cluster, workers):
+    workers()
+    own = Api(cluster["tmp"], cluster["redis"].url)
+    try:
+        with httpx.Client(timeout=30) as c:
+            location = submit(c, own, cluster["body"])
+            poll(c, own.url + location, lambda j: j["progress"]["done"] >= 1)
+            assert own.terminate() in (0, -signal.SIGTERM)
+            own = Api(cluster["tmp"], cluster["redis"].url, port=own.port)  # the same address, a new process
+            job, _ = poll(c, own.url + location, lambda j: j["state"] in FINISHED)
+        assert job["state"] == "done"
+        assert comparable(job["result"]) == comparable(cluster["sync"])
+    finally:
+        own.stop()
