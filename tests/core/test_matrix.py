@@ -1,0 +1,217 @@
+"""Matrix rows (core.matrix.plan_many): one-to-many searches give every destination the single plan's
+path, on random terrains and winds, ties included; the figures agree with the independent oracle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from core import (
+    GoalBlocked,
+    NoPath,
+    OutOfBounds,
+    PlanningError,
+    PlanOptions,
+    SearchLimit,
+    StartBlocked,
+    VoxelParams,
+    WindSeries,
+    plan,
+    voxelise,
+)
+from core.matrix import one_to_many_exact, plan_many
+from core.scenarios import hilly_heights
+from tests.core import oracle
+from tests.core.test_optimality import winds
+
+CELL, DZ = 10.0, 10.0
+
+
+@st.composite
+def terrains_with_points(draw):
+    nx, ny, nz = draw(st.integers(2, 7)), draw(st.integers(2, 7)), draw(st.integers(3, 6))
+    heights = draw(
+        st.lists(
+            st.lists(st.floats(0, (nz - 2) * DZ).map(lambda v: round(v, 1)), min_size=nx, max_size=nx),
+            min_size=ny,
+            max_size=ny,
+        )
+    )
+    params = VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=(nz - 1) * DZ, clearance_m=0.0)
+    try:
+        terrain = voxelise(heights, params)
+    except Exception:  # noqa: BLE001 - a grid with no free voxel: draw another
+        assume(False)
+    free = np.argwhere(terrain.free)
+    assume(len(free) >= 2)
+    picks = draw(st.lists(st.integers(0, len(free) - 1), min_size=2, max_size=6))
+    points = [tuple(int(v) for v in free[p]) for p in picks]
+    return terrain, points
+
+
+exact_options = st.one_of(
+    st.builds(
+        PlanOptions,
+        objective=st.sampled_from(["time", "distance"]),
+        neighborhood=st.sampled_from(["forward17", "full26"]),
+        flight_model=st.sampled_from(["wind_triangle", "paper"]),
+    ),
+    st.floats(0.0, 1.0).flatmap(
+        lambda lam1: st.builds(
+            PlanOptions,
+            objective=st.just("weighted"),
+            lambda1=st.just(lam1),
+            lambda2=st.just(1.0 - lam1),
+            heuristic=st.just("admissible"),
+            wind_cost=st.sampled_from(["paper", "energy_scaled"]),
+            neighborhood=st.sampled_from(["forward17", "full26"]),
+        )
+    ),
+    st.builds(PlanOptions, neighborhood=st.sampled_from(["forward17", "full26"])),  # the classic A*
+)
+
+
+def _single(terrain, start, goal, wind, options):
+    try:
+        return plan(terrain, start, goal, wind, options).metrics, None
+    except PlanningError as exc:
+        return None, exc
+
+
+def _assert_row_equals_single_plans(terrain, start, goals, wind, options, row):
+    for goal, metrics, error in zip(goals, row.metrics, row.errors, strict=True):
+        expected, expected_error = _single(terrain, start, goal, wind, options)
+        assert metrics == expected, f"{start} -> {goal}: the matrix's path is not the single plan's"
+        assert type(error) is type(expected_error), f"{start} -> {goal}: {error!r} vs {expected_error!r}"
+
+
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains_with_points(), samples=winds(), options=exact_options)
+def test_one_to_many_equals_the_single_plans(case, samples, options):
+    """Every pair of a one-to-many row has exactly the metrics of `plan()` for that pair (the same path:
+    length, time and energy to the last bit), including pairs with no path."""
+    terrain, points = case
+    wind = WindSeries.from_samples(samples)
+    for start in points[:3]:
+        row = plan_many(terrain, start, points, wind, options)
+        assert row.method == "one_to_many"
+        _assert_row_equals_single_plans(terrain, start, points, wind, options, row)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(case=terrains_with_points(), samples=winds(), neighborhood=st.sampled_from(["forward17", "full26"]))
+def test_time_matrix_equals_time_dependent_dijkstra(case, samples, neighborhood):
+    """The one-to-many time row against the independent oracle (its own physics, no core code)."""
+    terrain, points = case
+    wind = WindSeries.from_samples(samples)
+    start = points[0]
+    row = plan_many(terrain, start, points, wind, PlanOptions(objective="time", neighborhood=neighborhood))
+    for goal, metrics in zip(points, row.metrics, strict=True):
+        expected = oracle.dijkstra(
+            terrain.free.astype(bool),
+            start,
+            goal,
+            objective="time",
+            samples=samples,
+            model="wind_triangle",
+            neighborhood=neighborhood,
+        )
+        if expected is None:
+            assert metrics is None
+        else:
+            assert metrics is not None and metrics.flight_time_s == pytest.approx(
+                expected, rel=1e-9, abs=1e-12
+            )
+
+
+@pytest.fixture(scope="module")
+def paper_terrain():
+    return voxelise(hilly_heights(), VoxelParams())
+
+
+CHANGING = WindSeries.from_samples([(0.0, (1.0, 1.0, 1.0)), (20.0, (-1.0, 1.0, 0.0))])
+
+
+def _free_points(terrain, count, seed):
+    free = np.argwhere(terrain.free)
+    rng = np.random.default_rng(seed)
+    return [tuple(int(v) for v in free[i]) for i in rng.choice(len(free), count, replace=False)]
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        PlanOptions(),
+        PlanOptions(objective="time"),
+        PlanOptions(objective="distance", neighborhood="full26"),
+        PlanOptions(lambda1=0.4, lambda2=0.6, heuristic="admissible", wind_cost="energy_scaled"),
+    ],
+    ids=["classic", "time", "distance-full26", "admissible"],
+)
+def test_a_full_matrix_on_the_paper_terrain(paper_terrain, options):
+    """The classic A* on the paper's terrain has thousands of equal-cost paths per pair, and under the
+    changing wind they differ in flight time: the tie rule must pick the same one in both searches."""
+    points = _free_points(paper_terrain, 12, seed=7)
+    one_to_many_expanded = pairwise_expanded = 0
+    for start in points:
+        row = plan_many(paper_terrain, start, points, CHANGING, options)
+        _assert_row_equals_single_plans(paper_terrain, start, points, CHANGING, options, row)
+        one_to_many_expanded += row.expanded
+        pairwise_expanded += plan_many(paper_terrain, start, points, CHANGING, options, "pairwise").expanded
+    assert one_to_many_expanded < pairwise_expanded
+
+
+def test_forward17_runs_one_search_per_main_axis(paper_terrain):
+    start = (10, 10, 18)
+    # main axes +x, +x, -x, +y, -y, and none (straight above: all 26 moves)
+    goals = [(18, 11, 18), (17, 9, 19), (2, 10, 18), (10, 19, 18), (9, 1, 18), (10, 10, 20)]
+    row = plan_many(paper_terrain, start, goals, CHANGING, PlanOptions(objective="time"))
+    assert row.method == "one_to_many"
+    assert row.searches == 5
+    _assert_row_equals_single_plans(paper_terrain, start, goals, CHANGING, PlanOptions(objective="time"), row)
+
+
+def test_the_papers_inconsistent_heuristic_runs_pairwise(paper_terrain):
+    options = PlanOptions(lambda1=0.6, lambda2=0.4)  # heuristic "paper": overestimates for λ1 < 1
+    assert not one_to_many_exact(options)
+    points = _free_points(paper_terrain, 5, seed=3)
+    row = plan_many(paper_terrain, points[0], points, CHANGING, options)
+    assert row.method == "pairwise" and row.searches == len(points)
+    _assert_row_equals_single_plans(paper_terrain, points[0], points, CHANGING, options, row)
+
+
+def test_bad_goals_fail_alone_and_a_bad_start_fails_the_row(paper_terrain):
+    start = (4, 4, 7)
+    blocked = tuple(int(v) for v in np.argwhere(~paper_terrain.free.astype(bool))[0])
+    goals = [(19, 19, 14), blocked, (99, 0, 0), (19, 19, 14)]
+    row = plan_many(paper_terrain, start, goals, CHANGING, PlanOptions(objective="time"))
+    assert isinstance(row.errors[1], GoalBlocked) and isinstance(row.errors[2], OutOfBounds)
+    assert row.metrics[0] is not None and row.metrics[0] == row.metrics[3]
+    with pytest.raises(StartBlocked):
+        plan_many(paper_terrain, blocked, goals, CHANGING, PlanOptions(objective="time"))
+
+
+def test_an_exhausted_budget_leaves_the_rest_to_single_searches(paper_terrain):
+    """With a budget too small for the farthest goals, the row still equals the single plans under the
+    same budget: what one search could not settle is searched again pair by pair."""
+    points = _free_points(paper_terrain, 8, seed=11)
+    options = PlanOptions(objective="time", neighborhood="full26", max_expansions=400)
+    row = plan_many(paper_terrain, points[0], points, CHANGING, options)
+    _assert_row_equals_single_plans(paper_terrain, points[0], points, CHANGING, options, row)
+    assert any(isinstance(e, SearchLimit) for e in row.errors), "the budget should stop some pairs"
+    assert row.searches > 1
+
+
+def test_unreachable_goals_are_no_path(paper_terrain):
+    """A wind stronger than the airspeed from every direction but one: what the single plan cannot reach
+    the row reports as no_path too."""
+    storm = WindSeries.constant((0.0, 9.0, 0.0))
+    points = _free_points(paper_terrain, 6, seed=5)
+    options = PlanOptions(objective="time", neighborhood="full26")
+    row = plan_many(paper_terrain, points[0], points, storm, options)
+    _assert_row_equals_single_plans(paper_terrain, points[0], points, storm, options, row)
+    assert any(isinstance(e, NoPath) for e in row.errors)
