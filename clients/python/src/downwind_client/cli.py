@@ -13,12 +13,14 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from downwind_client import _bodies
+from downwind_client import _bodies, _tables
 from downwind_client._client import DEFAULT_BASE_URL, Client
 from downwind_client._errors import DownwindError, NotFoundError
+from downwind_client._models import Job
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 
 def _triple(text: str) -> list[int]:
@@ -55,6 +57,73 @@ def _add_voxel_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clearance-m", type=float, help="clearance kept above the terrain, metres (default 10)")
     p.add_argument("--side-rule", choices=["paper", "max8"], help="how neighbouring cells block a voxel")
     p.add_argument("--max-agl-m", type=float, help="ceiling above ground level, metres (default none)")
+
+
+def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None:
+    """The plan options of ``downwind plan`` (the defaults of ``batch`` and ``matrix``); ``transit``
+    adds those that only a plan has (``--path``, ``--compare-classic``)."""
+    p.add_argument(
+        "--wind",
+        type=_wind,
+        help="wind series 'T:WX,WY,WZ;T:...' (T in seconds after departure, W in m/s), "
+        "or one constant 'WX,WY,WZ' m/s; default calm",
+    )
+    p.add_argument(
+        "--interpolation",
+        choices=["step", "linear"],
+        default="step",
+        help="wind between samples: held (step) or linear",
+    )
+    p.add_argument(
+        "--lambda",
+        dest="lambdas",
+        type=_lambdas,
+        help="weights 'L1,L2' (dimensionless, summing to 1) of distance energy and wind cost",
+    )
+    p.add_argument(
+        "--objective",
+        choices=["weighted", "time", "distance"],
+        help="weighted (the paper's G+H), time (min flight time, s) or distance (min track, m)",
+    )
+    p.add_argument("--heuristic", choices=["paper", "admissible"], help="weighted objective's heuristic")
+    p.add_argument("--wind-cost", choices=["paper", "energy_scaled"], help="scale of the wind term")
+    p.add_argument(
+        "--neighborhood", choices=["forward17", "full26"], help="search moves (count of neighbours)"
+    )
+    p.add_argument("--flight-model", choices=["wind_triangle", "paper"], help="ground-speed model")
+    p.add_argument("--airspeed-mps", type=float, help="UAV airspeed, m/s (service default 6)")
+    p.add_argument("--r1-j-per-m", type=float, help="horizontal distance energy, J/m (default 106)")
+    p.add_argument("--r2-j-per-m", type=float, help="vertical distance energy, J/m (default 340)")
+    p.add_argument("--power-w", type=float, help="UAV power draw, W; gives energy_j = power * time")
+    if not transit:
+        return
+    p.add_argument("--path", choices=["waypoints", "voxels"], help="turning points only, or every voxel")
+    p.add_argument(
+        "--compare-classic",
+        action="store_true",
+        help="also run the classic A* and print the savings against it, %%",
+    )
+
+
+def _add_fleet_flags(p: argparse.ArgumentParser, what: str) -> None:
+    """Options shared by ``batch`` and ``matrix``."""
+    p.add_argument("--max-expansions", type=int, help="budget of each search, expansions (service default)")
+    p.add_argument("--deadline-s", type=float, help="time budget of each search, seconds (service default)")
+    p.add_argument(
+        "--sync",
+        action="store_true",
+        help="one synchronous call (no progress bar) instead of an async job polled for its progress",
+    )
+    p.add_argument(
+        "--poll-s", type=float, default=0.5, help="seconds between polls of the async job (default 0.5)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        help=f"write the {what}: FILE.csv (a table) or FILE.json (the API's JSON body); "
+        "default: a table on a terminal, else CSV on standard output",
+    )
+    p.add_argument("--json", action="store_true", help="print the API's JSON body instead of the table")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -110,45 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--terrain", required=True, help="terrain id (t_...) from `downwind terrain upload`")
     pl.add_argument("--start", type=_triple, help="start voxel index i,j,k (0-based cells, x,y,z order)")
     pl.add_argument("--goal", type=_triple, help="goal voxel index i,j,k (0-based cells, x,y,z order)")
-    pl.add_argument(
-        "--wind",
-        type=_wind,
-        help="wind series 'T:WX,WY,WZ;T:...' (T in seconds after departure, W in m/s), "
-        "or one constant 'WX,WY,WZ' m/s; default calm",
-    )
-    pl.add_argument(
-        "--interpolation",
-        choices=["step", "linear"],
-        default="step",
-        help="wind between samples: held (step) or linear",
-    )
-    pl.add_argument(
-        "--lambda",
-        dest="lambdas",
-        type=_lambdas,
-        help="weights 'L1,L2' (dimensionless, summing to 1) of distance energy and wind cost",
-    )
-    pl.add_argument(
-        "--objective",
-        choices=["weighted", "time", "distance"],
-        help="weighted (the paper's G+H), time (min flight time, s) or distance (min track, m)",
-    )
-    pl.add_argument("--heuristic", choices=["paper", "admissible"], help="weighted objective's heuristic")
-    pl.add_argument("--wind-cost", choices=["paper", "energy_scaled"], help="scale of the wind term")
-    pl.add_argument(
-        "--neighborhood", choices=["forward17", "full26"], help="search moves (count of neighbours)"
-    )
-    pl.add_argument("--flight-model", choices=["wind_triangle", "paper"], help="ground-speed model")
-    pl.add_argument("--airspeed-mps", type=float, help="UAV airspeed, m/s (service default 6)")
-    pl.add_argument("--r1-j-per-m", type=float, help="horizontal distance energy, J/m (default 106)")
-    pl.add_argument("--r2-j-per-m", type=float, help="vertical distance energy, J/m (default 340)")
-    pl.add_argument("--power-w", type=float, help="UAV power draw, W; gives energy_j = power * time")
-    pl.add_argument("--path", choices=["waypoints", "voxels"], help="turning points only, or every voxel")
-    pl.add_argument(
-        "--compare-classic",
-        action="store_true",
-        help="also run the classic A* and print the savings against it, %%",
-    )
+    _add_plan_flags(pl)
     pl.add_argument(
         "--out", type=Path, help="write the plan: FILE.json (the API's JSON) or FILE.geojson (GeoJSON export)"
     )
@@ -159,6 +190,49 @@ def build_parser() -> argparse.ArgumentParser:
         "terrain_id defaults to --terrain); writes JSON Lines results to --out or stdout",
     )
     pl.add_argument("--json", action="store_true", help="print the plan JSON instead of the table")
+
+    ba = sub.add_parser(
+        "batch",
+        help="plan many transits from a CSV, one per row (POST /v1/plans/batch); results as CSV or JSON",
+        description="Plan one transit per CSV row. Columns: id (optional; default the row number); "
+        "the start as start_i,start_j,start_k (voxel index), start_x_m,start_y_m,start_z_m (metres) or "
+        "start_lon,start_lat,start_alt_m[,start_alt_ref] (degrees, metres, agl|amsl); the goal likewise "
+        "with goal_; and optional per-row overrides named like the plan fields: "
+        + ", ".join(_tables.OVERRIDE_COLUMNS)
+        + " (an empty cell takes the flag's default). Exit 0 when every item planned, 1 when some failed, "
+        "2 for a bad file (nothing is sent).",
+    )
+    ba.add_argument("file", type=Path, help="CSV file, one transit per row (see above)")
+    ba.add_argument("--terrain", required=True, help="terrain id (t_...) from `downwind terrain upload`")
+    _add_plan_flags(ba)
+    ba.add_argument(
+        "--detail",
+        choices=["full", "summary"],
+        default="full",
+        help="full plans (waypoints too, for --out FILE.json) or their id, metrics and search only",
+    )
+    _add_fleet_flags(ba, "results")
+
+    mx = sub.add_parser(
+        "matrix",
+        help="flight time, distance energy and length between points from a CSV (POST /v1/matrix)",
+        description="Every pair of the points in POINTS.csv (or POINTS.csv to --destinations OTHER.csv). "
+        "Columns: id (optional; default the row number) and i,j,k (voxel index), x_m,y_m,z_m (metres) or "
+        "lon,lat,alt_m[,alt_ref] (degrees, metres, agl|amsl). The CSV output has one row per pair: "
+        + ",".join(_tables.MATRIX_COLUMNS)
+        + " (s, J, m; empty figures and a code where a pair has no path).",
+    )
+    mx.add_argument("file", type=Path, help="CSV of points: the sources (and the destinations)")
+    mx.add_argument("--terrain", required=True, help="terrain id (t_...) from `downwind terrain upload`")
+    mx.add_argument("--destinations", type=Path, help="CSV of destination points (default: FILE's points)")
+    _add_plan_flags(mx, transit=False)
+    mx.add_argument(
+        "--method",
+        choices=["auto", "pairwise"],
+        default="auto",
+        help="auto: one-to-many searches where exact; pairwise: one search per pair (for comparison)",
+    )
+    _add_fleet_flags(mx, "matrix")
 
     ex = sub.add_parser("export", help="write a plan in another tool's format (GET /v1/plans/{id}/export)")
     ex.add_argument("plan_id", help="plan id (p_...) from `downwind plan`")
@@ -336,8 +410,8 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         r1_j_per_m=args.r1_j_per_m,
         r2_j_per_m=args.r2_j_per_m,
         power_w=args.power_w,
-        compare_classic=True if args.compare_classic else None,
-        path=args.path,
+        compare_classic=True if getattr(args, "compare_classic", False) else None,
+        path=getattr(args, "path", None),
     )
 
 
@@ -424,6 +498,147 @@ def _cmd_plan_batch(args: argparse.Namespace) -> int:
     return 0 if failures == 0 else EXIT_ERROR
 
 
+def _fleet_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The flags' plan fields in API form (the batch's defaults, or the matrix's fields)."""
+    fields = _bodies.plan_fields(**_plan_kwargs(args))
+    if args.max_expansions is not None:
+        fields["max_expansions"] = args.max_expansions
+    if args.deadline_s is not None:
+        fields["deadline_s"] = args.deadline_s
+    return fields
+
+
+def _out_kind(args: argparse.Namespace) -> str | None:
+    """``csv``/``json`` for --out, None without; a usage error for another suffix."""
+    if args.out is None:
+        return None
+    kind = args.out.suffix.lower().lstrip(".")
+    if kind not in ("csv", "json"):
+        raise _Usage(f"--out {args.out}: write FILE.csv or FILE.json")
+    return kind
+
+
+class _Usage(Exception):
+    """A bad command line or input file: exit 2, nothing sent."""
+
+
+def _wait(dw: Client, job: Job, args: argparse.Namespace, label: str) -> Any:
+    """Poll an async job to its end, with a progress bar fed by ``wait_for_job``; Ctrl-C cancels it."""
+    if "job_id" not in job:  # a service that answered at once
+        return job
+    print(f"job {job['job_id']} {job.get('state', 'queued')}", file=sys.stderr)
+    bar = _progress(args.progress, label, unit="items")
+    task = None
+    if bar is not None:
+        bar.start()
+        task = bar.add_task(label, total=(job.get("progress") or {}).get("total"))
+
+    def on_progress(done: int, total: int, state: str) -> None:
+        if bar is not None:
+            bar.update(task, completed=done, total=total)
+
+    try:
+        return dw.wait_for_job(job, poll_s=args.poll_s, on_progress=on_progress)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.stop()
+            bar = None
+        try:
+            dw.cancel_job(job)
+            print(f"downwind: interrupted; cancelled job {job['job_id']}", file=sys.stderr)
+        except DownwindError as exc:
+            print(
+                f"downwind: interrupted; job {job['job_id']} could not be cancelled: {exc}", file=sys.stderr
+            )
+        raise
+    finally:
+        if bar is not None:
+            bar.stop()
+
+
+def _emit(
+    args: argparse.Namespace, body: Any, columns: Sequence[str], rows: list[dict[str, Any]], title: str
+) -> None:
+    """Write the result to --out (CSV or JSON by suffix), else print it: JSON with --json, a table
+    on a terminal, CSV otherwise."""
+    kind = _out_kind(args)
+    if kind == "json":
+        args.out.write_text(json.dumps(body, indent=2))
+    elif kind == "csv":
+        _tables.write_csv(args.out, columns, rows)
+    if kind is not None:
+        print(f"wrote {args.out}", file=sys.stderr)
+    elif args.json:
+        print(json.dumps(body, indent=2))
+    elif sys.stdout.isatty():
+        _console().print(_rows_table(title, columns, rows))
+    else:
+        _tables.write_csv(sys.stdout, columns, rows)
+
+
+def _rows_table(title: str, columns: Sequence[str], rows: list[dict[str, Any]]) -> Any:
+    from rich.table import Table
+
+    table = Table(title=title)
+    for c in columns:
+        table.add_column(c, justify="right" if c.endswith(("_m", "_s", "_j")) else "left")
+    for row in rows:
+        table.add_row(*(_fmt(row.get(c)) if row.get(c) is not None else "" for c in columns))
+    return table
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    _out_kind(args)
+    defaults = _fleet_fields(args)
+    items = _tables.read_transits(args.file, defaults)
+    with _client(args) as dw:
+        if args.sync:
+            result: Any = dw.plan_batch(args.terrain, items, defaults=defaults, detail=args.detail)
+        else:
+            job = dw.plan_batch(args.terrain, items, defaults=defaults, detail=args.detail, async_=True)
+            result = _wait(dw, job, args, "planning")
+    rows = _tables.batch_rows(result)
+    _emit(args, result, _tables.BATCH_COLUMNS, rows, f"batch on {args.terrain}")
+    failed = [r for r in rows if not r["ok"]]
+    print(f"{len(rows) - len(failed)} planned, {len(failed)} failed", file=sys.stderr)
+    if not failed:
+        return 0
+    print(f"downwind: {len(failed)} of {len(rows)} items failed:", file=sys.stderr)
+    for r in failed[:10]:
+        print(f"  {r['id']}: {r['code']}: {r['detail']}", file=sys.stderr)
+    if len(failed) > 10:
+        print(f"  ... and {len(failed) - 10} more (see code and detail in the results)", file=sys.stderr)
+    return EXIT_ERROR
+
+
+def _cmd_matrix(args: argparse.Namespace) -> int:
+    _out_kind(args)
+    fields = _fleet_fields(args)
+    source_ids, sources = _tables.read_points(args.file)
+    if args.destinations is not None:
+        destination_ids, destinations = _tables.read_points(args.destinations)
+        where: dict[str, Any] = {"sources": sources, "destinations": destinations}
+    else:
+        destination_ids = source_ids
+        where = {"points": sources}
+    with _client(args) as dw:
+        if args.sync:
+            result: Any = dw.matrix(args.terrain, method=args.method, extra=fields, **where)
+        else:
+            job = dw.matrix(args.terrain, method=args.method, async_=True, extra=fields, **where)
+            result = _wait(dw, job, args, "matrix")
+    rows = _tables.matrix_rows(result, source_ids, destination_ids)
+    _emit(args, result, _tables.MATRIX_COLUMNS, rows, f"matrix on {args.terrain}")
+    missing = len(result.get("unreachable") or [])
+    print(
+        f"{len(source_ids)} x {len(destination_ids)} pairs, {missing} without a result; "
+        f"method {result.get('method')}, {result.get('searches')} searches, "
+        f"{_fmt(result.get('elapsed_ms'), 0)} ms",
+        file=sys.stderr,
+    )
+    return 0
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from downwind_client import plot
 
@@ -465,12 +680,23 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``downwind``; returns the exit status (0 ok, 1 API error, 2 usage)."""
+    """Run ``downwind``; returns the exit status (0 ok, 1 API error or failed items, 2 usage or a bad
+    input file, 130 interrupted)."""
     args = build_parser().parse_args(argv)
-    handlers = {"health": _cmd_health, "terrain": _cmd_terrain, "plan": _cmd_plan, "plot": _cmd_plot,
-                "export": _cmd_export}
+    handlers = {
+        "health": _cmd_health,
+        "terrain": _cmd_terrain,
+        "plan": _cmd_plan,
+        "batch": _cmd_batch,
+        "matrix": _cmd_matrix,
+        "plot": _cmd_plot,
+        "export": _cmd_export,
+    }
     try:
         return handlers[args.command](args)
+    except (_Usage, _tables.TableError) as exc:
+        print(f"downwind {args.command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except DownwindError as exc:
         print(f"downwind: {exc}", file=sys.stderr)
         for err in getattr(exc, "errors", []) or []:
@@ -479,6 +705,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"downwind: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover
