@@ -2,6 +2,7 @@
 #   docker build -t downwind .
 #   docker run --rm -p 8000:8000 downwind            # embedded in-memory store
 #   docker run --rm -p 8000:8000 -e DOWNWIND_REDIS_URL=redis://host:6379/0 downwind
+#   docker run --rm -e DOWNWIND_REDIS_URL=redis://host:6379/0 downwind downwind-worker   # async job worker
 # Settings are DOWNWIND_* environment variables (see the README's settings table).
 
 ARG PYTHON_IMAGE=python:3.11-slim-bookworm

@@ -2,6 +2,7 @@
 #
 #   docker compose up --build -d                  # one API container, http://127.0.0.1:8000
 #   docker compose up --build -d --scale api=3    # three API containers, still http://127.0.0.1:8000
+#   docker compose up -d --scale worker=3         # three job workers (downwind-worker, async jobs)
 #
 # Scaling: the api containers publish no host port (a fixed host port cannot be shared by several
 # replicas).  The "gateway" nginx publishes the one port (DOWNWIND_PUBLISH_PORT, default 8000) and
@@ -29,6 +30,21 @@ services:
       start_period: 5s
     restart: unless-stopped
 
+  # The job broker (dramatiq) and the job records: unlike the cache above, nothing may be evicted,
+  # and an accepted job survives a restart of this Redis (append-only file on a volume).
+  queue:
+    image: redis:7.4-alpine
+    command: ["redis-server", "--maxmemory-policy", "noeviction", "--appendonly", "yes", "--save", ""]
+    volumes:
+      - queue-data:/data
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+      start_period: 5s
+    restart: unless-stopped
+
   api:
     build: .
     image: downwind:latest
@@ -36,6 +52,7 @@ services:
       DOWNWIND_HOST: 0.0.0.0
       DOWNWIND_PORT: "8000"
       DOWNWIND_REDIS_URL: redis://redis:6379/0
+      DOWNWIND_BROKER_URL: redis://queue:6379/0
       DOWNWIND_WORKERS: ${DOWNWIND_WORKERS:-2}
       DOWNWIND_API_KEYS: ${DOWNWIND_API_KEYS:-}
       DOWNWIND_LOG_LEVEL: ${DOWNWIND_LOG_LEVEL:-info}
@@ -44,9 +61,33 @@ services:
     depends_on:
       redis:
         condition: service_healthy
+      queue:
+        condition: service_healthy
     # The image's HEALTHCHECK (GET /healthz) marks each replica healthy.
     restart: unless-stopped
     stop_grace_period: 70s  # the service lets in-flight plans finish for up to 60 s on SIGTERM
+
+  # Job workers: the units of async batches and matrices.  `--scale worker=N` for more; each runs
+  # DOWNWIND_WORKERS planner processes.  SIGTERM lets the units in hand finish (up to 60 s here).
+  worker:
+    build: .
+    image: downwind:latest
+    command: ["downwind-worker", "--shutdown-timeout-s", "60"]
+    environment:
+      DOWNWIND_REDIS_URL: redis://redis:6379/0
+      DOWNWIND_BROKER_URL: redis://queue:6379/0
+      DOWNWIND_WORKERS: ${WORKER_PROCESSES:-2}
+      DOWNWIND_LOG_LEVEL: ${DOWNWIND_LOG_LEVEL:-info}
+    depends_on:
+      redis:
+        condition: service_healthy
+      queue:
+        condition: service_healthy
+    # No HTTP port: the image's HEALTHCHECK (GET /healthz) does not apply; the restart policy covers crashes.
+    healthcheck:
+      disable: true
+    restart: unless-stopped
+    stop_grace_period: 70s
 
   gateway:
     image: nginx:1.27-alpine
@@ -64,6 +105,9 @@ services:
       timeout: 5s
       retries: 3
     restart: unless-stopped
+
+volumes:
+  queue-data:
 
 configs:
   nginx_conf:

@@ -209,6 +209,7 @@ def configure() -> None:
     settings = Settings()
     if not settings.redis_url:
         raise RuntimeError("downwind-worker needs DOWNWIND_REDIS_URL (the store of terrains and plans)")
+    logging.getLogger("service").setLevel(settings.log_level.upper())
     _worker = _Worker(settings)
     dramatiq.set_broker(build_broker(settings))
 
