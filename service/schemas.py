@@ -622,8 +622,8 @@ class MatrixOut(_Model):
         description="How the rows ran: one-to-many searches, one search per pair, or some of each."
     )
     searches: int = Field(description="Kernel searches run.")
-    sources: list[PointOut | None] = Field(description="Each source as snapped; null where it is bad.")
-    destinations: list[PointOut | None] = Field(description="Each destination as snapped; null where bad.")
+    sources: list[PointOut | None] = Field(description="Each source as snapped; null off the grid.")
+    destinations: list[PointOut | None] = Field(description="Each destination as snapped; null off the grid.")
     flight_time_s: list[list[float | None]]
     distance_energy_j: list[list[float | None]]
     length_m: list[list[float | None]]

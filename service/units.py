@@ -140,18 +140,17 @@ def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeferen
         destinations_out.append(formatter.point(terrain, index, asked, georef))
     if unit["row"] == 0:
         row["destinations"] = destinations_out  # every row snaps them alike; the first tells
+    row["source"] = None
     try:
         start, asked = snap(terrain, georef, unit["source"], "start")
-        many = plan_many(
-            terrain, start, goals, wind_of(request), plan_options(request), method=unit["method"]
-        )
+        row["source"] = formatter.point(terrain, start, asked, georef)
+        options = plan_options(request)
+        many = plan_many(terrain, start, goals, wind_of(request), options, method=unit["method"])
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
-        row["source"] = None
         reason = _reason(exc)
         row["unreachable"] = [{"destination": j, **reason} for j in range(n)]
         row["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
         return row
-    row["source"] = formatter.point(terrain, start, asked, georef)
     for j, metrics, error in zip(columns, many.metrics, many.errors, strict=True):
         if error is not None:
             row["unreachable"].append({"destination": j, **_reason(error)})
@@ -189,7 +188,7 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
             "results": results,
         }
     if kind == "matrix":
-        methods = {r["method"] for r in results if r["source"] is not None}
+        methods = {r["method"] for r in results if r["searches"]}
         method = methods.pop() if len(methods) == 1 else ("mixed" if methods else "pairwise")
         unreachable = [{"source": r["row"], **u} for r in results for u in r["unreachable"]]
         return {

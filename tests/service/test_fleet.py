@@ -1,0 +1,196 @@
+"""POST /v1/plans/batch and POST /v1/matrix, synchronous, on both stores: each result equals the single plan
+for the same pair, and a bad item fails only itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import VoxelParams, voxelise
+from core.scenarios import hilly_heights
+from tests.service.test_api import problem
+
+WIND = {"samples": [{"t_s": 0, "vector_mps": [1, 1, 1]}, {"t_s": 20, "vector_mps": [-1, 1, 0]}]}
+VOLATILE = ("plan_id", "search")  # the id is new and the search time differs from call to call
+
+
+def _free_points(count: int, seed: int) -> list[list[int]]:
+    terrain = voxelise(hilly_heights(), VoxelParams())
+    free = np.argwhere(terrain.free)
+    rng = np.random.default_rng(seed)
+    return [[int(v) for v in free[i]] for i in rng.choice(len(free), count, replace=False)]
+
+
+def _blocked_point() -> list[int]:
+    terrain = voxelise(hilly_heights(), VoxelParams())
+    return [int(v) for v in np.argwhere(~terrain.free.astype(bool))[0]]
+
+
+def _stable(plan: dict) -> dict:
+    return {k: v for k, v in plan.items() if k not in VOLATILE and k not in ("id", "ok")}
+
+
+async def _single(app, terrain_id: str, **fields) -> tuple[int, dict]:
+    r = await app.client.post("/v1/plans", json={"terrain_id": terrain_id, **fields})
+    return r.status_code, r.json()
+
+
+async def test_batch_results_equal_single_plans_and_bad_items_fail_alone(app, paper_terrain):
+    points = _free_points(8, seed=1)
+    items = [
+        {"id": f"p{n}", "start": {"index": a}, "goal": {"index": b}}
+        for n, (a, b) in enumerate(zip(points[::2], points[1::2], strict=True))
+    ]
+    items[1]["objective"] = "distance"  # an override
+    items.insert(2, {"id": "blocked", "start": {"index": points[0]}, "goal": {"index": _blocked_point()}})
+    items.insert(3, {"id": "invalid", "start": {"index": points[0]}, "goal": {"index": [1, 2]}})
+    items.append(
+        {
+            "id": "nan-free but wrong",
+            "start": {"index": points[0]},
+            "goal": {"index": points[1]},
+            "weights": {"lambda1": 0.9, "lambda2": 0.9},
+        }
+    )
+    defaults = {"wind": WIND, "objective": "time", "compare_classic": True}
+    r = await app.client.post(
+        "/v1/plans/batch", json={"terrain_id": paper_terrain, "defaults": defaults, "items": items}
+    )
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert [res["id"] for res in body["results"]] == [item["id"] for item in items]
+    assert body["count"] == len(items) and body["succeeded"] + body["failed"] == len(items)
+    for item, result in zip(items, body["results"], strict=True):
+        fields = {**defaults, **{k: v for k, v in item.items() if k != "id"}}
+        status, single = await _single(app, paper_terrain, **fields)
+        if status == 200:
+            assert result["ok"] is True
+            assert _stable(result) == _stable(single), item["id"]
+            # Each batch plan is stored like a single one.
+            stored = await app.client.get(f"/v1/plans/{result['plan_id']}")
+            assert stored.status_code == 200 and _stable(stored.json()) == _stable(single)
+        else:
+            assert result["ok"] is False
+            assert result["code"] == single["code"] and result["status"] == status, item["id"]
+    codes = {res["id"]: res.get("code") for res in body["results"]}
+    assert codes["blocked"] == "goal_blocked"
+    assert codes["invalid"] == "invalid_request"
+    assert body["results"][3]["errors"][0]["loc"][:3] == ["body", "items", 3]
+    assert codes["nan-free but wrong"] == "invalid_request"
+    assert body["failed"] == 3
+
+
+async def test_batch_summary(app, paper_terrain):
+    a, b = _free_points(2, seed=2)
+    r = await app.client.post(
+        "/v1/plans/batch",
+        json={
+            "terrain_id": paper_terrain,
+            "detail": "summary",
+            "items": [{"id": "x", "start": {"index": a}, "goal": {"index": b}}],
+        },
+    )
+    assert r.status_code == 200, r.text
+    (result,) = r.json()["results"]
+    assert set(result) == {"id", "ok", "plan_id", "metrics", "search"}
+    status, single = await _single(app, paper_terrain, start={"index": a}, goal={"index": b})
+    assert status == 200 and result["metrics"] == single["metrics"]
+
+
+async def test_batch_request_errors(app, paper_terrain, make_app):
+    item = {"id": "a", "start": {"index": [4, 4, 7]}, "goal": {"index": [19, 19, 14]}}
+    r = await app.client.post("/v1/plans/batch", json={"terrain_id": paper_terrain, "items": [item, item]})
+    problem(r, 422, "invalid_request")
+    r = await app.client.post("/v1/plans/batch", json={"terrain_id": paper_terrain, "items": []})
+    problem(r, 422, "invalid_request")
+    r = await app.client.post("/v1/plans/batch", json={"terrain_id": "t_unknown", "items": [item]})
+    problem(r, 404, "terrain_not_found")
+    r = await app.client.post(
+        "/v1/plans/batch", json={"terrain_id": paper_terrain, "items": [item], "defaults": {"objective": "x"}}
+    )
+    problem(r, 422, "invalid_request")
+    small = await make_app("memory", batch_max_items=2)
+    await small.client.post("/v1/terrains", json={"heights_m": hilly_heights().tolist()})
+    items = [{**item, "id": str(n)} for n in range(3)]
+    body = problem(
+        await small.client.post("/v1/plans/batch", json={"terrain_id": paper_terrain, "items": items}),
+        413,
+        "too_large",
+    )
+    assert body["limit"] == 2 and body["value"] == 3
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"objective": "time", "neighborhood": "full26"},
+        {"objective": "weighted"},  # the classic A*: thousands of equal-cost paths per pair
+        {"weights": {"lambda1": 0.6, "lambda2": 0.4}},  # the paper's heuristic: pairwise
+    ],
+    ids=["time-full26", "classic-forward17", "paper-lambda"],
+)
+async def test_matrix_equals_single_plans(app, paper_terrain, fields):
+    points = _free_points(5, seed=3)
+    blocked = _blocked_point()
+    specs = [{"index": p} for p in points] + [{"index": blocked}]
+    r = await app.client.post(
+        "/v1/matrix", json={"terrain_id": paper_terrain, "points": specs, "wind": WIND, **fields}
+    )
+    assert r.status_code == 200, r.text
+    m = r.json()
+    expected_method = "pairwise" if "weights" in fields else "one_to_many"
+    assert m["method"] == expected_method
+    n = len(specs)
+    assert len(m["flight_time_s"]) == n and all(len(row) == n for row in m["flight_time_s"])
+    unreachable = {(u["source"], u["destination"]): u["code"] for u in m["unreachable"]}
+    for i, a in enumerate(specs):
+        for j, b in enumerate(specs):
+            status, single = await _single(app, paper_terrain, start=a, goal=b, wind=WIND, **fields)
+            if status == 200:
+                for key in ("flight_time_s", "distance_energy_j", "length_m"):
+                    assert m[key][i][j] == single["metrics"][key], (i, j, key)
+            else:
+                assert m["flight_time_s"][i][j] is None
+                assert unreachable[(i, j)] == single["code"], (i, j)
+    # A blocked point is still placed on the grid (only its pairs are null).
+    assert m["sources"][-1]["index"] == m["destinations"][-1]["index"] == blocked
+    assert m["sources"][0]["index"] == points[0]
+
+
+async def test_matrix_sources_and_destinations(app, paper_terrain):
+    points = _free_points(5, seed=4)
+    body = {
+        "terrain_id": paper_terrain,
+        "sources": [{"index": p} for p in points[:2]],
+        "destinations": [{"index": p} for p in points[2:]],
+        "objective": "distance",
+    }
+    auto = (await app.client.post("/v1/matrix", json=body)).json()
+    pairwise = (await app.client.post("/v1/matrix", json={**body, "method": "pairwise"})).json()
+    assert len(auto["length_m"]) == 2 and len(auto["length_m"][0]) == 3
+    assert auto["length_m"] == pairwise["length_m"] and auto["flight_time_s"] == pairwise["flight_time_s"]
+    assert (auto["method"], pairwise["method"]) == ("one_to_many", "pairwise")
+    assert pairwise["searches"] == 6
+
+
+async def test_matrix_request_errors(app, paper_terrain, make_app):
+    p = [{"index": [4, 4, 7]}]
+    problem(await app.client.post("/v1/matrix", json={"terrain_id": paper_terrain}), 422, "invalid_request")
+    problem(
+        await app.client.post("/v1/matrix", json={"terrain_id": paper_terrain, "points": p, "sources": p}),
+        422,
+        "invalid_request",
+    )
+    problem(
+        await app.client.post("/v1/matrix", json={"terrain_id": "t_no", "points": p}),
+        404,
+        "terrain_not_found",
+    )
+    small = await make_app("memory", matrix_max_pairs=3)
+    await small.client.post("/v1/terrains", json={"heights_m": hilly_heights().tolist()})
+    body = problem(
+        await small.client.post("/v1/matrix", json={"terrain_id": paper_terrain, "points": p * 2}),
+        413,
+        "too_large",
+    )
+    assert body["limit"] == 3 and body["value"] == 4
