@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import typing
 
 import downwind_client as dw
 import httpx
@@ -448,3 +449,30 @@ def test_live_cancel(live) -> None:
     with pytest.raises(dw.JobCancelledError):
         c.wait_for_job(job, timeout_s=60)
     assert c.cancel_job(job)["state"] == "cancelled"  # unchanged once finished
+
+
+FLEET_RESPONSES = [
+    ("/v1/plans/batch", "post", "200", dw.BatchResults, "BatchOut"),
+    ("/v1/matrix", "post", "200", dw.Matrix, "MatrixOut"),
+    ("/v1/jobs/{job_id}", "get", "200", dw.Job, "JobOut"),
+    ("/v1/jobs/{job_id}", "delete", "200", dw.Job, "JobOut"),
+]
+
+
+@pytest.mark.parametrize(
+    ("path", "method", "status", "td", "name"),
+    FLEET_RESPONSES,
+    ids=[f"{m} {p}" for p, m, *_ in FLEET_RESPONSES],
+)
+def test_live_fleet_models_match_schema(service_openapi: dict, path, method, status, td, name) -> None:
+    """The typed models' keys are the published schema's (nested ones too, where they are typed)."""
+    if path not in service_openapi["paths"]:
+        pytest.skip(f"the live service does not publish {path} yet")
+    ref = service_openapi["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
+    schemas = service_openapi["components"]["schemas"]
+    assert ref == {"$ref": f"#/components/schemas/{name}"}
+    assert set(typing.get_type_hints(td)) == set(schemas[name]["properties"])
+    nested = {"MatrixOut": (dw.Unreachable, "UnreachableOut"), "JobOut": (dw.JobProgress, "JobProgress")}
+    if name in nested:
+        sub, sub_name = nested[name]
+        assert set(typing.get_type_hints(sub)) == set(schemas[sub_name]["properties"]), sub_name
