@@ -254,27 +254,67 @@ def test_cancel_skips_the_rest(cluster, workers):
         assert c.delete(a.url + location).json()["state"] == "cancelled"
 
 
+def held_units(broker: redis.Redis, worker_ids: set[bytes] | None = None) -> list[bytes]:
+    """The ack sets (fetched, unacked units) that are not empty, of the given dramatiq worker ids."""
+    keys = [k for k in broker.keys(f"{NAMESPACE}:__acks__.*") if broker.scard(k)]
+    if worker_ids is None:
+        return keys
+    return [k for k in keys if k.split(b"__acks__.", 1)[1].split(b".", 1)[0] in worker_ids]
+
+
+def wait_holding(broker: redis.Redis, worker_ids: set[bytes] | None = None) -> None:
+    deadline = time.monotonic() + 10
+    while not held_units(broker, worker_ids):
+        assert time.monotonic() < deadline, "the worker holds no unit: nothing would test the redelivery"
+        time.sleep(0.005)
+
+
 def test_worker_killed_mid_job_is_redelivered(cluster, workers):
     a, _ = cluster["apis"]
-    doomed = workers()
     broker = redis.Redis.from_url(cluster["redis"].url)
+    beats = f"{NAMESPACE}:__heartbeats__"
+    before = set(broker.zrange(beats, 0, -1))
+    doomed = workers()
+    deadline = time.monotonic() + 10
+    while not (doomed_ids := set(broker.zrange(beats, 0, -1)) - before):  # the doomed worker's dramatiq id
+        assert time.monotonic() < deadline, "the worker never beat"
+        time.sleep(0.02)
+    workers()  # a second worker, to share the job and take over
     with httpx.Client(timeout=30) as c:
         location = submit(c, a, cluster["body"])
         poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
-        deadline = time.monotonic() + 5
-        while not [k for k in broker.keys(f"{NAMESPACE}:__acks__.*") if broker.scard(k)]:
-            assert time.monotonic() < deadline, "the worker holds no unit: nothing would test the redelivery"
-            time.sleep(0.005)
-        doomed.kill()
+        wait_holding(broker, doomed_ids)
+        doomed.kill()  # SIGKILL to its whole process group, with a unit in hand
         at_kill = c.get(a.url + location).json()
         assert at_kill["state"] == "running" and at_kill["progress"]["done"] < 16
-        workers()  # another worker; the dead one's unacked unit comes back after the heartbeat timeout
+        assert held_units(broker, doomed_ids), "the dead worker's unit should wait for its redelivery"
+        # The dead worker's unacked unit comes back once its heartbeat is HEARTBEAT_S old.
         job, _ = poll(c, a.url + location, lambda j: j["state"] in FINISHED, timeout_s=60)
+        assert not held_units(broker, doomed_ids)
     broker.close()
     assert job["state"] == "done" and job["progress"] == {"done": 16, "total": 16}
     results = job["result"]["results"]
     assert [r["id"] for r in results] == [f"item-{j}" for j in range(16)]  # each item exactly once
     assert comparable(job["result"]) == comparable(cluster["sync"])
+
+
+def test_worker_sigterm_finishes_the_unit_in_hand(cluster, workers):
+    a, _ = cluster["apis"]
+    leaving = workers()
+    broker = redis.Redis.from_url(cluster["redis"].url)
+    with httpx.Client(timeout=30) as c:
+        location = submit(c, a, cluster["body"])
+        poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
+        wait_holding(broker)
+        assert leaving.terminate(timeout_s=30) == 0
+        assert "Worker has been shut down" in leaving.text()
+        assert not held_units(broker), "a worker stopped by SIGTERM leaves no unit unacked"
+        left = c.get(a.url + location).json()
+        assert left["state"] == "running" and 2 <= left["progress"]["done"] < 16
+        workers()
+        job, _ = poll(c, a.url + location, lambda j: j["state"] in FINISHED, timeout_s=60)
+    broker.close()
+    assert job["state"] == "done" and comparable(job["result"]) == comparable(cluster["sync"])
 
 
 def test_api_restarted_mid_job(cluster, workers):
