@@ -56,6 +56,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        JobService.check_settings(settings)  # before anything starts: a broker needs the Redis store
         store = build_store(settings.redis_url, settings.redis_timeout_s, settings.store_retry_s)
         store.on_lookup = metrics.lookup
 

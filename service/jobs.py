@@ -522,16 +522,21 @@ class JobService:
         service._pool, service._terrains, service._keep_plan = pool, terrains, keep_plan
         return service
 
+    @staticmethod
+    def check_settings(settings) -> None:
+        """Raise RuntimeError, saying what to set, for a broker without the Redis store."""
+        if settings.broker_url and not settings.redis_url:
+            raise RuntimeError(
+                "DOWNWIND_BROKER_URL is set but DOWNWIND_REDIS_URL is not: the job workers load terrains "
+                "from the Redis store and store their plans there, so set DOWNWIND_REDIS_URL as well"
+            )
+
     @classmethod
     def distributed(cls, settings, terrains=None) -> JobService:
         """Jobs through the dramatiq broker at ``settings.broker_url``, run by ``downwind-worker``s."""
         if not settings.broker_url:
             raise RuntimeError("DOWNWIND_BROKER_URL is not set")
-        if not settings.redis_url:
-            raise RuntimeError(
-                "DOWNWIND_BROKER_URL is set but DOWNWIND_REDIS_URL is not: the job workers load terrains "
-                "from the Redis store and store their plans there, so set DOWNWIND_REDIS_URL as well"
-            )
+        cls.check_settings(settings)
         from service import queue  # dramatiq is needed only here
 
         service = cls(

@@ -97,6 +97,7 @@ class Warm(Middleware):
         from service.worker import warm
 
         warm()
+        log.info("worker process ready: kernel loaded, dramatiq id %s", broker.broker_id)
 
 
 def _retry_when(retries: int, exc: BaseException) -> bool:

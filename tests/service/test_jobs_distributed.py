@@ -8,6 +8,7 @@ The whole life of a job across two APIs and two workers, a cancel, a worker SIGK
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -131,13 +132,23 @@ class Api(Proc):
 
 
 class Worker(Proc):
+    """``downwind-worker`` with one process (call :meth:`ready` before counting on it)."""
+
     count = 0
 
     def __init__(self, tmp: Path, redis_url: str) -> None:
         Worker.count += 1
         args = [sys.executable, "-m", "service.jobworker", "--processes", "1", "--threads", "1"]
         super().__init__(args, env_for(redis_url), tmp / f"worker-{Worker.count}.log")
+
+    def ready(self) -> Worker:
         self.wait_for(lambda: "Worker process is ready for action" in self.text(), "downwind-worker")
+        return self
+
+    @property
+    def ids(self) -> set[bytes]:
+        """The dramatiq ids of its processes (in the broker's heartbeats and ack sets)."""
+        return {m.encode() for m in re.findall(r"dramatiq id ([0-9a-f-]{36})", self.text())}
 
 
 @pytest.fixture(scope="module")
@@ -167,10 +178,13 @@ def cluster(tmp_path_factory):
 def workers(cluster):
     started: list[Worker] = []
 
-    def start() -> Worker:
-        w = Worker(cluster["tmp"], cluster["redis"].url)
-        started.append(w)
-        return w
+    def start(n: int = 1) -> Worker | list[Worker]:
+        """Start ``n`` workers at once and wait until each is ready."""
+        new = [Worker(cluster["tmp"], cluster["redis"].url) for _ in range(n)]
+        started.extend(new)
+        for w in new:
+            w.ready()
+        return new[0] if n == 1 else new
 
     yield start
     for w in started:
@@ -200,7 +214,7 @@ def poll(c: httpx.Client, url: str, until, timeout_s: float = 60) -> tuple[dict,
 
 def test_job_life_two_apis_two_workers(cluster, workers):
     a, b = cluster["apis"]
-    workers(), workers()
+    workers(2)
     with httpx.Client(timeout=30) as c:
         location = submit(c, a, cluster["body"])
         job, seen = poll(c, b.url + location, lambda j: j["state"] in FINISHED)  # read from the other API
@@ -272,14 +286,9 @@ def wait_holding(broker: redis.Redis, worker_ids: set[bytes] | None = None) -> N
 def test_worker_killed_mid_job_is_redelivered(cluster, workers):
     a, _ = cluster["apis"]
     broker = redis.Redis.from_url(cluster["redis"].url)
-    beats = f"{NAMESPACE}:__heartbeats__"
-    before = set(broker.zrange(beats, 0, -1))
-    doomed = workers()
-    deadline = time.monotonic() + 10
-    while not (doomed_ids := set(broker.zrange(beats, 0, -1)) - before):  # the doomed worker's dramatiq id
-        assert time.monotonic() < deadline, "the worker never beat"
-        time.sleep(0.02)
-    workers()  # a second worker, to share the job and take over
+    doomed, _ = workers(2)  # the other one shares the job, and takes over
+    doomed_ids = doomed.ids
+    assert len(doomed_ids) == 1
     with httpx.Client(timeout=30) as c:
         location = submit(c, a, cluster["body"])
         poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
@@ -300,34 +309,46 @@ def test_worker_killed_mid_job_is_redelivered(cluster, workers):
 
 def test_worker_sigterm_finishes_the_unit_in_hand(cluster, workers):
     a, _ = cluster["apis"]
-    leaving = workers()
+    leaving, _ = workers(2)
     broker = redis.Redis.from_url(cluster["redis"].url)
     with httpx.Client(timeout=30) as c:
         location = submit(c, a, cluster["body"])
         poll(c, a.url + location, lambda j: j["progress"]["done"] >= 2)
-        wait_holding(broker)
+        wait_holding(broker, leaving.ids)
         assert leaving.terminate(timeout_s=30) == 0
         assert "Worker has been shut down" in leaving.text()
-        assert not held_units(broker), "a worker stopped by SIGTERM leaves no unit unacked"
-        left = c.get(a.url + location).json()
-        assert left["state"] == "running" and 2 <= left["progress"]["done"] < 16
-        workers()
+        assert not held_units(broker, leaving.ids), "a worker stopped by SIGTERM leaves no unit unacked"
         job, _ = poll(c, a.url + location, lambda j: j["state"] in FINISHED, timeout_s=60)
     broker.close()
     assert job["state"] == "done" and comparable(job["result"]) == comparable(cluster["sync"])
 
 
+def test_job_on_a_deleted_terrain_fails(cluster, workers):
+    a, b = cluster["apis"]
+    with httpx.Client(timeout=30) as c:
+        up = c.post(a.url + "/v1/terrains", json={"heights_m": hilly_heights(seed=11).tolist()})
+        tid = up.json()["terrain_id"]
+        body = {
+            "terrain_id": tid,
+            "items": [{"id": "x", "start": {"index": [0, 5, 6]}, "goal": {"index": [20, 17, 17]}}],
+        }
+        location = submit(c, a, body)
+        assert c.delete(b.url + f"/v1/terrains/{tid}").status_code == 204
+        workers()  # the first worker to look for the terrain finds it gone
+        job, _ = poll(c, b.url + location, lambda j: j["state"] in FINISHED)
+    assert job["state"] == "failed" and job["result"] is None
+    assert job["error"]["code"] == "terrain_not_found" and job["error"]["status"] == 404
+
+
 def test_api_restarted_mid_job(cluster, workers):
+    """Last of the module: it replaces the second API by a new process on the same port."""
+    apis = cluster["apis"]
     workers()
-    own = Api(cluster["tmp"], cluster["redis"].url)
-    try:
-        with httpx.Client(timeout=30) as c:
-            location = submit(c, own, cluster["body"])
-            poll(c, own.url + location, lambda j: j["progress"]["done"] >= 1)
-            assert own.terminate() in (0, -signal.SIGTERM)
-            own = Api(cluster["tmp"], cluster["redis"].url, port=own.port)  # the same address, a new process
-            job, _ = poll(c, own.url + location, lambda j: j["state"] in FINISHED)
-        assert job["state"] == "done"
-        assert comparable(job["result"]) == comparable(cluster["sync"])
-    finally:
-        own.stop()
+    with httpx.Client(timeout=30) as c:
+        location = submit(c, apis[1], cluster["body"])
+        poll(c, apis[1].url + location, lambda j: j["progress"]["done"] >= 1)
+        assert apis[1].terminate() in (0, -signal.SIGTERM)
+        apis[1] = Api(cluster["tmp"], cluster["redis"].url, port=apis[1].port)  # same address, new process
+        job, _ = poll(c, apis[1].url + location, lambda j: j["state"] in FINISHED)
+    assert job["state"] == "done"
+    assert comparable(job["result"]) == comparable(cluster["sync"])
