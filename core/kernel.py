@@ -275,12 +275,14 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     else:
         if (meta[goal] >> MOVE_BITS) == closed:
             return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
-        # Re-key the open list for the new goal; entries of closed voxels go.
+        # Re-key the open list for the new goal; entries of closed voxels go, and
+        # so do those a better label has superseded (a voxel re-queued at equal
+        # track keeps both: harmless duplicates).
         kept = 0
         for e in range(size):
             node = np.int64(heap[e, 3])
-            if (meta[node] >> MOVE_BITS) == closed:
-                continue
+            if (meta[node] >> MOVE_BITS) == closed or heap[e, 2] != label[node, col_l]:
+                continue  # closed, or superseded by the entry of a better label
             f, second = _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns,
                              params, seg_start, seg_wind, strong_wind)
             heap[kept, 0] = f

@@ -127,6 +127,13 @@ class _Row:
         return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded)
 
 
+#: Going on toward the next goal re-keys the whole open list, one random access into the labels per
+#: entry (about a tenth of an expansion's cost).  Where the open list holds more than this many entries
+#: per expansion each settled goal has needed, a fresh search is cheaper: where the heuristic is nearly
+#: exact (the classic A* in open air) the searches are thin corridors with wide frontiers.
+RESUME_OPEN_PER_EXPANSION = 10.0
+
+
 def _one_to_many(
     terrain: VoxelTerrain,
     start: Index,
@@ -135,11 +142,13 @@ def _one_to_many(
     options: PlanOptions,
     row: _Row,
 ) -> None:
-    """One search from ``start`` settling each goal of ``group`` in turn (all on one main axis).
+    """Searches from ``start`` settling the goals of ``group`` in turn (all on one main axis).
 
     The nearest goal (straight line) comes first, so that the voxels settled
-    for it lie on the way to the next.  Goals the search cannot reach within
-    its budget get single searches, each with the full budget.
+    for it lie on the way to the next.  A search goes on toward the next goal
+    while that is cheaper than starting afresh (:data:`RESUME_OPEN_PER_EXPANSION`).
+    Goals a search cannot reach within its budget get single searches, each
+    with the full budget.
     """
     prep = prepare_search(terrain, start, group[0][1], wind, options)
     ws = workspace(terrain)
@@ -149,12 +158,18 @@ def _one_to_many(
         group,
         key=lambda item: (float(np.linalg.norm((np.subtract(item[1], start)) * scale)), prep.flat(item[1])),
     )
-    generation = ws.next_generation()
     labels, columns = ws.labels(prep.objective)
-    size, carry, expanded, infeasible = 0, -1, 0, 0
-    began = time.perf_counter()
-    row.searches += 1
+    resume, settled, size, expanded = False, 0, 0, 0
+    generation, carry, infeasible, began = 0, -1, 0, 0.0
     for position, (n, goal) in enumerate(order):
+        if resume and size > RESUME_OPEN_PER_EXPANSION * expanded / settled:
+            row.expanded += int(expanded)
+            resume = False
+        if not resume:
+            generation = ws.next_generation()
+            size, carry, expanded, infeasible, settled = 0, -1, 0, 0, 0  # a fresh tree
+            began = time.perf_counter()
+            row.searches += 1
         flat_goal = prep.flat(goal)
         status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
             terrain.shape,
@@ -172,13 +187,14 @@ def _one_to_many(
             generation,
             ws.heap,
             size,
-            position > 0,
+            resume,
             carry,
             expanded,
             infeasible,
             prep.max_expansions,
             prep.deadline(began),
         )
+        resume, settled = True, settled + 1
         if status == kernel.FOUND:
             row.measure(terrain, n, prep.path(ws, flat_goal), wind, options)
             continue
@@ -187,7 +203,6 @@ def _one_to_many(
                 prep.raise_for(status, expanded, infeasible, (time.perf_counter() - began) * 1000.0)
             except PlanningError as exc:
                 row.errors[n] = exc
-            size, carry = 0, -1
             continue
         # Out of budget: the paths found so far stand; the rest get searches of their own.
         row.expanded += int(expanded)

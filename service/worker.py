@@ -20,6 +20,7 @@ import numpy as np
 
 from core import Aircraft, PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
 from core.geo import Georeference, NotGeoreferenced, crs_point_to_index, resolve_lonlat_point
+from core.matrix import plan_many
 from service import formatter
 from service.errors import from_core
 
@@ -60,6 +61,7 @@ def warm() -> None:
     wind = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
     for objective in ("weighted", "time", "distance"):
         plan(terrain, (0, 0, 3), (2, 2, 3), wind, PlanOptions(objective=objective), compare_classic=True)
+    plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], wind, PlanOptions(objective="time"))  # resuming
 
 
 def ping() -> int:
