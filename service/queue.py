@@ -21,12 +21,13 @@ from __future__ import annotations
 import logging
 import threading
 from collections import OrderedDict
+from uuid import uuid4
 
 import dramatiq
 import numpy as np
 import redis
 from dramatiq.brokers.redis import RedisBroker
-from dramatiq.common import dq_name
+from dramatiq.common import current_millis, dq_name
 from dramatiq.middleware import Middleware
 from redis.exceptions import RedisError
 
@@ -137,10 +138,39 @@ class JobQueue:
         self.broker = build_broker(settings)
         self.actor = self.broker.get_actor(ACTOR)
 
-    def enqueue(self, job_id: str, count: int) -> None:
-        """One message per unit (blocking: call it from a thread)."""
-        for index in range(count):
-            self.actor.send(job_id, index)
+    def enqueue(self, job_id: str, count: int, chunk: int = 500) -> None:
+        """One message per unit (blocking: call it from a thread).
+
+        What :meth:`RedisBroker.enqueue` does per message, through a pipeline:
+        one round trip per ``chunk`` messages instead of one each (10 000 units
+        take a few tenths of a second instead of seconds).  The script and its
+        arguments are dramatiq's own (``dispatch.lua``; dramatiq is pinned below 3).
+        """
+        broker = self.broker
+        dispatch = broker.scripts["dispatch"]
+        for start in range(0, count, chunk):
+            pipe = broker.client.pipeline(transaction=False)
+            sent = []
+            for index in range(start, min(start + chunk, count)):
+                message = self.actor.message(job_id, index).copy(options={"redis_message_id": str(uuid4())})
+                broker.emit_before("enqueue", message, None)
+                args = [
+                    "enqueue",
+                    current_millis(),
+                    message.queue_name,
+                    broker.broker_id,
+                    broker.heartbeat_timeout,
+                    broker.dead_message_ttl,
+                    0,  # no maintenance from the API
+                    broker._max_unpack_size(),
+                    message.options["redis_message_id"],
+                    message.encode(),
+                ]
+                dispatch(keys=[broker.namespace], args=args, client=pipe)
+                sent.append(message)
+            pipe.execute()
+            for message in sent:
+                broker.emit_after("enqueue", message, None)
 
     def close(self) -> None:
         self.broker.client.close()
