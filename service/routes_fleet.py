@@ -9,6 +9,7 @@ from fastapi import APIRouter, Depends, Request, Response
 
 from service.deps import require_api_key
 from service.fleet import FleetService
+from service.jobs import JobAccepted
 from service.responses import problems
 from service.schemas import BatchOut, BatchRequest, MatrixOut, MatrixRequest
 
@@ -16,6 +17,7 @@ router = APIRouter(tags=["fleet"], dependencies=[Depends(require_api_key)], resp
 
 _ACCEPTED = {
     202: {
+        "model": JobAccepted,
         "description": 'With `"async": true`: the job, `queued`; `Location` is `/v1/jobs/{job_id}`.',
         "headers": {"Location": {"schema": {"type": "string"}, "description": "The job's URL."}},
     }
