@@ -177,12 +177,19 @@ class MemoryJobStore(JobStore):
     def __init__(self) -> None:
         self._jobs: dict[str, _MemoryJob] = {}
         self._lock = threading.Lock()
+        self._swept = 0.0
 
     def _live(self, job_id: str) -> _MemoryJob | None:
         now = time.monotonic()
-        for key in [k for k, j in self._jobs.items() if j.expires <= now]:
-            del self._jobs[key]
-        return self._jobs.get(job_id)
+        if now - self._swept > 1.0:  # expired jobs go, at most once a second
+            self._swept = now
+            for key in [k for k, j in self._jobs.items() if j.expires <= now]:
+                del self._jobs[key]
+        job = self._jobs.get(job_id)
+        if job is not None and job.expires <= now:
+            del self._jobs[job_id]
+            return None
+        return job
 
     def _finish(self, job: _MemoryJob, state: str, ttl_s: int) -> None:
         job.record["state"] = state
