@@ -289,3 +289,53 @@ async def test_local_job_on_a_deleted_terrain_fails(make_app, paper_heights):
     accepted = await app.state.jobs.submit("batch", {"terrain_id": tid}, work)
     job = await poll(c, f"/v1/jobs/{accepted['job_id']}")
     assert job["state"] == FAILED and job["error"]["code"] == "terrain_not_found"
+
+
+# ------------------------------------------------------------------------- the actor, in this process
+
+
+async def test_actor_runs_a_unit_once_and_stores_its_plan(
+    make_app, flushed_redis, paper_heights, monkeypatch
+):
+    from service import queue
+    from service.schemas import PlanRequest
+
+    app = await make_app("redis")  # terrains and plans in the suite's Redis, as the workers see them
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    settings = Settings(workers=1, redis_url=TEST_REDIS_URL, broker_url=TEST_REDIS_URL)
+    monkeypatch.setattr(queue, "_worker", queue._Worker(settings))
+    task = app.state.plans.task(PlanRequest.model_validate({"terrain_id": tid, **PAPER}))
+    work = [units.plan_unit(i, f"i{i}", "p_" + f"{i:x}" * 24, task, "full") for i in range(2)]
+    jobs = queue._worker.jobs
+    job_id = new_job_id()
+    jobs.create(job_id, "batch", {"terrain_id": tid}, work, 2, 600)
+
+    await asyncio.to_thread(queue.run_unit, job_id, 0)
+    await asyncio.to_thread(queue.run_unit, job_id, 0)  # delivered twice: counted once
+    rec = jobs.get(job_id)
+    assert (rec["state"], rec["done"]) == (RUNNING, 1)
+    sync = (await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER})).json()
+    stored = (
+        await app.client.get(f"/v1/plans/{work[0]['plan_id']}")
+    ).json()  # the API finds the worker's plan
+    assert stored["metrics"] == sync["metrics"] and stored["waypoints"] == sync["waypoints"]
+    assert jobs.results(job_id)[0]["metrics"] == sync["metrics"]
+
+    assert jobs.cancel(job_id, 60) == CANCELLED
+    await asyncio.to_thread(queue.run_unit, job_id, 1)  # skipped: nothing runs, nothing is stored
+    assert jobs.get(job_id)["done"] == 1
+    assert (await app.client.get(f"/v1/plans/{work[1]['plan_id']}")).status_code == 404
+
+
+def test_actor_redis_errors_are_retried(monkeypatch):
+    from redis.exceptions import ConnectionError as RedisConnectionError
+
+    from service import queue
+
+    dead = f"redis://127.0.0.1:{free_port()}/0"
+    monkeypatch.setattr(queue, "_worker", queue._Worker(Settings(workers=1, redis_url=dead, broker_url=dead)))
+    with pytest.raises(RedisConnectionError):
+        queue.run_unit(new_job_id(), 0)
+    assert queue._retry_when(0, RedisConnectionError("down"))
+    assert not queue._retry_when(queue.MAX_RETRIES, RedisConnectionError("down"))  # bounded
+    assert not queue._retry_when(0, ValueError("a bug"))  # only Redis errors are retried
