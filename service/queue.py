@@ -44,8 +44,10 @@ log = logging.getLogger("service.queue")
 QUEUE = "downwind"
 NAMESPACE = f"{PREFIX}dramatiq"
 ACTOR = "downwind_run_unit"
-#: Retries of a unit whose Redis calls failed, with backoff from 0.5 s up to 30 s.
-MAX_RETRIES = 10
+GAVE_UP = "downwind_unit_gave_up"
+#: Retries of a unit whose Redis calls failed, with backoff from 0.5 s up to 30 s (about 8 minutes
+#: in all); then the job fails with 503 ``unavailable`` instead of waiting forever.
+MAX_RETRIES = 20
 #: How often an idle or fully busy worker process asks the queue for a unit, milliseconds.
 POLL_MS = 100
 #: A unit runs at most this long (dramatiq's time limit; each search also has its own deadline).
@@ -126,8 +128,10 @@ def build_broker(settings: Settings) -> DownwindBroker:
         min_backoff=500,
         max_backoff=30_000,
         retry_when=_retry_when,
+        on_retry_exhausted=GAVE_UP,
         time_limit=TIME_LIMIT_MS,
     )
+    dramatiq.actor(unit_gave_up, broker=broker, actor_name=GAVE_UP, queue_name=QUEUE, max_retries=MAX_RETRIES)
     return broker
 
 
@@ -280,3 +284,16 @@ def run_unit(job_id: str, index: int) -> None:
     for plan_id, body in plans.items():
         w.put_plan(plan_id, body)
     w.jobs.record(job_id, index, result, units.unit_weight(unit), ttl)
+
+
+def unit_gave_up(message: dict, retry_info: dict) -> None:
+    """A unit failed for good (its Redis calls, ``MAX_RETRIES`` times): the job fails, 503 ``unavailable``."""
+    w = _worker
+    if w is None:
+        raise RuntimeError("service.queue.configure() has not run in this process")
+    job_id, index = message["args"]
+    detail = (
+        f"unit {index} failed {retry_info.get('retries', 0) + 1} times (Redis unreachable, or see the "
+        "worker's log); resubmit the job"
+    )
+    w.jobs.fail(job_id, ApiError("unavailable", detail).body(), w.settings.job_ttl_s)

@@ -339,3 +339,21 @@ def test_actor_redis_errors_are_retried(monkeypatch):
     assert queue._retry_when(0, RedisConnectionError("down"))
     assert not queue._retry_when(queue.MAX_RETRIES, RedisConnectionError("down"))  # bounded
     assert not queue._retry_when(0, ValueError("a bug"))  # only Redis errors are retried
+
+
+def test_actor_gave_up_fails_the_job(flushed_redis, monkeypatch):
+    from service import queue
+
+    settings = Settings(workers=1, redis_url=TEST_REDIS_URL, broker_url=TEST_REDIS_URL)
+    monkeypatch.setattr(queue, "_worker", queue._Worker(settings))
+    job_id, _ = make_job(queue._worker.jobs)
+    broker = queue.build_broker(settings)
+    assert broker.get_actor(queue.ACTOR).options["on_retry_exhausted"] == queue.GAVE_UP
+    queue.unit_gave_up({"args": [job_id, 3]}, {"retries": queue.MAX_RETRIES})
+    rec = queue._worker.jobs.get(job_id)
+    assert (
+        rec["state"] == FAILED
+        and rec["error"]["code"] == "unavailable"
+        and "unit 3" in rec["error"]["detail"]
+    )
+    broker.client.close()
