@@ -147,8 +147,10 @@ def _one_to_many(
     The nearest goal (straight line) comes first, so that the voxels settled
     for it lie on the way to the next.  A search goes on toward the next goal
     while that is cheaper than starting afresh (:data:`RESUME_OPEN_PER_EXPANSION`).
-    Goals a search cannot reach within its budget get single searches, each
-    with the full budget.
+    A search tree has a single plan's expansion budget in all (so it never
+    finds what the single plan would not), and each goal's part of it a single
+    plan's deadline; a goal it cannot reach within these, and those after it,
+    get single searches, each with the same budget.
     """
     prep = prepare_search(terrain, start, group[0][1], wind, options)
     ws = workspace(terrain)
@@ -191,8 +193,8 @@ def _one_to_many(
             carry,
             expanded,
             infeasible,
-            prep.max_expansions,
-            prep.deadline(began),
+            prep.max_expansions,  # for the whole tree: never more than the single plan gets
+            prep.deadline(time.perf_counter()),  # per goal, as its single plan
         )
         resume, settled = True, settled + 1
         if status == kernel.FOUND:
