@@ -9,6 +9,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import core.errors as ce
@@ -150,11 +151,12 @@ def _loc_item(item: Any) -> str | int:
     return item if isinstance(item, int) and not isinstance(item, bool) else str(item)
 
 
-def validation_problem(exc: RequestValidationError) -> ApiError:
+def validation_problem(exc: RequestValidationError | ValidationError, loc_prefix: tuple = ()) -> ApiError:
     """A 422 ``invalid_request`` listing each offending field (never echoing its value,
-    which may be NaN and would not even serialise)."""
+    which may be NaN and would not even serialise); ``loc_prefix`` places a part of
+    the body (a batch item) within it."""
     errors = [
-        {"loc": [_loc_item(x) for x in e.get("loc", ())], "msg": str(e.get("msg", "invalid"))}
+        {"loc": [*loc_prefix, *(_loc_item(x) for x in e.get("loc", ()))], "msg": str(e.get("msg", "invalid"))}
         for e in exc.errors()
     ]
     first = errors[0] if errors else {"loc": [], "msg": "invalid request"}

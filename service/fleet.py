@@ -9,7 +9,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from service import units
-from service.errors import ApiError
+from service.errors import ApiError, validation_problem
 from service.planning import PlanService
 from service.schemas import BatchRequest, MatrixRequest, PlanRequest
 from service.settings import Settings
@@ -67,7 +67,7 @@ class FleetService:
             try:
                 task = self._plans.task(PlanRequest.model_validate(body))
             except ValidationError as exc:
-                problem = _item_problem(n, exc)
+                problem = validation_problem(exc, ("body", "items", n)).body()
                 out.append(units.plan_unit(n, item.id, plan_id, None, req.detail, problem=problem))
                 continue
             except ApiError as exc:  # e.g. a wind with too many samples
@@ -139,17 +139,3 @@ class FleetService:
         rows = await self._run(req.terrain_id, work)
         context["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
         return 200, units.assemble("matrix", context, rows)
-
-
-def _item_problem(n: int, exc: ValidationError) -> dict[str, Any]:
-    """An item's validation errors as an ``invalid_request`` problem, located within the batch."""
-    errors = [
-        {
-            "loc": ["body", "items", n, *(str(x) if not isinstance(x, int) else x for x in e.get("loc", ()))],
-            "msg": str(e.get("msg", "invalid")),
-        }
-        for e in exc.errors()
-    ]
-    first = errors[0]
-    where = ".".join(str(x) for x in first["loc"])
-    return ApiError("invalid_request", f"{where}: {first['msg']}", errors=errors).body()

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
+
+from fastapi import Response
 
 from service.schemas import Problem
 
@@ -29,3 +32,11 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
         }
         for s in statuses
     }
+
+
+def json_response(
+    body: dict[str, Any], status_code: int = 200, headers: dict[str, str] | None = None
+) -> Response:
+    """``body`` as compact JSON (no NaN), without a second validation by the response model."""
+    data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
+    return Response(data, status_code=status_code, media_type="application/json", headers=headers)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Response
@@ -10,7 +9,7 @@ from fastapi import APIRouter, Depends, Request, Response
 from service.deps import require_api_key
 from service.fleet import FleetService
 from service.jobs import JobAccepted
-from service.responses import problems
+from service.responses import json_response, problems
 from service.schemas import BatchOut, BatchRequest, MatrixOut, MatrixRequest
 
 router = APIRouter(tags=["fleet"], dependencies=[Depends(require_api_key)], responses=problems(401))
@@ -39,8 +38,7 @@ FleetDep = Annotated[FleetService, Depends(_fleet)]
 
 def _answer(status: int, body: dict[str, Any]) -> Response:
     headers = {"Location": f"/v1/jobs/{body['job_id']}"} if status == 202 else None
-    data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
-    return Response(data, status_code=status, media_type="application/json", headers=headers)
+    return json_response(body, status, headers)
 
 
 @router.post(

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 from fastapi import APIRouter, Depends, Path, Response
 
 from service.deps import JobsDep, require_api_key
 from service.jobs import JobOut
-from service.responses import problems
+from service.responses import json_response, problems
 
 router = APIRouter(
     prefix="/v1/jobs", tags=["jobs"], dependencies=[Depends(require_api_key)], responses=problems(401)
@@ -17,20 +15,14 @@ router = APIRouter(
 _JOB_ID = Path(min_length=1, max_length=100, description="A job id (`j_` + 24 hex digits).")
 
 
-def _json(body: dict) -> Response:
-    return Response(
-        json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), media_type="application/json"
-    )
-
-
 @router.get("/{job_id}", response_model=JobOut, responses=problems(404, 503))
 async def get_job(jobs: JobsDep, job_id: str = _JOB_ID) -> Response:
     """A job's state and progress; its result once `done` (404 `job_not_found` after its time-to-live)."""
-    return _json(await jobs.get(job_id))
+    return json_response(await jobs.get(job_id))
 
 
 @router.delete("/{job_id}", response_model=JobOut, responses=problems(404, 503))
 async def cancel_job(jobs: JobsDep, job_id: str = _JOB_ID) -> Response:
     """Cancel a queued or running job: units already running finish, the rest are skipped.
     A finished job is answered as it is."""
-    return _json(await jobs.cancel(job_id))
+    return json_response(await jobs.cancel(job_id))
