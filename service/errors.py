@@ -25,6 +25,7 @@ CODES: dict[str, tuple[int, str]] = {
     "invalid_request": (422, "Invalid request"),
     "terrain_not_found": (404, "Terrain not found"),
     "plan_not_found": (404, "Plan not found"),
+    "job_not_found": (404, "Job not found"),
     "not_found": (404, "Not found"),
     "method_not_allowed": (405, "Method not allowed"),
     "out_of_bounds": (422, "Point is outside the terrain"),

@@ -37,14 +37,11 @@ from redis.exceptions import RedisError
 
 from service import units as work_units
 from service import worker
-from service.errors import CODES, ApiError, unavailable
+from service.errors import ApiError, unavailable
 from service.pool import Overloaded, WorkerDied
 from service.store import PREFIX
 
 log = logging.getLogger("service.jobs")
-
-# The code of api.md for an unknown or expired job (registered here if service.errors lacks it).
-CODES.setdefault("job_not_found", (404, "Job not found"))
 
 QUEUED, RUNNING, DONE, FAILED, CANCELLED = "queued", "running", "done", "failed", "cancelled"
 FINISHED = frozenset({DONE, FAILED, CANCELLED})
@@ -610,9 +607,7 @@ class JobService:
         store lost it (evicted), so that an accepted job does not fail for that."""
         terrains = self._terrains
         local = await terrains.acquire(terrain_id)
-        ensure = getattr(terrains, "_ensure_stored", None)
-        if ensure is not None:
-            await ensure(local)
+        await terrains.ensure_stored(local)
 
     async def get(self, job_id: str) -> dict:
         """The job as ``GET /v1/jobs/{job_id}`` answers (404 ``job_not_found``)."""

@@ -198,7 +198,7 @@ class _Worker:
         self.lock = threading.Lock()
 
     def terrain(self, terrain_id: str) -> tuple[VoxelTerrain, Georeference | None]:
-        from service.terrains import _params_of, georeference_of, tombstone_key
+        from service.terrains import georeference_of, params_of, tombstone_key
 
         with self.lock:
             hit = self.terrains.get(terrain_id)
@@ -220,7 +220,7 @@ class _Worker:
         except (codec.CorruptValue, ValueError) as exc:
             log.warning("corrupt terrain value for %s: %s", terrain_id, exc)
             raise TerrainGone(terrain_id) from exc
-        params: VoxelParams = _params_of(meta)
+        params: VoxelParams = params_of(meta)
         terrain = VoxelTerrain(heights_m=np.array(heights), params=params, free=np.array(free))
         loaded = (terrain, georeference_of(meta))
         with self.lock:

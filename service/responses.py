@@ -11,7 +11,7 @@ from service.schemas import Problem
 
 _DESCRIPTIONS = {
     401: "`unauthorized`: a missing or wrong API key.",
-    404: "`terrain_not_found` or `plan_not_found`.",
+    404: "`terrain_not_found`, `plan_not_found` or `job_not_found`.",
     413: "`too_large`: over a configured size limit (the limit is in the detail and `limit`).",
     415: "`unsupported_media_type`: the body is neither JSON nor multipart/form-data.",
     422: "`invalid_request` (with `errors` [{loc, msg}]), `out_of_bounds`, `start_blocked`, `goal_blocked`, "

@@ -107,7 +107,8 @@ class LocalTerrain:
             pass
 
 
-def _params_of(meta: dict) -> VoxelParams:
+def params_of(meta: dict) -> VoxelParams:
+    """The voxelisation parameters of a terrain's stored metadata."""
     return VoxelParams(
         cell_m=meta["cell_m"],
         dz_m=meta["dz_m"],
@@ -143,7 +144,7 @@ class TerrainService:
             shm_name=shm.name,
             heights_shape=tuple(heights.shape),
             free_shape=tuple(free.shape),
-            params=asdict(_params_of(meta)),
+            params=asdict(params_of(meta)),
             georef=meta.get("georeference"),
         )
         return LocalTerrain(meta=meta, ref=ref, shm=shm)
@@ -214,7 +215,7 @@ class TerrainService:
         self.check_limits(h.shape[0], h.shape[1], params)
         terrain_id = await asyncio.to_thread(terrain_id_for, h, params, georef, volumes)
         if terrain_id in self._local:
-            await self._ensure_stored(self._local[terrain_id])
+            await self.ensure_stored(self._local[terrain_id])
             return public_meta(self._local[terrain_id].meta), False
         pending = self._inflight.get(terrain_id)
         if pending is not None:
@@ -327,7 +328,7 @@ class TerrainService:
         mask = nofly_mask(h, params, volumes, georef) if volumes else None
         return voxelise(h, params, extra_blocked=mask)
 
-    async def _ensure_stored(self, local: LocalTerrain) -> None:
+    async def ensure_stored(self, local: LocalTerrain) -> None:
         """Re-store a terrain we hold but the store lost (evicted or flushed); deleted ones stay deleted."""
         terrain_id = local.meta["terrain_id"]
         try:
