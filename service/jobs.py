@@ -112,6 +112,23 @@ class JobOut(JobAccepted):
 # -------------------------------------------------------------------------------------------- stores
 
 
+def new_record(job_id: str, kind: str, context: dict, count: int, total: int) -> dict[str, Any]:
+    """A new job's record: ``queued``, or ``done`` at once when it has no units."""
+    stamp = now_iso()
+    return {
+        "job_id": job_id,
+        "kind": kind,
+        "state": QUEUED if count else DONE,
+        "done": 0,
+        "total": total,
+        "count": count,
+        "created_at": stamp,
+        "updated_at": stamp,
+        "context": context,
+        "error": None,
+    }
+
+
 class JobStore:
     """Job records.  Every method is synchronous and each change is atomic."""
 
@@ -195,19 +212,7 @@ class MemoryJobStore(JobStore):
         job.expires = time.monotonic() + ttl_s
 
     def create(self, job_id, kind, context, units, total, max_age_s):
-        stamp = now_iso()
-        record = {
-            "job_id": job_id,
-            "kind": kind,
-            "state": QUEUED if units else DONE,
-            "done": 0,
-            "total": total,
-            "count": len(units),
-            "created_at": stamp,
-            "updated_at": stamp,
-            "context": context,
-            "error": None,
-        }
+        record = new_record(job_id, kind, context, len(units), total)
         with self._lock:
             self._jobs[job_id] = _MemoryJob(record, list(units), time.monotonic() + max_age_s)
 
@@ -350,17 +355,9 @@ class RedisJobStore(JobStore):
         return [job_key(job_id), units_key(job_id), results_key(job_id)]
 
     def create(self, job_id, kind, context, units, total, max_age_s):
-        stamp = now_iso()
-        record = {
-            "kind": kind,
-            "state": QUEUED if units else DONE,
-            "done": 0,
-            "total": total,
-            "count": len(units),
-            "created_at": stamp,
-            "updated_at": stamp,
-            "context": json.dumps(context, separators=(",", ":")),
-        }
+        record = new_record(job_id, kind, context, len(units), total)
+        del record["job_id"], record["error"]  # the key says the one; the other is set on failure
+        record["context"] = json.dumps(context, separators=(",", ":"))
         pipe = self.client.pipeline(transaction=True)
         pipe.hset(job_key(job_id), mapping=record)
         pipe.expire(job_key(job_id), max_age_s)
@@ -569,6 +566,16 @@ class JobService:
             return fn(*args)
         except (RedisError, OSError) as exc:
             raise unavailable(f"the job store is down ({exc})", self._settings.retry_after_s) from exc
+
+    async def ping(self) -> str:
+        """``up``, or ``down: <reason>`` when the broker's Redis does not answer (distributed mode)."""
+        if self._queue is None:
+            return "up"
+        try:
+            await asyncio.to_thread(self.store.client.ping)
+        except (RedisError, OSError) as exc:
+            return f"down: {exc}"
+        return "up"
 
     # --------------------------------------------------------------------------------- operations
 

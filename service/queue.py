@@ -31,13 +31,13 @@ from dramatiq.common import current_millis, dq_name
 from dramatiq.middleware import Middleware
 from redis.exceptions import RedisError
 
-from core import VoxelParams, VoxelTerrain
+from core import VoxelTerrain
 from core.geo import Georeference
 from service import codec, units
 from service.errors import ApiError
 from service.jobs import FINISHED, RedisJobStore
 from service.settings import Settings
-from service.store import PREFIX, plan_key, terrain_key
+from service.store import PREFIX, decode_terrain, plan_key, terrain_key
 
 log = logging.getLogger("service.queue")
 
@@ -212,17 +212,14 @@ class _Worker:
         if data is None:
             raise TerrainGone(terrain_id)
         try:
-            meta, (heights, free) = codec.decode(data, codec.KIND_TERRAIN)
-            if meta.get("terrain_id") != terrain_id or heights.ndim != 2 or free.ndim != 3:
-                raise codec.CorruptValue("terrain value does not match its key")
-            if free.shape[:2] != heights.shape[::-1]:
-                raise codec.CorruptValue("heights and voxel grid disagree in shape")
-        except (codec.CorruptValue, ValueError) as exc:
+            stored = decode_terrain(terrain_id, data)
+        except codec.CorruptValue as exc:
             log.warning("corrupt terrain value for %s: %s", terrain_id, exc)
             raise TerrainGone(terrain_id) from exc
-        params: VoxelParams = params_of(meta)
-        terrain = VoxelTerrain(heights_m=np.array(heights), params=params, free=np.array(free))
-        loaded = (terrain, georeference_of(meta))
+        terrain = VoxelTerrain(
+            heights_m=np.array(stored.heights_m), params=params_of(stored.meta), free=np.array(stored.free)
+        )
+        loaded = (terrain, georeference_of(stored.meta))
         with self.lock:
             self.terrains[terrain_id] = loaded
             while len(self.terrains) > self.settings.worker_terrains:

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from service.deps import MetricsDep, PoolDep, StoreDep
+from service.deps import JobsDep, MetricsDep, PoolDep, StoreDep
 from service.schemas import Health, Ready
 from service.store import StoreUnavailable
 
@@ -20,21 +20,25 @@ async def healthz() -> dict:
 
 
 @router.get("/readyz", response_model=Ready, responses={503: {"model": Ready, "description": "Not ready."}})
-async def readyz(store: StoreDep, pool: PoolDep) -> JSONResponse:
-    """200 when the store answers and the worker pool is alive, 503 with the reason otherwise."""
+async def readyz(store: StoreDep, pool: PoolDep, jobs: JobsDep) -> JSONResponse:
+    """200 when the store (and the job broker, if any) answers and the worker pool is alive,
+    503 with the reason otherwise."""
     try:
         await store.ping()
         store_state = "up"
     except StoreUnavailable as exc:
         store_state = f"down: {exc}"
     pool_state = "up" if pool.alive() else "down"
-    ready = store_state == "up" and pool_state == "up"
+    jobs_state = await jobs.ping()
+    ready = store_state == "up" and pool_state == "up" and jobs_state == "up"
     body = {
         "status": "ready" if ready else "unready",
         "store": store_state,
         "store_kind": store.name,
         "pool": pool_state,
         "workers": pool.size,
+        "jobs": jobs_state,
+        "jobs_kind": jobs.mode,
     }
     return JSONResponse(body, status_code=200 if ready else 503)
 

@@ -738,3 +738,5 @@ class Ready(_Model):
     store_kind: str = Field(description="`redis` or `memory`.")
     pool: str = Field(description="`up` or `down`.")
     workers: int
+    jobs: str = Field("up", description="The job broker: `up` or `down: <reason>` (always `up` when local).")
+    jobs_kind: str = Field("local", description="`local` (the in-process pool) or `dramatiq` (a broker).")

@@ -48,6 +48,19 @@ class StoredTerrain:
     free: np.ndarray
 
 
+def decode_terrain(terrain_id: str, data: bytes) -> StoredTerrain:
+    """A terrain value read from the store; :class:`codec.CorruptValue` unless it is whole and its id's."""
+    try:
+        meta, (heights, free) = codec.decode(data, codec.KIND_TERRAIN)
+    except ValueError as exc:
+        raise codec.CorruptValue(str(exc)) from exc
+    if meta.get("terrain_id") != terrain_id or heights.ndim != 2 or free.ndim != 3:
+        raise codec.CorruptValue("terrain value does not match its key")
+    if free.shape[:2] != heights.shape[::-1]:
+        raise codec.CorruptValue("heights and voxel grid disagree in shape")
+    return StoredTerrain(meta=meta, heights_m=heights, free=free)
+
+
 class Store(abc.ABC):
     """Async key-value store of raw bytes, plus typed terrain/plan helpers."""
 
@@ -88,18 +101,13 @@ class Store(abc.ABC):
             self.on_lookup("terrain", "miss")
             return None
         try:
-            meta, arrays = codec.decode(data, codec.KIND_TERRAIN)
-            heights, free = arrays
-            if meta.get("terrain_id") != terrain_id or heights.ndim != 2 or free.ndim != 3:
-                raise codec.CorruptValue("terrain value does not match its key")
-            if free.shape[:2] != heights.shape[::-1]:
-                raise codec.CorruptValue("heights and voxel grid disagree in shape")
-        except (codec.CorruptValue, ValueError) as exc:
+            terrain = decode_terrain(terrain_id, data)
+        except codec.CorruptValue as exc:
             log.warning("corrupt terrain value for %s: %s (treated as a miss)", terrain_id, exc)
             self.on_lookup("terrain", "corrupt")
             return None
         self.on_lookup("terrain", "hit")
-        return StoredTerrain(meta=meta, heights_m=heights, free=free)
+        return terrain
 
     async def put_terrain(self, terrain: StoredTerrain, ttl_s: int | None = None) -> None:
         """Store a terrain under its id."""

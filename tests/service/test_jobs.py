@@ -357,3 +357,15 @@ def test_actor_gave_up_fails_the_job(flushed_redis, monkeypatch):
         and "unit 3" in rec["error"]["detail"]
     )
     broker.client.close()
+
+
+async def test_readyz_tells_whether_the_broker_answers(make_app, flushed_redis):
+    dead = await make_app("redis", broker_url=f"redis://127.0.0.1:{free_port()}/0")
+    r = await dead.client.get("/readyz")
+    assert r.status_code == 503
+    assert r.json()["jobs"].startswith("down") and r.json()["jobs_kind"] == "dramatiq"
+    live = await make_app("redis", broker_url=TEST_REDIS_URL)
+    r = await live.client.get("/readyz")
+    assert r.status_code == 200 and r.json()["jobs"] == "up"
+    local = await make_app("memory")
+    assert (await local.client.get("/readyz")).json()["jobs_kind"] == "local"
