@@ -6,7 +6,7 @@ searches share a column, see :meth:`Workspace.labels`) and one int32 that
 packs a generation stamp with the move that reached the voxel: 28 bytes.  The
 stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
-is a binary heap of (f, second key, track, node) rows with lazy deletion, kept
+is a binary heap of (f, second key, node) rows with lazy deletion, kept
 between searches and grown only when needed.
 """
 
@@ -54,57 +54,64 @@ def monotonic_s() -> float:
     return now
 
 
-#: Heap keys within this relative distance count as equal: sums of the same
-#: steps in another order, or f = g + h along a step where h is tight, differ
-#: only by rounding, and must not decide which of two tied voxels comes first.
-KEY_TIE = 1e-11
+#: Heap keys are rounded to a grid of about this much relative to the search's scale: sums of the same
+#: steps in another order, or f = g + h along a step where h is tight, differ only by rounding, and
+#: must not decide which of two tied voxels comes first.  Rounding once at the push keeps the heap's
+#: comparisons exact (and fast); a tolerance in every comparison cost 20 % of the search speed.
+KEY_GRID_BITS = 34
 
 
 @njit(cache=True, inline="always")
-def _entry_less(heap, a, b) -> bool:
-    # Rows are (f, second key, track, node), compared lexicographically, f and
-    # the second key up to rounding (KEY_TIE).  The track decides between
-    # otherwise equal entries, so a voxel always comes after every predecessor
-    # that ties with it on (f, second key): its parent among equal-cost paths
-    # is then chosen from all of them, whatever order the search ran in
-    # (model.md "Ties"; this is what lets one-to-many searches give each goal
-    # the single plan's path).  The node index last keeps every search
-    # deterministic.
-    fa = heap[a, 0]
-    fb = heap[b, 0]
-    tol = KEY_TIE * (abs(fa) + 1.0)
-    if fa < fb - tol:
-        return True
-    if fa > fb + tol:
-        return False
-    sa = heap[a, 1]
-    sb = heap[b, 1]
-    tol = KEY_TIE * (abs(sa) + 1.0)
-    if sa < sb - tol:
-        return True
-    if sa > sb + tol:
-        return False
-    if heap[a, 2] != heap[b, 2]:
-        return heap[a, 2] < heap[b, 2]
-    return heap[a, 3] < heap[b, 3]
+def _grid(scale):
+    """A power of two about 2**-KEY_GRID_BITS times ``scale`` (>= 1)."""
+    return 2.0 ** (np.floor(np.log2(max(scale, 1.0))) - KEY_GRID_BITS)
+
+
+@njit(cache=True, inline="always")
+def _snap(x, grid):
+    # grid is a power of two, so 1 / grid is exact and multiplying by it rounds nothing.
+    return np.floor(x * (1.0 / grid) + 0.5) * grid  # np.floor: stays a float (and inf stays inf)
+
+
+@njit(cache=True, inline="always")
+def _entry_less(heap, a, b, label, col_l) -> bool:
+    # Rows are (f, second key, node), compared lexicographically; f and the
+    # second key were rounded to the search's grid when pushed (KEY_GRID_BITS).
+    # Between otherwise equal entries the voxel's track decides (read from its
+    # label: such ties are rare, so the row need not carry it), so a voxel
+    # always comes after every predecessor that ties with it on (f, second
+    # key): its parent among equal-cost paths is then chosen from all of them,
+    # whatever order the search ran in (model.md "Ties"; this is what lets
+    # one-to-many searches give each goal the single plan's path).  The node
+    # index last keeps every search deterministic.
+    if heap[a, 0] != heap[b, 0]:
+        return heap[a, 0] < heap[b, 0]
+    if heap[a, 1] != heap[b, 1]:
+        return heap[a, 1] < heap[b, 1]
+    na = np.int64(heap[a, 2])
+    nb = np.int64(heap[b, 2])
+    la = label[na, col_l]
+    lb = label[nb, col_l]
+    if la != lb:
+        return la < lb
+    return na < nb
 
 
 @njit(cache=True, inline="always")
 def _swap(heap, a, b):
-    for c in range(4):
+    for c in range(3):
         heap[a, c], heap[b, c] = heap[b, c], heap[a, c]
 
 
 @njit(cache=True)
-def _heap_push(heap, size, f, second, track, node):
+def _heap_push(heap, size, f, second, node, label, col_l):
     i = size
     heap[i, 0] = f
     heap[i, 1] = second
-    heap[i, 2] = track
-    heap[i, 3] = node
+    heap[i, 2] = node
     while i > 0:
         parent = (i - 1) >> 1
-        if not _entry_less(heap, i, parent):
+        if not _entry_less(heap, i, parent, label, col_l):
             break
         _swap(heap, i, parent)
         i = parent
@@ -112,26 +119,26 @@ def _heap_push(heap, size, f, second, track, node):
 
 
 @njit(cache=True)
-def _sift_down(heap, size, i):
+def _sift_down(heap, size, i, label, col_l):
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and _entry_less(heap, child + 1, child):
+        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l):
             child += 1
-        if not _entry_less(heap, child, i):
+        if not _entry_less(heap, child, i, label, col_l):
             break
         _swap(heap, i, child)
         i = child
 
 
 @njit(cache=True)
-def _heap_pop(heap, size):
+def _heap_pop(heap, size, label, col_l):
     """Remove the root; return the new size.  The caller reads heap[0] first."""
     size -= 1
-    for c in range(4):
+    for c in range(3):
         heap[0, c] = heap[size, c]
-    _sift_down(heap, size, 0)
+    _sift_down(heap, size, 0, label, col_l)
     return size
 
 
@@ -225,15 +232,17 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     the stamp and parent move, or ``BLOCKED`` (see :class:`Workspace`);
     ``generation`` must be new for every search.
 
-    The open list is ordered by (f, second key, track, node).  The second key
-    is the track plus the straight-line distance to the goal, an admissible
-    and consistent heuristic for the track, so the search is A* on the
-    lexicographic cost (g, track): of the paths of equal cost it returns the
-    shortest track (model.md "Ties"), and among the many nodes of equal f it
-    expands those on the straight line first instead of sweeping the whole
-    plateau.  The track as third key puts every tied predecessor of a voxel
-    before it (see ``_entry_less``), so that among paths equal in (g, track)
-    the parent with the lower index wins whatever the search order.
+    The open list is ordered by (f, second key, track, node), f and the second
+    key rounded to a grid when pushed.  The second key is the track plus the
+    straight-line distance to the goal, an admissible and consistent heuristic
+    for the track, so the search is A* on the lexicographic cost (g, track):
+    of the paths of equal cost it returns the shortest track (model.md
+    "Ties"), and among the many nodes of equal f it expands those on the
+    straight line first instead of sweeping the whole plateau.  The rounding
+    makes keys that are equal but for rounding equal, and the track then puts
+    every tied predecessor of a voxel before it (see ``_entry_less``), so that
+    among paths equal in (g, track) the parent with the lower index wins
+    whatever the search order.
 
     Returns ``(status, expanded, infeasible_steps, heap, size, heap_peak,
     carry)``; the heap is returned because it may have grown, and ``carry`` is
@@ -264,35 +273,35 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     gk = goal % nz
 
     col_g, col_t, col_l = columns
+    # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
+    rx0, ry0, rz0 = (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell, (gk - start % nz) * dz
+    h0 = _heuristic(heuristic, rx0, ry0, rz0, 0.0, params, seg_start, seg_wind, strong_wind)
+    f_grid = _grid(h0 if h0 < math.inf else 1.0)
+    s_grid = _grid(math.sqrt(rx0 * rx0 + ry0 * ry0 + rz0 * rz0))
     if not resume:
         label[start, col_g] = 0.0
         label[start, col_t] = 0.0
         label[start, col_l] = 0.0
         meta[start] = (seen << MOVE_BITS) | NO_MOVE
-        h0 = _heuristic(heuristic, (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell,
-                        (gk - start % nz) * dz, 0.0, params, seg_start, seg_wind, strong_wind)
-        size = _heap_push(heap, 0, h0, 0.0, 0.0, start)  # the start's keys are never compared
+        size = _heap_push(heap, 0, h0, 0.0, start, label, col_l)  # the start's keys are never compared
     else:
         if (meta[goal] >> MOVE_BITS) == closed:
             return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
-        # Re-key the open list for the new goal; entries of closed voxels go, and
-        # so do those a better label has superseded (a voxel re-queued at equal
-        # track keeps both: harmless duplicates).
+        # Re-key the open list for the new goal; entries of closed voxels go.
         kept = 0
         for e in range(size):
-            node = np.int64(heap[e, 3])
-            if (meta[node] >> MOVE_BITS) == closed or heap[e, 2] != label[node, col_l]:
-                continue  # closed, or superseded by the entry of a better label
+            node = np.int64(heap[e, 2])
+            if (meta[node] >> MOVE_BITS) == closed:
+                continue
             f, second = _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns,
                              params, seg_start, seg_wind, strong_wind)
-            heap[kept, 0] = f
-            heap[kept, 1] = second
-            heap[kept, 2] = label[node, col_l]
-            heap[kept, 3] = node
+            heap[kept, 0] = _snap(f, f_grid)
+            heap[kept, 1] = _snap(second, s_grid)
+            heap[kept, 2] = node
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift_down(heap, size, e)
+            _sift_down(heap, size, e, label, col_l)
     peak = size
 
     while size > 0 or carry >= 0:
@@ -300,8 +309,8 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             node = carry  # the previous goal: closed when found, expanded now
             carry = -1
         else:
-            node = np.int64(heap[0, 3])
-            size = _heap_pop(heap, size)
+            node = np.int64(heap[0, 2])
+            size = _heap_pop(heap, size, label, col_l)
             node_meta = meta[node]
             if (node_meta >> MOVE_BITS) == closed:
                 continue  # a stale entry: the node was closed from a better one
@@ -372,10 +381,12 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             rz = (gk - nk) * dz
             h = _heuristic(heuristic, rx, ry, rz, t1, params, seg_start, seg_wind, strong_wind)
             if size == heap.shape[0]:
-                grown = np.empty((2 * size, 4), dtype=heap.dtype)
+                grown = np.empty((2 * size, 3), dtype=heap.dtype)
                 grown[:size] = heap[:size]
                 heap = grown
-            size = _heap_push(heap, size, g1 + h, _second_key(objective, l1, rx, ry, rz), l1, nb)
+            f1 = _snap(g1 + h, f_grid)
+            second = _snap(_second_key(objective, l1, rx, ry, rz), s_grid)
+            size = _heap_push(heap, size, f1, second, nb, label, col_l)
             if size > peak:
                 peak = size
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
@@ -421,7 +432,7 @@ class Workspace:
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
         self.generation = 0
-        self.heap = np.empty((self.INITIAL_HEAP, 4), dtype=np.float64)
+        self.heap = np.empty((self.INITIAL_HEAP, 3), dtype=np.float64)
 
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.

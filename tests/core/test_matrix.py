@@ -8,6 +8,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+import core.matrix as matrix_module
 from core import (
     GoalBlocked,
     NoPath,
@@ -163,6 +164,36 @@ def test_a_full_matrix_on_the_paper_terrain(paper_terrain, options):
         one_to_many_expanded += row.expanded
         pairwise_expanded += plan_many(paper_terrain, start, points, CHANGING, options, "pairwise").expanded
     assert one_to_many_expanded < pairwise_expanded
+
+
+#: Points of the paper terrain where a search order that decides ties by rounding gave a row another of
+#: the equal-cost paths than the single plan (found by a random sweep; see docs/fleet.md).
+TIE_TRAPS = [
+    [(2, 20, 11), (10, 18, 7), (5, 6, 14), (0, 6, 20), (18, 4, 12), (1, 6, 3), (1, 9, 5), (18, 12, 17)],
+    [(11, 12, 18), (19, 1, 12), (6, 13, 14), (1, 3, 13), (4, 8, 15), (10, 12, 20), (14, 2, 3), (19, 18, 16)],
+]
+
+
+@pytest.mark.parametrize("points", TIE_TRAPS)
+@pytest.mark.parametrize(
+    "options",
+    [
+        PlanOptions(),
+        PlanOptions(objective="distance"),
+        PlanOptions(
+            neighborhood="full26", lambda1=0.3, lambda2=0.7, heuristic="admissible", wind_cost="energy_scaled"
+        ),
+    ],
+    ids=["classic", "distance", "admissible-full26"],
+)
+def test_ties_do_not_depend_on_the_search_order(paper_terrain, points, options, monkeypatch):
+    """Every goal resumes the same search here (no fresh restarts), the order that tests the tie rule
+    hardest: without the keys rounded to a grid and the track as a tie key, some of these rows differ
+    from the single plans."""
+    monkeypatch.setattr(matrix_module, "RESUME_OPEN_PER_EXPANSION", float("inf"))
+    for start in points:
+        row = plan_many(paper_terrain, start, points, CHANGING, options)
+        _assert_row_equals_single_plans(paper_terrain, start, points, CHANGING, options, row)
 
 
 def test_forward17_runs_one_search_per_main_axis(paper_terrain):
