@@ -10,8 +10,9 @@ from pydantic import ValidationError
 
 from service import units
 from service.errors import ApiError, validation_problem
+from service.jobs import run_units_locally
 from service.planning import PlanService
-from service.schemas import BatchRequest, MatrixRequest, PlanRequest
+from service.schemas import BatchRequest, MatrixRequest, PlanRequest, SearchFields
 from service.settings import Settings
 from service.terrains import TerrainService
 
@@ -34,8 +35,6 @@ class FleetService:
         self._jobs, self._settings = jobs, settings
 
     async def _run(self, terrain_id: str, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        from service.jobs import run_units_locally  # noqa: PLC0415 - jobs imports this module's neighbours
-
         return await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
 
     # ------------------------------------------------------------------------------------- batch
@@ -117,11 +116,7 @@ class FleetService:
             raise _too_large(
                 f"the number of pairs ({len(sources)} x {len(destinations)})", pairs, limit, setting
             )
-        fields = req.model_dump(
-            include=set(type(req).model_fields)
-            - {"terrain_id", "points", "sources", "destinations", "method", "run_async"}
-        )
-        task = self._plans.task_fields(fields)
+        task = self._plans.task_fields(req.model_dump(include=set(SearchFields.model_fields)))
         targets = [p.model_dump(exclude_none=True) for p in destinations]
         return [
             units.matrix_row_unit(row, p.model_dump(exclude_none=True), targets, task, req.method)

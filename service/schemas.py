@@ -629,7 +629,9 @@ class MatrixOut(_Model):
     length_m: list[list[float | None]]
     unreachable: list[UnreachableOut]
     expanded: int = Field(description="Expansions of all searches.")
-    elapsed_ms: float = Field(description="Wall time of the whole matrix, milliseconds.")
+    elapsed_ms: float = Field(
+        description="Wall time of the synchronous call, milliseconds; for a job, its rows' times summed."
+    )
 
 
 # ------------------------------------------------------------------------------------------ wind estimate
