@@ -618,8 +618,8 @@ class MatrixOut(_Model):
     """Matrices with a row per source and a column per destination; null where a pair has no path."""
 
     terrain_id: str
-    method: Literal["one_to_many", "pairwise", "mixed"] = Field(
-        description="How the rows ran: one-to-many searches, one search per pair, or some of each."
+    method: Literal["one_to_many", "pairwise"] = Field(
+        description="How the rows ran: one-to-many searches (where exact), or one search per pair."
     )
     searches: int = Field(description="Kernel searches run.")
     sources: list[PointOut | None] = Field(description="Each source as snapped; null off the grid.")

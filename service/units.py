@@ -189,7 +189,8 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
         }
     if kind == "matrix":
         methods = {r["method"] for r in results if r["searches"]}
-        method = methods.pop() if len(methods) == 1 else ("mixed" if methods else "pairwise")
+        # Every row has the same options, so the same method (api.md names two).
+        method = "one_to_many" if "one_to_many" in methods else "pairwise"
         unreachable = [{"source": r["row"], **u} for r in results for u in r["unreachable"]]
         return {
             "terrain_id": context["terrain_id"],

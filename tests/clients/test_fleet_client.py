@@ -398,7 +398,7 @@ def test_live_matrix_cells_equal_single_plans(live) -> None:
     points = [(0, 5, 6), (20, 17, 17), (4, 4, 7), (0, 5, 0)]
     fields = {"wind": "0:1,1,1;20:-1,1,0", "objective": "time", "neighborhood": "full26"}
     m = c.matrix(tid, points, **fields)
-    assert m["method"] in ("one_to_many", "pairwise", "mixed") and m["searches"] >= 1
+    assert m["method"] in ("one_to_many", "pairwise") and m["searches"] >= 1
     for s, src in enumerate(points):
         for d, dst in enumerate(points):
             if 3 in (s, d):

@@ -188,7 +188,7 @@ class Health(TypedDict, total=False):
 
 # -- many transits (docs/fleet.md) ------------------------------------------------------------------
 JobState = Literal["queued", "running", "done", "failed", "cancelled"]
-MatrixMethod = Literal["one_to_many", "pairwise", "mixed"]
+MatrixMethod = Literal["one_to_many", "pairwise"]
 
 
 class BatchResult(TypedDict, total=False):
