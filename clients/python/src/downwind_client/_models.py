@@ -191,24 +191,13 @@ JobState = Literal["queued", "running", "done", "failed", "cancelled"]
 MatrixMethod = Literal["one_to_many", "pairwise"]
 
 
-class BatchResult(TypedDict, total=False):
+class BatchResult(Plan, total=False):
     """One slot of a batch's ``results``: ``id`` and ``ok``, then a plan (``ok: True``; with
     ``detail: "summary"`` only ``plan_id``, ``metrics``, ``search``) or a problem's fields
     (``ok: False``: ``type``, ``title``, ``status``, ``code``, ``detail``, maybe ``errors``)."""
 
     id: str
     ok: bool
-    # a plan (see Plan)
-    plan_id: str
-    terrain_id: str
-    objective: str
-    path: str
-    start: PointOut
-    goal: PointOut
-    metrics: Metrics
-    waypoints: list[Waypoint]
-    search: SearchInfo
-    classic: Classic | None
     # a problem
     type: str
     title: str
