@@ -9,6 +9,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import httpx
 import pytest
 from PIL import Image
 
@@ -27,11 +28,11 @@ def downwind(url: str, *args: str, check: bool = True) -> subprocess.CompletedPr
     return proc
 
 
-
 def upload_paper_terrain(service_url: str) -> str:
     """``downwind terrain upload`` of the bundled paper terrain; its id."""
     proc = downwind(service_url, "terrain", "upload", str(CURL_DIR / "terrain-paper-21.json"))
     return json.loads(proc.stdout)["terrain_id"]
+
 
 def test_upload_plan_plot(service_url: str, tmp_path: Path) -> None:
     up = downwind(service_url, "terrain", "upload", str(CURL_DIR / "terrain-paper-21.json"))
@@ -206,6 +207,47 @@ def test_curl_scripts(service_url: str) -> None:
     assert json.loads(est.stdout)["series"]["samples"][0]["vector_mps"] == pytest.approx([1.0, 0.5, 0.0])
     bad = _sh("plan-variable-wind.sh", "t_missing", url=service_url)
     assert bad.returncode != 0 and json.loads(bad.stdout)["code"] == "terrain_not_found"
+
+    # The fleet scripts: every matrix cell and the async batch's results are the single plans'.
+    matrix_body = json.loads((CURL_DIR / "matrix.json").read_text())
+    proc = _sh("matrix.sh", tid, url=service_url)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["method"] == "one_to_many"
+    points = matrix_body["points"]
+    with httpx.Client(base_url=service_url, timeout=60) as c:
+        for i, a in enumerate(points):
+            for j, b in enumerate(points):
+                single = c.post(
+                    "/v1/plans",
+                    json={
+                        "terrain_id": tid,
+                        "start": a,
+                        "goal": b,
+                        "wind": matrix_body["wind"],
+                        "objective": "time",
+                    },
+                ).json()
+                assert m["flight_time_s"][i][j] == single["metrics"]["flight_time_s"], (i, j)
+        proc = _sh("batch-job.sh", tid, url=service_url)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        job = json.loads(proc.stdout)
+        assert job["state"] == "done" and job["progress"] == {"done": 3, "total": 3}
+        results = job["result"]["results"]
+        assert [r["id"] for r in results] == ["plot4->plot19", "plot0->plot20", "blocked"]
+        assert results[2]["ok"] is False and results[2]["code"] == "start_blocked"
+        batch_body = json.loads((CURL_DIR / "batch.json").read_text())
+        first = batch_body["items"][0]
+        single = c.post(
+            "/v1/plans",
+            json={
+                "terrain_id": tid,
+                "start": first["start"],
+                "goal": first["goal"],
+                **batch_body["defaults"],
+            },
+        ).json()
+        assert results[0]["metrics"] == single["metrics"]
 
 
 def test_geojson_out(service_url: str, tmp_path: Path) -> None:
