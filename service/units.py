@@ -92,16 +92,16 @@ def execute_unit(
 def _execute_plan(
     unit: dict[str, Any], terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None
 ) -> tuple[dict[str, Any], dict[str, bytes]]:
-    from service.worker import plan_on  # the worker module imports this one
+    from service.worker import plan_body  # the worker module imports this one
 
     head = {"id": unit["id"]}
     if unit["problem"] is not None:
         return {**head, "ok": False, **unit["problem"]}, {}
-    status, result = plan_on(terrain, terrain_id, georef, unit["plan_id"], unit["request"])
+    status, result = plan_body(terrain, terrain_id, georef, unit["plan_id"], unit["request"])
     if status == "error":
         return {**head, "ok": False, **problem_body(result)}, {}
-    body, _elapsed_ms, _expanded = result
-    plan = json.loads(body)
+    plan, _elapsed_ms, _expanded = result
+    body = json.dumps(plan, separators=(",", ":"), allow_nan=False).encode()
     if unit["detail"] == "summary":
         out = {k: plan[k] for k in ("plan_id", "metrics", "search")}
     else:

@@ -165,6 +165,17 @@ def plan_on(
     terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
 ) -> tuple[str, Any]:
     """Plan one request on a terrain already in this process; returns as :func:`run_plan`."""
+    status, result = plan_body(terrain, terrain_id, georef, plan_id, request)
+    if status == "error":
+        return status, result
+    body, elapsed_ms, expanded = result
+    return "ok", (json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), elapsed_ms, expanded)
+
+
+def plan_body(
+    terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
+) -> tuple[str, Any]:
+    """As :func:`plan_on`, with the response body as a dict (for callers that embed it)."""
     try:
         start, start_m = snap(terrain, georef, request["start"], "start")
         goal, goal_m = snap(terrain, georef, request["goal"], "goal")
@@ -189,8 +200,7 @@ def plan_on(
         requested_goal_m=goal_m,
         georef=georef,
     )
-    data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
-    return "ok", (data, result.search.elapsed_ms, result.search.expanded)
+    return "ok", (body, result.search.elapsed_ms, result.search.expanded)
 
 
 def run_unit(ref: TerrainRef, unit: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes]]:
