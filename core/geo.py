@@ -359,6 +359,7 @@ def _check_cells(nx: int, ny: int, max_cells: int, what: str) -> None:
             f"{what} is {nx} x {ny} = {nx * ny} cells, over the limit of {max_cells}",
             limit=max_cells,
             actual=nx * ny,
+            unit="cells",
         )
 
 
@@ -433,7 +434,10 @@ def read_dem(
         raise InvalidRequest("the DEM must be given as bytes")
     if len(data) > max_bytes:
         raise TooLarge(
-            f"the file is {len(data)} bytes, over the limit of {max_bytes}", limit=max_bytes, actual=len(data)
+            f"the file is {len(data)} bytes, over the limit of {max_bytes}",
+            limit=max_bytes,
+            actual=len(data),
+            unit="bytes",
         )
     if len(data) == 0:
         raise InvalidRaster("the file is empty")

@@ -27,6 +27,21 @@ MAX_TELEMETRY_SPEED_MPS = 1000.0
 MAX_SEGMENTS = 200_000
 
 
+def wind_vector_from(speed_mps: float, from_deg: float) -> tuple[float, float, float]:
+    """The planning-frame wind vector (east, north, up; m/s) of a wind given as forecasts give it.
+
+    ``from_deg`` is the direction the wind comes from, in degrees clockwise
+    from north (meteorological convention), and ``speed_mps`` its horizontal
+    speed: the air moves toward ``from_deg + 180``.  270 (from the west) gives
+    ``(speed, 0, 0)``.  Components are rounded to 1e-12 m/s so that the
+    cardinal directions give exact zeros instead of sin/cos rounding residue.
+    """
+    theta = math.radians(float(from_deg))
+    east = round(-float(speed_mps) * math.sin(theta), 12) + 0.0  # + 0.0: no "-0.0"
+    north = round(-float(speed_mps) * math.cos(theta), 12) + 0.0
+    return east, north, 0.0
+
+
 @dataclass(frozen=True)
 class WindSeries:
     """Wind samples ``vectors_mps[n] = [wx, wy, wz]`` (east, north, up; m/s)

@@ -101,6 +101,20 @@ class ApiError(Exception):
         return out
 
 
+def too_large(
+    what: str, value: int, unit: str, limit: int, setting: str, *, advice: str = "", **extra: Any
+) -> ApiError:
+    """413 ``too_large`` naming the setting that sets the limit, its value and the request's value.
+
+    ``what`` says what was counted, ``unit`` in what: ``too_large("this voxel grid (413 x 301 x 400)
+    needs", 49703360, "voxels", 20000000, "DOWNWIND_MAX_TERRAIN_VOXELS")`` reads
+    ``DOWNWIND_MAX_TERRAIN_VOXELS = 20000000; this voxel grid (413 x 301 x 400) needs 49,703,360
+    voxels``.  ``advice`` may follow (how to stay within the limit).
+    """
+    detail = f"{setting} = {limit}; {what} {value:,} {unit}" + (f". {advice}" if advice else "")
+    return ApiError("too_large", detail, limit=limit, value=value, setting=setting, **extra)
+
+
 def unavailable(detail: str, retry_after_s: int) -> ApiError:
     """503 ``unavailable`` with ``Retry-After``: a store or a worker failed, not the request."""
     return ApiError("unavailable", detail, headers={"Retry-After": str(retry_after_s)})

@@ -9,18 +9,12 @@ from typing import Any
 from pydantic import ValidationError
 
 from service import units
-from service.errors import ApiError, validation_problem
+from service.errors import ApiError, too_large, validation_problem
 from service.jobs import run_units_locally
 from service.planning import PlanService
 from service.schemas import BatchRequest, MatrixRequest, PlanRequest, SearchFields
 from service.settings import Settings
 from service.terrains import TerrainService
-
-
-def _too_large(what: str, value: int, limit: int, setting: str) -> ApiError:
-    return ApiError(
-        "too_large", f"{what} is {value}, over the limit of {limit} ({setting})", limit=limit, value=value
-    )
 
 
 class FleetService:
@@ -48,7 +42,7 @@ class FleetService:
             else (s.batch_max_items, "DOWNWIND_BATCH_MAX_ITEMS")
         )
         if len(req.items) > limit:
-            raise _too_large("the number of items", len(req.items), limit, setting)
+            raise too_large("this batch has", len(req.items), "items", limit, setting)
         seen: dict[str, int] = {}
         for n, item in enumerate(req.items):
             if item.id in seen:
@@ -113,8 +107,12 @@ class FleetService:
         )
         pairs = len(sources) * len(destinations)
         if pairs > limit:
-            raise _too_large(
-                f"the number of pairs ({len(sources)} x {len(destinations)})", pairs, limit, setting
+            raise too_large(
+                f"this matrix ({len(sources)} sources x {len(destinations)} destinations) has",
+                pairs,
+                "pairs",
+                limit,
+                setting,
             )
         task = self._plans.task_fields(req.model_dump(include=set(SearchFields.model_fields)))
         targets = [p.model_dump(exclude_none=True) for p in destinations]

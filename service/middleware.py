@@ -9,7 +9,7 @@ import re
 import time
 import uuid
 
-from service.errors import PROBLEM_JSON, ApiError
+from service.errors import PROBLEM_JSON, ApiError, too_large
 from service.metrics import Metrics
 from service.uploads import FORM_SLACK_BYTES
 
@@ -46,9 +46,12 @@ class ServiceMiddleware:
         self.max_body_bytes = max_body_bytes
         self.max_multipart_bytes = max(max_body_bytes, (max_upload_bytes or 0) + FORM_SLACK_BYTES)
 
-    def _limit(self, headers: dict) -> int:
+    def _limit(self, headers: dict) -> tuple[int, str]:
+        """The body limit for this request's content type, in bytes, and the setting behind it."""
         ctype = headers.get(b"content-type", b"").lower()
-        return self.max_multipart_bytes if ctype.startswith(b"multipart/form-data") else self.max_body_bytes
+        if ctype.startswith(b"multipart/form-data") and self.max_multipart_bytes > self.max_body_bytes:
+            return self.max_multipart_bytes, "DOWNWIND_MAX_UPLOAD_BYTES (+ 1 MiB for the form fields)"
+        return self.max_body_bytes, "DOWNWIND_MAX_BODY_BYTES"
 
     async def __call__(self, scope, receive, send) -> None:
         if scope["type"] != "http":
@@ -88,7 +91,7 @@ class ServiceMiddleware:
             log.info("%s %s %d %.1fms", scope["method"], scope["path"], status, elapsed * 1000)
             request_id_var.reset(token)
 
-    def _too_large(self, headers: dict, limit: int) -> ApiError | None:
+    def _too_large(self, headers: dict, limit: tuple[int, str]) -> ApiError | None:
         length = headers.get(b"content-length")
         if length is None:
             return None
@@ -96,18 +99,16 @@ class ServiceMiddleware:
             n = int(length)
         except ValueError:
             return None
-        return self._error(n, limit) if n > limit else None
+        return self._error(n, limit) if n > limit[0] else None
 
     @staticmethod
-    def _error(n: int | None, limit: int) -> ApiError:
-        what = f"{n} bytes" if n is not None else "more bytes"
-        return ApiError(
-            "too_large",
-            f"the request body has {what}, over the limit of {limit} bytes",
-            limit=limit,
-        )
+    def _error(n: int | None, limit: tuple[int, str]) -> ApiError:
+        size, setting = limit
+        if n is None:  # a chunked body that ran past the limit
+            return too_large("the request body has more than", size, "bytes", size, setting)
+        return too_large("the request body has", n, "bytes", size, setting)
 
-    async def _buffer(self, receive, limit: int):
+    async def _buffer(self, receive, limit: tuple[int, str]):
         """Read the whole body (bounded), then replay it: a chunked body over the limit never
         reaches a route."""
         chunks, total = [], 0
@@ -117,7 +118,7 @@ class ServiceMiddleware:
                 chunks.append(message)  # disconnect: replay as is
                 break
             total += len(message.get("body", b""))
-            if total > limit:
+            if total > limit[0]:
                 return self._error(None, limit), receive
             chunks.append(message)
             if not message.get("more_body", False):

@@ -11,7 +11,7 @@ from collections import OrderedDict
 
 from core.exports import export_plan
 from service import worker
-from service.errors import ApiError, unavailable
+from service.errors import ApiError, too_large, unavailable
 from service.metrics import Metrics
 from service.pool import Overloaded, PlannerPool, WorkerDied
 from service.schemas import PlanRequest
@@ -45,12 +45,7 @@ class PlanService:
         s = self._settings
         samples = len(fields["wind"]["samples"]) if fields.get("wind") else 0
         if samples > s.max_wind_samples:
-            raise ApiError(
-                "too_large",
-                f"the wind has {samples} samples, over the limit of {s.max_wind_samples}",
-                limit=s.max_wind_samples,
-                value=samples,
-            )
+            raise too_large("the wind has", samples, "samples", s.max_wind_samples, "DOWNWIND_MAX_WIND_SAMPLES")
         task = dict(fields)
         # The server's caps bound every search, whatever the request asks (enforced inside the kernel).
         task["deadline_s"] = min(fields.get("deadline_s") or s.default_deadline_s, s.max_deadline_s)

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends
 from core import estimate_wind_ned, mean_wind_series, ned_to_planning
 from service import formatter
 from service.deps import SettingsDep, require_api_key
-from service.errors import ApiError
+from service.errors import too_large
 from service.responses import problems
 from service.schemas import WindEstimateOut, WindEstimateRequest
 
@@ -35,9 +35,11 @@ def estimate(body: WindEstimateRequest) -> dict:
 async def estimate_wind(body: WindEstimateRequest, settings: SettingsDep) -> dict:
     """Estimate the wind from GPS and air-relative velocities and attitude."""
     if len(body.samples) > settings.max_telemetry_samples:
-        raise ApiError(
-            "too_large",
-            f"{len(body.samples)} telemetry samples, over the limit of {settings.max_telemetry_samples}",
-            limit=settings.max_telemetry_samples,
+        raise too_large(
+            "this estimate has",
+            len(body.samples),
+            "telemetry samples",
+            settings.max_telemetry_samples,
+            "DOWNWIND_MAX_TELEMETRY_SAMPLES",
         )
     return await asyncio.to_thread(estimate, body)

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.geo import RESAMPLING_METHODS
+from core.wind import wind_vector_from
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
@@ -42,6 +43,11 @@ PAPER_VARIABLE = {
     "weights": {"lambda1": 0.4, "lambda2": 0.6},
     "compare_classic": True,
 }
+
+
+#: The ceiling above ground of a DEM's voxels when the caller gives none, metres: the common legal
+#: limit for UAVs (EU Regulation 2019/947 open category; FAA Part 107: 400 ft).
+DEM_MAX_AGL_M = 120.0
 
 
 class _Model(BaseModel):
@@ -176,13 +182,20 @@ class TerrainUploadForm(_Model):
         description="CRS of a file that has none (EPSG code, WKT or PROJ string), e.g. `EPSG:4326`.",
     )
     dz_m: Finite = Field(10.0, ge=0.01, le=10_000, description="Vertical voxel size, metres.")
-    z_max_m: Finite = Field(
-        200.0, gt=0, le=100_000, description="Ceiling above the datum, metres; levels 0..floor(z_max_m/dz_m)."
+    z_max_m: Finite | None = Field(
+        None,
+        gt=0,
+        le=100_000,
+        description="Ceiling above the datum, metres; levels 0..floor(z_max_m/dz_m). Default: the highest "
+        "ground plus `max_agl_m`, so that the grid reaches every voxel the aircraft may use.",
     )
     clearance_m: Finite = Field(10.0, ge=0, le=100_000, description="Clearance above the terrain, metres.")
     side_rule: Literal["paper", "max8"] = Field("paper", description="As for a JSON height field.")
-    max_agl_m: Finite | None = Field(
-        None, gt=0, le=100_000, description="Optional ceiling above ground level, metres."
+    max_agl_m: Finite = Field(
+        DEM_MAX_AGL_M,
+        gt=0,
+        le=100_000,
+        description="Ceiling above ground level, metres (default 120 m, a common legal ceiling for UAVs).",
     )
     nofly: NoFlyList | None = Field(
         None, description="No-fly volumes, as a JSON array (a string form field) of NoFlyVolume objects."
@@ -271,10 +284,42 @@ class TerrainHeightsOut(_Model):
 
 
 class WindSample(_Model):
-    """The wind from ``t_s`` on."""
+    """The wind from ``t_s`` on: either ``vector_mps``, or ``speed_mps`` and ``from_deg`` as forecasts give it."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [{"t_s": 0, "vector_mps": [5, 0, 0]}, {"t_s": 0, "speed_mps": 5, "from_deg": 270}]
+        },
+    )
 
     t_s: Finite = Field(ge=0, description="Seconds since departure.")
-    vector_mps: Vec3 = Field(description="Wind [wx, wy, wz] in m/s: east, north, up (where it blows to).")
+    vector_mps: Vec3 | None = Field(
+        None,
+        description="Wind [east, north, up] in m/s, the direction the air moves TO: [5, 0, 0] blows "
+        "from the west toward the east.",
+    )
+    speed_mps: Finite | None = Field(None, ge=0, le=200, description="Horizontal wind speed, m/s.")
+    from_deg: Finite | None = Field(
+        None,
+        ge=-360,
+        le=360,
+        description="Direction the wind comes FROM, degrees clockwise from north (meteorological): "
+        "270 = from the west = `vector_mps` [speed, 0, 0].",
+    )
+
+    @model_validator(mode="after")
+    def _one_form(self) -> WindSample:
+        forecast = (self.speed_mps is not None, self.from_deg is not None)
+        if self.vector_mps is not None:
+            if any(forecast):
+                raise ValueError("give either vector_mps, or speed_mps and from_deg, not both")
+        elif not all(forecast):
+            raise ValueError("a wind sample needs vector_mps, or both speed_mps and from_deg")
+        else:
+            self.vector_mps = list(wind_vector_from(self.speed_mps, self.from_deg))
+        return self
 
 
 class WindIn(_Model):
@@ -355,9 +400,10 @@ class SearchFields(_Model):
 
     wind: WindIn | None = Field(None, description="Wind over time; none means calm.")
     objective: Literal["weighted", "time", "distance"] = Field(
-        "weighted",
-        description="`weighted` (the paper's G + H), `time` (least flight time) or "
-        "`distance` (shortest track).",
+        "time",
+        description="`time` (the exact least flight time under the wind; at constant airspeed the "
+        "least energy too, paper Eq. 16), `weighted` (the paper's G + H with λ) or `distance` "
+        "(shortest track).",
     )
     weights: Weights = Field(default_factory=Weights)
     heuristic: Literal["paper", "admissible"] = Field(
@@ -401,7 +447,7 @@ class _Transit(_Model):
 
 
 class PlanRequest(PlanFields, _Transit):  # this base order puts terrain_id, start and goal first
-    """A transit to plan.  Only `terrain_id`, `start` and `goal` are required; defaults are the paper's."""
+    """A transit to plan.  Only `start` and `goal` are required (and `terrain_id` unless the service has a region); the objective defaults to `time`, the other defaults are the paper's."""
 
     model_config = ConfigDict(
         extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}

@@ -20,11 +20,11 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from core import VoxelParams, voxelise
-from core.geo import Georeference, read_dem
+from core.geo import Georeference, TooLarge, read_dem
 from core.nofly import canonical_volumes, nofly_mask
 from core.terrain import as_height_field
 from service import formatter
-from service.errors import ApiError, unavailable
+from service.errors import ApiError, too_large, unavailable
 from service.metrics import Metrics
 from service.schemas import TerrainCreate, TerrainUploadForm
 from service.settings import Settings
@@ -173,11 +173,9 @@ class TerrainService:
         """413 ``too_large`` for a height field or voxel grid over the configured limits."""
         s = self._settings
         if nx * ny > s.max_terrain_cells:
-            raise ApiError(
-                "too_large",
-                f"the height field has {nx}x{ny} = {nx * ny} cells, over the limit of {s.max_terrain_cells}",
-                limit=s.max_terrain_cells,
-                value=nx * ny,
+            raise too_large(
+                f"this height field ({nx} x {ny}) has", nx * ny, "cells", s.max_terrain_cells,
+                "DOWNWIND_MAX_TERRAIN_CELLS",
             )
         try:
             nz = params.nz
@@ -185,12 +183,9 @@ class TerrainService:
             nz = s.max_terrain_voxels + 1
         voxels = nx * ny * nz
         if voxels > s.max_terrain_voxels:
-            raise ApiError(
-                "too_large",
-                f"the voxel grid would have {nx}x{ny}x{nz} = {voxels} voxels, "
-                f"over the limit of {s.max_terrain_voxels}",
-                limit=s.max_terrain_voxels,
-                value=voxels,
+            raise too_large(
+                f"this voxel grid ({nx} x {ny} x {nz}) needs", voxels, "voxels", s.max_terrain_voxels,
+                "DOWNWIND_MAX_TERRAIN_VOXELS",
             )
 
     async def create(
@@ -283,34 +278,52 @@ class TerrainService:
         """Read an uploaded GeoTIFF or ESRI ASCII grid (:func:`core.geo.read_dem`) and create its terrain.
 
         The cell and voxel limits apply to the raster's declared size, before
-        its pixels are read: the voxel limit becomes a cell limit through the
-        number of levels, which the parameters fix before any pixel is known.
+        its pixels are read: with a ``z_max_m`` the voxel limit becomes a cell
+        limit through the number of levels.  Without one the ceiling is the
+        highest ground plus ``max_agl_m``, known once the heights are read, and
+        the voxel limit is checked then.
         """
         s = self._settings
         params = VoxelParams(
             cell_m=form.cell_m or 1.0,  # replaced by the DEM's cell below; validates the other fields now
             dz_m=form.dz_m,
-            z_max_m=form.z_max_m,
+            z_max_m=form.z_max_m or form.max_agl_m,  # the real ceiling is set below once the heights are known
             clearance_m=form.clearance_m,
             side_rule=form.side_rule,
             max_agl_m=form.max_agl_m,
         )
         params.validate()
+        max_cells, cells_setting = s.max_terrain_cells, "DOWNWIND_MAX_TERRAIN_CELLS"
+        if form.z_max_m is not None:
+            try:
+                nz = params.nz
+            except OverflowError:
+                nz = s.max_terrain_voxels + 1
+            if s.max_terrain_voxels // max(1, nz) < max_cells:
+                max_cells = max(1, s.max_terrain_voxels // max(1, nz))
+                cells_setting = f"DOWNWIND_MAX_TERRAIN_VOXELS / {nz} levels"
         try:
-            nz = params.nz
-        except OverflowError:
-            nz = s.max_terrain_voxels + 1
-        max_cells = max(1, min(s.max_terrain_cells, s.max_terrain_voxels // max(1, nz)))
-        grid = await asyncio.to_thread(
-            read_dem,
-            data,
-            cell_m=form.cell_m,
-            resampling=form.resampling,
-            crs=form.crs,
-            max_bytes=s.max_upload_bytes,
-            max_cells=max_cells,
-        )
+            grid = await asyncio.to_thread(
+                read_dem,
+                data,
+                cell_m=form.cell_m,
+                resampling=form.resampling,
+                crs=form.crs,
+                max_bytes=s.max_upload_bytes,
+                max_cells=max_cells,
+            )
+        except TooLarge as exc:
+            bytes_over = exc.figures.get("unit") == "bytes"
+            raise too_large(
+                "this DEM has" if bytes_over else "this DEM's grid has",
+                int(exc.figures["actual"]),
+                "bytes" if bytes_over else "cells",
+                int(exc.figures["limit"]),
+                "DOWNWIND_MAX_UPLOAD_BYTES" if bytes_over else cells_setting,
+            ) from exc
         params = replace(params, cell_m=grid.cell_m)
+        if form.z_max_m is None:
+            params = replace(params, z_max_m=float(np.nanmax(grid.heights_m)) + form.max_agl_m)
         volumes = None if form.nofly is None else [v.model_dump() for v in form.nofly]
         georef = grid.georeference
         if georef.crs is None and georef.origin_xy == (0.0, 0.0):

@@ -16,8 +16,11 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from starlette.datastructures import UploadFile
 
-from service.errors import ApiError
+from service.errors import too_large
 from service.schemas import TerrainCreate, TerrainUploadForm
+
+#: The setting that caps a DEM file's size.
+UPLOAD_SETTING = "DOWNWIND_MAX_UPLOAD_BYTES"
 
 #: Read the uploaded file in pieces of this size, so the cap is checked as it streams.
 _CHUNK = 1024 * 1024
@@ -64,12 +67,7 @@ async def _read_capped(upload: UploadFile, max_bytes: int) -> bytes:
             return b"".join(chunks)
         total += len(chunk)
         if total > max_bytes:
-            raise ApiError(
-                "too_large",
-                f"the uploaded file has more than {max_bytes} bytes, over the limit of {max_bytes} "
-                "(DOWNWIND_MAX_UPLOAD_BYTES)",
-                limit=max_bytes,
-            )
+            raise too_large("the uploaded file has more than", max_bytes, "bytes", max_bytes, UPLOAD_SETTING)
         chunks.append(chunk)
 
 
@@ -91,12 +89,7 @@ async def dem_upload(request: Request, max_bytes: int) -> tuple[bytes, TerrainUp
         else:  # sent as a plain field: its text is the file
             data = upload.encode()
             if len(data) > max_bytes:
-                raise ApiError(
-                    "too_large",
-                    f"the file is {len(data)} bytes, over the limit of {max_bytes}",
-                    limit=max_bytes,
-                    value=len(data),
-                )
+                raise too_large("the file has", len(data), "bytes", max_bytes, UPLOAD_SETTING)
         fields: dict[str, Any] = {}
         for key, value in form.multi_items():
             if key == "file":

@@ -85,8 +85,24 @@ def test_plan_arguments_parse() -> None:
         ]
     )
     assert args.start == [0, 5, 6] and args.goal == [20, 17, 17]
-    assert args.wind == [(0.0, [1.0, 1.0, 1.0]), (20.0, [-1.0, 1.0, 0.0])]
+    assert args.wind == [{"t_s": 0.0, "vector_mps": [1.0, 1.0, 1.0]}, {"t_s": 20.0, "vector_mps": [-1.0, 1.0, 0.0]}]
     assert args.lambdas == (0.6, 0.4) and args.compare_classic
+
+
+def test_region_plan_arguments_parse() -> None:
+    """A plan on the region: lon/lat points at an altitude above the ground, a forecast-style wind."""
+    args = cli.build_parser().parse_args(
+        ["plan", "--from", "8.54,47.37", "--to", "8.6,47.4", "--alt", "40", "--wind", "0:5@270;600:8@250"]
+    )
+    assert args.terrain is None and args.from_lonlat == [8.54, 47.37] and args.to_lonlat == [8.6, 47.4]
+    assert args.alt == 40 and args.alt_ref == "agl"
+    assert args.wind == [
+        {"t_s": 0.0, "speed_mps": 5.0, "from_deg": 270.0},
+        {"t_s": 600.0, "speed_mps": 8.0, "from_deg": 250.0},
+    ]
+    for bad in (["--from", "200,47", "--to", "8,47"], ["--from", "8", "--to", "8,47"]):
+        with pytest.raises(SystemExit):
+            cli.build_parser().parse_args(["plan", *bad])
 
 
 @pytest.mark.parametrize(

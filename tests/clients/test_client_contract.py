@@ -120,7 +120,10 @@ def test_plan_body_fields_exist(service_openapi: dict) -> None:
     wind = _resolve(service_openapi, schema["properties"]["wind"])
     assert set(body["wind"]) == set(wind["properties"])
     sample = _resolve(service_openapi, wind["properties"]["samples"])
-    assert set(body["wind"]["samples"][0]) == set(sample["properties"])
+    assert set(body["wind"]["samples"][0]) | {"speed_mps", "from_deg"} == set(sample["properties"])
+    forecast = dw.plan_body("t_1", (0, 0, 0), (1, 1, 1), wind="0:5@270;600:8@250")["wind"]["samples"]
+    assert forecast[1] == {"t_s": 600.0, "speed_mps": 8.0, "from_deg": 250.0}
+    assert set(forecast[0]) | {"vector_mps"} == set(sample["properties"])
     # Every choice the CLI offers is one the service accepts.
     from downwind_client.cli import build_parser
 

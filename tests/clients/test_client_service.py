@@ -109,13 +109,16 @@ def test_every_method(client: dw.Client, tmp_path: Path) -> None:
 
 
 def test_asc_upload(client: dw.Client, tmp_path: Path) -> None:
-    """An ESRI grid (north row first) gives the same terrain as its JSON twin."""
+    """An ESRI grid (north row first) gives the same terrain as its JSON twin (a DEM's ceiling is
+    120 m above the ground unless the upload says otherwise)."""
     heights = json.loads((CURL_DIR / "terrain-paper-21.json").read_text())["heights_m"]
     asc = tmp_path / "paper.asc"
     lines = ["ncols 21", "nrows 21", "xllcenter 0", "yllcenter 0", "cellsize 10", "NODATA_value -9999"]
     lines += [" ".join(repr(v) for v in row) for row in reversed(heights)]
     asc.write_text("\n".join(lines) + "\n")
-    assert client.upload_terrain_file(asc)["terrain_id"] == _paper_terrain(client)["terrain_id"]
+    from_file = client.upload_terrain_file(asc, z_max_m=200)
+    assert from_file["max_agl_m"] == 120
+    assert from_file["terrain_id"] == _paper_terrain(client, z_max_m=200, max_agl_m=120)["terrain_id"]
 
 
 ERRORS = [
@@ -300,7 +303,9 @@ def test_overloaded_then_retry_succeeds() -> None:
             tid = c.upload_terrain(heights, z_max_m=400)["terrain_id"]
             c.plan(tid, (0, 0, 30), (3, 3, 30))  # attaches the terrain to the worker, compiles the kernel
         # lambda = (0, 1) with the admissible heuristic is a Dijkstra over the whole grid: ~0.5 s.
-        slow = dict(wind=(-1, -1, 0), lambdas=(0, 1), heuristic="admissible", neighborhood="full26")
+        slow = dict(
+            wind=(-1, -1, 0), objective="weighted", lambdas=(0, 1), heuristic="admissible", neighborhood="full26"
+        )
         result: dict = {}
 
         def run_slow() -> None:

@@ -438,7 +438,7 @@ async def test_health_ready_metrics(app, paper_terrain):
     assert ready.json()["store_kind"] == ("redis" if app.state.settings.redis_url else "memory")
     await app.client.post("/v1/plans", json={"terrain_id": paper_terrain, **PAPER_FIXED})
     text = (await app.client.get("/metrics")).text
-    assert 'downwind_plan_search_seconds_count{objective="weighted"} 1.0' in text
+    assert 'downwind_plan_search_seconds_count{objective="time"} 1.0' in text
     assert 'downwind_http_requests_total{method="POST",route="/v1/plans",status="200"} 1.0' in text
     assert "downwind_http_request_duration_seconds_bucket" in text
     assert "downwind_plan_expansions_count 1.0" in text
@@ -534,3 +534,59 @@ async def test_wind_estimate_of_absurd_velocities_is_a_422_not_an_overflow(app):
     }
     r = await app.client.post("/v1/wind/estimate", json={"samples": [sample]})
     problem(r, 422, "invalid_request")
+
+
+async def test_default_objective_is_time_and_forecast_wind_equals_its_vector(app, paper_terrain):
+    """A plan with no options flies the exact least-time objective in the wind given, and a wind
+    given as forecasts give it (speed, the direction it comes from) is the same wind as its vector."""
+    base = {"terrain_id": paper_terrain, "start": {"index": [0, 5, 6]}, "goal": {"index": [20, 17, 17]}}
+    by_vector = await app.client.post(
+        "/v1/plans", json={**base, "wind": {"samples": [{"t_s": 0, "vector_mps": [3, 0, 0]}]}}
+    )
+    by_forecast = await app.client.post(
+        "/v1/plans", json={**base, "wind": {"samples": [{"t_s": 0, "speed_mps": 3, "from_deg": 270}]}}
+    )
+    assert by_vector.status_code == 200 and by_forecast.status_code == 200, by_forecast.text
+    assert by_vector.json()["objective"] == "time"
+    assert by_forecast.json()["metrics"] == by_vector.json()["metrics"]
+    assert by_forecast.json()["waypoints"] == by_vector.json()["waypoints"]
+    classic = await app.client.post(
+        "/v1/plans",
+        json={**base, "objective": "weighted", "wind": {"samples": [{"t_s": 0, "vector_mps": [3, 0, 0]}]}},
+    )
+    assert by_vector.json()["metrics"]["flight_time_s"] <= classic.json()["metrics"]["flight_time_s"]
+
+
+@pytest.mark.parametrize(
+    "sample",
+    [
+        {"t_s": 0, "speed_mps": 3},
+        {"t_s": 0, "from_deg": 270},
+        {"t_s": 0, "vector_mps": [3, 0, 0], "speed_mps": 3, "from_deg": 270},
+        {"t_s": 0, "speed_mps": -1, "from_deg": 270},
+    ],
+    ids=["no-direction", "no-speed", "both-forms", "negative-speed"],
+)
+async def test_bad_forecast_wind_is_invalid_request(app, paper_terrain, sample):
+    r = await app.client.post(
+        "/v1/plans",
+        json={
+            "terrain_id": paper_terrain,
+            "start": {"index": [0, 5, 6]},
+            "goal": {"index": [20, 17, 17]},
+            "wind": {"samples": [sample]},
+        },
+    )
+    problem(r, 422, "invalid_request")
+
+
+async def test_too_large_names_its_setting(app):
+    """Every 413 says which setting sets the limit, its value and the request's value."""
+    s = app.state.settings
+    n = int((s.max_terrain_voxels / 21) ** 0.5) + 2
+    r = await app.client.post("/v1/terrains", json={"heights_m": [[0.0] * n] * n, "z_max_m": 200})
+    body = problem(r, 413, "too_large")
+    assert body["setting"] == "DOWNWIND_MAX_TERRAIN_VOXELS" and body["limit"] == s.max_terrain_voxels
+    assert body["value"] == n * n * 21
+    assert body["detail"].startswith(f"DOWNWIND_MAX_TERRAIN_VOXELS = {s.max_terrain_voxels}; ")
+    assert f"{n * n * 21:,}" in body["detail"]

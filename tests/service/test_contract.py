@@ -154,6 +154,7 @@ def request_for(tid, sid, **extra):
         "start": {"index": start},
         "goal": {"index": goal},
         "wind": wind_body(samples),
+        "objective": "weighted",  # the scenarios are the paper's; the service's default is "time"
         **extras,
         **extra,
     }

@@ -125,7 +125,7 @@ async def test_batch_request_errors(app, paper_terrain, make_app):
     [
         {"objective": "time", "neighborhood": "full26"},
         {"objective": "weighted"},  # the classic A*: thousands of equal-cost paths per pair
-        {"weights": {"lambda1": 0.6, "lambda2": 0.4}},  # the paper's heuristic: pairwise
+        {"objective": "weighted", "weights": {"lambda1": 0.6, "lambda2": 0.4}},  # paper's heuristic: pairwise
     ],
     ids=["time-full26", "classic-forward17", "paper-lambda"],
 )

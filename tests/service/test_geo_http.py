@@ -177,7 +177,7 @@ async def test_geographic_dem_is_reprojected_to_utm_and_points_land_where_they_b
         {
             "terrain_id": tid,
             "start": {"lonlat": list(PEAK_LONLAT), "alt_m": 30, "alt_ref": "agl"},
-            "goal": {"lonlat": [WEST + 0.01, NORTH - 0.04], "alt_m": 400, "alt_ref": "agl"},
+            "goal": {"lonlat": [WEST + 0.01, NORTH - 0.04], "alt_m": 100, "alt_ref": "agl"},
         },
     )
     si, sj, _ = plan["start"]["index"]

@@ -7,6 +7,7 @@
 
 from downwind_client._bodies import (
     batch_body,
+    lonlat_point,
     matrix_body,
     parse_wind,
     plan_body,
@@ -152,6 +153,7 @@ __all__ = [
     "WindSeries",
     "batch_body",
     "error_from_response",
+    "lonlat_point",
     "matrix_body",
     "parse_wind",
     "plan_body",

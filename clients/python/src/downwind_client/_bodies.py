@@ -26,6 +26,23 @@ def point_body(point: Point) -> dict[str, Any]:
     return {"index": [int(v) for v in values]}
 
 
+def lonlat_point(lon: float, lat: float, alt_m: float = 30.0, alt_ref: str = "agl") -> dict[str, Any]:
+    """A point in longitude and latitude (degrees, WGS 84) at ``alt_m`` metres above the ground
+    (``alt_ref="agl"``) or above the datum (``"amsl"``)."""
+    return {"lonlat": [float(lon), float(lat)], "alt_m": float(alt_m), "alt_ref": alt_ref}
+
+
+def parse_lonlat(text: str) -> list[float]:
+    """``"8.54,47.37"`` -> ``[8.54, 47.37]`` (longitude, latitude in degrees)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise ValueError(f"expected LON,LAT in degrees, got {text!r}")
+    lon, lat = float(parts[0]), float(parts[1])
+    if not (math.isfinite(lon) and math.isfinite(lat) and abs(lon) <= 180 and abs(lat) <= 90):
+        raise ValueError(f"longitude must be within [-180, 180] and latitude within [-90, 90], got {text!r}")
+    return [lon, lat]
+
+
 def parse_triple(text: str, kind: type = int) -> list[Any]:
     """``"0,5,6"`` -> ``[0, 5, 6]`` (``kind`` converts each item)."""
     parts = [p.strip() for p in text.split(",")]
@@ -34,19 +51,33 @@ def parse_triple(text: str, kind: type = int) -> list[Any]:
     return [kind(p) for p in parts]
 
 
-def parse_wind(text: str) -> list[tuple[float, list[float]]]:
-    """Parse the CLI's wind: ``"T:WX,WY,WZ;T:..."`` (seconds : m/s), or a
-    bare ``"WX,WY,WZ"`` for a constant wind from t = 0 s."""
-    samples: list[tuple[float, list[float]]] = []
+def parse_wind(text: str) -> list[dict[str, Any]]:
+    """Parse the CLI's wind into api.md wind samples.
+
+    Each ``;``-separated sample is ``T:WX,WY,WZ`` (seconds : the vector in m/s,
+    east, north, up, the direction the air moves to) or ``T:SPEED@FROM`` (seconds :
+    m/s @ the direction the wind comes from, degrees clockwise from north, as
+    forecasts give it: ``0:5@270`` is 5 m/s from the west).  ``T:`` may be left
+    out for a constant wind from t = 0 s.
+    """
+    samples: list[dict[str, Any]] = []
     for chunk in (c.strip() for c in text.split(";")):
         if not chunk:
             continue
-        t_text, _, vec_text = chunk.rpartition(":")
+        t_text, _, value = chunk.rpartition(":")
         t_s = float(t_text) if t_text else 0.0
-        vec = parse_triple(vec_text, float)
-        if not all(math.isfinite(v) for v in [t_s, *vec]):
+        if "@" in value:
+            speed_text, _, from_text = value.partition("@")
+            speed, from_deg = float(speed_text), float(from_text)
+            numbers = [t_s, speed, from_deg]
+            sample: dict[str, Any] = {"t_s": t_s, "speed_mps": speed, "from_deg": from_deg}
+        else:
+            vec = parse_triple(value, float)
+            numbers = [t_s, *vec]
+            sample = {"t_s": t_s, "vector_mps": vec}
+        if not all(math.isfinite(v) for v in numbers):
             raise ValueError(f"wind values must be finite: {chunk!r}")
-        samples.append((t_s, vec))
+        samples.append(sample)
     if not samples:
         raise ValueError("empty wind")
     return samples
@@ -59,7 +90,9 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
     - a mapping: sent as it is (for example an ``estimate_wind`` series);
     - a string in the CLI form, see :func:`parse_wind`;
     - one vector ``(wx, wy, wz)`` in m/s: constant from t = 0 s;
-    - samples ``[(t_s, (wx, wy, wz)), ...]`` or ``[{"t_s", "vector_mps"}, ...]``.
+    - samples ``[(t_s, (wx, wy, wz)), ...]``, ``[{"t_s", "vector_mps"}, ...]`` or
+      ``[{"t_s", "speed_mps", "from_deg"}, ...]`` (speed in m/s, the direction it comes from in
+      degrees clockwise from north).
     """
     if wind is None:
         return None
@@ -75,7 +108,11 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
             items = seq
     samples = []
     for item in items:
-        if isinstance(item, Mapping):
+        if isinstance(item, Mapping) and "vector_mps" not in item:
+            samples.append(
+                {"t_s": float(item["t_s"]), "speed_mps": float(item["speed_mps"]), "from_deg": float(item["from_deg"])}
+            )
+        elif isinstance(item, Mapping):
             samples.append({"t_s": float(item["t_s"]), "vector_mps": [float(v) for v in item["vector_mps"]]})
         else:
             t_s, vec = item
@@ -176,7 +213,7 @@ def fields_of(values: Mapping[str, Any], where: str = "fields") -> dict[str, Any
 
 
 def plan_body(
-    terrain_id: str,
+    terrain_id: str | None,
     start: Point,
     goal: Point,
     *,
@@ -197,8 +234,10 @@ def plan_body(
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``POST /v1/plans`` body.  Options left ``None`` are omitted, so
-    the service's defaults (the paper's) apply.  ``lambdas`` is (λ1, λ2)."""
-    body: dict[str, Any] = {"terrain_id": terrain_id, "start": point_body(start), "goal": point_body(goal)}
+    the service's defaults apply.  ``lambdas`` is (λ1, λ2).  ``terrain_id``
+    None plans on the service's region (points in lon/lat or its CRS)."""
+    body: dict[str, Any] = {} if terrain_id is None else {"terrain_id": terrain_id}
+    body.update({"start": point_body(start), "goal": point_body(goal)})
     body.update(
         plan_fields(
             wind=wind,

@@ -533,6 +533,11 @@ class Client(_BaseClient):
         """A stored terrain's metadata (``GET /v1/terrains/{id}``)."""
         return cast(TerrainInfo, self._request("GET", f"/v1/terrains/{terrain_id}"))
 
+    def region(self) -> dict[str, Any]:
+        """The service's region (``GET /v1/region``): its CRS, bounds in lon/lat, resolution and the
+        voxel settings of its tiles; :class:`NotFoundError` where the service has none."""
+        return cast(dict[str, Any], self._request("GET", "/v1/region"))
+
     def get_terrain_heights(self, terrain_id: str) -> list[list[float | None]]:
         """A stored terrain's height field in metres, ``[j][i]``
         (``GET /v1/terrains/{id}/heights``; not in api.md v1 yet, so a service
@@ -547,7 +552,7 @@ class Client(_BaseClient):
     # -- plans ------------------------------------------------------------------------------------
     def plan(
         self,
-        terrain_id: str,
+        terrain_id: str | None,
         start: _bodies.Point,
         goal: _bodies.Point,
         *,
@@ -569,8 +574,9 @@ class Client(_BaseClient):
     ) -> Plan:
         """Plan a transit (``POST /v1/plans``).
 
-        ``start``/``goal``: a grid index ``(i, j, k)`` or a point object
-        (``{"position_m": [x, y, z]}``, metres).  ``wind``: a vector in m/s, a
+        ``terrain_id``: an uploaded terrain, or None to plan on the service's
+        region.  ``start``/``goal``: a grid index ``(i, j, k)`` or a point object
+        (``{"position_m": [x, y, z]}`` in metres, :func:`lonlat_point`).  ``wind``: a vector in m/s, a
         list of ``(t_s, (wx, wy, wz))`` (seconds, m/s), a wind object, or the
         CLI string ``"0:1,1,1;20:-1,1,0"``; ``interpolation`` ``step`` or
         ``linear``.  ``lambdas`` = (λ1, λ2), summing to 1.  ``airspeed_mps``
@@ -874,6 +880,10 @@ class AsyncClient(_BaseClient):
         """See :meth:`Client.get_terrain`."""
         return cast(TerrainInfo, await self._request("GET", f"/v1/terrains/{terrain_id}"))
 
+    async def region(self) -> dict[str, Any]:
+        """See :meth:`Client.region`."""
+        return cast(dict[str, Any], await self._request("GET", "/v1/region"))
+
     async def get_terrain_heights(self, terrain_id: str) -> list[list[float | None]]:
         """See :meth:`Client.get_terrain_heights` (metres)."""
         result = await self._request("GET", f"/v1/terrains/{terrain_id}/heights")
@@ -885,7 +895,7 @@ class AsyncClient(_BaseClient):
 
     async def plan(
         self,
-        terrain_id: str,
+        terrain_id: str | None,
         start: _bodies.Point,
         goal: _bodies.Point,
         *,

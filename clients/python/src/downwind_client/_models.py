@@ -66,11 +66,15 @@ class TerrainHeights(TypedDict, total=False):
     heights_m: list[list[float | None]]
 
 
-class WindSample(TypedDict):
-    """One wind sample: from ``t_s`` seconds after departure, ``vector_mps`` (x, y, z) in m/s."""
+class WindSample(TypedDict, total=False):
+    """One wind sample, from ``t_s`` seconds after departure: ``vector_mps`` (east, north, up in m/s,
+    the direction the air moves to), or ``speed_mps`` and ``from_deg`` (the direction it comes from,
+    degrees clockwise from north)."""
 
     t_s: float
     vector_mps: list[float]
+    speed_mps: float
+    from_deg: float
 
 
 class WindSeries(TypedDict, total=False):

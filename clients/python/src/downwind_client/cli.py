@@ -30,9 +30,16 @@ def _triple(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
-def _wind(text: str) -> list[tuple[float, list[float]]]:
+def _wind(text: str) -> list[dict[str, Any]]:
     try:
         return _bodies.parse_wind(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _lonlat(text: str) -> list[float]:
+    try:
+        return _bodies.parse_lonlat(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
@@ -65,8 +72,11 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
     p.add_argument(
         "--wind",
         type=_wind,
-        help="wind series 'T:WX,WY,WZ;T:...' (T in seconds after departure, W in m/s), "
-        "or one constant 'WX,WY,WZ' m/s; default calm",
+        help="wind series 'T:WX,WY,WZ;T:...' (T in seconds after departure; W in m/s east, north, up: "
+        "the direction the air moves TO) or 'T:SPEED@FROM;...' as forecasts give it (m/s @ the "
+        "direction it comes FROM, degrees clockwise from north: '0:5@270;600:8@250' is 5 m/s from the "
+        "west, then 8 m/s from the west-south-west at 10 min); one constant 'WX,WY,WZ' or 'SPEED@FROM'; "
+        "default calm",
     )
     p.add_argument(
         "--interpolation",
@@ -83,7 +93,8 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
     p.add_argument(
         "--objective",
         choices=["weighted", "time", "distance"],
-        help="weighted (the paper's G+H), time (min flight time, s) or distance (min track, m)",
+        help="time (min flight time, s; the service's default), weighted (the paper's G+H with "
+        "--lambda) or distance (min track, m)",
     )
     p.add_argument("--heuristic", choices=["paper", "admissible"], help="weighted objective's heuristic")
     p.add_argument("--wind-cost", choices=["paper", "energy_scaled"], help="scale of the wind term")
@@ -152,6 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sub.add_parser("health", help="check that the service is alive (GET /healthz)")
+    sub.add_parser(
+        "region",
+        help="the service's region (GET /v1/region): CRS, bounds in lon/lat, resolution, voxel settings",
+    )
 
     terrain = sub.add_parser("terrain", help="upload, show or delete terrains")
     tsub = terrain.add_subparsers(dest="terrain_command", required=True, metavar="ACTION")
@@ -176,9 +191,24 @@ def build_parser() -> argparse.ArgumentParser:
     delete.add_argument("terrain_id", help="terrain id (t_...)")
 
     pl = sub.add_parser("plan", help="plan a transit and print its metrics")
-    pl.add_argument("--terrain", required=True, help="terrain id (t_...) from `downwind terrain upload`")
+    pl.add_argument(
+        "--terrain",
+        help="terrain id (t_...) from `downwind terrain upload`; without it the plan is on the "
+        "service's region (`downwind region`), with --from and --to",
+    )
     pl.add_argument("--start", type=_triple, help="start voxel index i,j,k (0-based cells, x,y,z order)")
     pl.add_argument("--goal", type=_triple, help="goal voxel index i,j,k (0-based cells, x,y,z order)")
+    pl.add_argument("--from", dest="from_lonlat", type=_lonlat, help="start as LON,LAT (degrees, WGS 84)")
+    pl.add_argument("--to", dest="to_lonlat", type=_lonlat, help="goal as LON,LAT (degrees, WGS 84)")
+    pl.add_argument(
+        "--alt", type=float, default=30.0, help="altitude of --from and --to, metres (default 30)"
+    )
+    pl.add_argument(
+        "--alt-ref",
+        choices=["agl", "amsl"],
+        default="agl",
+        help="--alt above the ground (agl, default) or above the datum (amsl)",
+    )
     _add_plan_flags(pl)
     pl.add_argument(
         "--out", type=Path, help="write the plan: FILE.json (the API's JSON) or FILE.geojson (GeoJSON export)"
@@ -361,6 +391,12 @@ def _cmd_health(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_region(args: argparse.Namespace) -> int:
+    with _client(args) as dw:
+        print(json.dumps(dw.region(), indent=2))
+    return 0
+
+
 def _cmd_terrain(args: argparse.Namespace) -> int:
     with _client(args) as dw:
         if args.terrain_command == "upload":
@@ -418,11 +454,20 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 def _cmd_plan(args: argparse.Namespace) -> int:
     if args.batch is not None:
         return _cmd_plan_batch(args)
-    if args.start is None or args.goal is None:
-        print("downwind plan: --start and --goal are required (or --batch FILE)", file=sys.stderr)
+    start = args.start if args.from_lonlat is None else _bodies.lonlat_point(*args.from_lonlat, args.alt, args.alt_ref)
+    goal = args.goal if args.to_lonlat is None else _bodies.lonlat_point(*args.to_lonlat, args.alt, args.alt_ref)
+    if start is None or goal is None:
+        print(
+            "downwind plan: give the start (--start I,J,K or --from LON,LAT) and the goal (--goal I,J,K or "
+            "--to LON,LAT), or --batch FILE",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    if args.terrain is None and (args.start is not None or args.goal is not None):
+        print("downwind plan: --start/--goal are voxel indices of a terrain: give --terrain", file=sys.stderr)
         return EXIT_USAGE
     with _client(args) as dw:
-        result = dw.plan(args.terrain, args.start, args.goal, **_plan_kwargs(args))
+        result = dw.plan(args.terrain, start, goal, **_plan_kwargs(args))
         if args.out is not None:
             if args.out.suffix.lower() == ".geojson":
                 try:
@@ -685,6 +730,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     handlers = {
         "health": _cmd_health,
+        "region": _cmd_region,
         "terrain": _cmd_terrain,
         "plan": _cmd_plan,
         "batch": _cmd_batch,
