@@ -45,7 +45,9 @@ class PlanService:
         s = self._settings
         samples = len(fields["wind"]["samples"]) if fields.get("wind") else 0
         if samples > s.max_wind_samples:
-            raise too_large("the wind has", samples, "samples", s.max_wind_samples, "DOWNWIND_MAX_WIND_SAMPLES")
+            raise too_large(
+                "the wind has", samples, "samples", s.max_wind_samples, "DOWNWIND_MAX_WIND_SAMPLES"
+            )
         task = dict(fields)
         # The server's caps bound every search, whatever the request asks (enforced inside the kernel).
         task["deadline_s"] = min(fields.get("deadline_s") or s.default_deadline_s, s.max_deadline_s)

@@ -284,7 +284,7 @@ class TerrainHeightsOut(_Model):
 
 
 class WindSample(_Model):
-    """The wind from ``t_s`` on: either ``vector_mps``, or ``speed_mps`` and ``from_deg`` as forecasts give it."""
+    """The wind from ``t_s`` on: ``vector_mps``, or ``speed_mps`` and ``from_deg`` as forecasts give it."""
 
     model_config = ConfigDict(
         extra="forbid",
@@ -447,7 +447,8 @@ class _Transit(_Model):
 
 
 class PlanRequest(PlanFields, _Transit):  # this base order puts terrain_id, start and goal first
-    """A transit to plan.  Only `start` and `goal` are required (and `terrain_id` unless the service has a region); the objective defaults to `time`, the other defaults are the paper's."""
+    """A transit to plan.  Only `start` and `goal` are required (and `terrain_id`, unless the service
+    has a region); the objective defaults to `time`, the other defaults are the paper's."""
 
     model_config = ConfigDict(
         extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}

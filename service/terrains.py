@@ -174,7 +174,10 @@ class TerrainService:
         s = self._settings
         if nx * ny > s.max_terrain_cells:
             raise too_large(
-                f"this height field ({nx} x {ny}) has", nx * ny, "cells", s.max_terrain_cells,
+                f"this height field ({nx} x {ny}) has",
+                nx * ny,
+                "cells",
+                s.max_terrain_cells,
                 "DOWNWIND_MAX_TERRAIN_CELLS",
             )
         try:
@@ -184,7 +187,10 @@ class TerrainService:
         voxels = nx * ny * nz
         if voxels > s.max_terrain_voxels:
             raise too_large(
-                f"this voxel grid ({nx} x {ny} x {nz}) needs", voxels, "voxels", s.max_terrain_voxels,
+                f"this voxel grid ({nx} x {ny} x {nz}) needs",
+                voxels,
+                "voxels",
+                s.max_terrain_voxels,
                 "DOWNWIND_MAX_TERRAIN_VOXELS",
             )
 
@@ -287,7 +293,8 @@ class TerrainService:
         params = VoxelParams(
             cell_m=form.cell_m or 1.0,  # replaced by the DEM's cell below; validates the other fields now
             dz_m=form.dz_m,
-            z_max_m=form.z_max_m or form.max_agl_m,  # the real ceiling is set below once the heights are known
+            z_max_m=form.z_max_m
+            or form.max_agl_m,  # the real ceiling is set below once the heights are known
             clearance_m=form.clearance_m,
             side_rule=form.side_rule,
             max_agl_m=form.max_agl_m,

@@ -85,7 +85,10 @@ def test_plan_arguments_parse() -> None:
         ]
     )
     assert args.start == [0, 5, 6] and args.goal == [20, 17, 17]
-    assert args.wind == [{"t_s": 0.0, "vector_mps": [1.0, 1.0, 1.0]}, {"t_s": 20.0, "vector_mps": [-1.0, 1.0, 0.0]}]
+    assert args.wind == [
+        {"t_s": 0.0, "vector_mps": [1.0, 1.0, 1.0]},
+        {"t_s": 20.0, "vector_mps": [-1.0, 1.0, 0.0]},
+    ]
     assert args.lambdas == (0.6, 0.4) and args.compare_classic
 
 

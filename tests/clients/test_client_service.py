@@ -304,7 +304,11 @@ def test_overloaded_then_retry_succeeds() -> None:
             c.plan(tid, (0, 0, 30), (3, 3, 30))  # attaches the terrain to the worker, compiles the kernel
         # lambda = (0, 1) with the admissible heuristic is a Dijkstra over the whole grid: ~0.5 s.
         slow = dict(
-            wind=(-1, -1, 0), objective="weighted", lambdas=(0, 1), heuristic="admissible", neighborhood="full26"
+            wind=(-1, -1, 0),
+            objective="weighted",
+            lambdas=(0, 1),
+            heuristic="admissible",
+            neighborhood="full26",
         )
         result: dict = {}
 

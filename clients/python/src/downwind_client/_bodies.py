@@ -110,7 +110,11 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
     for item in items:
         if isinstance(item, Mapping) and "vector_mps" not in item:
             samples.append(
-                {"t_s": float(item["t_s"]), "speed_mps": float(item["speed_mps"]), "from_deg": float(item["from_deg"])}
+                {
+                    "t_s": float(item["t_s"]),
+                    "speed_mps": float(item["speed_mps"]),
+                    "from_deg": float(item["from_deg"]),
+                }
             )
         elif isinstance(item, Mapping):
             samples.append({"t_s": float(item["t_s"]), "vector_mps": [float(v) for v in item["vector_mps"]]})

@@ -232,7 +232,9 @@ def _overrides(row: _Row, defaults: Mapping[str, Any]) -> dict[str, Any]:
         try:
             samples = _bodies.parse_wind(row.text("wind"))
         except ValueError as exc:
-            raise TableError(f"{row.where('wind')}: {exc} (write 'T:WX,WY,WZ;T:...', 'T:SPEED@FROM_DEG;...' or 'WX,WY,WZ')") from None
+            raise TableError(
+                f"{row.where('wind')}: {exc} (write 'T:WX,WY,WZ;T:...', 'T:SPEED@FROM_DEG;...' or 'WX,WY,WZ')"
+            ) from None
         out["wind"] = _bodies.wind_body(samples, interpolation)
     elif row.text("interpolation") and default_wind:
         out["wind"] = {**default_wind, "interpolation": interpolation}

@@ -454,8 +454,14 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 def _cmd_plan(args: argparse.Namespace) -> int:
     if args.batch is not None:
         return _cmd_plan_batch(args)
-    start = args.start if args.from_lonlat is None else _bodies.lonlat_point(*args.from_lonlat, args.alt, args.alt_ref)
-    goal = args.goal if args.to_lonlat is None else _bodies.lonlat_point(*args.to_lonlat, args.alt, args.alt_ref)
+    start = (
+        args.start
+        if args.from_lonlat is None
+        else _bodies.lonlat_point(*args.from_lonlat, args.alt, args.alt_ref)
+    )
+    goal = (
+        args.goal if args.to_lonlat is None else _bodies.lonlat_point(*args.to_lonlat, args.alt, args.alt_ref)
+    )
     if start is None or goal is None:
         print(
             "downwind plan: give the start (--start I,J,K or --from LON,LAT) and the goal (--goal I,J,K or "
