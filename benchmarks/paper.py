@@ -44,9 +44,7 @@ from core.scenarios import (  # noqa: E402
     paper_terrain,
 )
 
-DEM_PATH = os.path.join(
-    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "..", "shared", "data", "whitebox_DEM.tif"
-)
+DEM_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "whitebox_DEM.tif")
 
 LAMBDAS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
 QUICK_LAMBDAS = (1.0, 0.6, 0.2, 0.0)
@@ -559,7 +557,7 @@ def write_doc(runs, figures, lambdas, elapsed_s) -> str:
         "seeded stand-in to its description (200 m x 200 m, 0-196.5 m): the map's highest peak sits "
         "across the middle of both start-goal lines, with a ridge to its south-east and a knoll to its "
         "north-west, so a transit must pass a hill between start and goal. The real DEM "
-        "(`shared/data/whitebox_DEM.tif`) has 90 m cells, so two crops are used, each read with "
+        "(`data/whitebox_DEM.tif`) has 90 m cells, so two crops are used, each read with "
         "rasterio, rows flipped so row 0 is south, rebased so the minimum is 0:"
     )
     add("")
@@ -781,7 +779,7 @@ def write_doc(runs, figures, lambdas, elapsed_s) -> str:
     add("")
     add(
         f"λ1 settings run: {', '.join(f'{v:.1f}' for v in lambdas)}. The DEM part is skipped with a "
-        "message when `shared/data/whitebox_DEM.tif` is absent."
+        "message when `data/whitebox_DEM.tif` is absent."
     )
     add("")
     return "\n".join(L)

@@ -1,18 +1,18 @@
-"""Shared fixtures: free ports, a Redis of the test's own, and the real Redis if it runs."""
+"""Shared fixtures: free ports, the suite's own Redis server and private ones for fault tests."""
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import socket
 import subprocess
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
-
-REDIS_HOST, REDIS_PORT = "127.0.0.1", 6379
 
 # In CI (CI=true) the property tests draw the same examples every run, so that a
 # submission's result does not depend on the luck of the draw; at a desk they
@@ -20,6 +20,10 @@ REDIS_HOST, REDIS_PORT = "127.0.0.1", 6379
 settings.register_profile("ci", derandomize=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+#: The real DEM the repository ships (data/README.md: WhiteboxTools' test DEM, MIT licence).
+REAL_DEM = Path(__file__).resolve().parents[1] / "data" / "whitebox_DEM.tif"
 
 
 def free_port() -> int:
@@ -39,16 +43,6 @@ def wait_for_port(port: int, timeout_s: float = 10.0) -> None:
                 return
         time.sleep(0.05)
     raise TimeoutError(f"nothing listens on port {port} after {timeout_s} s")
-
-
-def redis_running(host: str = REDIS_HOST, port: int = REDIS_PORT) -> bool:
-    """Whether a Redis answers PING there."""
-    try:
-        with socket.create_connection((host, port), timeout=0.3) as s:
-            s.sendall(b"PING\r\n")
-            return s.recv(16).startswith(b"+PONG")
-    except OSError:
-        return False
 
 
 class RedisProcess:
@@ -82,6 +76,21 @@ class RedisProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(timeout=5)
+
+
+_suite_redis: RedisProcess | None = None
+
+
+def suite_redis() -> RedisProcess:
+    """The Redis server of this test run: started on a free port the first time it is asked for
+    and stopped when the run ends (the tests never touch the machine's own Redis)."""
+    global _suite_redis
+    if _suite_redis is None:
+        if shutil.which("redis-server") is None:
+            raise RuntimeError("redis-server is not on PATH: the Redis tests need it (apt-get install redis-server)")
+        _suite_redis = RedisProcess()
+        atexit.register(_suite_redis.kill)
+    return _suite_redis
 
 
 @pytest.fixture

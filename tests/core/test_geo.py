@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,8 +26,9 @@ from core.geo import (
     utm_epsg,
     waypoint_geo,
 )
+from tests.conftest import REAL_DEM
 
-DEM = Path(__file__).resolve().parents[3] / "shared" / "data" / "whitebox_DEM.tif"
+DEM = REAL_DEM
 BIG = dict(max_bytes=50_000_000, max_cells=5_000_000)
 
 
@@ -58,8 +58,6 @@ def geotiff_bytes(
 
 @pytest.fixture(scope="module")
 def whitebox_bytes() -> bytes:
-    if not DEM.exists():
-        pytest.skip(f"the shared real DEM is absent ({DEM}); see shared/data/README.md")
     return DEM.read_bytes()
 
 

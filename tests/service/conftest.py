@@ -13,11 +13,11 @@ from core.scenarios import hilly_heights
 from service.app import create_app
 from service.pool import PlannerPool
 from service.settings import Settings
-from tests.conftest import REDIS_HOST, REDIS_PORT, redis_running
+from tests.conftest import suite_redis
 
-#: The database the suite owns on the shared Redis; flushed before and after each test.
-TEST_DB = 15
-TEST_REDIS_URL = f"redis://{REDIS_HOST}:{REDIS_PORT}/{TEST_DB}"
+#: The suite's own Redis (a redis-server on a free port, started on first use, stopped at exit), so
+#: that two runs on one machine, or anything else on the machine's Redis, cannot disturb each other.
+TEST_REDIS_URL = suite_redis().url
 
 
 @pytest.fixture(scope="session")
@@ -38,10 +38,8 @@ def settings_for(store: str, **overrides) -> Settings:
 
 @pytest.fixture
 def flushed_redis() -> Iterator[redis.Redis]:
-    """The suite's Redis database, empty before and after the test."""
-    if not redis_running():
-        pytest.skip(f"no Redis at {REDIS_HOST}:{REDIS_PORT}")
-    client = redis.Redis(host=REDIS_HOST, port=REDIS_PORT, db=TEST_DB)
+    """The suite's Redis, empty before and after the test."""
+    client = redis.Redis.from_url(TEST_REDIS_URL)
     client.flushdb()
     yield client
     client.flushdb()

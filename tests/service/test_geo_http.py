@@ -12,7 +12,6 @@ import io
 import json
 import math
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import geojson
 import numpy as np
@@ -23,7 +22,9 @@ from affine import Affine
 from pymavlink import mavwp
 from pyproj import Geod
 
-WHITEBOX = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "whitebox_DEM.tif"
+from tests.conftest import REAL_DEM
+
+WHITEBOX = REAL_DEM
 
 # The synthetic geographic DEM: 0.0005 degree pixels (about 38 m east x 56 m north at 47 N).
 WEST, NORTH, RES = 8.0, 47.06, 0.0005
@@ -90,8 +91,6 @@ async def plan_ok(app, body: dict) -> dict:
 
 
 async def test_real_dem_resampled_and_planned_between_crs_points(app):
-    if not WHITEBOX.is_file():
-        pytest.skip(f"the real DEM is not at {WHITEBOX}")
     meta = await uploaded(app, WHITEBOX.read_bytes(), "dem.tif", cell_m="270", dz_m="25", z_max_m="1500")
     # 237 x 188 cells of ~90 m resampled to 270 m: a third of each side.
     assert meta["cell_m"] == 270.0 and meta["resampling"] == "bilinear"
