@@ -44,7 +44,9 @@ from core.scenarios import (  # noqa: E402
     paper_terrain,
 )
 
-DEM_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "whitebox_DEM.tif")
+DEM_PATH = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "whitebox_DEM.tif"
+)
 
 LAMBDAS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
 QUICK_LAMBDAS = (1.0, 0.6, 0.2, 0.0)

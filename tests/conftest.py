@@ -87,7 +87,9 @@ def suite_redis() -> RedisProcess:
     global _suite_redis
     if _suite_redis is None:
         if shutil.which("redis-server") is None:
-            raise RuntimeError("redis-server is not on PATH: the Redis tests need it (apt-get install redis-server)")
+            raise RuntimeError(
+                "redis-server is not on PATH: the Redis tests need it (apt-get install redis-server)"
+            )
         _suite_redis = RedisProcess()
         atexit.register(_suite_redis.kill)
     return _suite_redis
