@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from contextlib import asynccontextmanager
+from importlib.metadata import version
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -29,6 +30,9 @@ from service.store import build_store
 from service.terrains import TerrainService
 
 log = logging.getLogger("service")
+
+#: The service's version, from its package metadata (pyproject.toml is the one place it is written).
+__version__ = version("downwind")
 
 DESCRIPTION = """Wind-aware 3D transit planning for crop-spraying UAVs (Sun et al. 2020, improved A*).
 
@@ -89,7 +93,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
 
     app = FastAPI(
         title="Downwind",
-        version="1.0.0",
+        version=__version__,
         summary="Wind-aware transit planning for spraying UAVs",
         description=DESCRIPTION,
         lifespan=lifespan,

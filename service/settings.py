@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -83,6 +83,39 @@ class Settings(BaseSettings):
         gt=0,
         description="Silence after which a `downwind-worker` process counts as dead and its items go "
         "to another worker.",
+    )
+
+    dem: str | None = Field(
+        None,
+        description="The region's DEM: a GeoTIFF (tiled or Cloud-Optimized), a GDAL VRT, an ESRI ASCII grid "
+        "or a folder of GeoTIFF/ASC tiles. Set, plans without a `terrain_id` are planned on it "
+        "(`GET /v1/region`); it is read by windows only.",
+    )
+    dem_crs: str | None = Field(
+        None, description="CRS of a region DEM that has none (EPSG code, WKT or PROJ string), e.g. `EPSG:4326`."
+    )
+    dem_cell_m: float | None = Field(
+        None, gt=0, description="Cell size of the region's planning grid, metres; default the DEM's own."
+    )
+    region_dz_m: float = Field(10.0, gt=0, description="Height of a region voxel, metres.")
+    region_clearance_m: float = Field(10.0, ge=0, description="Clearance above the region's terrain, metres.")
+    region_side_rule: Literal["paper", "max8"] = Field("paper", description="Side rule of the region's voxels.")
+    region_max_agl_m: float = Field(
+        120.0, gt=0, description="Ceiling above ground of the region's voxels, metres (a common legal limit)."
+    )
+    tile_cells: int = Field(
+        128, ge=8, le=4096, description="Cells per side of a region tile (voxelised and cached as one)."
+    )
+    worker_tile_bytes: int = Field(
+        256 * 1024 * 1024,
+        ge=0,
+        description="Memory each worker process keeps for region tiles (LRU), bytes.",
+    )
+    max_corridor_voxels: int = Field(
+        60_000_000,
+        gt=0,
+        description="Most free-band voxels a region plan's corridor may hold (about 32 bytes each while "
+        "it is searched).",
     )
 
     @field_validator("api_keys", "cors_origins", mode="before")

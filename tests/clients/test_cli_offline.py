@@ -230,3 +230,17 @@ def test_terrain_under_is_bilinear() -> None:
     h = np.array([[0.0, 10.0], [20.0, 30.0]])
     got = plot.terrain_under(h, 10.0, np.array([[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [10.0, 10.0]]))
     assert got.tolist() == [0.0, 5.0, 15.0, 30.0]
+
+
+def test_one_version_in_openapi_client_and_cli(capsys) -> None:
+    """The service's OpenAPI document, the client and the CLI all say the version of the package metadata."""
+    from importlib.metadata import version
+
+    import downwind_client
+    from service.app import create_app
+
+    assert create_app().openapi()["info"]["version"] == version("downwind")
+    assert downwind_client.__version__ == version("downwind-client")
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert capsys.readouterr().out.strip() == f"downwind {version('downwind-client')}"

@@ -5,6 +5,8 @@
 ...     print(dw.health())
 """
 
+from importlib.metadata import version
+
 from downwind_client._bodies import (
     batch_body,
     lonlat_point,
@@ -86,7 +88,7 @@ from downwind_client._models import (
     WindSeries,
 )
 
-__version__ = "0.1.0"
+__version__ = version("downwind-client")  # from the package metadata: pyproject.toml is the one place
 
 __all__ = [
     "APIStatusError",

@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Mapping, Sequence
+from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="always show progress bars on stderr (default: only on a terminal)",
     )
+    parser.add_argument("--version", action="version", version=f"downwind {version('downwind-client')}")
     parser.add_argument(
         "--no-progress", dest="progress", action="store_false", help="never show progress bars"
     )
