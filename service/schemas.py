@@ -303,7 +303,7 @@ class WindSample(_Model):
     speed_mps: Finite | None = Field(None, ge=0, le=200, description="Horizontal wind speed, m/s.")
     from_deg: Finite | None = Field(
         None,
-        ge=-360,
+        ge=0,
         le=360,
         description="Direction the wind comes FROM, degrees clockwise from north (meteorological): "
         "270 = from the west = `vector_mps` [speed, 0, 0].",
