@@ -29,6 +29,7 @@ def test_the_two_setup_commands_are_the_ci_command():
 def test_readme_links_exist():
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
     assert pyproject["project"]["readme"] == "README.md"
-    # Links into ../shared (the docs beside the repository) are not the repository's to check.
-    for target in re.findall(r"\]\(((?!http|\.\./)[^)#]+)\)", README):
+    # Every link points into the repository: a clone anywhere has what the README cites.
+    for target in re.findall(r"\]\(((?!http)[^)#]+)\)", README):
+        assert not target.startswith("../"), f"README links outside the repository: {target}"
         assert (ROOT / target).exists(), f"README links to a missing {target}"
