@@ -118,6 +118,21 @@ class Settings(BaseSettings):
         "it is searched).",
     )
 
+    @classmethod
+    def markdown_table(cls) -> str:
+        """The README's settings table (``python -c "from service.settings import Settings;
+        print(Settings.markdown_table())"``), so the table and the code cannot drift apart."""
+        rows = ["| variable | default | meaning |", "|---|---|---|"]
+        for name, info in cls.model_fields.items():
+            if info.default_factory is not None:
+                default = "the core count" if name == "workers" else "empty"
+            elif info.default is None:
+                default = "unset"
+            else:
+                default = f"`{info.default}`"
+            rows.append(f"| `DOWNWIND_{name.upper()}` | {default} | {info.description} |")
+        return "\n".join(rows)
+
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod
     def _csv(cls, value: object) -> object:

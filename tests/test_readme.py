@@ -13,6 +13,8 @@ README = (ROOT / "README.md").read_text()
 
 
 def test_every_setting_is_documented():
+    table = README[README.index("<!-- settings:start -->\n") + 24 : README.index("<!-- settings:end -->")]
+    assert table.strip() == Settings.markdown_table(), "regenerate the table: Settings.markdown_table()"
     documented = set(re.findall(r"`(DOWNWIND_[A-Z_]+)`", README))
     declared = {f"DOWNWIND_{name.upper()}" for name in Settings.model_fields}
     assert declared - documented == set(), "settings missing from the README table"
