@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -20,30 +20,111 @@ log = logging.getLogger("service.errors")
 PROBLEM_JSON = "application/problem+json"
 TYPE_BASE = "https://downwind.dev/errors/"
 
-#: code -> (HTTP status, title).  The codes are api.md's and never change in /v1.
-CODES: dict[str, tuple[int, str]] = {
-    "invalid_request": (422, "Invalid request"),
-    "terrain_not_found": (404, "Terrain not found"),
-    "plan_not_found": (404, "Plan not found"),
-    "job_not_found": (404, "Job not found"),
-    "not_found": (404, "Not found"),
-    "method_not_allowed": (405, "Method not allowed"),
-    "out_of_bounds": (422, "Point is outside the terrain"),
-    "below_ground": (422, "Point is below the ground"),
-    "nodata_point": (422, "Point is over a nodata column"),
-    "not_georeferenced": (422, "Terrain is not georeferenced"),
-    "invalid_raster": (422, "Not a readable raster"),
-    "invalid_crs": (422, "Invalid coordinate reference system"),
-    "start_blocked": (422, "Start is inside terrain"),
-    "goal_blocked": (422, "Goal is inside terrain"),
-    "no_path": (422, "No feasible path"),
-    "search_limit": (422, "Search budget used up"),
-    "too_large": (413, "Request too large"),
-    "unsupported_media_type": (415, "Unsupported media type"),
-    "unauthorized": (401, "Unauthorized"),
-    "overloaded": (503, "Service overloaded"),
-    "unavailable": (503, "Service unavailable"),
+
+class ProblemCode(NamedTuple):
+    """One stable problem code of docs/api.md: its HTTP status, title and meaning."""
+
+    status: int
+    title: str
+    meaning: str
+
+
+#: The one table of problem codes.  docs/api.md's table, the OpenAPI descriptions of the problem
+#: responses (:mod:`service.responses`) and the client's exception classes are checked against it
+#: (tests/clients/test_client_contract.py, tests/test_docs.py).  The codes never change in /v1.
+CODES: dict[str, ProblemCode] = {
+    "invalid_request": ProblemCode(
+        422,
+        "Invalid request",
+        "the body or a parameter is malformed or out of range (also: options that contradict each "
+        "other, a bad wind series, a bad height field, no free voxel)",
+    ),
+    "out_of_bounds": ProblemCode(
+        422, "Point is outside the terrain", "a point lies outside the voxel grid, or above its ceiling"
+    ),
+    "below_ground": ProblemCode(
+        422, "Point is below the ground", "a point's altitude is below the terrain at that spot"
+    ),
+    "nodata_point": ProblemCode(422, "Point is over a nodata column", "a point lies over a nodata column"),
+    "not_georeferenced": ProblemCode(
+        422,
+        "Terrain is not georeferenced",
+        "lon/lat or CRS coordinates, or an export other than GeoJSON, on a terrain without the needed CRS",
+    ),
+    "invalid_raster": ProblemCode(
+        422,
+        "Not a readable raster",
+        "the uploaded file is not a raster Downwind can read (truncated, rotated, non-metric local "
+        "units, no cell size, no valid height, ...)",
+    ),
+    "invalid_crs": ProblemCode(
+        422,
+        "Invalid coordinate reference system",
+        "a CRS that cannot be parsed, or one that contradicts the file's",
+    ),
+    "start_blocked": ProblemCode(
+        422,
+        "Start is inside terrain",
+        "the start voxel is inside the terrain, its clearance or a no-fly volume (the detail says which)",
+    ),
+    "goal_blocked": ProblemCode(422, "Goal is inside terrain", "the same for the goal"),
+    "no_path": ProblemCode(
+        422,
+        "No feasible path",
+        "no feasible path joins start and goal (`figures.reason`: `wind` or `terrain`)",
+    ),
+    "search_limit": ProblemCode(
+        422,
+        "Search budget used up",
+        "the search used up its expansion or time budget (`figures.limit`)",
+    ),
+    "terrain_not_found": ProblemCode(
+        404, "Terrain not found", "no such terrain (never uploaded, or deleted)"
+    ),
+    "plan_not_found": ProblemCode(404, "Plan not found", "no such plan, or its time-to-live ran out"),
+    "job_not_found": ProblemCode(
+        404, "Job not found", "no such job, or it finished more than `DOWNWIND_JOB_TTL_S` ago"
+    ),
+    "region_not_configured": ProblemCode(
+        404,
+        "No region",
+        "a plan without a `terrain_id`, or `GET /v1/region`, on a service without a region (`DOWNWIND_DEM`)",
+    ),
+    "not_found": ProblemCode(404, "Not found", "no such URL"),
+    "method_not_allowed": ProblemCode(405, "Method not allowed", "the URL exists, the method does not"),
+    "too_large": ProblemCode(
+        413,
+        "Request too large",
+        "over a configured size limit (`limit`, `value` and the `setting` that sets it)",
+    ),
+    "unsupported_media_type": ProblemCode(
+        415, "Unsupported media type", "a terrain body that is neither JSON nor multipart/form-data"
+    ),
+    "unauthorized": ProblemCode(401, "Unauthorized", "a missing or wrong API key"),
+    "rate_limited": ProblemCode(
+        429,
+        "Too many requests",
+        "reserved for a per-client rate limit; the service does not apply one today",
+    ),
+    "overloaded": ProblemCode(
+        503,
+        "Service overloaded",
+        "every planner worker is busy and the queue is full; retry after `Retry-After`",
+    ),
+    "unavailable": ProblemCode(
+        503,
+        "Service unavailable",
+        "a store, the job broker or a worker failed, not the request; retry after `Retry-After`",
+    ),
 }
+
+
+def codes_markdown() -> str:
+    """docs/api.md's table of problem codes, from :data:`CODES`."""
+    rows = ["| code | status | meaning |", "|---|---:|---|"]
+    rows += [f"| `{code}` | {c.status} | {c.meaning} |" for code, c in CODES.items()]
+    return "\n".join(rows)
+
 
 #: Core exception class -> problem code.  The only place that translates them.  Looked up in
 #: order with isinstance, so a subclass comes before its base (InvalidRaster is an InvalidRequest,
@@ -80,7 +161,7 @@ class ApiError(Exception):
     ) -> None:
         super().__init__(detail)
         self.code = code
-        self.status, self.title = CODES[code]
+        self.status, self.title = CODES[code].status, CODES[code].title
         self.detail = detail
         self.errors = errors
         self.headers = headers or {}

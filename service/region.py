@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import redis
-
 from core.corridor import Tile
 from core.region import RegionDEM, open_region, tile_from_bytes, tile_key, tile_to_bytes, voxelise_tile
+
 from core.terrain import VoxelParams
 from service.settings import Settings
 

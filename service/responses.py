@@ -7,18 +7,13 @@ from typing import Any
 
 from fastapi import Response
 
+from service.errors import CODES
 from service.schemas import Problem
 
-_DESCRIPTIONS = {
-    401: "`unauthorized`: a missing or wrong API key.",
-    404: "`terrain_not_found`, `plan_not_found` or `job_not_found`.",
-    413: "`too_large`: over a configured size limit (the limit is in the detail and `limit`).",
-    415: "`unsupported_media_type`: the body is neither JSON nor multipart/form-data.",
-    422: "`invalid_request` (with `errors` [{loc, msg}]), `out_of_bounds`, `start_blocked`, `goal_blocked`, "
-    "`no_path`, `search_limit`; for DEMs and geographic points `invalid_raster`, `invalid_crs`, "
-    "`not_georeferenced`, `below_ground` or `nodata_point`.",
-    503: "`overloaded` (with Retry-After) or `unavailable` (a worker died, or the store is down).",
-}
+
+def _description(status: int) -> str:
+    """The problem codes of one status, from the one table (:data:`service.errors.CODES`)."""
+    return "; ".join(f"`{code}`: {c.meaning}" for code, c in CODES.items() if c.status == status)
 
 
 def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
@@ -27,7 +22,7 @@ def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
     return {
         s: {
             "model": Problem,
-            "description": _DESCRIPTIONS[s],
+            "description": _description(s),
             "content": {"application/problem+json": {"schema": ref}},
         }
         for s in statuses

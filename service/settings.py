@@ -92,14 +92,17 @@ class Settings(BaseSettings):
         "(`GET /v1/region`); it is read by windows only.",
     )
     dem_crs: str | None = Field(
-        None, description="CRS of a region DEM that has none (EPSG code, WKT or PROJ string), e.g. `EPSG:4326`."
+        None,
+        description="CRS of a region DEM that has none (EPSG code, WKT or PROJ string), e.g. `EPSG:4326`.",
     )
     dem_cell_m: float | None = Field(
         None, gt=0, description="Cell size of the region's planning grid, metres; default the DEM's own."
     )
     region_dz_m: float = Field(10.0, gt=0, description="Height of a region voxel, metres.")
     region_clearance_m: float = Field(10.0, ge=0, description="Clearance above the region's terrain, metres.")
-    region_side_rule: Literal["paper", "max8"] = Field("paper", description="Side rule of the region's voxels.")
+    region_side_rule: Literal["paper", "max8"] = Field(
+        "paper", description="Side rule of the region's voxels."
+    )
     region_max_agl_m: float = Field(
         120.0, gt=0, description="Ceiling above ground of the region's voxels, metres (a common legal limit)."
     )

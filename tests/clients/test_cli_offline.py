@@ -237,6 +237,7 @@ def test_one_version_in_openapi_client_and_cli(capsys) -> None:
     from importlib.metadata import version
 
     import downwind_client
+
     from service.app import create_app
 
     assert create_app().openapi()["info"]["version"] == version("downwind")

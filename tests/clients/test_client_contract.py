@@ -145,32 +145,28 @@ def test_terrain_and_telemetry_bodies(service_openapi: dict) -> None:
     assert set(typing.get_type_hints(_models.TelemetrySample)) == set(sample["properties"])
 
 
-def test_problem_codes_known(service_openapi: dict) -> None:
-    """Every code the service documents that api.md lists has its own client class."""
-    from service.errors import CODES
+def test_problem_codes_are_one_table(service_openapi: dict) -> None:
+    """The service's table of codes, the client's classes, docs/api.md and the OpenAPI document agree."""
+    from service.errors import CODES, codes_markdown
 
-    api_md_codes = {
-        "invalid_request",
-        "terrain_not_found",
-        "plan_not_found",
-        "job_not_found",
-        "not_georeferenced",
-        "out_of_bounds",
-        "start_blocked",
-        "goal_blocked",
-        "no_path",
-        "search_limit",
-        "too_large",
-        "unauthorized",
-        "rate_limited",
-        "overloaded",
-        "unavailable",
+    assert set(dw.ERROR_CLASSES) == set(CODES), "a client class per code the service sends, and no other"
+    for code, entry in CODES.items():
+        assert dw.ERROR_CLASSES[code].status == entry.status, code
+    api_md = (Path(__file__).resolve().parents[2] / "docs" / "api.md").read_text()
+    assert codes_markdown() in api_md, (
+        "docs/api.md's code table: regenerate it from service.errors.codes_markdown()"
+    )
+    declared = {
+        int(status): resp["description"]
+        for path in service_openapi["paths"].values()
+        for op in path.values()
+        for status, resp in op.get("responses", {}).items()
+        if status.isdigit() and int(status) >= 400 and "problem+json" in str(resp.get("content"))
     }
-    assert api_md_codes <= set(dw.ERROR_CLASSES)
-    for code, (status, _title) in CODES.items():
-        cls = dw.ERROR_CLASSES.get(code) or dw.STATUS_CLASSES.get(status)
-        assert cls is not None, f"service code {code} ({status}) maps to no client class"
-        assert cls.status == status or (cls.status == 500 and status >= 500), code
+    for status, description in declared.items():
+        for code, entry in CODES.items():
+            if entry.status == status:
+                assert f"`{code}`" in description, (status, code)
 
 
 # -- a generated client ----------------------------------------------------------------------------

@@ -318,17 +318,32 @@ def test_nan_is_refused_before_sending(fake: FakeAPI) -> None:
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
-        ("0:1,1,1;20:-1,1,0", [(0.0, [1.0, 1.0, 1.0]), (20.0, [-1.0, 1.0, 0.0])]),
-        ("1,2,3", [(0.0, [1.0, 2.0, 3.0])]),
-        (" 5 : -1.5, 0, 0 ; ", [(5.0, [-1.5, 0.0, 0.0])]),
+        (
+            "0:1,1,1;20:-1,1,0",
+            [{"t_s": 0.0, "vector_mps": [1.0, 1.0, 1.0]}, {"t_s": 20.0, "vector_mps": [-1.0, 1.0, 0.0]}],
+        ),
+        ("1,2,3", [{"t_s": 0.0, "vector_mps": [1.0, 2.0, 3.0]}]),
+        (" 5 : -1.5, 0, 0 ; ", [{"t_s": 5.0, "vector_mps": [-1.5, 0.0, 0.0]}]),
+        ("5@270", [{"t_s": 0.0, "speed_mps": 5.0, "from_deg": 270.0}]),
+        (
+            "0:5@270;600:8@250",
+            [
+                {"t_s": 0.0, "speed_mps": 5.0, "from_deg": 270.0},
+                {"t_s": 600.0, "speed_mps": 8.0, "from_deg": 250.0},
+            ],
+        ),
     ],
-    ids=["two-samples", "constant", "spaces"],
+    ids=["two-samples", "constant", "spaces", "forecast-constant", "forecast-series"],
 )
 def test_parse_wind(text: str, expected: list) -> None:
     assert dw.parse_wind(text) == expected
 
 
-@pytest.mark.parametrize("text", ["", "0:1,1", "0:1,1,x", "0:1,1,nan"], ids=["empty", "short", "word", "nan"])
+@pytest.mark.parametrize(
+    "text",
+    ["", "0:1,1", "0:1,1,x", "0:1,1,nan", "0:5@", "0:nan@270"],
+    ids=["empty", "short", "word", "nan", "no-direction", "nan-speed"],
+)
 def test_parse_wind_rejects(text: str) -> None:
     with pytest.raises(ValueError):
         dw.parse_wind(text)

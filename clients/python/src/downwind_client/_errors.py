@@ -203,16 +203,16 @@ class InvalidRequestError(UnprocessableEntityError):
     code = "invalid_request"
 
 
-class InvalidTerrainError(InvalidRequestError):
-    """422 ``invalid_terrain``: the heights or voxel parameters make no terrain."""
+class InvalidRasterError(InvalidRequestError):
+    """422 ``invalid_raster``: the uploaded DEM is not a raster the service can read."""
 
-    code = "invalid_terrain"
+    code = "invalid_raster"
 
 
-class InvalidWindError(InvalidRequestError):
-    """422 ``invalid_wind``: a malformed wind series or telemetry."""
+class InvalidCrsError(InvalidRequestError):
+    """422 ``invalid_crs``: a CRS that cannot be parsed, or one that contradicts the file's."""
 
-    code = "invalid_wind"
+    code = "invalid_crs"
 
 
 class TerrainNotFoundError(NotFoundError):
@@ -233,6 +233,13 @@ class JobNotFoundError(NotFoundError):
     code = "job_not_found"
 
 
+class RegionNotConfiguredError(NotFoundError):
+    """404 ``region_not_configured``: a plan without a terrain (or ``region()``) on a service that has
+    no region."""
+
+    code = "region_not_configured"
+
+
 class NotGeoreferencedError(UnprocessableEntityError):
     """422 ``not_georeferenced``: the request needs a georeferenced terrain."""
 
@@ -243,6 +250,18 @@ class OutOfBoundsError(UnprocessableEntityError):
     """422 ``out_of_bounds``: a start or goal outside the voxel grid."""
 
     code = "out_of_bounds"
+
+
+class BelowGroundError(OutOfBoundsError):
+    """422 ``below_ground``: a point's altitude is below the terrain at that spot."""
+
+    code = "below_ground"
+
+
+class NodataPointError(OutOfBoundsError):
+    """422 ``nodata_point``: a point lies over a nodata column of the DEM."""
+
+    code = "nodata_point"
 
 
 class StartBlockedError(UnprocessableEntityError):
@@ -303,13 +322,19 @@ ERROR_CLASSES: dict[str, type[APIStatusError]] = {
     cls.code: cls
     for cls in (
         InvalidRequestError,
-        InvalidTerrainError,
-        InvalidWindError,
+        InvalidRasterError,
+        InvalidCrsError,
         TerrainNotFoundError,
         PlanNotFoundError,
         JobNotFoundError,
+        RegionNotConfiguredError,
+        NotFoundError,
+        MethodNotAllowedError,
+        UnsupportedMediaTypeError,
         NotGeoreferencedError,
         OutOfBoundsError,
+        BelowGroundError,
+        NodataPointError,
         StartBlockedError,
         GoalBlockedError,
         NoPathError,
