@@ -34,9 +34,13 @@ __all__ = [
     "InvalidCRS",
     "InvalidRaster",
     "NodataPoint",
+    "GDAL_READ_OPTIONS",
     "NotGeoreferenced",
+    "PlanningGrid",
     "RESAMPLING_METHODS",
     "TooLarge",
+    "gdal_errors",
+    "planning_grid",
     "read_dem",
     "resolve_lonlat_point",
     "utm_epsg",
@@ -45,8 +49,8 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------
-# Errors.  Each has a stable ``code``; the service maps them (see the report
-# in the issue): invalid_raster / invalid_crs -> 422, too_large -> 413,
+# Errors.  Each has a stable ``code``; the service maps them:
+# invalid_raster / invalid_crs -> 422, too_large -> 413,
 # not_georeferenced -> 422, out_of_bounds -> 422, below_ground -> 422,
 # nodata_point -> 422.
 # ---------------------------------------------------------------------------
@@ -353,8 +357,8 @@ def _check_positive(name: str, value: object) -> None:
         raise InvalidRequest(f"{name} must be a finite number > 0, got {value!r}", field=name)
 
 
-def _check_cells(nx: int, ny: int, max_cells: int, what: str) -> None:
-    if nx * ny > max_cells:
+def _check_cells(nx: int, ny: int, max_cells: int | None, what: str) -> None:
+    if max_cells is not None and nx * ny > max_cells:
         raise TooLarge(
             f"{what} is {nx} x {ny} = {nx * ny} cells, over the limit of {max_cells}",
             limit=max_cells,
@@ -421,13 +425,8 @@ def read_dem(
     """
     import rasterio
     from rasterio.enums import Resampling
-    from rasterio.errors import NotGeoreferencedWarning, RasterioError
+    from rasterio.errors import NotGeoreferencedWarning
     from rasterio.io import MemoryFile
-
-    try:
-        from rasterio._err import CPLE_BaseError
-    except ImportError:  # the private module moved: fall back to the public base
-        CPLE_BaseError = RasterioError  # noqa: N806
 
     if not isinstance(data, bytes | bytearray | memoryview):
         raise InvalidRequest("the DEM must be given as bytes")
@@ -443,7 +442,8 @@ def read_dem(
         raise InvalidRequest(
             f"resampling must be one of {RESAMPLING_METHODS}, got {resampling!r}", field="resampling"
         )
-    user_crs = _pyproj_crs(crs) if crs is not None else None
+    if crs is not None:
+        _pyproj_crs(crs)  # an unreadable CRS fails before the file is opened
     method = Resampling[resampling]
     notes: list[str] = []
 
@@ -452,22 +452,154 @@ def read_dem(
             # A file without a geotransform is legal for us (a local grid); the
             # warning would only be noise in the service's logs.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            # GDAL reads an ESRI ASCII grid with decimals as float32 unless told otherwise,
-            # which would round the heights the file spells out (and change the terrain id).
-            with rasterio.Env(AAIGRID_DATATYPE="Float64"), MemoryFile(bytes(data)) as mem, mem.open() as ds:
-                return _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, notes)
-    except (RasterioError, CPLE_BaseError) as exc:
-        # GDAL's own errors (CPLE_*) are not RasterioErrors: a corrupt strip
-        # can surface as either, and both mean the file is unreadable.
+            with rasterio.Env(**GDAL_READ_OPTIONS), MemoryFile(bytes(data)) as mem, mem.open() as ds:
+                return _read_open_dataset(ds, cell_m, method, resampling, crs, max_cells, notes)
+    except gdal_errors() as exc:
         raise InvalidRaster(f"cannot read the file as a GeoTIFF or ESRI ASCII grid: {exc}") from exc
 
 
-def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, notes) -> GeoGrid:
+@dataclass(frozen=True)
+class PlanningGrid:
+    """Where a raster lands in the planning frame, decided from its header alone.
+
+    ``transform`` is the north-up affine transform of the planning grid (row 0
+    at the north, as rasterio reads), ``nx`` x ``ny`` square cells of
+    ``cell_m`` metres in ``crs``.  ``resample`` says whether the source must be
+    warped onto that grid (a geographic or non-metric source, non-square or
+    flipped pixels, another cell size) or can be read as it is.
+    """
+
+    src_crs: Any
+    src_transform: Any
+    crs: Any
+    crs_wkt: str | None
+    epsg: int | None
+    cell_m: float
+    nx: int
+    ny: int
+    transform: Any
+    resample: bool
+    is_geographic_source: bool
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(west, south, east, north)`` cell edges in the grid's CRS."""
+        west, north = self.transform.c, self.transform.f
+        return (
+            float(west),
+            float(north - self.cell_m * self.ny),
+            float(west + self.cell_m * self.nx),
+            float(north),
+        )
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """Centre of the south-west cell, in CRS units."""
+        west, south, _, _ = self.bounds
+        return float(west + 0.5 * self.cell_m), float(south + 0.5 * self.cell_m)
+
+    @property
+    def is_local(self) -> bool:
+        """True without a CRS or with a LOCAL_CS: no longitude/latitude."""
+        return self.crs is None or _is_engineering(self.crs)
+
+    @property
+    def bounds_lonlat(self) -> tuple[float, float, float, float] | None:
+        """The grid's box in degrees (WGS 84), None without an Earth CRS."""
+        if self.is_local:
+            return None
+        from pyproj import Transformer
+
+        tr = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+        # densify so the lon/lat box of a projected box is not cut at its corners
+        return tuple(float(v) for v in tr.transform_bounds(*self.bounds, densify_pts=21))
+
+    @property
+    def georeference(self) -> Georeference:
+        """The grid's :class:`Georeference` (origin at the south-west cell's centre)."""
+        return Georeference(crs=self.crs_wkt, origin_xy=self.origin, cell_m=self.cell_m, local=self.is_local)
+
+    def warp_crs(self):
+        """``(source, target)`` rasterio CRSs for GDAL's warper.
+
+        The warper wants a CRS; where there is none (or a LOCAL_CS), any
+        projected CRS serves as a stand-in, since source and target are the
+        same and the warp reduces to a pure resampling.
+        """
+        from rasterio.crs import CRS as RioCRS
+
+        if self.crs is None or _is_engineering(self.crs):
+            stand_in = RioCRS.from_epsg(3857)
+            return stand_in, stand_in
+        return RioCRS.from_wkt(self.src_crs.to_wkt()), RioCRS.from_wkt(self.crs.to_wkt())
+
+
+#: GDAL options for reading heights: GDAL reads an ESRI ASCII grid with decimals
+#: as float32 unless told otherwise, which would round the heights the file
+#: spells out (and change the terrain id).
+GDAL_READ_OPTIONS: dict[str, str] = {"AAIGRID_DATATYPE": "Float64"}
+
+
+@lru_cache(maxsize=1)
+def gdal_errors() -> tuple[type[Exception], ...]:
+    """The exception classes by which rasterio and GDAL report an unreadable file.
+
+    GDAL's own errors (``CPLE_*``) are not RasterioErrors: a corrupt strip can
+    surface as either, and both mean the file is unreadable.
+    """
+    from rasterio.errors import RasterioError
+
+    try:
+        from rasterio._err import CPLE_BaseError
+    except ImportError:  # the private module moved: fall back to the public base
+        return (RasterioError,)
+    return (RasterioError, CPLE_BaseError)
+
+
+def planning_grid(
+    ds, *, cell_m: float | None, crs: str | None, notes: list[str], max_cells: int | None = None
+) -> PlanningGrid:
+    """Decide a raster's planning grid from its header, before any pixel is read.
+
+    Parameters
+    ----------
+    ds:
+        An open rasterio dataset.
+    cell_m:
+        Target square cell size in metres; None keeps the native size (the
+        smaller of the two pixel sizes where pixels are not square, and the UTM
+        pixel size rasterio suggests for a geographic raster).
+    crs:
+        A CRS string for a raster that has none, or only a LOCAL_CS; it may not
+        contradict a real CRS in the file.
+    notes:
+        Sentences saying what was assumed are appended to this list.
+    max_cells:
+        Largest accepted number of cells, of the raster and of the planning
+        grid; None for no limit.
+
+    Returns
+    -------
+    PlanningGrid
+        A geographic raster, or one whose projected CRS is not in metres, goes to
+        its WGS 84 UTM zone; a projected metric CRS or a LOCAL_CS is kept; with no
+        CRS the grid is local metres.
+
+    Raises
+    ------
+    InvalidRaster
+        No band, complex pixels, a rotated grid or unusable pixel sizes.
+    InvalidCRS
+        A ``crs`` that pyproj cannot read or that contradicts the file's.
+    TooLarge
+        Over ``max_cells``.
+    """
     from pyproj import CRS
     from rasterio.crs import CRS as RioCRS
     from rasterio.transform import Affine
-    from rasterio.warp import calculate_default_transform, reproject
+    from rasterio.warp import calculate_default_transform
 
+    user_crs = _pyproj_crs(crs) if crs is not None else None
     if ds.count < 1:
         raise InvalidRaster("the raster has no band")
     # The header's declared size, before a single pixel is read.
@@ -566,7 +698,7 @@ def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, note
         _check_cells(nx, ny, max_cells, "the reprojected grid")
         dst_t = Affine(cell, 0.0, d_west, 0.0, -cell, d_north)
         out_crs, out_wkt = dst_crs, dst_crs.to_wkt()
-        do_resample = True
+        resample = True
     else:
         square = abs(xres - yres) <= _SQUARE_RTOL * max(xres, yres)
         if cell_m is None:
@@ -575,10 +707,10 @@ def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, note
                 notes.append(f"pixels are {xres:g} x {yres:g} m, not square: resampled to {cell:g} m cells")
         else:
             cell = float(cell_m)
-        do_resample = not (square and abs(cell - xres) <= _SQUARE_RTOL * xres) or flip_x or flip_y
+        resample = not (square and abs(cell - xres) <= _SQUARE_RTOL * xres) or flip_x or flip_y
         nx, ny = (
             (ds.width, ds.height)
-            if not do_resample
+            if not resample
             else (_grid_size(east - west, cell), _grid_size(north - south, cell))
         )
         _check_cells(nx, ny, max_cells, "the resampled grid")
@@ -587,27 +719,39 @@ def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, note
         out_wkt = src_crs.to_wkt() if src_crs is not None else None
         epsg = src_crs.to_epsg() if src_crs is not None and not _is_engineering(src_crs) else None
 
+    return PlanningGrid(
+        src_crs=src_crs,
+        src_transform=t,
+        crs=out_crs,
+        crs_wkt=out_wkt,
+        epsg=epsg,
+        cell_m=cell,
+        nx=int(nx),
+        ny=int(ny),
+        transform=dst_t,
+        resample=bool(resample),
+        is_geographic_source=bool(is_geographic),
+    )
+
+
+def _read_open_dataset(ds, cell_m, method, resampling, crs, max_cells, notes) -> GeoGrid:
+    from rasterio.warp import reproject
+
+    grid = planning_grid(ds, cell_m=cell_m, crs=crs, notes=notes, max_cells=max_cells)
+
     # Only now are the pixels read.
     band = ds.read(1, masked=True)
     src = np.ma.filled(band.astype(np.float64), np.nan)
     src[~np.isfinite(src)] = np.nan
-    if do_resample:
-        dst = np.full((ny, nx), np.nan, dtype=np.float64)
-        # GDAL's warper wants a CRS; where there is none (or a LOCAL_CS), any
-        # projected CRS serves as a stand-in, since source and target are the
-        # same and the warp reduces to a pure resampling.
-        if out_crs is None or _is_engineering(out_crs):
-            rio_src = rio_dst = RioCRS.from_epsg(3857)
-        else:
-            rio_src = RioCRS.from_wkt(src_crs.to_wkt())
-            rio_dst = RioCRS.from_wkt(out_crs.to_wkt())
-        src_t = t
+    if grid.resample:
+        dst = np.full((grid.ny, grid.nx), np.nan, dtype=np.float64)
+        rio_src, rio_dst = grid.warp_crs()
         reproject(
             src,
             dst,
-            src_transform=src_t,
+            src_transform=grid.src_transform,
             src_crs=rio_src,
-            dst_transform=dst_t,
+            dst_transform=grid.transform,
             dst_crs=rio_dst,
             resampling=method,
             src_nodata=np.nan,
@@ -624,33 +768,19 @@ def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, note
         raise InvalidRaster("the raster has no valid height: every cell is nodata")
 
     heights = np.ascontiguousarray(heights_north_up[::-1, :])  # row 0 = south (model.md)
-    ny, nx = heights.shape
-    g_west, g_north = dst_t.c, dst_t.f
-    g_east, g_south = g_west + cell * nx, g_north - cell * ny
-    origin = (g_west + 0.5 * cell, g_south + 0.5 * cell)
-
-    bounds_lonlat = None
-    if out_crs is not None and not _is_engineering(out_crs):
-        from pyproj import Transformer
-
-        tr = Transformer.from_crs(out_crs, "EPSG:4326", always_xy=True)
-        # densify so the lon/lat box of a projected box is not cut at its corners
-        bounds_lonlat = tuple(
-            float(v) for v in tr.transform_bounds(g_west, g_south, g_east, g_north, densify_pts=21)
-        )
     return GeoGrid(
         heights_m=heights,
-        cell_m=cell,
-        crs_wkt=out_wkt,
-        epsg=epsg,
-        is_geographic_source=bool(src_crs is not None and src_crs.is_geographic),
-        origin=(float(origin[0]), float(origin[1])),
-        bounds=(float(g_west), float(g_south), float(g_east), float(g_north)),
-        bounds_lonlat=bounds_lonlat,
-        datum=_datum_name(out_crs) if out_crs is not None else None,
+        cell_m=grid.cell_m,
+        crs_wkt=grid.crs_wkt,
+        epsg=grid.epsg,
+        is_geographic_source=grid.is_geographic_source,
+        origin=grid.origin,
+        bounds=grid.bounds,
+        bounds_lonlat=grid.bounds_lonlat,
+        datum=_datum_name(grid.crs) if grid.crs is not None else None,
         resampling=used_resampling,
         source_shape=(int(ds.height), int(ds.width)),
-        source_crs_wkt=src_crs.to_wkt() if src_crs is not None else None,
+        source_crs_wkt=grid.src_crs.to_wkt() if grid.src_crs is not None else None,
         notes=notes,
     )
 
