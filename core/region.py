@@ -236,7 +236,8 @@ class RegionDEM:
         self._lock = threading.Lock()
         self._hash_lock = threading.Lock()
         self._content_id: str | None = None
-        self._height_range: tuple[float, float] | None | bool = False  # False: not looked up yet
+        self._height_range: tuple[float, float] | None = None
+        self._height_range_known = False
         self.windows_read = 0
         self.bytes_read = 0
         self.notes: list[str] = []
@@ -329,10 +330,14 @@ class RegionDEM:
         InvalidRequest
             A size below 1 or an index that is not an integer.
         """
-        i0, j0, width, height = (_as_int(v, n) for v, n in ((i0, "i0"), (j0, "j0"), (width, "width"),
-                                                          (height, "height")))
+        i0, j0, width, height = (
+            _as_int(v, n) for v, n in ((i0, "i0"), (j0, "j0"), (width, "width"), (height, "height"))
+        )
         if width < 1 or height < 1:
             raise InvalidRequest(f"a window is at least 1 x 1 cells, got {width} x {height}")
+        # Clipped to the region and padded here rather than read "boundless":
+        # a WarpedVRT refuses boundless reads, and the counters then count
+        # only cells that exist.
         out = np.full((height, width), np.nan, dtype=np.float64)
         ia, ib = max(i0, 0), min(i0 + width, self.nx)
         ja, jb = max(j0, 0), min(j0 + height, self.ny)
@@ -380,6 +385,7 @@ class RegionDEM:
                 t = g.transform
                 definition = "|".join(
                     [
+                        g.src_crs.to_wkt() if g.src_crs is not None else "",
                         g.crs_wkt or "",
                         float(g.cell_m).hex(),
                         str(g.nx),
@@ -402,9 +408,10 @@ class RegionDEM:
         reading every cell.
         """
         with self._lock:
-            if self._height_range is False:
+            if not self._height_range_known:
                 self._height_range = self._cheap_height_range()
-            return self._height_range  # type: ignore[return-value]
+                self._height_range_known = True
+            return self._height_range
 
     def _cheap_height_range(self) -> tuple[float, float] | None:
         src = self._src
@@ -486,7 +493,11 @@ class RegionDEM:
 
 
 def open_region(
-    path: str | os.PathLike, crs: str | None = None, cell_m: float | None = None, *, resampling: str = "bilinear"
+    path: str | os.PathLike,
+    crs: str | None = None,
+    cell_m: float | None = None,
+    *,
+    resampling: str = "bilinear",
 ) -> RegionDEM:
     """Open a region DEM for windowed reads in the planning frame.
 
@@ -525,7 +536,10 @@ def open_region(
         A bad ``cell_m`` or ``resampling``.
     """
     if cell_m is not None and not (
-        isinstance(cell_m, int | float) and not isinstance(cell_m, bool) and math.isfinite(cell_m) and cell_m > 0
+        isinstance(cell_m, int | float)
+        and not isinstance(cell_m, bool)
+        and math.isfinite(cell_m)
+        and cell_m > 0
     ):
         raise InvalidRequest(f"cell_m must be a finite number > 0, got {cell_m!r}", field="cell_m")
     if resampling not in RESAMPLING_METHODS:
@@ -618,7 +632,9 @@ def column_bands(heights_m: np.ndarray, params: VoxelParams) -> tuple[np.ndarray
     return inner.copy(), lo.astype(np.int32), count.astype(np.int32)
 
 
-def _check_tile(region: RegionDEM, tx: object, ty: object, size: object, params: VoxelParams) -> tuple[int, int, int]:
+def _check_tile(
+    region: RegionDEM, tx: object, ty: object, size: object, params: VoxelParams
+) -> tuple[int, int, int]:
     size = _tile_size(size)
     tx, ty = _as_int(tx, "tx"), _as_int(ty, "ty")
     ntx, nty = region.tiles_shape(size)
@@ -790,9 +806,18 @@ def tile_to_bytes(key: TileKey, heights_m: np.ndarray, band_lo: np.ndarray, band
             raise ValueError(f"a tile of size {key.size} has ({n}, {n}) arrays, got {a.shape}")
     region = key.region_id.encode("ascii")
     head = _HEAD.pack(
-        _MAGIC, _FORMAT_VERSION, _SIDE_CODES[key.side_rule], key.tx, key.ty, key.size,
-        key.cell_m, key.dz_m, key.clearance_m, key.max_agl_m, len(region),
-    )  # fmt: skip
+        _MAGIC,
+        _FORMAT_VERSION,
+        _SIDE_CODES[key.side_rule],
+        key.tx,
+        key.ty,
+        key.size,
+        key.cell_m,
+        key.dz_m,
+        key.clearance_m,
+        key.max_agl_m,
+        len(region),
+    )
     body = b"".join([head, region, *(a.tobytes() for a in arrays)])
     return body + _CRC.pack(zlib.crc32(body))
 
@@ -830,9 +855,18 @@ def tile_from_bytes(data: bytes, expect: TileKey) -> tuple[np.ndarray, np.ndarra
         return None
     head = _HEAD.unpack_from(body, 0)
     want = (
-        _MAGIC, _FORMAT_VERSION, _SIDE_CODES[expect.side_rule], expect.tx, expect.ty, expect.size,
-        expect.cell_m, expect.dz_m, expect.clearance_m, expect.max_agl_m, len(region),
-    )  # fmt: skip
+        _MAGIC,
+        _FORMAT_VERSION,
+        _SIDE_CODES[expect.side_rule],
+        expect.tx,
+        expect.ty,
+        expect.size,
+        expect.cell_m,
+        expect.dz_m,
+        expect.clearance_m,
+        expect.max_agl_m,
+        len(region),
+    )
     # Floats compare bit for bit (struct gives back the very doubles packed).
     if head != want or bytes(body[_HEAD.size : _HEAD.size + len(region)]) != region:
         return None

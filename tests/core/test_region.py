@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import threading
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import numpy as np
 import pytest
@@ -40,8 +41,22 @@ SPLIT_ROW, SPLIT_COL = 97, 120
 NODATA = -9999.0
 # Planning cells (i, j) that are nodata: on tile edges of size 8 (i or j = 8k - 1, 8k),
 # at the region's edges and corners, and one block inside.
-NODATA_CELLS = [(0, 0), (NX - 1, NY - 1), (0, 50), (NX - 1, 77), (31, 0), (100, NY - 1),
-                (7, 7), (8, 8), (15, 40), (16, 41), (63, 64), (64, 63), (119, 105), (120, 106)]  # fmt: skip
+NODATA_CELLS = [
+    (0, 0),
+    (NX - 1, NY - 1),
+    (0, 50),
+    (NX - 1, 77),
+    (31, 0),
+    (100, NY - 1),
+    (7, 7),
+    (8, 8),
+    (15, 40),
+    (16, 41),
+    (63, 64),
+    (64, 63),
+    (119, 105),
+    (120, 106),
+]
 NODATA_BLOCK = (slice(140, 150), slice(40, 47))  # [j, i], planning frame
 
 
@@ -64,12 +79,29 @@ def hilly_heights() -> np.ndarray:
     return h
 
 
-def write_geotiff(path: Path, heights_south_up: np.ndarray, west: float, north: float, *, tiled: bool = True,
-                  nodata: float = NODATA, crs: str | None = UTM, cell: float = CELL, **extra) -> Path:  # fmt: skip
+def write_geotiff(
+    path: Path,
+    heights_south_up: np.ndarray,
+    west: float,
+    north: float,
+    *,
+    tiled: bool = True,
+    nodata: float = NODATA,
+    crs: str | None = UTM,
+    cell: float = CELL,
+) -> Path:
+    """Write south-up heights (NaN = nodata) as a float32 GeoTIFF, rows north first."""
     north_up = np.where(np.isnan(heights_south_up), nodata, heights_south_up)[::-1]
     ny, nx = north_up.shape
-    profile = dict(driver="GTiff", width=nx, height=ny, count=1, dtype="float32", nodata=nodata,
-                   transform=from_origin(west, north, cell, cell), **extra)  # fmt: skip
+    profile = dict(
+        driver="GTiff",
+        width=nx,
+        height=ny,
+        count=1,
+        dtype="float32",
+        nodata=nodata,
+        transform=from_origin(west, north, cell, cell),
+    )
     if crs is not None:
         profile["crs"] = crs
     if tiled:
@@ -103,16 +135,16 @@ def files(tmp_path_factory, ref) -> dict[str, Path]:
         write_geotiff(path, part, W0 + cols.start * CELL, N0 - rows.start * CELL, tiled=name != "b_ne")
         ny, nx = part.shape
         sources.append(
-            f"<SimpleSource><SourceFilename relativeToVRT=\"1\">quads/{name}.tif</SourceFilename>"
-            f"<SourceBand>1</SourceBand><SrcRect xOff=\"0\" yOff=\"0\" xSize=\"{nx}\" ySize=\"{ny}\"/>"
-            f"<DstRect xOff=\"{cols.start}\" yOff=\"{rows.start}\" xSize=\"{nx}\" ySize=\"{ny}\"/></SimpleSource>"
+            f'<SimpleSource><SourceFilename relativeToVRT="1">quads/{name}.tif</SourceFilename>'
+            f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" xSize="{nx}" ySize="{ny}"/>'
+            f'<DstRect xOff="{cols.start}" yOff="{rows.start}" xSize="{nx}" ySize="{ny}"/></SimpleSource>'
         )
     with rasterio.open(out["tif"]) as ds:
         wkt = ds.crs.to_wkt()
     vrt = root / "mosaic.vrt"
     vrt.write_text(
-        f'<VRTDataset rasterXSize="{NX}" rasterYSize="{NY}"><SRS>{wkt.replace("&", "&amp;").replace("<", "&lt;")}'
-        f"</SRS><GeoTransform>{W0}, {CELL}, 0, {N0}, 0, {-CELL}</GeoTransform>"
+        f'<VRTDataset rasterXSize="{NX}" rasterYSize="{NY}"><SRS>{escape(wkt)}</SRS>'
+        f"<GeoTransform>{W0}, {CELL}, 0, {N0}, 0, {-CELL}</GeoTransform>"
         f'<VRTRasterBand dataType="Float32" band="1"><NoDataValue>{NODATA}</NoDataValue>'
         + "".join(sources)
         + "</VRTRasterBand></VRTDataset>"
@@ -277,7 +309,8 @@ def test_lonlat_ascii_grid_goes_to_its_utm_zone_on_read_dems_grid(asc_path):
         grid = read_dem(asc_path.read_bytes(), crs="EPSG:4326", **BIG)
         assert (r.cell_m, (r.ny, r.nx), r.georeference.origin_xy) == (grid.cell_m, grid.shape, grid.origin)
         lon_w, lat_s, lon_e, lat_n = r.bounds_lonlat
-        assert lon_w == pytest.approx(ASC_W, abs=0.001) and lat_n == pytest.approx(ASC_S + ASC_NY * ASC_RES, abs=0.001)
+        assert lon_w == pytest.approx(ASC_W, abs=0.001)
+        assert lat_n == pytest.approx(ASC_S + ASC_NY * ASC_RES, abs=0.001)
         full = r.read_window(0, 0, r.nx, r.ny)
         # read_dem warps in one piece, with GDAL's approximate transformer fitted to other
         # chunks: the same surface, to under a metre on hills of +-80 m
@@ -306,6 +339,24 @@ def test_ascii_heights_keep_their_decimals(asc_path):
     assert len(got) > 0.9 * full.size and set(got.tolist()) <= spelled
 
 
+def test_folder_of_lonlat_ascii_tiles(asc_path, tmp_path):
+    values = asc_values()
+    for name, cols in (("west", slice(0, 350)), ("east", slice(350, ASC_NX))):
+        rows = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in values[:, cols])
+        (tmp_path / f"{name}.asc").write_text(
+            f"ncols {cols.stop - cols.start}\nnrows {ASC_NY}\nxllcorner {ASC_W + cols.start * ASC_RES}\n"
+            f"yllcorner {ASC_S}\ncellsize {ASC_RES}\nNODATA_value -9999\n{rows}\n"
+        )
+    with open_region(tmp_path, crs="EPSG:4326") as folder, open_region(asc_path, crs="EPSG:4326") as one:
+        assert (folder.nx, folder.ny, folder.georeference) == (one.nx, one.ny, one.georeference)
+        a = folder.read_window(-3, -3, folder.nx + 6, folder.ny + 6)
+        assert np.array_equal(a, one.read_window(-3, -3, one.nx + 6, one.ny + 6), equal_nan=True)
+    # the tiles' heights keep their decimals through the mosaic too
+    with open_region(tmp_path, crs="EPSG:4326", resampling="nearest") as folder:
+        got = folder.read_window(0, 0, folder.nx, folder.ny)
+    assert set(got[~np.isnan(got)].tolist()) <= set(values[values != -9999.0].tolist())
+
+
 # --------------------------------------------------------------------------- the counters
 
 
@@ -326,8 +377,15 @@ def test_counters_count_every_read(files):
 def test_reads_from_many_threads(files, ref):
     with open_region(files["tif"]) as r:
         rng = np.random.default_rng(3)
-        windows = [(int(rng.integers(-5, NX)), int(rng.integers(-5, NY)), int(rng.integers(1, 40)),
-                    int(rng.integers(1, 40))) for _ in range(200)]  # fmt: skip
+        windows = [
+            (
+                int(rng.integers(-5, NX)),
+                int(rng.integers(-5, NY)),
+                int(rng.integers(1, 40)),
+                int(rng.integers(1, 40)),
+            )
+            for _ in range(200)
+        ]
         bad: list[tuple] = []
 
         def work(part):
@@ -416,7 +474,7 @@ def test_cells_of_crs_points(files):
             r.cell_of_lonlat(200.0, 47.0)
 
 
-# --------------------------------------------------------------------------- tiles against the one-piece voxelisation
+# --------------------------------------------------------------------------- tiles against voxelise
 
 
 def oracle_bands(heights: np.ndarray, params: VoxelParams) -> tuple[np.ndarray, np.ndarray]:
@@ -424,8 +482,14 @@ def oracle_bands(heights: np.ndarray, params: VoxelParams) -> tuple[np.ndarray, 
     that every column's free set is one interval."""
     agl = REGION_MAX_AGL_M if params.max_agl_m is None else params.max_agl_m
     high = float(np.nanmax(heights)) + agl + 3 * params.dz_m
-    full = VoxelParams(cell_m=params.cell_m, dz_m=params.dz_m, z_max_m=high, clearance_m=params.clearance_m,
-                       side_rule=params.side_rule, max_agl_m=agl)  # fmt: skip
+    full = VoxelParams(
+        cell_m=params.cell_m,
+        dz_m=params.dz_m,
+        z_max_m=high,
+        clearance_m=params.clearance_m,
+        side_rule=params.side_rule,
+        max_agl_m=agl,
+    )
     free = voxelise(heights, full).free.astype(bool)  # (nx, ny, nz)
     count = free.sum(axis=2)
     lo = np.where(count > 0, free.argmax(axis=2), 0)
@@ -457,10 +521,12 @@ def check_tiles_against_oracle(region, size: int, params: VoxelParams) -> tuple[
     for (tx, ty), (tlo, tcount) in tiles.items():
         if (tx + 1, ty) in tiles:
             nlo, ncount = tiles[tx + 1, ty]
-            assert np.array_equal(tcount[1:-1, -1], ncount[1:-1, 1]) and np.array_equal(tlo[1:-1, -1], nlo[1:-1, 1])
+            assert np.array_equal(tcount[1:-1, -1], ncount[1:-1, 1])
+            assert np.array_equal(tlo[1:-1, -1], nlo[1:-1, 1])
         if (tx, ty + 1) in tiles:
             nlo, ncount = tiles[tx, ty + 1]
-            assert np.array_equal(tcount[-1, 1:-1], ncount[1, 1:-1]) and np.array_equal(tlo[-1, 1:-1], nlo[1, 1:-1])
+            assert np.array_equal(tcount[-1, 1:-1], ncount[1, 1:-1])
+            assert np.array_equal(tlo[-1, 1:-1], nlo[1, 1:-1])
         if (tx + 1, ty + 1) in tiles:
             assert tcount[-1, -1] == tiles[tx + 1, ty + 1][1][1, 1]
     return lo, count
@@ -527,8 +593,13 @@ def test_bad_tiles(files):
 @given(
     grid=st.integers(1, 6).flatmap(
         lambda nx: st.lists(
-            st.lists(st.one_of(st.sampled_from([0.0, 5.0, 10.0, 12.5, -20.0, 300.0, np.nan]),
-                               st.floats(-50.0, 400.0)), min_size=nx, max_size=nx),  # fmt: skip
+            st.lists(
+                st.one_of(
+                    st.sampled_from([0.0, 5.0, 10.0, 12.5, -20.0, 300.0, np.nan]), st.floats(-50.0, 400.0)
+                ),
+                min_size=nx,
+                max_size=nx,
+            ),
             min_size=1,
             max_size=6,
         )
@@ -556,9 +627,9 @@ def test_column_bands_equal_voxelise(grid, dz, clearance, side_rule, agl):
 RID = "ab" * 32
 
 
-def a_tile(files, tx=3, ty=2, size=8, params=VoxelParams(clearance_m=10.0)):
+def a_tile(files, tx=3, ty=2, size=8):
     with open_region(files["tif"]) as r:
-        return r.content_id, voxelise_tile(r, tx, ty, size, params)
+        return r.content_id, voxelise_tile(r, tx, ty, size, VoxelParams(clearance_m=10.0))
 
 
 def test_codec_round_trip_is_exact(files):
@@ -626,7 +697,8 @@ def test_tile_key():
     prefix, version, kind, region, digest, tx, ty = key.split(":")
     assert (prefix, version, kind, region, tx, ty) == ("downwind", "v1", "tile", RID, "3", "2")
     assert len(digest) == 16 and int(digest, 16) >= 0
-    assert key == tile_key(RID, 3, 2, 128, VoxelParams(clearance_m=10.0, z_max_m=999.0))  # z_max is no setting
+    # z_max_m is no setting of a tile
+    assert key == tile_key(RID, 3, 2, 128, VoxelParams(clearance_m=10.0, z_max_m=999.0))
     # max_agl_m None is the region default: the same tiles, the same key
     assert key == tile_key(RID, 3, 2, 128, VoxelParams(clearance_m=10.0, max_agl_m=REGION_MAX_AGL_M))
     others = [
