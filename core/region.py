@@ -322,8 +322,10 @@ class RegionDEM:
         -------
         numpy.ndarray
             ``(height, width)`` float64 heights in metres, ``[j - j0, i - i0]``;
-            NaN for nodata and for cells outside the region.  Only the part
-            inside the region is read from the source.
+            NaN for nodata and for cells outside the region, and for heights
+            beyond +-100 km (an undeclared nodata such as float32's lowest
+            value, which :func:`core.terrain.voxelise` would refuse).  Only
+            the part inside the region is read from the source.
 
         Raises
         ------
@@ -368,9 +370,12 @@ class RegionDEM:
         It streams every file the source reads (a GeoTIFF and its sidecars, a
         VRT and its sources, a folder's tiles, in order) through hashlib, then
         the grid's definition (CRS, cell, size, transform, resampling).  The
-        same bytes opened the same way give the same id wherever they lie.
-        Computed on first use and kept: about the time to read the files once
-        (25 M float32 cells are a 100 MB file).
+        same bytes opened the same way give the same id wherever they lie (a
+        VRT's own text names its sources, so relative source paths keep it
+        movable).  Computed on first use and kept, so a file changed under an
+        open region is not noticed: reopen it.  The cost is one read of the
+        files: 25 M float32 cells are a 100 MB file, about 0.1 s from the page
+        cache (SHA-256 runs at about 1.4 GB/s), else the time to read 100 MB.
         """
         with self._hash_lock:
             if self._content_id is None:
@@ -409,6 +414,8 @@ class RegionDEM:
         """
         with self._lock:
             if not self._height_range_known:
+                if self._closed:
+                    raise ValueError("the region is closed")
                 self._height_range = self._cheap_height_range()
                 self._height_range_known = True
             return self._height_range
