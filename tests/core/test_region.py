@@ -740,7 +740,8 @@ def test_whitebox_opens_as_a_local_region_and_a_tile_voxelises(whitebox):
         assert r.cell_of_crs(*grid.origin) == (0.0, 0.0)
         full = r.read_window(0, 0, r.nx, r.ny)
         assert np.nanmin(full) >= 212 and np.nanmax(full) <= 1233
-        assert np.nanmax(np.abs(full - grid.heights_m)) < 1.0  # the same surface as read_dem's
+        # the same warp as read_dem's (an affine resampling, so no chunk-fitted transformer)
+        assert np.nanmax(np.abs(full - grid.heights_m)) < 1e-6
         params = VoxelParams(cell_m=r.cell_m, dz_m=50.0, clearance_m=50.0, max_agl_m=300.0)
         h, lo, count = voxelise_tile(r, 1, 1, 64, params)
         assert h.shape == (66, 66) and (count > 0).all()
