@@ -437,7 +437,13 @@ class PlanFields(SearchFields):
 
 
 class _Transit(_Model):
-    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    terrain_id: str | None = Field(
+        None,
+        min_length=1,
+        max_length=100,
+        description="Id from `POST /v1/terrains`; leave it out to plan on the service's region "
+        "(`GET /v1/region`), with points in lon/lat or the region's CRS.",
+    )
     start: PointIn = Field(
         description="Start voxel: by index, position, lon/lat (georeferenced terrain) or CRS coordinates."
     )
@@ -505,6 +511,19 @@ class WaypointOut(_Model):
     )
 
 
+class CorridorOut(_Model):
+    """The corridor of region tiles a region plan searched (docs/api.md "Regions")."""
+
+    tiles: int = Field(description="Tiles in the final corridor.")
+    widenings: int = Field(description="Times the corridor grew because the search reached its edge.")
+    band_voxels: int = Field(description="Voxels of the band the aircraft may use in the corridor.")
+    box_voxels: int = Field(
+        description="Voxels a box from the lowest ground to the highest ceiling would hold."
+    )
+    tiles_voxelised: int = Field(description="Tiles this plan voxelised from the DEM (not cached yet).")
+    dem_bytes_read: int = Field(description="Bytes of DEM heights this plan read.")
+
+
 class SearchOut(_Model):
     """How the search went."""
 
@@ -513,6 +532,7 @@ class SearchOut(_Model):
     expanded: int = Field(description="Nodes expanded.")
     elapsed_ms: float = Field(description="Search time in the worker, milliseconds.")
     heap_peak: int = Field(description="Largest open list.")
+    corridor: CorridorOut | None = Field(None, description="Region plans only: the corridor searched.")
 
 
 class SavingsOut(_Model):
@@ -534,7 +554,8 @@ class PlanOut(_Model):
     """A planned transit."""
 
     plan_id: str = Field(description="Id for `GET /v1/plans/{plan_id}`.")
-    terrain_id: str
+    terrain_id: str | None = Field(description="The terrain planned on; null for a plan on the region.")
+    region_id: str | None = Field(None, description="The region's content id, for a plan on the region.")
     objective: Literal["weighted", "time", "distance"]
     path: Literal["waypoints", "voxels"]
     start: PointOut

@@ -28,8 +28,9 @@ from core.region import (
     tile_to_bytes,
     voxelise_tile,
 )
+from tests.conftest import REAL_DEM
 
-DEM = Path(__file__).resolve().parents[3] / "shared" / "data" / "whitebox_DEM.tif"
+DEM = REAL_DEM
 BIG = dict(max_bytes=50_000_000, max_cells=5_000_000)
 
 # The synthetic UTM region: NX x NY cells of 10 m, north-west corner (W0, N0).
@@ -721,8 +722,6 @@ def test_tile_key():
 
 @pytest.fixture(scope="module")
 def whitebox() -> Path:
-    if not DEM.exists():
-        pytest.skip(f"the shared real DEM is absent ({DEM}); see shared/data/README.md")
     return DEM
 
 
