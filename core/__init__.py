@@ -25,7 +25,7 @@ from core.planner import (
     savings_pct,
     turning_points,
 )
-from core.terrain import VoxelParams, VoxelTerrain, voxelise
+from core.terrain import BandedTerrain, Terrain, VoxelParams, VoxelTerrain, voxelise, voxelise_banded
 from core.wind import (
     WindSeries,
     direction_cosine_matrix,
@@ -50,6 +50,8 @@ __all__ = [
     "SearchLimit",
     "SearchStats",
     "StartBlocked",
+    "BandedTerrain",
+    "Terrain",
     "VoxelParams",
     "VoxelTerrain",
     "Waypoint",
@@ -62,5 +64,6 @@ __all__ = [
     "savings_pct",
     "turning_points",
     "voxelise",
+    "voxelise_banded",
     "WindSeries",
 ]

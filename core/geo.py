@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 
 from core.errors import InvalidRequest, OutOfBounds, PlanningError
-from core.terrain import VoxelTerrain
+from core.terrain import Terrain
 
 __all__ = [
     "BelowGround",
@@ -661,7 +661,7 @@ def _read_open_dataset(ds, cell_m, method, resampling, user_crs, max_cells, note
 
 
 def local_point_to_index(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     x_m: float,
     y_m: float,
     alt_m: float,
@@ -740,7 +740,7 @@ def local_point_to_index(
 
 
 def resolve_lonlat_point(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     georef: Georeference | None,
     lon: float,
     lat: float,
@@ -788,7 +788,7 @@ def resolve_lonlat_point(
 
 
 def crs_point_to_index(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     georef: Georeference,
     x: float,
     y: float,
@@ -802,7 +802,7 @@ def crs_point_to_index(
     return local_point_to_index(terrain, float(x_m), float(y_m), alt_m, alt_ref, what)
 
 
-def waypoint_geo(terrain: VoxelTerrain, georef: Georeference, index: tuple[int, int, int]) -> dict[str, Any]:
+def waypoint_geo(terrain: Terrain, georef: Georeference, index: tuple[int, int, int]) -> dict[str, Any]:
     """The geographic fields a waypoint gains on a georeferenced terrain.
 
     Parameters

@@ -1,19 +1,30 @@
 """The compiled A* kernel: array-based, no Python object per node.
 
-One kernel serves the three objectives.  Per voxel it keeps the cost so far,
-the arrival time and the track length (float64 each; time and distance
-searches share a column, see :meth:`Workspace.labels`) and one int32 that
-packs a generation stamp with the move that reached the voxel: 28 bytes.  The
-stamp makes a new search on the same workspace free of any reset: a voxel
+One kernel serves the three objectives.  Per stored voxel it keeps the cost
+so far, the arrival time and the track length (float64 each; time and
+distance searches share a column, see :meth:`Workspace.labels`) and one int32
+that packs a generation stamp with the move that reached the voxel: 28 bytes.
+The stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
 is a binary heap of (f, second key, node) rows with lazy deletion, kept
 between searches and grown only when needed.
+
+Voxels are stored by column bands (:class:`Grid`): column ``c = i*ny + j``
+keeps the levels ``[lo, hi)`` of its band at consecutive stored indices, and a
+voxel outside its column's band is blocked and has no storage.  A dense grid
+is the band ``[0, nz)`` of every column, where the stored index is the flat
+index.  Nodes are named by the flat index ``(i*ny + j)*nz + k`` of the whole
+box all the same (in the heap, the tie rule and :func:`trace_back`): its order
+is the lexicographic order of ``(i, j, k)``, which a search on a sub-rectangle
+of a grid shares with a search on the whole grid, so both break every tie
+alike.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -45,6 +56,52 @@ NO_MOVE = MOVE_MASK
 #: ``meta`` of a voxel the terrain blocks: negative, so one load tells both.
 BLOCKED = -1
 
+#: A band table row packs ``lo`` in its low and ``hi`` in its high 32 bits.
+BAND_BITS = 32
+BAND_MASK = (1 << BAND_BITS) - 1
+
+
+class Grid(NamedTuple):
+    """The voxel box ``(nx, ny, nz)`` and where each column's band is stored.
+
+    ``band`` is ``(nx*ny, 2)`` int64 (:func:`band_table`): per column ``c``,
+    ``band[c, 0]`` is the stored index of level 0 (``base - lo``, so that level
+    ``k`` is at ``band[c, 0] + k``) and ``band[c, 1]`` packs the band's levels
+    ``[lo, hi)``.  Both sit in one 16-byte row, and the nine columns around a
+    voxel in three rows of the table, so a neighbour costs one row's loads.
+    """
+
+    nx: int
+    ny: int
+    nz: int
+    band: np.ndarray
+
+
+def band_table(base: np.ndarray, lo: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """The :class:`Grid` band table from per-column stored offsets and bands.
+
+    ``base[c]`` is the stored index of level ``lo[c]`` of column ``c``; the
+    column has ``count[c]`` levels (0: fully blocked, no storage).
+    """
+    base = np.asarray(base, dtype=np.int64).reshape(-1)
+    lo = np.asarray(lo, dtype=np.int64).reshape(-1)
+    hi = lo + np.asarray(count, dtype=np.int64).reshape(-1)
+    table = np.empty((base.size, 2), dtype=np.int64)
+    table[:, 0] = base - lo
+    table[:, 1] = lo | (hi << BAND_BITS)
+    return table
+
+
+@njit(cache=True, inline="always")
+def _stored(band, nz, node):
+    """The stored index of flat ``node``, or -1 where it lies outside its column's band."""
+    c = node // nz
+    k = node - c * nz
+    levels = band[c, 1]
+    if k < (levels & BAND_MASK) or k >= (levels >> BAND_BITS):
+        return np.int64(-1)
+    return band[c, 0] + k
+
 
 @njit(cache=True)
 def monotonic_s() -> float:
@@ -74,7 +131,7 @@ def _snap(x, grid):
 
 
 @njit(cache=True, inline="always")
-def _entry_less(heap, a, b, label, col_l) -> bool:
+def _entry_less(heap, a, b, label, col_l, band, nz) -> bool:
     # Rows are (f, second key, node), compared lexicographically; f and the
     # second key were rounded to the search's grid when pushed (KEY_GRID_BITS).
     # Between otherwise equal entries the voxel's track decides (read from its
@@ -90,8 +147,8 @@ def _entry_less(heap, a, b, label, col_l) -> bool:
         return heap[a, 1] < heap[b, 1]
     na = np.int64(heap[a, 2])
     nb = np.int64(heap[b, 2])
-    la = label[na, col_l]
-    lb = label[nb, col_l]
+    la = label[_stored(band, nz, na), col_l]
+    lb = label[_stored(band, nz, nb), col_l]
     if la != lb:
         return la < lb
     return na < nb
@@ -104,14 +161,14 @@ def _swap(heap, a, b):
 
 
 @njit(cache=True)
-def _heap_push(heap, size, f, second, node, label, col_l):
+def _heap_push(heap, size, f, second, node, label, col_l, band, nz):
     i = size
     heap[i, 0] = f
     heap[i, 1] = second
     heap[i, 2] = node
     while i > 0:
         parent = (i - 1) >> 1
-        if not _entry_less(heap, i, parent, label, col_l):
+        if not _entry_less(heap, i, parent, label, col_l, band, nz):
             break
         _swap(heap, i, parent)
         i = parent
@@ -119,26 +176,26 @@ def _heap_push(heap, size, f, second, node, label, col_l):
 
 
 @njit(cache=True)
-def _sift_down(heap, size, i, label, col_l):
+def _sift_down(heap, size, i, label, col_l, band, nz):
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l):
+        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l, band, nz):
             child += 1
-        if not _entry_less(heap, child, i, label, col_l):
+        if not _entry_less(heap, child, i, label, col_l, band, nz):
             break
         _swap(heap, i, child)
         i = child
 
 
 @njit(cache=True)
-def _heap_pop(heap, size, label, col_l):
+def _heap_pop(heap, size, label, col_l, band, nz):
     """Remove the root; return the new size.  The caller reads heap[0] first."""
     size -= 1
     for c in range(3):
         heap[0, c] = heap[size, c]
-    _sift_down(heap, size, 0, label, col_l)
+    _sift_down(heap, size, 0, label, col_l, band, nz)
     return size
 
 
@@ -172,28 +229,29 @@ def _heuristic(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
 
 
 @njit(cache=True)
-def astar(shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
+def astar(grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
           label, columns, meta, generation, heap, max_expansions, deadline_s):
     """Run one A* search from ``start`` to ``goal``; see :func:`search`.
 
     Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``.
     """
     status, expanded, infeasible, heap, size, peak = search(
-        shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
+        grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
         label, columns, meta, generation, heap, 0, False, -1, 0, 0, max_expansions, deadline_s)[:6]
     return status, expanded, infeasible, heap, peak
 
 
 @njit(cache=True)
-def _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns, params,
+def _key(heuristic, objective, node, stored, gi, gj, gk, ny, nz, cell, dz, label, columns, params,
          seg_start, seg_wind, strong_wind):
-    """The open list's (f, second key) of ``node`` from its labels, for the goal ``(gi, gj, gk)``."""
+    """The open list's (f, second key) of flat ``node`` (stored at ``stored``) from its labels, for
+    the goal ``(gi, gj, gk)``."""
     col_g, col_t, col_l = columns
     rx = (gi - node // (ny * nz)) * cell
     ry = (gj - (node // nz) % ny) * cell
     rz = (gk - node % nz) * dz
-    h = _heuristic(heuristic, rx, ry, rz, label[node, col_t], params, seg_start, seg_wind, strong_wind)
-    return label[node, col_g] + h, _second_key(objective, label[node, col_l], rx, ry, rz)
+    h = _heuristic(heuristic, rx, ry, rz, label[stored, col_t], params, seg_start, seg_wind, strong_wind)
+    return label[stored, col_g] + h, _second_key(objective, label[stored, col_l], rx, ry, rz)
 
 
 @njit(cache=True, inline="always")
@@ -207,10 +265,10 @@ def _second_key(objective, track, rx, ry, rz):
 
 
 @njit(cache=True)
-def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, params,
+def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
            label, columns, meta, generation, heap, size, resume, carry, expanded, infeasible,
            max_expansions, deadline_s):
-    """Run an A* search on the flat voxel grid, or go on with one toward another goal.
+    """Run an A* search on a banded voxel grid, or go on with one toward another goal.
 
     A new search passes ``resume=False``.  To go on toward a new ``goal`` with
     the same generation, pass ``resume=True``, the open list's ``size`` and the
@@ -222,14 +280,14 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     (docs/fleet.md, one-to-many).  ``expanded`` and ``infeasible`` carry the
     counts on, and ``max_expansions`` bounds their total.
 
-    ``shape`` is ``(nx, ny, nz)``; ``start``/``goal`` are flat indices.
+    ``grid`` is a :class:`Grid`; ``start``/``goal`` are flat indices of its box.
     ``moves`` is ``(di, dj, dk, length_m, energy_j)``, one entry per move;
     ``wind`` is ``(seg_start_s, seg_wind, speed_tab, wcost_tab)`` with the two
     tables ``(nmoves, nseg)``; ``params`` holds the floats named ``P_*``.
-    ``label`` holds per voxel the cost so far, the arrival time and the track
-    in the columns ``columns = (g, t, track)``; objectives whose cost is the
-    time or the track share one column (see :meth:`Workspace.labels`).  ``meta``
-    the stamp and parent move, or ``BLOCKED`` (see :class:`Workspace`);
+    ``label`` holds per stored voxel the cost so far, the arrival time and the
+    track in the columns ``columns = (g, t, track)``; objectives whose cost is
+    the time or the track share one column (see :meth:`Workspace.labels`).
+    ``meta`` the stamp and parent move, or ``BLOCKED`` (see :class:`Workspace`);
     ``generation`` must be new for every search.
 
     The open list is ordered by (f, second key, track, node), f and the second
@@ -248,7 +306,7 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     carry)``; the heap is returned because it may have grown, and ``carry`` is
     the voxel closed but not expanded (the goal found), or -1.
     """
-    nx, ny, nz = shape
+    nx, ny, nz, band = grid
     move_di, move_dj, move_dk, move_len, move_energy = moves
     seg_start, seg_wind, speed_tab, wcost_tab = wind
     cell, dz = params[P_CELL], params[P_DZ]
@@ -265,9 +323,11 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             step_tab[m, s] = move_len[m] / v if v > 0.0 else math.inf
     seen = np.int32(2 * generation)
     closed = np.int32(2 * generation + 1)
-    offsets = np.empty(nmoves, dtype=np.int64)
+    offsets = np.empty(nmoves, dtype=np.int64)  # flat index steps
+    column_steps = np.empty(nmoves, dtype=np.int64)  # column index steps
     for m in range(nmoves):
         offsets[m] = move_di[m] * nyz + move_dj[m] * nz + move_dk[m]
+        column_steps[m] = move_di[m] * ny + move_dj[m]
     gi = goal // nyz
     gj = (goal // nz) % ny
     gk = goal % nz
@@ -279,21 +339,23 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
     f_grid = _grid(h0 if h0 < math.inf else 1.0)
     s_grid = _grid(math.sqrt(rx0 * rx0 + ry0 * ry0 + rz0 * rz0))
     if not resume:
-        label[start, col_g] = 0.0
-        label[start, col_t] = 0.0
-        label[start, col_l] = 0.0
-        meta[start] = (seen << MOVE_BITS) | NO_MOVE
-        size = _heap_push(heap, 0, h0, 0.0, start, label, col_l)  # the start's keys are never compared
+        at = _stored(band, nz, start)
+        label[at, col_g] = 0.0
+        label[at, col_t] = 0.0
+        label[at, col_l] = 0.0
+        meta[at] = (seen << MOVE_BITS) | NO_MOVE
+        size = _heap_push(heap, 0, h0, 0.0, start, label, col_l, band, nz)  # the start's keys are never compared
     else:
-        if (meta[goal] >> MOVE_BITS) == closed:
+        if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
             return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
         # Re-key the open list for the new goal; entries of closed voxels go.
         kept = 0
         for e in range(size):
             node = np.int64(heap[e, 2])
-            if (meta[node] >> MOVE_BITS) == closed:
+            at = _stored(band, nz, node)
+            if (meta[at] >> MOVE_BITS) == closed:
                 continue
-            f, second = _key(heuristic, objective, node, gi, gj, gk, ny, nz, cell, dz, label, columns,
+            f, second = _key(heuristic, objective, node, at, gi, gj, gk, ny, nz, cell, dz, label, columns,
                              params, seg_start, seg_wind, strong_wind)
             heap[kept, 0] = _snap(f, f_grid)
             heap[kept, 1] = _snap(second, s_grid)
@@ -301,20 +363,22 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift_down(heap, size, e, label, col_l)
+            _sift_down(heap, size, e, label, col_l, band, nz)
     peak = size
 
     while size > 0 or carry >= 0:
         if carry >= 0:
             node = carry  # the previous goal: closed when found, expanded now
             carry = -1
+            at = _stored(band, nz, node)
         else:
             node = np.int64(heap[0, 2])
-            size = _heap_pop(heap, size, label, col_l)
-            node_meta = meta[node]
+            size = _heap_pop(heap, size, label, col_l, band, nz)
+            at = _stored(band, nz, node)
+            node_meta = meta[at]
             if (node_meta >> MOVE_BITS) == closed:
                 continue  # a stale entry: the node was closed from a better one
-            meta[node] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
+            meta[at] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
             if node == goal:
                 return FOUND, expanded, infeasible, heap, size, peak, node
         if expanded >= max_expansions:
@@ -323,13 +387,15 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
         if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
             return DEADLINE, expanded, infeasible, heap, size, peak, -1
 
-        i = node // nyz
-        j = (node // nz) % ny
-        k = node % nz
-        interior = 0 < i < nx - 1 and 0 < j < ny - 1 and 0 < k < nz - 1
-        g0 = label[node, col_g]
-        t0 = label[node, col_t]
-        l0 = label[node, col_l]
+        column = node // nz
+        k = node - column * nz
+        i = column // ny
+        j = column - i * ny
+        # Off the box sideways only from its edge columns; above and below, the band decides.
+        interior = 0 < i < nx - 1 and 0 < j < ny - 1
+        g0 = label[at, col_g]
+        t0 = label[at, col_t]
+        l0 = label[at, col_l]
         segment = segment_at(seg_start, t0)
         # Time left in this wind segment: a step that ends before the next
         # change needs no integration across segments.
@@ -338,10 +404,14 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
             ni = i + move_di[m]
             nj = j + move_dj[m]
             nk = k + move_dk[m]
-            if not interior and (ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz):
+            if not interior and (ni < 0 or ni >= nx or nj < 0 or nj >= ny):
                 continue
-            nb = node + offsets[m]
-            nb_meta = meta[nb]
+            nc = column + column_steps[m]
+            levels = band[nc, 1]
+            if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
+                continue  # outside the column's band: blocked, and not stored
+            nb_at = band[nc, 0] + nk
+            nb_meta = meta[nb_at]
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
@@ -360,22 +430,23 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
                 g1 = t1
             else:
                 g1 = l1
+            nb = node + offsets[m]
             if nb_stamp == seen:
-                g_old = label[nb, col_g]
+                g_old = label[nb_at, col_g]
                 tol = 1e-12 * max(1.0, abs(g_old))
                 if g1 > g_old - tol:
                     if g1 > g_old + tol:
                         continue
                     # Equal cost: prefer the shorter track, then the lower parent index.
-                    l_old = label[nb, col_l]
+                    l_old = label[nb_at, col_l]
                     if l1 > l_old + 1e-9:
                         continue
                     if l1 >= l_old - 1e-9 and node >= nb - offsets[nb_meta & MOVE_MASK]:
                         continue
-            meta[nb] = (seen << MOVE_BITS) | m
-            label[nb, col_g] = g1  # where columns are shared the values are equal
-            label[nb, col_t] = t1
-            label[nb, col_l] = l1
+            meta[nb_at] = (seen << MOVE_BITS) | m
+            label[nb_at, col_g] = g1  # where columns are shared the values are equal
+            label[nb_at, col_t] = t1
+            label[nb_at, col_l] = l1
             rx = (gi - ni) * cell
             ry = (gj - nj) * cell
             rz = (gk - nk) * dz
@@ -386,27 +457,46 @@ def search(shape, start, goal, moves, wind, objective, heuristic, strong_wind, p
                 heap = grown
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, rx, ry, rz), s_grid)
-            size = _heap_push(heap, size, f1, second, nb, label, col_l)
+            size = _heap_push(heap, size, f1, second, nb, label, col_l, band, nz)
             if size > peak:
                 peak = size
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
 
 
 @njit(cache=True)
-def trace_back(meta, offsets, goal):
+def trace_back(grid, meta, offsets, goal):
     """Flat indices of the path from start to goal, following the parent moves."""
+    band, nz = grid.band, grid.nz
     count = 1
     node = goal
-    while (meta[node] & MOVE_MASK) != NO_MOVE:
-        node -= offsets[meta[node] & MOVE_MASK]
+    while (meta[_stored(band, nz, node)] & MOVE_MASK) != NO_MOVE:
+        node -= offsets[meta[_stored(band, nz, node)] & MOVE_MASK]
         count += 1
     path = np.empty(count, dtype=np.int64)
     node = goal
     for n in range(count - 1, -1, -1):
         path[n] = node
         if n > 0:
-            node -= offsets[meta[node] & MOVE_MASK]
+            node -= offsets[meta[_stored(band, nz, node)] & MOVE_MASK]
     return path
+
+
+@njit(cache=True)
+def closed_in(grid, meta, generation, voxels):
+    """Per ``(i, j, k)`` row of ``voxels``: whether the search of ``generation`` closed it.
+
+    A voxel off the box, outside its column's band or blocked was never closed.
+    """
+    nx, ny, nz, band = grid
+    closed = np.int32(2 * generation + 1)
+    out = np.zeros(voxels.shape[0], dtype=np.bool_)
+    for n in range(voxels.shape[0]):
+        i, j, k = voxels[n, 0], voxels[n, 1], voxels[n, 2]
+        if not (0 <= i < nx and 0 <= j < ny and 0 <= k < nz):
+            continue
+        at = _stored(band, nz, (i * ny + j) * nz + k)
+        out[n] = at >= 0 and (meta[at] >> MOVE_BITS) == closed
+    return out
 
 
 class Workspace:
@@ -418,7 +508,7 @@ class Workspace:
     ``meta`` is int32: the search stamp in the high bits and the parent move in
     the low ``MOVE_BITS``, or ``BLOCKED`` for a voxel the UAV may not enter,
     which spares the kernel a separate load of the free mask.  28 bytes per
-    voxel.
+    stored voxel, plus the grid's band table (16 bytes per column).
 
     Nothing is reset between searches: each search takes a new generation, and
     stamps of older generations read as "unseen".  Only when the generations
@@ -427,7 +517,9 @@ class Workspace:
 
     INITIAL_HEAP = 1 << 16
 
-    def __init__(self, free: np.ndarray) -> None:
+    def __init__(self, grid: Grid, free: np.ndarray) -> None:
+        """``free`` is the uint8 mask of the stored voxels, in stored order (1 = free)."""
+        self.grid = grid
         self.voxels = free.size
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
@@ -458,10 +550,16 @@ class Workspace:
     @property
     def bytes_per_voxel(self) -> float:
         """Per-voxel state, in bytes (the heap, which grows with the search
-        rather than the grid, is reported by :attr:`heap_bytes`)."""
+        rather than the grid, is reported by :attr:`heap_bytes`, the band
+        table by :attr:`nbytes`)."""
         return (self._labels.nbytes + self.meta.nbytes) / self.voxels
 
     @property
     def heap_bytes(self) -> int:
         """Bytes held by the open list."""
         return self.heap.nbytes
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the whole workspace: per-voxel state, band table and open list."""
+        return self._labels.nbytes + self.meta.nbytes + self.grid.band.nbytes + self.heap.nbytes

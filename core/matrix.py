@@ -28,7 +28,7 @@ from core.planner import (
     search_path,
     workspace,
 )
-from core.terrain import VoxelTerrain
+from core.terrain import Terrain
 from core.wind import WindSeries
 
 
@@ -61,7 +61,7 @@ def one_to_many_exact(options: PlanOptions) -> bool:
 
 
 def plan_many(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     start: Index,
     goals: list[Index],
     wind: WindSeries | None = None,
@@ -109,7 +109,7 @@ class _Row:
         self.searches = 0
         self.expanded = 0
 
-    def measure(self, terrain: VoxelTerrain, n: int, voxels, wind: WindSeries, options: PlanOptions) -> None:
+    def measure(self, terrain: Terrain, n: int, voxels, wind: WindSeries, options: PlanOptions) -> None:
         self.metrics[n], _ = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
 
     def pairwise(self, terrain, start, n, goal, wind, options) -> None:
@@ -135,7 +135,7 @@ RESUME_OPEN_PER_EXPANSION = 10.0
 
 
 def _one_to_many(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     start: Index,
     group: list[tuple[int, Index]],
     wind: WindSeries,
@@ -174,7 +174,7 @@ def _one_to_many(
             row.searches += 1
         flat_goal = prep.flat(goal)
         status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
-            terrain.shape,
+            ws.grid,
             prep.flat(start),
             flat_goal,
             prep.kernel_moves,

@@ -19,7 +19,7 @@ from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, SearchLimit, StartBlocked
 from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.terrain import VoxelTerrain
+from core.terrain import Terrain
 from core.wind import WindSeries
 
 Objective = Literal["weighted", "time", "distance"]
@@ -159,7 +159,7 @@ class Plan:
     classic: ClassicComparison | None = None
 
 
-def checked_endpoint(terrain: VoxelTerrain, index: Index, what: str) -> Index:
+def checked_endpoint(terrain: Terrain, index: Index, what: str) -> Index:
     """``index`` if it is a free voxel of ``terrain``; else OutOfBounds, or StartBlocked /
     GoalBlocked (``what`` is "start" or "goal") with the reason."""
     index = terrain.check_index(index, what)
@@ -170,7 +170,7 @@ def checked_endpoint(terrain: VoxelTerrain, index: Index, what: str) -> Index:
 
 
 def path_metrics(
-    terrain: VoxelTerrain, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+    terrain: Terrain, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
 ) -> tuple[PathMetrics, np.ndarray]:
     """Measure a voxel path (model.md "Flight time and metrics").
 
@@ -215,7 +215,7 @@ def turning_points(voxels: np.ndarray) -> np.ndarray:
 
 
 def _waypoints(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     voxels: np.ndarray,
     arrival: np.ndarray,
     keep: np.ndarray,
@@ -274,7 +274,7 @@ class PreparedSearch:
     forward17's main axis, so one prepared search serves every goal on that axis.
     """
 
-    terrain: VoxelTerrain
+    terrain: Terrain
     options: PlanOptions
     moves: Moves
     kernel_moves: tuple
@@ -298,7 +298,7 @@ class PreparedSearch:
         nx, ny, nz = self.terrain.shape
         d = self.moves.delta
         offsets = d[:, 0] * ny * nz + d[:, 1] * nz + d[:, 2]
-        flat_path = kernel.trace_back(ws.meta, offsets, flat_goal)
+        flat_path = kernel.trace_back(ws.grid, ws.meta, offsets, flat_goal)
         return np.stack(np.unravel_index(flat_path, (nx, ny, nz)), axis=1).astype(np.int64)
 
     def raise_for(self, status: int, expanded: int, infeasible: int, elapsed_ms: float) -> None:
@@ -337,7 +337,7 @@ class PreparedSearch:
 
 
 def prepare_search(
-    terrain: VoxelTerrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
 ) -> PreparedSearch:
     """The kernel's tables for a search from ``start`` toward ``goal`` (Eqs. 7-8, 11-15 tabulated)."""
     p, a = terrain.params, options.aircraft
@@ -367,21 +367,46 @@ def prepare_search(
         h_kind=h_kind,
         strong_wind=strong_wind,
         params=params,
-        max_expansions=terrain.free.size if options.max_expansions is None else options.max_expansions,
+        max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
     )
 
 
-def workspace(terrain: VoxelTerrain) -> kernel.Workspace:
-    """The kernel's state for ``terrain``, made once and kept on it."""
+def workspace(terrain: Terrain) -> kernel.Workspace:
+    """The kernel's state for ``terrain``, made once and kept on it.
+
+    Per voxel it holds state for the stored voxels only: all of a
+    :class:`~core.terrain.VoxelTerrain`'s, a :class:`~core.terrain.BandedTerrain`'s bands.
+    """
     ws = terrain._workspace
-    if not isinstance(ws, kernel.Workspace) or ws.voxels != terrain.free.size:
-        ws = kernel.Workspace(terrain.free)
+    if not isinstance(ws, kernel.Workspace) or ws.voxels != terrain.stored_voxels:
+        nx, ny, nz = terrain.shape
+        grid = kernel.Grid(nx, ny, nz, kernel.band_table(*terrain.stored_columns()))
+        ws = kernel.Workspace(grid, terrain.stored_free())
         terrain._workspace = ws
     return ws
 
 
+def closed_voxels(terrain: Terrain, voxels: np.ndarray) -> np.ndarray:
+    """Which of ``voxels`` (``(n, 3)`` indices ``[i, j, k]``) the last search on ``terrain`` closed.
+
+    A voxel is closed once the search has settled its label: every expanded
+    voxel, and the goal it found.  Indices off the grid, and voxels of a
+    terrain never searched, read as not closed.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` bool.
+    """
+    voxels = np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3))
+    ws = terrain._workspace
+    if not isinstance(ws, kernel.Workspace) or ws.generation == 0:
+        return np.zeros(len(voxels), dtype=bool)
+    return kernel.closed_in(ws.grid, ws.meta, ws.generation, voxels)
+
+
 def search_path(
-    terrain: VoxelTerrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
 ) -> tuple[np.ndarray, SearchStats]:
     """Run the kernel and return the voxel path ``(n, 3)`` and search statistics.
 
@@ -393,7 +418,7 @@ def search_path(
     flat_goal = prep.flat(goal)
     began = time.perf_counter()
     status, expanded, infeasible, ws.heap, peak = kernel.astar(
-        terrain.shape, prep.flat(start), flat_goal, prep.kernel_moves, prep.wind_tables,
+        ws.grid, prep.flat(start), flat_goal, prep.kernel_moves, prep.wind_tables,
         prep.objective, prep.h_kind, prep.strong_wind, prep.params,
         *ws.labels(prep.objective), ws.meta, ws.next_generation(), ws.heap, prep.max_expansions,
         prep.deadline(began))
@@ -434,7 +459,7 @@ def savings_pct(classic: PathMetrics, improved: PathMetrics) -> dict[str, float 
 
 
 def plan(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     start: Index,
     goal: Index,
     wind: WindSeries | None = None,
@@ -447,7 +472,8 @@ def plan(
     Parameters
     ----------
     terrain:
-        A :class:`~core.terrain.VoxelTerrain` from :func:`~core.terrain.voxelise`.
+        A :class:`~core.terrain.VoxelTerrain` from :func:`~core.terrain.voxelise`, or a
+        :class:`~core.terrain.BandedTerrain`.
     start, goal:
         0-based voxel indices in ``[x, y, z]`` order.
     wind:
