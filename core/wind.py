@@ -162,19 +162,22 @@ class WindSeries:
         return start_s, wind_mps
 
 
-def direction_cosine_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
+def direction_cosine_matrix(roll_rad, pitch_rad, yaw_rad) -> np.ndarray:
     """The paper's Eq. 4: the matrix T from the ground (NED) frame to the body
-    frame, for Z-Y-X (yaw, pitch, roll) Euler angles in radians."""
-    cf, sf = math.cos(roll_rad), math.sin(roll_rad)
-    ct, st = math.cos(pitch_rad), math.sin(pitch_rad)
-    cp, sp = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array(
-        [
-            [ct * cp, ct * sp, -st],
-            [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
-            [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
-        ]
-    )
+    frame, for Z-Y-X (yaw, pitch, roll) Euler angles in radians.
+
+    Scalars give one ``(3, 3)`` matrix; arrays of ``n`` angles give ``(n, 3, 3)``
+    (one numpy expression for a whole telemetry log, no Python loop).
+    """
+    cf, sf = np.cos(roll_rad), np.sin(roll_rad)
+    ct, st = np.cos(pitch_rad), np.sin(pitch_rad)
+    cp, sp = np.cos(yaw_rad), np.sin(yaw_rad)
+    rows = [
+        [ct * cp, ct * sp, -st],
+        [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+        [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
+    ]
+    return np.moveaxis(np.array(rows, dtype=np.float64), (0, 1), (-2, -1))
 
 
 def ned_to_planning(vector_ned: np.ndarray) -> np.ndarray:
@@ -205,8 +208,9 @@ def estimate_wind_ned(
         # Beyond any aircraft, and large enough to overflow the estimate.
         raise InvalidWind(f"a telemetry velocity component of {fastest:.3g} m/s is beyond "
                           f"{MAX_TELEMETRY_SPEED_MPS:g} m/s", limit=MAX_TELEMETRY_SPEED_MPS)
-    air_ned = np.array([direction_cosine_matrix(*a).T @ b for a, b in zip(att, body, strict=True)])
-    return gps - air_ned.reshape(-1, 3)
+    # Eq. 3: the air-relative velocity in NED is T^T times the body-frame one, for every sample at once.
+    air_ned = np.einsum("nji,nj->ni", direction_cosine_matrix(att[:, 0], att[:, 1], att[:, 2]), body)
+    return gps - air_ned
 
 
 def mean_wind_series(times_s: np.ndarray, wind_mps: np.ndarray, bin_s: float) -> WindSeries:
@@ -229,8 +233,10 @@ def mean_wind_series(times_s: np.ndarray, wind_mps: np.ndarray, bin_s: float) ->
     if not np.isfinite(position).all() or position.max() >= MAX_SEGMENTS:
         raise InvalidWind(f"the telemetry spans more than {MAX_SEGMENTS} bins of {bin_s:g} s",
                           limit=MAX_SEGMENTS)
-    bins = position.astype(np.int64)
-    samples = []
-    for b in np.unique(bins):
-        samples.append((float(b * bin_s), tuple(w[bins == b].mean(axis=0))))
+    # One pass over the samples (a bin's mean from per-bin sums), not one mask of all of them per bin.
+    bins, slot = np.unique(position.astype(np.int64), return_inverse=True)
+    count = np.bincount(slot, minlength=len(bins)).astype(np.float64)
+    means = np.stack([np.bincount(slot, weights=w[:, c], minlength=len(bins)) for c in range(3)], axis=1)
+    means /= count[:, None]
+    samples = [(float(b * bin_s), tuple(float(v) for v in m)) for b, m in zip(bins, means, strict=True)]
     return WindSeries.from_samples(samples, "step")

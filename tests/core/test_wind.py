@@ -82,3 +82,22 @@ def test_mean_series_rejects_a_span_of_too_many_bins():
 def test_telemetry_beyond_any_aircraft_is_rejected_not_overflowed():
     with pytest.raises(InvalidWind, match="beyond"):
         estimate_wind_ned([[0.0, 0.0, -1.79e308]], [[9.96e296, 0.0, 0.0]], [[0.0, 4.8e27, 0.0]])
+
+
+def test_telemetry_of_many_samples_is_linear_and_equals_the_per_sample_rule() -> None:
+    """The whole log at once (Eq. 3 with Eq. 4's matrix per sample) equals the per-sample
+    computation, and binned means equal each bin's plain mean."""
+    rng = np.random.default_rng(7)
+    n = 5000
+    gps, body, att = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 0.4
+    wind = estimate_wind_ned(gps, body, att)
+    for i in range(0, n, 499):
+        expected = gps[i] - direction_cosine_matrix(*att[i]).T @ body[i]
+        assert np.allclose(wind[i], expected, rtol=0, atol=1e-12)
+    t = np.sort(rng.uniform(0, 600, n))
+    series = mean_wind_series(t, wind, 7.5)
+    bins = np.floor((t - t.min()) / 7.5).astype(int)
+    for start, vector in zip(series.times_s, series.vectors_mps, strict=True):
+        b = int(round(start / 7.5))
+        assert np.allclose(vector, wind[bins == b].mean(axis=0), rtol=0, atol=1e-12)
+    assert len(series.times_s) == len(np.unique(bins))
