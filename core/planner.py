@@ -30,6 +30,13 @@ WIND_COSTS = ("paper", "energy_scaled")
 Index = tuple[int, int, int]
 
 
+#: Physical bounds of an aircraft's figures.  Far beyond any spraying UAV, and small enough that no
+#: product of them with a terrain's lengths and times can overflow a float: a plan's figures stay finite.
+AIRSPEED_RANGE_MPS = (0.1, 100.0)
+MAX_ENERGY_PER_M_J = 1e6
+MAX_POWER_W = 1e6
+
+
 @dataclass(frozen=True)
 class Aircraft:
     """The UAV.  ``airspeed_mps`` in m/s; Eq. 7's ``r1``/``r2`` in J/m;
@@ -81,13 +88,17 @@ class PlanOptions:
                 f"lambda1 + lambda2 must be 1 (got {self.lambda1} + {self.lambda2})", field="weights"
             )
         a = self.aircraft
-        if not (math.isfinite(a.airspeed_mps) and a.airspeed_mps > 0):
-            raise InvalidRequest(f"airspeed_mps must be > 0, got {a.airspeed_mps!r}", field="airspeed_mps")
+        low, high = AIRSPEED_RANGE_MPS
+        if not (math.isfinite(a.airspeed_mps) and low <= a.airspeed_mps <= high):
+            raise InvalidRequest(
+                f"airspeed_mps must be within [{low:g}, {high:g}] m/s, got {a.airspeed_mps!r}",
+                field="airspeed_mps",
+            )
         for name in ("r1_j_per_m", "r2_j_per_m"):
-            if not (math.isfinite(getattr(a, name)) and getattr(a, name) >= 0):
-                raise InvalidRequest(f"{name} must be >= 0", field=name)
-        if a.power_w is not None and not (math.isfinite(a.power_w) and a.power_w >= 0):
-            raise InvalidRequest("power_w must be >= 0", field="power_w")
+            if not (math.isfinite(getattr(a, name)) and 0 <= getattr(a, name) <= MAX_ENERGY_PER_M_J):
+                raise InvalidRequest(f"{name} must be within [0, {MAX_ENERGY_PER_M_J:g}] J/m", field=name)
+        if a.power_w is not None and not (math.isfinite(a.power_w) and 0 <= a.power_w <= MAX_POWER_W):
+            raise InvalidRequest(f"power_w must be within [0, {MAX_POWER_W:g}] W", field="power_w")
         if self.max_expansions is not None and self.max_expansions < 0:
             raise InvalidRequest("max_expansions must be >= 0", field="max_expansions")
         if self.deadline_s is not None and not (self.deadline_s > 0):

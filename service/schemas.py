@@ -12,6 +12,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.geo import RESAMPLING_METHODS
+from core.planner import AIRSPEED_RANGE_MPS, MAX_ENERGY_PER_M_J, MAX_POWER_W
 from core.wind import wind_vector_from
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -389,10 +390,18 @@ class Weights(_Model):
 class AircraftIn(_Model):
     """The UAV."""
 
-    airspeed_mps: Finite = Field(6.0, gt=0, le=1000, description="Airspeed, m/s.")
-    r1_j_per_m: Finite = Field(106.0, ge=0, description="Energy per metre of horizontal motion, J/m (Eq. 7).")
-    r2_j_per_m: Finite = Field(340.0, ge=0, description="Energy per metre of vertical motion, J/m (Eq. 7).")
-    power_w: Finite | None = Field(None, ge=0, description="Power, W; gives `energy_j` = power x time.")
+    airspeed_mps: Finite = Field(
+        6.0, ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1], description="Airspeed, m/s."
+    )
+    r1_j_per_m: Finite = Field(
+        106.0, ge=0, le=MAX_ENERGY_PER_M_J, description="Energy per metre of horizontal motion, J/m (Eq. 7)."
+    )
+    r2_j_per_m: Finite = Field(
+        340.0, ge=0, le=MAX_ENERGY_PER_M_J, description="Energy per metre of vertical motion, J/m (Eq. 7)."
+    )
+    power_w: Finite | None = Field(
+        None, ge=0, le=MAX_POWER_W, description="Power, W; gives `energy_j` = power x time."
+    )
 
 
 class SearchFields(_Model):

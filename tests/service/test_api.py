@@ -590,3 +590,47 @@ async def test_too_large_names_its_setting(app):
     assert body["value"] == n * n * 21
     assert body["detail"].startswith(f"DOWNWIND_MAX_TERRAIN_VOXELS = {s.max_terrain_voxels}; ")
     assert f"{n * n * 21:,}" in body["detail"]
+
+
+@pytest.mark.parametrize(
+    "aircraft",
+    [
+        {"r1_j_per_m": 1e306},
+        {"r1_j_per_m": 1e308},
+        {"r2_j_per_m": 1e308},
+        {"power_w": 1e308},
+        {"airspeed_mps": 1e-300},
+        {"airspeed_mps": 1e5},
+    ],
+    ids=["r1-1e306", "r1-1e308", "r2-1e308", "power-1e308", "airspeed-tiny", "airspeed-huge"],
+)
+async def test_absurd_aircraft_figures_are_422_not_500(app, paper_terrain, aircraft):
+    """Physical parameters have physical bounds, so no computed figure can overflow to inf (a 500)."""
+    body = {"terrain_id": paper_terrain, **PAPER_FIXED, "aircraft": aircraft, "compare_classic": True}
+    problem(await app.client.post("/v1/plans", json=body), 422, "invalid_request")
+    batch = await app.client.post(
+        "/v1/plans/batch",
+        json={"terrain_id": paper_terrain, "items": [{"id": "a", **PAPER_FIXED, "aircraft": aircraft}]},
+    )
+    assert batch.status_code == 200, batch.text
+    assert batch.json()["results"][0]["code"] == "invalid_request"
+    matrix = await app.client.post(
+        "/v1/matrix",
+        json={
+            "terrain_id": paper_terrain,
+            "points": [PAPER_FIXED["start"], PAPER_FIXED["goal"]],
+            "aircraft": aircraft,
+        },
+    )
+    problem(matrix, 422, "invalid_request")
+
+
+async def test_largest_allowed_aircraft_figures_give_finite_plans(app, paper_terrain):
+    aircraft = {"r1_j_per_m": 1e6, "r2_j_per_m": 1e6, "power_w": 1e6, "airspeed_mps": 0.1}
+    body = {"terrain_id": paper_terrain, **PAPER_FIXED, "aircraft": aircraft, "compare_classic": True}
+    body["wind"] = {"samples": [{"t_s": 0, "vector_mps": [0.05, 0, 0]}]}  # slower than the airspeed
+    r = await app.client.post("/v1/plans", json=body)
+    assert r.status_code == 200, r.text
+    assert math.isfinite(r.json()["metrics"]["energy_j"]) and math.isfinite(
+        r.json()["metrics"]["flight_time_s"]
+    )
