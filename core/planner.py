@@ -32,7 +32,7 @@ Index = tuple[int, int, int]
 
 #: Physical bounds of an aircraft's figures.  Far beyond any spraying UAV, and small enough that no
 #: product of them with a terrain's lengths and times can overflow a float: a plan's figures stay finite.
-AIRSPEED_RANGE_MPS = (0.1, 100.0)
+AIRSPEED_RANGE_MPS = (1.0, 100.0)  # below 1 m/s, steps near MIN_GROUND_SPEED_MPS are infeasible
 MAX_ENERGY_PER_M_J = 1e6
 MAX_POWER_W = 1e6
 

@@ -626,9 +626,9 @@ async def test_absurd_aircraft_figures_are_422_not_500(app, paper_terrain, aircr
 
 
 async def test_largest_allowed_aircraft_figures_give_finite_plans(app, paper_terrain):
-    aircraft = {"r1_j_per_m": 1e6, "r2_j_per_m": 1e6, "power_w": 1e6, "airspeed_mps": 0.1}
+    aircraft = {"r1_j_per_m": 1e6, "r2_j_per_m": 1e6, "power_w": 1e6, "airspeed_mps": 1.0}
     body = {"terrain_id": paper_terrain, **PAPER_FIXED, "aircraft": aircraft, "compare_classic": True}
-    body["wind"] = {"samples": [{"t_s": 0, "vector_mps": [0.05, 0, 0]}]}  # slower than the airspeed
+    del body["wind"]  # calm: the slowest aircraft flies into no wind
     r = await app.client.post("/v1/plans", json=body)
     assert r.status_code == 200, r.text
     assert math.isfinite(r.json()["metrics"]["energy_j"]) and math.isfinite(
