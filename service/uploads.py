@@ -108,6 +108,10 @@ async def dem_upload(request: Request, max_bytes: int) -> tuple[bytes, TerrainUp
                 raise RequestValidationError(
                     [{"type": "json_invalid", "loc": ("body", "nofly"), "msg": f"not JSON: {exc}"}]
                 ) from exc
+            except RecursionError:  # "[[[[..." nested past the parser's stack: not a list of volumes
+                raise RequestValidationError(
+                    [{"type": "json_invalid", "loc": ("body", "nofly"), "msg": "nested too deeply"}]
+                ) from None
         try:
             params = TerrainUploadForm.model_validate(fields)
         except ValidationError as exc:

@@ -530,3 +530,11 @@ async def test_voxel_limit_applies_before_the_pixels_are_read(make_app, lonlat_t
 async def test_heights_of_an_unknown_terrain_is_404(make_app):
     app = await make_app("memory")
     problem(await app.client.get("/v1/terrains/t_nope/heights"), 404, "terrain_not_found")
+
+
+@pytest.mark.parametrize("depth", [2000, 100_000])
+async def test_deeply_nested_nofly_field_is_422_not_500(app, lonlat_tif, depth):
+    r = await upload(app, lonlat_tif, "peak.tif", cell_m="100", nofly="[" * depth)
+    assert r.status_code == 422, r.text
+    body = r.json()
+    assert body["code"] == "invalid_request" and body["errors"][0]["loc"] == ["body", "nofly"]
