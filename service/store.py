@@ -8,6 +8,7 @@ and treated as a miss, never a 500.
 from __future__ import annotations
 
 import abc
+import json
 import logging
 import time
 from collections import OrderedDict
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import redis.asyncio as aioredis
-from redis.exceptions import RedisError
+from redis.exceptions import RedisError, ResponseError
 
 from service import codec
 
@@ -37,6 +38,10 @@ def plan_key(plan_id: str) -> str:
 
 class StoreUnavailable(Exception):
     """The store cannot be reached (Redis down or timing out)."""
+
+
+class WrongType(Exception):
+    """Redis answered with an error about this command's key (a value of another type there)."""
 
 
 @dataclass
@@ -126,7 +131,9 @@ class Store(abc.ABC):
             return None
         try:
             meta, (body,) = codec.decode(data, codec.KIND_PLAN)
-            if meta.get("plan_id") != plan_id:
+            # The frame's id and the body's own must both be this key's: a value that passes the CRC
+            # but holds another plan, or no JSON at all, is not what was asked for.
+            if meta.get("plan_id") != plan_id or _plan_id_of(body.tobytes()) != plan_id:
                 raise codec.CorruptValue("plan value does not match its key")
         except (codec.CorruptValue, ValueError) as exc:
             log.warning("corrupt plan value for %s: %s (treated as a miss)", plan_id, exc)
@@ -139,6 +146,14 @@ class Store(abc.ABC):
         """Store a plan's JSON body for ``ttl_s`` seconds."""
         data = codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
         await self.set(plan_key(plan_id), data, ttl_s)
+
+
+def _plan_id_of(body: bytes) -> object:
+    """The ``plan_id`` of a plan body; ValueError unless it is a JSON object."""
+    value = json.loads(body)
+    if not isinstance(value, dict):
+        raise ValueError("a plan body is a JSON object")
+    return value.get("plan_id")
 
 
 class MemoryStore(Store):
@@ -210,6 +225,10 @@ class RedisStore(Store):
             raise StoreUnavailable("redis is down (retrying shortly)")
         try:
             result = await getattr(self._client, method)(*args, **kwargs)
+        except ResponseError as exc:  # Redis answered: it is up, and this command's key is at fault
+            self._down_until = 0.0
+            log.warning("redis %s refused: %s", method, exc)
+            raise WrongType(str(exc)) from exc
         except (TimeoutError, RedisError, OSError) as exc:
             self._down_until = time.monotonic() + self._retry_s
             log.warning("redis %s failed: %s", method, exc)
@@ -218,7 +237,12 @@ class RedisStore(Store):
         return result
 
     async def get(self, key: str) -> bytes | None:
-        return await self._call("get", key)
+        try:
+            return await self._call("get", key)
+        except WrongType:
+            # A value of another Redis type under this key (a hash, say) is that key's problem alone:
+            # an undecodable value, so a miss, and the store stays up for every other key.
+            return b""
 
     async def set(self, key: str, value: bytes, ttl_s: int | None = None) -> None:
         await self._call("set", key, value, ex=ttl_s)

@@ -524,6 +524,42 @@ async def test_corrupt_plan_value_is_a_miss(make_app, store_kind, paper_heights)
     problem(await app.client.get(f"/v1/plans/{pid}"), 404, "plan_not_found")
 
 
+async def test_a_value_that_is_not_the_plan_asked_for_is_a_miss(make_app, store_kind, paper_heights):
+    """A frame that passes the CRC but holds another plan, or no JSON, is not served."""
+    app = await make_app(store_kind, local_plans=0)
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    first, second = [
+        (await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED})).json()["plan_id"]
+        for _ in range(2)
+    ]
+    other = await app.state.store.get(plan_key(second))
+    await app.state.store.set(plan_key(first), other)  # another plan's value under this key
+    problem(await app.client.get(f"/v1/plans/{first}"), 404, "plan_not_found")
+    await app.state.store.put_plan(first, b"not json at all", 60)  # framed right, id right, no JSON
+    problem(await app.client.get(f"/v1/plans/{first}"), 404, "plan_not_found")
+    forged = (await app.client.get(f"/v1/plans/{second}")).content
+    await app.state.store.put_plan(first, forged, 60)  # this key's frame, the other plan's body
+    problem(await app.client.get(f"/v1/plans/{first}"), 404, "plan_not_found")
+    assert (await app.client.get(f"/v1/plans/{second}")).status_code == 200
+
+
+async def test_a_key_of_the_wrong_redis_type_is_that_keys_problem_alone(
+    make_app, flushed_redis, paper_heights
+):
+    """A hash under a plan key is a miss for that plan; the store stays up, the next GET of a
+    healthy plan answers, and plans made meanwhile are stored."""
+    app = await make_app("redis", local_plans=0)
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    good = (await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED})).json()["plan_id"]
+    flushed_redis.hset(plan_key("p_bad"), "a", "b")
+    problem(await app.client.get("/v1/plans/p_bad"), 404, "plan_not_found")
+    assert (await app.client.get(f"/v1/plans/{good}")).status_code == 200
+    made = (await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED})).json()["plan_id"]
+    assert flushed_redis.exists(plan_key(made))
+    ready = await app.client.get("/readyz")
+    assert ready.status_code == 200 and ready.json()["store"] == "up"
+
+
 async def test_wind_estimate_of_absurd_velocities_is_a_422_not_an_overflow(app):
     """schemathesis found this one: velocities near the float maximum overflowed to inf."""
     sample = {
