@@ -52,7 +52,8 @@ DEM_MAX_AGL_M = 120.0
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    # strict: JSON's true is not the number 1 and "yes" is not true; an int is still a float.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 # ---------------------------------------------------------------------------------------------- terrains
@@ -92,6 +93,7 @@ class NoFlyVolume(_Model):
     """
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [NOFLY_EXAMPLE]}
     )
 
@@ -118,6 +120,7 @@ class TerrainCreate(_Model):
     """A height field to voxelise (paper Eq. 1).  Lengths in metres."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         json_schema_extra={
@@ -165,6 +168,9 @@ class TerrainCreate(_Model):
 
 class TerrainUploadForm(_Model):
     """The form fields of a multipart DEM upload (the raster itself is the field `file`)."""
+
+    # Form fields are strings: "30" must become 30.0 here, so this model alone is lax.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=False)
 
     cell_m: Finite | None = Field(
         None,
@@ -215,6 +221,7 @@ class TerrainOut(_Model):
     """A voxelised terrain's metadata."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         json_schema_extra={
             "examples": [
@@ -288,6 +295,7 @@ class WindSample(_Model):
     """The wind from ``t_s`` on: ``vector_mps``, or ``speed_mps`` and ``from_deg`` as forecasts give it."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         json_schema_extra={
@@ -351,6 +359,7 @@ class LonLatPoint(_Model):
     """A geographic point on a georeferenced terrain; it snaps to the nearest voxel centre."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         json_schema_extra={"examples": [{"lonlat": [8.541, 47.372], "alt_m": 30, "alt_ref": "agl"}]},
@@ -466,6 +475,7 @@ class PlanRequest(PlanFields, _Transit):  # this base order puts terrain_id, sta
     has a region); the objective defaults to `time`, the other defaults are the paper's."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}
     )
 
@@ -586,6 +596,7 @@ class BatchItem(BaseModel):
     """
 
     model_config = ConfigDict(
+        strict=True,
         extra="allow",
         allow_inf_nan=False,
         json_schema_extra={
@@ -602,6 +613,7 @@ class BatchRequest(_Model):
     """Many transits on one terrain (docs/fleet.md)."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         populate_by_name=True,
@@ -654,6 +666,7 @@ class MatrixRequest(SearchFields):
     """Flight time, distance energy and track length between many points (docs/fleet.md)."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         populate_by_name=True,
@@ -729,6 +742,7 @@ class WindEstimateRequest(_Model):
     """Telemetry to estimate the wind from (paper Eqs. 3-4)."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="forbid",
         allow_inf_nan=False,
         json_schema_extra={
@@ -780,6 +794,7 @@ class Problem(BaseModel):
     """RFC 9457 problem details with a stable `code`."""
 
     model_config = ConfigDict(
+        strict=True,
         extra="allow",
         json_schema_extra={
             "examples": [

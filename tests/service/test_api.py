@@ -670,3 +670,21 @@ async def test_largest_allowed_aircraft_figures_give_finite_plans(app, paper_ter
     assert math.isfinite(r.json()["metrics"]["energy_j"]) and math.isfinite(
         r.json()["metrics"]["flight_time_s"]
     )
+
+
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/v1/terrains", {"heights_m": [[0.0, 0.0], [0.0, 0.0]], "cell_m": True}),
+        ("/v1/terrains", {"heights_m": [[0.0, 0.0], [0.0, "1"]]}),
+        ("/v1/plans", {**PAPER_FIXED, "compare_classic": 1}),
+        ("/v1/plans", {**PAPER_FIXED, "aircraft": {"airspeed_mps": "6"}}),
+        ("/v1/matrix", {"points": [PAPER_FIXED["start"], PAPER_FIXED["goal"]], "async": "yes"}),
+    ],
+    ids=["bool-as-number", "string-as-number", "int-as-bool", "string-airspeed", "string-async"],
+)
+async def test_schemas_are_strict(app, paper_terrain, path, body):
+    """A boolean is not a number and a string is neither: the request is refused, not coerced."""
+    if path != "/v1/terrains":
+        body = {"terrain_id": paper_terrain, **body}
+    problem(await app.client.post(path, json=body), 422, "invalid_request")

@@ -120,6 +120,18 @@ class Waypoint(TypedDict, total=False):
     alt_agl_m: float | None
 
 
+class Corridor(TypedDict, total=False):
+    """A region plan's corridor: tiles searched, widenings, voxels of the band and of the box, and what
+    the plan read (tiles voxelised, DEM bytes)."""
+
+    tiles: int
+    widenings: int
+    band_voxels: int
+    box_voxels: int
+    tiles_voxelised: int
+    dem_bytes_read: int
+
+
 class SearchInfo(TypedDict, total=False):
     """How the search went: expansions and time (ms)."""
 
@@ -128,6 +140,7 @@ class SearchInfo(TypedDict, total=False):
     expanded: int
     elapsed_ms: float
     heap_peak: int
+    corridor: Corridor
 
 
 class SavingsPct(TypedDict, total=False):
@@ -149,7 +162,8 @@ class Plan(TypedDict, total=False):
     """``POST /v1/plans`` and ``GET /v1/plans/{id}``."""
 
     plan_id: str
-    terrain_id: str
+    terrain_id: str | None
+    region_id: str
     objective: str
     path: str
     start: PointOut
