@@ -6,8 +6,8 @@ distance searches share a column, see :meth:`Workspace.labels`) and one int32
 that packs a generation stamp with the move that reached the voxel: 28 bytes.
 The stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
-is a binary heap of (f, second key, node) rows with lazy deletion, kept
-between searches and grown only when needed.
+is a binary heap of (f, second key, node[, stored index]) rows with lazy
+deletion, kept between searches and grown only when needed.
 
 Voxels are stored by column bands (:class:`Grid`): column ``c = i*ny + j``
 keeps the levels ``[lo, hi)`` of its band at consecutive stored indices, and a
@@ -68,7 +68,10 @@ class Grid(NamedTuple):
     ``band[c, 0]`` is the stored index of level 0 (``base - lo``, so that level
     ``k`` is at ``band[c, 0] + k``) and ``band[c, 1]`` packs the band's levels
     ``[lo, hi)``.  Both sit in one 16-byte row, and the nine columns around a
-    voxel in three rows of the table, so a neighbour costs one row's loads.
+    voxel in three stretches of the table, so a neighbour costs one row's
+    loads.  A dense grid, where every column stores ``[0, nz)`` and the stored
+    index is the flat index, has an empty table: the kernel then skips the
+    look-up altogether.
     """
 
     nx: int
@@ -77,24 +80,29 @@ class Grid(NamedTuple):
     band: np.ndarray
 
 
-def band_table(base: np.ndarray, lo: np.ndarray, count: np.ndarray) -> np.ndarray:
+def band_table(base: np.ndarray, lo: np.ndarray, count: np.ndarray, nz: int) -> np.ndarray:
     """The :class:`Grid` band table from per-column stored offsets and bands.
 
     ``base[c]`` is the stored index of level ``lo[c]`` of column ``c``; the
-    column has ``count[c]`` levels (0: fully blocked, no storage).
+    column has ``count[c]`` levels (0: fully blocked, no storage).  The dense
+    layout (``base = c*nz``, ``lo = 0``, ``count = nz``) gives the empty table.
     """
     base = np.asarray(base, dtype=np.int64).reshape(-1)
     lo = np.asarray(lo, dtype=np.int64).reshape(-1)
-    hi = lo + np.asarray(count, dtype=np.int64).reshape(-1)
+    count = np.asarray(count, dtype=np.int64).reshape(-1)
+    if not lo.any() and np.all(count == nz) and np.array_equal(base, np.arange(base.size) * nz):
+        return np.empty((0, 2), dtype=np.int64)
     table = np.empty((base.size, 2), dtype=np.int64)
     table[:, 0] = base - lo
-    table[:, 1] = lo | (hi << BAND_BITS)
+    table[:, 1] = lo | ((lo + count) << BAND_BITS)
     return table
 
 
 @njit(cache=True, inline="always")
 def _stored(band, nz, node):
     """The stored index of flat ``node``, or -1 where it lies outside its column's band."""
+    if band.shape[0] == 0:
+        return node  # dense
     c = node // nz
     k = node - c * nz
     levels = band[c, 1]
@@ -130,12 +138,21 @@ def _snap(x, grid):
     return np.floor(x * (1.0 / grid) + 0.5) * grid  # np.floor: stays a float (and inf stays inf)
 
 
+#: Heap rows: (f, second key, flat node, stored index).  In a dense grid the
+#: node is its own stored index and the row ends with it: three columns, which
+#: is a few per cent faster to sift than four.
+HEAP_COLUMNS_DENSE = 3
+HEAP_COLUMNS_BANDED = 4
+
+
 @njit(cache=True, inline="always")
-def _entry_less(heap, a, b, label, col_l, band, nz) -> bool:
-    # Rows are (f, second key, node), compared lexicographically; f and the
-    # second key were rounded to the search's grid when pushed (KEY_GRID_BITS).
-    # Between otherwise equal entries the voxel's track decides (read from its
-    # label: such ties are rare, so the row need not carry it), so a voxel
+def _entry_less(heap, a, b, label, col_l) -> bool:
+    # Rows are (f, second key, node[, stored index]), compared lexicographically
+    # on the first three; f and the second key were rounded to the search's
+    # grid when pushed (KEY_GRID_BITS).  Between otherwise equal entries the
+    # voxel's track decides (read from its label at the stored index, the
+    # row's last column: such ties are frequent, and a look-up of the band
+    # here would double the search's time), so a voxel
     # always comes after every predecessor that ties with it on (f, second
     # key): its parent among equal-cost paths is then chosen from all of them,
     # whatever order the search ran in (model.md "Ties"; this is what lets
@@ -147,8 +164,12 @@ def _entry_less(heap, a, b, label, col_l, band, nz) -> bool:
         return heap[a, 1] < heap[b, 1]
     na = np.int64(heap[a, 2])
     nb = np.int64(heap[b, 2])
-    la = label[_stored(band, nz, na), col_l]
-    lb = label[_stored(band, nz, nb), col_l]
+    if heap.shape[1] == HEAP_COLUMNS_DENSE:
+        la = label[na, col_l]
+        lb = label[nb, col_l]
+    else:
+        la = label[np.int64(heap[a, 3]), col_l]
+        lb = label[np.int64(heap[b, 3]), col_l]
     if la != lb:
         return la < lb
     return na < nb
@@ -156,19 +177,23 @@ def _entry_less(heap, a, b, label, col_l, band, nz) -> bool:
 
 @njit(cache=True, inline="always")
 def _swap(heap, a, b):
-    for c in range(3):
+    for c in range(HEAP_COLUMNS_DENSE):
         heap[a, c], heap[b, c] = heap[b, c], heap[a, c]
+    if heap.shape[1] != HEAP_COLUMNS_DENSE:
+        heap[a, 3], heap[b, 3] = heap[b, 3], heap[a, 3]
 
 
 @njit(cache=True)
-def _heap_push(heap, size, f, second, node, label, col_l, band, nz):
+def _heap_push(heap, size, f, second, node, at, label, col_l):
     i = size
     heap[i, 0] = f
     heap[i, 1] = second
     heap[i, 2] = node
+    if heap.shape[1] != HEAP_COLUMNS_DENSE:
+        heap[i, 3] = at
     while i > 0:
         parent = (i - 1) >> 1
-        if not _entry_less(heap, i, parent, label, col_l, band, nz):
+        if not _entry_less(heap, i, parent, label, col_l):
             break
         _swap(heap, i, parent)
         i = parent
@@ -176,26 +201,28 @@ def _heap_push(heap, size, f, second, node, label, col_l, band, nz):
 
 
 @njit(cache=True)
-def _sift_down(heap, size, i, label, col_l, band, nz):
+def _sift_down(heap, size, i, label, col_l):
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l, band, nz):
+        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l):
             child += 1
-        if not _entry_less(heap, child, i, label, col_l, band, nz):
+        if not _entry_less(heap, child, i, label, col_l):
             break
         _swap(heap, i, child)
         i = child
 
 
 @njit(cache=True)
-def _heap_pop(heap, size, label, col_l, band, nz):
+def _heap_pop(heap, size, label, col_l):
     """Remove the root; return the new size.  The caller reads heap[0] first."""
     size -= 1
-    for c in range(3):
+    for c in range(HEAP_COLUMNS_DENSE):
         heap[0, c] = heap[size, c]
-    _sift_down(heap, size, 0, label, col_l, band, nz)
+    if heap.shape[1] != HEAP_COLUMNS_DENSE:
+        heap[0, 3] = heap[size, 3]
+    _sift_down(heap, size, 0, label, col_l)
     return size
 
 
@@ -307,6 +334,7 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
     the voxel closed but not expanded (the goal found), or -1.
     """
     nx, ny, nz, band = grid
+    dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
     seg_start, seg_wind, speed_tab, wcost_tab = wind
     cell, dz = params[P_CELL], params[P_DZ]
@@ -344,7 +372,7 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
         label[at, col_t] = 0.0
         label[at, col_l] = 0.0
         meta[at] = (seen << MOVE_BITS) | NO_MOVE
-        size = _heap_push(heap, 0, h0, 0.0, start, label, col_l, band, nz)  # the start's keys are never compared
+        size = _heap_push(heap, 0, h0, 0.0, start, at, label, col_l)  # the start's keys are never compared
     else:
         if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
             return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
@@ -360,10 +388,12 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             heap[kept, 0] = _snap(f, f_grid)
             heap[kept, 1] = _snap(second, s_grid)
             heap[kept, 2] = node
+            if heap.shape[1] != HEAP_COLUMNS_DENSE:
+                heap[kept, 3] = at
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift_down(heap, size, e, label, col_l, band, nz)
+            _sift_down(heap, size, e, label, col_l)
     peak = size
 
     while size > 0 or carry >= 0:
@@ -373,8 +403,8 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             at = _stored(band, nz, node)
         else:
             node = np.int64(heap[0, 2])
-            size = _heap_pop(heap, size, label, col_l, band, nz)
-            at = _stored(band, nz, node)
+            at = node if dense else np.int64(heap[0, 3])
+            size = _heap_pop(heap, size, label, col_l)
             node_meta = meta[at]
             if (node_meta >> MOVE_BITS) == closed:
                 continue  # a stale entry: the node was closed from a better one
@@ -391,8 +421,9 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
         k = node - column * nz
         i = column // ny
         j = column - i * ny
-        # Off the box sideways only from its edge columns; above and below, the band decides.
-        interior = 0 < i < nx - 1 and 0 < j < ny - 1
+        # Off the box only from its edge voxels.  In a banded grid a step up or
+        # down may leave the column's band anywhere, and the band decides.
+        interior = 0 < i < nx - 1 and 0 < j < ny - 1 and (not dense or 0 < k < nz - 1)
         g0 = label[at, col_g]
         t0 = label[at, col_t]
         l0 = label[at, col_l]
@@ -404,13 +435,16 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             ni = i + move_di[m]
             nj = j + move_dj[m]
             nk = k + move_dk[m]
-            if not interior and (ni < 0 or ni >= nx or nj < 0 or nj >= ny):
+            if not interior and (ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz):
                 continue
-            nc = column + column_steps[m]
-            levels = band[nc, 1]
-            if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
-                continue  # outside the column's band: blocked, and not stored
-            nb_at = band[nc, 0] + nk
+            if dense:
+                nb_at = node + offsets[m]  # the stored index is the flat index
+            else:
+                nc = column + column_steps[m]
+                levels = band[nc, 1]
+                if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
+                    continue  # outside the column's band: blocked, and not stored
+                nb_at = band[nc, 0] + nk
             nb_meta = meta[nb_at]
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
@@ -452,12 +486,12 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             rz = (gk - nk) * dz
             h = _heuristic(heuristic, rx, ry, rz, t1, params, seg_start, seg_wind, strong_wind)
             if size == heap.shape[0]:
-                grown = np.empty((2 * size, 3), dtype=heap.dtype)
+                grown = np.empty((2 * size, heap.shape[1]), dtype=heap.dtype)
                 grown[:size] = heap[:size]
                 heap = grown
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, rx, ry, rz), s_grid)
-            size = _heap_push(heap, size, f1, second, nb, label, col_l, band, nz)
+            size = _heap_push(heap, size, f1, second, nb, nb_at, label, col_l)
             if size > peak:
                 peak = size
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
@@ -508,7 +542,9 @@ class Workspace:
     ``meta`` is int32: the search stamp in the high bits and the parent move in
     the low ``MOVE_BITS``, or ``BLOCKED`` for a voxel the UAV may not enter,
     which spares the kernel a separate load of the free mask.  28 bytes per
-    stored voxel, plus the grid's band table (16 bytes per column).
+    stored voxel, plus, for a banded grid, its band table (16 bytes per
+    column).  The heap's rows carry the stored index only where it is not the
+    node itself (:data:`HEAP_COLUMNS_BANDED`).
 
     Nothing is reset between searches: each search takes a new generation, and
     stamps of older generations read as "unseen".  Only when the generations
@@ -524,7 +560,8 @@ class Workspace:
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
         self.generation = 0
-        self.heap = np.empty((self.INITIAL_HEAP, 3), dtype=np.float64)
+        width = HEAP_COLUMNS_DENSE if grid.band.shape[0] == 0 else HEAP_COLUMNS_BANDED
+        self.heap = np.empty((self.INITIAL_HEAP, width), dtype=np.float64)
 
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.

@@ -380,7 +380,7 @@ def workspace(terrain: Terrain) -> kernel.Workspace:
     ws = terrain._workspace
     if not isinstance(ws, kernel.Workspace) or ws.voxels != terrain.stored_voxels:
         nx, ny, nz = terrain.shape
-        grid = kernel.Grid(nx, ny, nz, kernel.band_table(*terrain.stored_columns()))
+        grid = kernel.Grid(nx, ny, nz, kernel.band_table(*terrain.stored_columns(), nz))
         ws = kernel.Workspace(grid, terrain.stored_free())
         terrain._workspace = ws
     return ws
