@@ -35,8 +35,9 @@ TRANSITS = ("400x400x60 open", "400x400x60 hills")
 
 def worker(root: str, repeat: int) -> None:
     sys.path[:0] = [str(Path(root).resolve()), str(HERE)]
-    import core
     from _terrains import TERRAINS
+
+    import core
 
     wind = core.WindSeries.from_samples(WIND_SAMPLES)
     rows = {}

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,15 @@ from core.errors import InvalidRequest
 from core.geo import Georeference, NotGeoreferenced
 from core.terrain import VoxelParams, as_height_field
 
-__all__ = ["canonical_volumes", "nofly_mask", "normalise_volume"]
+__all__ = [
+    "LocalVolume",
+    "canonical_volumes",
+    "local_volumes",
+    "nofly_band_free",
+    "nofly_mask",
+    "normalise_volume",
+    "volume_cover",
+]
 
 _CRS_CHOICES = ("lonlat", "terrain", "local")
 _REFS = ("agl", "amsl")
@@ -192,6 +201,106 @@ def _to_local(geom, crs: str, georef: Georeference | None, i: int):
     return shapely.transform(shapely.segmentize(geom, LONLAT_PIECE_DEG), project)
 
 
+@dataclass(frozen=True)
+class LocalVolume:
+    """A normalised volume with its polygon in local metres (from the first cell's centre)."""
+
+    geometry: Any  # a prepared shapely (Multi)Polygon
+    floor_m: float
+    ceiling_m: float | None
+    ref: str
+
+
+def local_volumes(
+    volumes: list[dict[str, Any]] | None, georef: Georeference | None = None
+) -> list[LocalVolume]:
+    """Validate volumes (:func:`normalise_volume`) and bring their polygons to local metres.
+
+    Raises
+    ------
+    InvalidRequest
+        A malformed volume.
+    NotGeoreferenced
+        A ``lonlat`` or ``terrain`` volume without a georeference (or ``lonlat``
+        on a LOCAL_CS terrain).
+    """
+    import shapely
+
+    out = []
+    for n, raw in enumerate(volumes or []):
+        vol = normalise_volume(raw, n)
+        geom = _to_local(shapely.geometry.shape(vol["geometry"]), vol["crs"], georef, n)
+        shapely.prepare(geom)
+        out.append(LocalVolume(geom, vol["floor_m"], vol["ceiling_m"], vol["ref"]))
+    return out
+
+
+def volume_cover(
+    volumes: list[LocalVolume], heights_m: np.ndarray, params: VoxelParams, origin: tuple[int, int] = (0, 0)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The voxels that volumes block in a window of columns: per column hit, an interval of levels.
+
+    Parameters
+    ----------
+    volumes:
+        From :func:`local_volumes`.
+    heights_m:
+        ``(ny, nx)`` heights in metres of the window's columns (row 0 south;
+        NaN = nodata or unknown; an AGL volume covers no level of such a column).
+    params:
+        The voxelisation parameters.
+    origin:
+        The grid cell ``(i, j)`` of the window's first column: the window's
+        column ``(i, j)`` is centred at ``((origin_i + i)*cell_m, (origin_j + j)*cell_m)``.
+
+    Returns
+    -------
+    ci, cj, k_from, k_to : numpy.ndarray
+        int64, one entry per (volume, column) hit, in window columns: the
+        volume blocks levels ``k_from <= k < k_to`` of column ``(ci, cj)``.
+        The same tests for a column as on the whole grid, wherever the
+        window lies, so covers of windows agree with :func:`nofly_mask`.
+    """
+    import shapely
+
+    ny, nx = heights_m.shape
+    nz = params.nz
+    c, dz = float(params.cell_m), float(params.dz_m)
+    z = np.arange(nz) * dz
+    oi, oj = origin
+    parts: list[tuple[np.ndarray, ...]] = []
+    for vol in volumes:
+        xmin, ymin, xmax, ymax = vol.geometry.bounds
+        # Candidate columns: those whose square [x - c/2, x + c/2] can touch the bbox.
+        i0, i1 = max(oi, math.floor(xmin / c + 0.5)), min(oi + nx - 1, math.ceil(xmax / c - 0.5))
+        j0, j1 = max(oj, math.floor(ymin / c + 0.5)), min(oj + ny - 1, math.ceil(ymax / c - 0.5))
+        if i0 > i1 or j0 > j1:
+            continue
+        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        xc, yc = ii.ravel() * c, jj.ravel() * c
+        # A closed cell square, so a polygon that only touches an edge blocks
+        # both cells: conservative, and it costs at most one cell of margin.
+        boxes = shapely.box(xc - c / 2, yc - c / 2, xc + c / 2, yc + c / 2)
+        hit = shapely.intersects(vol.geometry, boxes)
+        if not hit.any():
+            continue
+        ci, cj = ii.ravel()[hit] - oi, jj.ravel()[hit] - oj
+        ground = heights_m[cj, ci]  # NaN over nodata: an AGL volume covers no level there
+        base = ground if vol.ref == "agl" else np.zeros_like(ground)
+        lo = base + vol.floor_m
+        hi = base + (vol.ceiling_m if vol.ceiling_m is not None else math.inf)
+        # A voxel spans [z - dz/2, z + dz/2]; it is blocked when that meets [lo, hi]:
+        # z + dz/2 >= lo from k_from on, z - dz/2 <= hi below k_to (both monotone in k;
+        # a NaN bound sorts above every level, so it covers none).
+        k_from = np.searchsorted(z + dz / 2, lo, side="left")
+        k_to = np.searchsorted(z - dz / 2, hi, side="right")
+        parts.append((ci, cj, k_from, k_to))
+    if not parts:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, empty
+    return tuple(np.concatenate(a).astype(np.int64) for a in zip(*parts, strict=True))
+
+
 def nofly_mask(
     heights_m: object,
     params: VoxelParams,
@@ -226,41 +335,53 @@ def nofly_mask(
         A ``lonlat`` or ``terrain`` volume on a terrain without georeference
         (or ``lonlat`` on a LOCAL_CS terrain).
     """
-    import shapely
-
     h = as_height_field(heights_m)
     ny, nx = h.shape
     nz = params.nz
     mask = np.zeros((nx, ny, nz), dtype=bool)
     if not volumes:
         return mask
-    c, dz = float(params.cell_m), float(params.dz_m)
-    z = np.arange(nz) * dz
-    for n, raw in enumerate(volumes):
-        vol = normalise_volume(raw, n)
-        geom = _to_local(shapely.geometry.shape(vol["geometry"]), vol["crs"], georef, n)
-        xmin, ymin, xmax, ymax = geom.bounds
-        # Candidate columns: those whose square [x - c/2, x + c/2] can touch the bbox.
-        i0, i1 = max(0, math.floor(xmin / c + 0.5)), min(nx - 1, math.ceil(xmax / c - 0.5))
-        j0, j1 = max(0, math.floor(ymin / c + 0.5)), min(ny - 1, math.ceil(ymax / c - 0.5))
-        if i0 > i1 or j0 > j1:
-            continue
-        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
-        xc, yc = ii.ravel() * c, jj.ravel() * c
-        shapely.prepare(geom)
-        # A closed cell square, so a polygon that only touches an edge blocks
-        # both cells: conservative, and it costs at most one cell of margin.
-        boxes = shapely.box(xc - c / 2, yc - c / 2, xc + c / 2, yc + c / 2)
-        hit = shapely.intersects(geom, boxes)
-        if not hit.any():
-            continue
-        ci, cj = ii.ravel()[hit], jj.ravel()[hit]
-        ground = h[cj, ci]  # NaN over nodata: those columns are blocked anyway
-        base = ground if vol["ref"] == "agl" else np.zeros_like(ground)
-        lo = base + vol["floor_m"]
-        hi = base + (vol["ceiling_m"] if vol["ceiling_m"] is not None else math.inf)
-        # A voxel spans [z - dz/2, z + dz/2]; it is blocked when that meets [lo, hi].
-        with np.errstate(invalid="ignore"):
-            levels = (z[None, :] + dz / 2 >= lo[:, None]) & (z[None, :] - dz / 2 <= hi[:, None])
-        mask[ci, cj, :] |= levels
+    ci, cj, k_from, k_to = volume_cover(local_volumes(volumes, georef), h, params)
+    k = np.arange(nz)
+    mask_levels = (k[None, :] >= k_from[:, None]) & (k[None, :] < k_to[:, None])
+    np.logical_or.at(mask, (ci, cj), mask_levels)
     return mask
+
+
+def nofly_band_free(
+    heights_m: np.ndarray,
+    params: VoxelParams,
+    band_lo: np.ndarray,
+    band_count: np.ndarray,
+    volumes: list[LocalVolume],
+    origin: tuple[int, int] = (0, 0),
+) -> np.ndarray:
+    """The band mask of a :class:`~core.terrain.BandedTerrain` with no-fly volumes blocked.
+
+    ``heights_m`` ``(ny, nx)`` and the bands ``(nx, ny)`` are those of a window
+    of columns whose first column is the grid cell ``origin``; ``volumes``
+    come from :func:`local_volumes`.  A band voxel is blocked exactly where
+    :func:`nofly_mask` on the whole grid blocks it (:func:`volume_cover`),
+    and no dense box is made.
+
+    Returns
+    -------
+    numpy.ndarray
+        uint8, ``band_count.sum()`` entries, column by column: 0 where a volume blocks.
+    """
+    counts = np.asarray(band_count, dtype=np.int64).reshape(-1)
+    free = np.ones(int(counts.sum()), dtype=np.uint8)
+    ci, cj, k_from, k_to = volume_cover(volumes, np.asarray(heights_m, dtype=np.float64), params, origin)
+    if ci.size == 0:
+        return free
+    ny = band_count.shape[1]
+    base = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    column = ci * ny + cj
+    lo = np.asarray(band_lo, dtype=np.int64).reshape(-1)[column]
+    start = np.maximum(k_from, lo)
+    stop = np.minimum(k_to, lo + counts[column])
+    length = np.maximum(stop - start, 0)
+    # Every blocked band voxel: the runs base + (start - lo) ... of each hit, end to end.
+    first = np.repeat(base[column] + start - lo - np.cumsum(length) + length, length)
+    free[first + np.arange(int(length.sum()))] = 0
+    return free

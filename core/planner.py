@@ -19,7 +19,7 @@ from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, SearchLimit, StartBlocked
 from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.terrain import Terrain
+from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 
 Objective = Literal["weighted", "time", "distance"]
@@ -172,13 +172,21 @@ def checked_endpoint(terrain: Terrain, index: Index, what: str) -> Index:
 def path_metrics(
     terrain: Terrain, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
 ) -> tuple[PathMetrics, np.ndarray]:
+    """Measure a voxel path of ``terrain`` (model.md "Flight time and metrics"); see :func:`measure_path`."""
+    return measure_path(terrain.params, voxels, wind, aircraft, flight_model)
+
+
+def measure_path(
+    params: VoxelParams, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+) -> tuple[PathMetrics, np.ndarray]:
     """Measure a voxel path (model.md "Flight time and metrics").
 
     Returns the metrics and the arrival time (s) at every voxel.  Eq. 7's
     energy, Eq. 8's wind cost (wind at each step's start time) and the step
-    times integrated exactly across wind changes (Eqs. 13, 15).
+    times integrated exactly across wind changes (Eqs. 13, 15).  Only the
+    steps matter, so a path measures alike in any frame of voxel indices.
     """
-    p = terrain.params
+    p = params
     seg_start, seg_wind = wind.segments()
     deltas_m = np.diff(voxels, axis=0) * np.array([p.cell_m, p.cell_m, p.dz_m])
     arrival, wind_cost = fly_path(
@@ -215,7 +223,7 @@ def turning_points(voxels: np.ndarray) -> np.ndarray:
 
 
 def _waypoints(
-    terrain: Terrain,
+    params: VoxelParams,
     voxels: np.ndarray,
     arrival: np.ndarray,
     keep: np.ndarray,
@@ -223,7 +231,7 @@ def _waypoints(
     aircraft: Aircraft,
     flight_model: str,
 ) -> list[Waypoint]:
-    p = terrain.params
+    p = params
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
     out = []
@@ -238,7 +246,7 @@ def _waypoints(
         out.append(
             Waypoint(
                 index=index,
-                position_m=terrain.position_m(index),
+                position_m=voxel_centre_m(params, index),
                 t_s=float(arrival[n]),
                 ground_speed_mps=speed,
                 wind_mps=(float(w[0]), float(w[1]), float(w[2])),
@@ -406,10 +414,17 @@ def closed_voxels(terrain: Terrain, voxels: np.ndarray) -> np.ndarray:
 
 
 def search_path(
-    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+    terrain: Terrain,
+    start: Index,
+    goal: Index,
+    wind: WindSeries,
+    options: PlanOptions,
+    deadline_at: float | None = None,
 ) -> tuple[np.ndarray, SearchStats]:
     """Run the kernel and return the voxel path ``(n, 3)`` and search statistics.
 
+    ``deadline_at`` (``time.perf_counter()`` seconds), if given, stands for
+    the options' ``deadline_s`` from now (a budget shared by several searches).
     Raises :class:`NoPath` or :class:`SearchLimit`; the endpoints must already
     be checked.
     """
@@ -417,11 +432,12 @@ def search_path(
     ws = workspace(terrain)
     flat_goal = prep.flat(goal)
     began = time.perf_counter()
+    deadline = prep.deadline(began) if deadline_at is None else deadline_at
     status, expanded, infeasible, ws.heap, peak = kernel.astar(
         ws.grid, prep.flat(start), flat_goal, prep.kernel_moves, prep.wind_tables,
         prep.objective, prep.h_kind, prep.strong_wind, prep.params,
         *ws.labels(prep.objective), ws.meta, ws.next_generation(), ws.heap, prep.max_expansions,
-        prep.deadline(began))
+        deadline)
     elapsed_ms = (time.perf_counter() - began) * 1000.0
     if status != kernel.FOUND:
         prep.raise_for(status, expanded, infeasible, elapsed_ms)
@@ -504,17 +520,42 @@ def plan(
     start = checked_endpoint(terrain, start, "start")
     goal = checked_endpoint(terrain, goal, "goal")
     voxels, stats = search_path(terrain, start, goal, wind, options)
-    metrics, arrival = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
-    keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
-    waypoints = _waypoints(terrain, voxels, arrival, keep, wind, options.aircraft, options.flight_model)
-    classic = None
+    classic_voxels = None
     if compare_classic:
-        classic_options = replace(
-            options, objective="weighted", lambda1=1.0, lambda2=0.0, heuristic="paper", wind_cost="paper"
-        )
-        classic_voxels, _ = search_path(terrain, start, goal, wind, classic_options)
-        classic_metrics, _ = path_metrics(
-            terrain, classic_voxels, wind, options.aircraft, options.flight_model
+        classic_voxels, _ = search_path(terrain, start, goal, wind, classic_of(options))
+    return measured_plan(
+        terrain.params, start, goal, wind, options, voxels, stats, classic_voxels, keep_all_voxels
+    )
+
+
+def classic_of(options: PlanOptions) -> PlanOptions:
+    """The classic A* (model.md: λ1 = 1, the paper's heuristic and wind cost) with the other options
+    of ``options``: what ``compare_classic`` compares against."""
+    return replace(
+        options, objective="weighted", lambda1=1.0, lambda2=0.0, heuristic="paper", wind_cost="paper"
+    )
+
+
+def measured_plan(
+    params: VoxelParams,
+    start: Index,
+    goal: Index,
+    wind: WindSeries,
+    options: PlanOptions,
+    voxels: np.ndarray,
+    stats: SearchStats,
+    classic_voxels: np.ndarray | None = None,
+    keep_all_voxels: bool = False,
+) -> Plan:
+    """The :class:`Plan` of a searched path: its metrics, waypoints and, given the classic A*'s path,
+    the comparison with it.  Indices and positions are in the frame of ``voxels``."""
+    metrics, arrival = measure_path(params, voxels, wind, options.aircraft, options.flight_model)
+    keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
+    waypoints = _waypoints(params, voxels, arrival, keep, wind, options.aircraft, options.flight_model)
+    classic = None
+    if classic_voxels is not None:
+        classic_metrics, _ = measure_path(
+            params, classic_voxels, wind, options.aircraft, options.flight_model
         )
         classic = ClassicComparison(
             metrics=classic_metrics, savings_pct=savings_pct(classic_metrics, metrics)

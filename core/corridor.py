@@ -1,0 +1,423 @@
+"""Planning on a region cut into tiles: a corridor of tiles that cannot change the answer.
+
+A region (a whole DEM) is cut into square tiles of ``T`` cells, and each tile
+is voxelised into column bands (:class:`Tile`).  :func:`plan_corridor` plans on
+a corridor of tiles around the straight line from start to goal and widens it
+until the search provably made the very decisions a search on the whole
+region would have made, so that its plan is :func:`core.planner.plan`'s on
+the region voxelised in one piece, to the last bit.
+
+Why a corridor can be exact.  The corridor is a :class:`~core.terrain.BandedTerrain`
+over the bounding rectangle of its tiles, whose columns outside the tiles are
+blocked.  A search on it and a search on the whole region pop the same voxels
+in the same order for as long as every voxel the corridor search expands has
+the same free neighbours in both: then both push the same entries with the
+same keys, and the node ids of the two grids, flat indices of boxes that
+differ by a shift of ``i, j`` and by ``ny``, are in the same (lexicographic)
+order, so every tie goes the same way (:mod:`core.kernel`).  The only voxels
+whose neighbours differ are those of the corridor's edge columns that have a
+free neighbour, along one of the search's moves, in a column outside the
+corridor: if the search closed none of them, it is the region's search
+step by step, with its path, its expansions, its exhaustion ("no path") and
+its stop at an expansion budget.  Otherwise the tiles of those neighbours join
+the corridor and the search runs again.  The neighbours' bands come from the
+one-cell ring each tile carries, so no tile outside the corridor is read to
+decide.  Whether a step is feasible in the wind plays no part in the test, so
+even the count of steps the wind rules out (``NoPath`` "wind") is the
+region's.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.errors import GoalBlocked, NoPath, SearchLimit, StartBlocked
+from core.geo import Georeference, TooLarge
+from core.neighborhoods import build_moves
+from core.nofly import LocalVolume, local_volumes, nofly_band_free
+from core.planner import (
+    CLASSIC,
+    Index,
+    Plan,
+    PlanOptions,
+    SearchStats,
+    classic_of,
+    closed_voxels,
+    measured_plan,
+    search_path,
+    workspace,
+)
+from core.terrain import BandedTerrain, VoxelParams, check_index
+from core.wind import WindSeries
+
+__all__ = ["CorridorStats", "Tile", "corridor_tiles", "plan_corridor"]
+
+TileIndex = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class Tile:
+    """One tile of a region's voxels, with a one-cell ring of its neighbours' columns."""
+
+    tx: int  # tile index (x east, y north), cells per side
+    ty: int
+    size: int
+    heights_m: np.ndarray  # (size+2, size+2) float64, [j, i], south-up; NaN = nodata or outside the region; [1:-1, 1:-1] are the tile's own cells, the outer ring the neighbouring columns  # noqa: E501
+    band_lo: np.ndarray  # (size+2, size+2) int32, [j, i]: lowest free level k of each column
+    band_count: np.ndarray  # (size+2, size+2) int32, [j, i]: free levels of the column (0 = blocked)
+
+
+@dataclass(frozen=True)
+class CorridorStats:
+    """How a corridor plan went.
+
+    ``tiles`` in the final corridor, ``widenings`` (searches run again on a
+    wider corridor), ``band_voxels`` the final corridor's band voxels (its
+    search state), ``box_voxels`` what a dense box over the same rectangle of
+    cells would have held, ``workspace_bytes`` the final workspace (labels,
+    meta, band table and open list).
+    """
+
+    tiles: int
+    widenings: int
+    band_voxels: int
+    box_voxels: int
+    workspace_bytes: int
+
+
+def _tiles_of_segment(a: Index, b: Index, tile_size: int) -> set[TileIndex]:
+    """The tiles the straight segment between two cell centres crosses (or touches)."""
+    # Tile t covers the cell centres t*T ... t*T + T - 1, so in the coordinate
+    # u = (i + 0.5) / T it is the interval [t, t + 1).
+    (u0, v0), (u1, v1) = (((p[0] + 0.5) / tile_size, (p[1] + 0.5) / tile_size) for p in (a, b))
+    if u1 < u0:
+        (u0, v0), (u1, v1) = (u1, v1), (u0, v0)
+    tiles = set()
+    for tx in range(math.floor(u0), math.floor(u1) + 1):
+        ua, ub = max(u0, tx), min(u1, tx + 1)
+        if u1 == u0:
+            va, vb = v0, v1
+        else:
+            va = v0 + (ua - u0) * (v1 - v0) / (u1 - u0)
+            vb = v0 + (ub - u0) * (v1 - v0) / (u1 - u0)
+        for ty in range(math.floor(min(va, vb)), math.floor(max(va, vb)) + 1):
+            tiles.add((tx, ty))
+    return tiles
+
+
+def corridor_tiles(
+    start: Index, ends: Iterable[Index], region_cells: tuple[int, int], tile_size: int, margin_tiles: int = 1
+) -> set[TileIndex]:
+    """The first corridor: the tiles within ``margin_tiles`` (Chebyshev) of the
+    tiles that the segments from ``start`` to each of ``ends`` cross, in the region.
+
+    Indices are the region's voxels ``(i, j, k)``; tiles ``(tx, ty)``.
+    """
+    ntx, nty = (-(-n // tile_size) for n in region_cells)
+    crossed: set[TileIndex] = set()
+    for end in ends:
+        crossed |= _tiles_of_segment(start, end, tile_size)
+    out = set()
+    for tx, ty in crossed:
+        for dx in range(-margin_tiles, margin_tiles + 1):
+            for dy in range(-margin_tiles, margin_tiles + 1):
+                if 0 <= tx + dx < ntx and 0 <= ty + dy < nty:
+                    out.add((tx + dx, ty + dy))
+    return out
+
+
+class _Corridor:
+    """A corridor's terrain, and what its edge needs: the bands of the ring of columns around it.
+
+    The arrays ``*_e`` cover the corridor's rectangle of cells with one more
+    column on each side, indexed ``[i + 1, j + 1]`` by the terrain's ``(i, j)``:
+    ``inside_e`` marks the corridor's own columns; bands (and the no-fly mask
+    of their voxels) are known for them and for the columns next to them.
+    """
+
+    def __init__(
+        self,
+        tiles: dict[TileIndex, Tile],
+        region_cells: tuple[int, int],
+        tile_size: int,
+        params: VoxelParams,
+        volumes: list[LocalVolume],
+    ) -> None:
+        T = tile_size
+        nx, ny = region_cells
+        self.tile_size, self.region_cells = T, region_cells
+        tx0, ty0 = min(t[0] for t in tiles), min(t[1] for t in tiles)
+        tx1, ty1 = max(t[0] for t in tiles), max(t[1] for t in tiles)
+        self.origin = (tx0 * T, ty0 * T)  # the region cell of the terrain's column (0, 0)
+        w, h = min((tx1 + 1) * T, nx) - tx0 * T, min((ty1 + 1) * T, ny) - ty0 * T
+        heights_e = np.full((h + 2, w + 2), np.nan)
+        lo_e = np.zeros((w + 2, h + 2), dtype=np.int32)
+        count_e = np.zeros((w + 2, h + 2), dtype=np.int32)
+        inside_e = np.zeros((w + 2, h + 2), dtype=bool)
+        # Each tile's array position p is window position tile*T - origin + p (the ring at p = 0
+        # is one column before the tile's first).  Rings first, then every tile's own columns,
+        # so that a column's own tile has the last word (the values agree anyway).
+        for own in (False, True):
+            for (tx, ty), tile in tiles.items():
+                lo_p = 1 if own else 0
+                hi_p = T + 1 if own else T + 2
+                i0, j0 = tx * T - self.origin[0] + lo_p, ty * T - self.origin[1] + lo_p
+                i1, j1 = min(i0 + hi_p - lo_p, w + 2), min(j0 + hi_p - lo_p, h + 2)
+                pi, pj = slice(lo_p, lo_p + i1 - i0), slice(lo_p, lo_p + j1 - j0)
+                heights_e[j0:j1, i0:i1] = tile.heights_m[pj, pi]
+                lo_e[i0:i1, j0:j1] = tile.band_lo[pj, pi].T
+                count_e[i0:i1, j0:j1] = tile.band_count[pj, pi].T
+                if own:
+                    inside_e[i0:i1, j0:j1] = True
+        inside_e[:, [0, -1]] = inside_e[[0, -1], :] = False  # the window's ring is never inside
+        self.inside_e, self.lo_e, self.count_e = inside_e, lo_e, count_e
+        counts = count_e.reshape(-1).astype(np.int64)
+        self.base_e = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        if volumes:
+            self.free_e = nofly_band_free(heights_e, params, lo_e, count_e, volumes,
+                                          (self.origin[0] - 1, self.origin[1] - 1))
+        else:
+            self.free_e = np.ones(int(counts.sum()), dtype=np.uint8)
+        own_voxel = np.repeat(inside_e.reshape(-1), counts)
+        self.band_voxels = int(np.count_nonzero(own_voxel))
+        self._terrain_args = (
+            np.where(inside_e, heights_e.T, np.nan)[1:-1, 1:-1].T,
+            params,
+            lo_e[1:-1, 1:-1],
+            np.where(inside_e, count_e, 0)[1:-1, 1:-1],
+            params.nz,
+            self.free_e[own_voxel],
+        )
+        self.box_voxels = w * h * params.nz
+        self._terrain: BandedTerrain | None = None
+
+    @property
+    def terrain(self) -> BandedTerrain:
+        """The corridor as a banded terrain (made on first use)."""
+        if self._terrain is None:
+            self._terrain = BandedTerrain(*self._terrain_args)
+            self._terrain_args = ()
+        return self._terrain
+
+    def local(self, index: Index) -> Index:
+        """A region voxel's index in the corridor's terrain."""
+        return index[0] - self.origin[0], index[1] - self.origin[1], index[2]
+
+    def contact_tiles(self, deltas: np.ndarray) -> set[TileIndex]:
+        """The tiles of free voxels outside the corridor that the last search could have stepped to.
+
+        ``deltas`` are the search's moves ``(n, 3)``: the tiles of the columns
+        outside the corridor holding a free voxel one move away from a voxel
+        the search closed.
+        """
+        inside, lo_e, count_e = self.inside_e, self.lo_e, self.count_e
+        w2, h2 = inside.shape
+        steps = {(int(d[0]), int(d[1])) for d in deltas if d[0] or d[1]}
+        edge = np.zeros_like(inside)
+        for di, dj in steps:  # inside columns with an outside column one step away
+            shifted = np.ones_like(inside)  # beyond the window: outside
+            shifted[max(0, -di): w2 - max(0, di), max(0, -dj): h2 - max(0, dj)] = ~inside[
+                max(0, di): w2 - max(0, -di), max(0, dj): h2 - max(0, -dj)]
+            edge |= inside & shifted
+        ci, cj = np.nonzero(edge)
+        counts = count_e[ci, cj]
+        if counts.sum() == 0:
+            return set()
+        ci, cj = np.repeat(ci, counts), np.repeat(cj, counts)
+        first = np.cumsum(counts) - counts
+        ck = np.repeat(lo_e[ci[first], cj[first]] - first, counts) + np.arange(int(counts.sum()))
+        closed = closed_voxels(self.terrain, np.stack([ci - 1, cj - 1, ck], axis=1))
+        ci, cj, ck = ci[closed], cj[closed], ck[closed]
+        found: set[TileIndex] = set()
+        for di, dj, dk in deltas:
+            if not (di or dj):
+                continue
+            ni, nj, nk = ci + di, cj + dj, ck + dk
+            out = ~inside[ni, nj]
+            lo, count = lo_e[ni, nj], count_e[ni, nj]
+            in_band = out & (nk >= lo) & (nk < lo + count)
+            at = self.base_e[ni * h2 + nj] + nk - lo
+            free = in_band.copy()
+            free[in_band] = self.free_e[at[in_band]] != 0
+            gi = ni[free] - 1 + self.origin[0]
+            gj = nj[free] - 1 + self.origin[1]
+            found.update(zip((gi // self.tile_size).tolist(), (gj // self.tile_size).tolist(), strict=True))
+        return found
+
+
+def _search_once(
+    corridor: _Corridor,
+    start: Index,
+    goal: Index,
+    wind: WindSeries,
+    options: PlanOptions,
+    deltas: np.ndarray,
+    deadline_at: float,
+) -> tuple[tuple[np.ndarray, SearchStats] | NoPath | SearchLimit, set[TileIndex]]:
+    """One search on a corridor (corridor indices): its path and statistics, or the
+    NoPath or SearchLimit it ended with, and the tiles to add if it touched the edge."""
+    try:
+        outcome: tuple[np.ndarray, SearchStats] | NoPath | SearchLimit = search_path(
+            corridor.terrain, start, goal, wind, options, deadline_at
+        )
+    except SearchLimit as exc:
+        if exc.limit == "deadline":
+            raise  # the deadline holds for all the searches together: it is final
+        outcome = exc
+    except NoPath as exc:
+        outcome = exc
+    return outcome, corridor.contact_tiles(deltas)
+
+
+def plan_corridor(
+    get_tile: Callable[[int, int], Tile],
+    region_cells: tuple[int, int],
+    tile_size: int,
+    params: VoxelParams,
+    start: Index,
+    goal: Index,
+    wind: WindSeries | None = None,
+    options: PlanOptions = CLASSIC,
+    *,
+    margin_tiles: int = 1,
+    max_voxels: int | None = None,
+    compare_classic: bool = False,
+    keep_all_voxels: bool = False,
+    nofly: list[dict] | None = None,
+    georef: Georeference | None = None,
+) -> tuple[Plan, CorridorStats]:
+    """Plan a transit across a tiled region on a corridor of tiles, exactly as on the whole region.
+
+    Parameters
+    ----------
+    get_tile:
+        ``get_tile(tx, ty)`` returns the region's :class:`Tile` ``(tx, ty)``;
+        each tile is asked for at most once per call.
+    region_cells:
+        ``(nx, ny)``: the region's cells along x (east) and y (north).
+    tile_size:
+        Cells per tile side (``T``).
+    params:
+        The region's voxelisation parameters (``params.nz`` levels, each
+        ``dz_m`` above the last from the datum, cell size ``cell_m``).
+    start, goal:
+        The region's voxel indices ``[i, j, k]``.
+    wind, options, compare_classic, keep_all_voxels:
+        As :func:`core.planner.plan`.  ``options.max_expansions`` bounds each
+        search (``None``: no bound, since a search can never expand more
+        voxels than its corridor's bands hold, as :func:`~core.planner.plan`'s
+        default never binds on the whole region either); ``options.deadline_s``
+        holds for all the searches together.
+    margin_tiles:
+        Tiles added on each side of those the start–goal segment crosses, for
+        the first corridor.
+    max_voxels:
+        The most band voxels a corridor may hold; a wider one raises
+        :class:`~core.geo.TooLarge` (figures ``limit`` and ``actual``).
+    nofly:
+        No-fly volumes (:mod:`core.nofly`'s dicts), ``crs`` ``"local"`` being
+        metres from the centre of the region's first cell; they block the
+        corridor's band voxels exactly as :func:`~core.nofly.nofly_mask` blocks
+        the whole region's.
+    georef:
+        The region's georeference, for volumes in ``lonlat`` or ``terrain``
+        coordinates.
+
+    Returns
+    -------
+    plan : Plan
+        Equal to :func:`core.planner.plan` on the whole region voxelised in one
+        piece (path, arrival times, metrics, expansions; all indices and
+        positions the region's).  Only ``search.elapsed_ms`` is the final
+        search's own time.
+    stats : CorridorStats
+
+    Raises
+    ------
+    OutOfBounds, StartBlocked, GoalBlocked, InvalidRequest, NoPath, SearchLimit
+        As :func:`core.planner.plan` on the whole region (indices the region's).
+    TooLarge
+        A corridor would hold more than ``max_voxels`` band voxels.
+    """
+    options.validate()
+    params.validate()
+    wind = wind or WindSeries.constant()
+    began = time.perf_counter()
+    deadline_at = math.inf if options.deadline_s is None else began + options.deadline_s
+    volumes = local_volumes(nofly, georef)
+    cache: dict[TileIndex, Tile] = {}
+
+    def corridor_of(wanted: set[TileIndex]) -> _Corridor:
+        for t in sorted(wanted - cache.keys()):
+            cache[t] = _checked_tile(get_tile(*t), t, tile_size)
+        corridor = _Corridor({t: cache[t] for t in wanted}, region_cells, tile_size, params, volumes)
+        if max_voxels is not None and corridor.band_voxels > max_voxels:
+            raise TooLarge(
+                f"the corridor holds {corridor.band_voxels} band voxels, over the limit of {max_voxels}",
+                limit=max_voxels,
+                actual=corridor.band_voxels,
+            )
+        return corridor
+
+    shape = (*region_cells, params.nz)
+    ends = []
+    for index, what, error in ((start, "start", StartBlocked), (goal, "goal", GoalBlocked)):
+        index = check_index(index, shape, what)
+        own = corridor_of({(index[0] // tile_size, index[1] // tile_size)})
+        if not own.terrain.is_free(own.local(index)):
+            raise error(own.terrain.blocking_reason(own.local(index), named=index), index=list(index))
+        ends.append(index)
+    start, goal = ends
+
+    tiles = corridor_tiles(start, [goal], region_cells, tile_size, margin_tiles)
+    a = options.aircraft  # the moves of the search (and of the classic A*: the same neighbourhood)
+    deltas = build_moves(options.neighborhood, start, goal, params.cell_m, params.dz_m,
+                         a.r1_j_per_m, a.r2_j_per_m).delta
+    # The plan's search, then (as plan() runs it) the classic A* it is compared with.
+    kinds = [options] + ([classic_of(options)] if compare_classic else [])
+    settled: list[tuple[np.ndarray, SearchStats]] = []
+    widenings = 0
+    while True:
+        corridor = corridor_of(tiles)
+        s, g = corridor.local(start), corridor.local(goal)
+        wider: set[TileIndex] = set()
+        for kind in kinds[len(settled):]:  # a search settled on a corridor is settled on any wider one
+            outcome, contact = _search_once(corridor, s, g, wind, kind, deltas, deadline_at)
+            if contact:
+                wider |= contact
+                break
+            if isinstance(outcome, NoPath | SearchLimit):
+                raise outcome  # the region's search ends so too
+            voxels, stats = outcome
+            settled.append((voxels + np.array([*corridor.origin, 0]), stats))
+        if not wider:
+            break
+        tiles |= wider
+        widenings += 1
+    (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
+    plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
+    ws = workspace(corridor.terrain)
+    return plan, CorridorStats(
+        tiles=len(tiles),
+        widenings=widenings,
+        band_voxels=corridor.terrain.stored_voxels,
+        box_voxels=corridor.box_voxels,
+        workspace_bytes=ws.nbytes,
+    )
+
+
+def _checked_tile(tile: Tile, index: TileIndex, tile_size: int) -> Tile:
+    """``tile`` if it is the tile asked for, with arrays of its shape; else ValueError (a bug)."""
+    n = tile_size + 2
+    if (tile.tx, tile.ty, tile.size) != (*index, tile_size):
+        raise ValueError(f"asked for tile {index} of {tile_size} cells, got ({tile.tx}, {tile.ty}) of "
+                         f"{tile.size}")
+    for name in ("heights_m", "band_lo", "band_count"):
+        if np.shape(getattr(tile, name)) != (n, n):
+            raise ValueError(f"tile {index}: {name} is {np.shape(getattr(tile, name))}, not ({n}, {n})")
+    return tile
