@@ -228,9 +228,10 @@ class _Corridor:
         counts = count_e[ci, cj]
         if counts.sum() == 0:
             return set()
-        ci, cj = np.repeat(ci, counts), np.repeat(cj, counts)
+        # Every band voxel of those columns: column by column, levels lo, lo + 1, ...
         first = np.cumsum(counts) - counts
-        ck = np.repeat(lo_e[ci[first], cj[first]] - first, counts) + np.arange(int(counts.sum()))
+        ck = np.repeat(lo_e[ci, cj] - first, counts) + np.arange(int(counts.sum()))
+        ci, cj = np.repeat(ci, counts), np.repeat(cj, counts)
         closed = closed_voxels(self.terrain, np.stack([ci - 1, cj - 1, ck], axis=1))
         ci, cj, ck = ci[closed], cj[closed], ck[closed]
         found: set[TileIndex] = set()

@@ -119,7 +119,9 @@ def _outcome(terrain, start, goal, wind, options):
 def assert_same_plan(a, b):
     """Two plans (or two errors) alike to the last bit, the search's own figures included."""
     if isinstance(a, PlanningError):
-        assert type(a) is type(b) and a.figures == b.figures and str(a) == str(b)
+        assert type(a) is type(b) and str(a) == str(b)
+        timeless = ({k: v for k, v in e.figures.items() if k != "elapsed_ms"} for e in (a, b))
+        assert next(timeless) == next(timeless)
         return
     assert a.voxels.tobytes() == b.voxels.tobytes()
     assert a.arrival_s.tobytes() == b.arrival_s.tobytes()

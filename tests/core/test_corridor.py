@@ -1,0 +1,228 @@
+"""core.corridor: a plan on a corridor of tiles equals plan() on the whole region voxelised in one
+piece (path, arrival times, every metric, expansions, errors), on random regions and pairs, for each
+objective; corridors that must widen, pairs with no path, no-fly volumes across tile edges."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+
+from core import (
+    GoalBlocked,
+    InvalidTerrain,
+    NoPath,
+    OutOfBounds,
+    PlanningError,
+    PlanOptions,
+    SearchLimit,
+    StartBlocked,
+    VoxelParams,
+    WindSeries,
+    plan,
+    voxelise,
+)
+from core.corridor import Tile, corridor_tiles, plan_corridor
+from core.geo import TooLarge
+from core.nofly import nofly_mask
+from core.scenarios import hilly_heights
+from core.terrain import column_bands
+from tests.core.test_bands import assert_same_plan, options_any
+from tests.core.test_optimality import winds
+
+
+class Region:
+    """A region cut into tiles of ``size`` cells from its whole height field, as core/region.py will
+    serve them; counts the tiles asked for."""
+
+    def __init__(self, heights: np.ndarray, params: VoxelParams, size: int) -> None:
+        self.heights, self.params, self.size = heights, params, size
+        ny, nx = heights.shape
+        self.cells = (nx, ny)
+        lo, count = column_bands(heights, params)
+        ntx, nty = -(-nx // size), -(-ny // size)
+        shape = (nty * size + 2, ntx * size + 2)  # [j, i], a ring of one cell around the region
+        self._h = np.full(shape, np.nan)
+        self._lo, self._count = np.zeros(shape, np.int32), np.zeros(shape, np.int32)
+        self._h[1 : ny + 1, 1 : nx + 1] = heights
+        self._lo[1 : ny + 1, 1 : nx + 1], self._count[1 : ny + 1, 1 : nx + 1] = lo.T, count.T
+        self.asked: list[tuple[int, int]] = []
+
+    def tile(self, tx: int, ty: int) -> Tile:
+        self.asked.append((tx, ty))
+        t = self.size
+        window = (slice(ty * t, ty * t + t + 2), slice(tx * t, tx * t + t + 2))
+        return Tile(tx, ty, t, self._h[window].copy(), self._lo[window].copy(), self._count[window].copy())
+
+    def plan(self, start, goal, wind, options, **kwargs):
+        return plan_corridor(self.tile, self.cells, self.size, self.params, start, goal, wind, options,
+                             **kwargs)
+
+
+def _both(region: Region, start, goal, wind, options, volumes=None, **kwargs):
+    """(plan() on the whole region, the corridor's plan, its stats); an error in place of a plan."""
+    extra = nofly_mask(region.heights, region.params, volumes) if volumes else None
+    whole = voxelise(region.heights, region.params, extra_blocked=extra)
+    classic = kwargs.get("compare_classic", False)
+    try:
+        expected = plan(whole, start, goal, wind, options, compare_classic=classic,
+                        keep_all_voxels=kwargs.get("keep_all_voxels", False))
+    except PlanningError as exc:
+        expected = exc
+    try:
+        got, stats = region.plan(start, goal, wind, options, nofly=volumes, **kwargs)
+    except PlanningError as exc:
+        got, stats = exc, None
+    return expected, got, stats
+
+
+@st.composite
+def regions(draw):
+    nx, ny = draw(st.integers(6, 34)), draw(st.integers(6, 34))
+    heights = hilly_heights(nx, ny, draw(st.sampled_from([60.0, 150.0, 300.0])),
+                            hills=draw(st.integers(1, 8)), seed=draw(st.integers(0, 10_000)))
+    heights = np.round(heights, 1)
+    if draw(st.booleans()):
+        heights[np.asarray(draw(st.lists(st.booleans(), min_size=nx * ny, max_size=nx * ny))).reshape(
+            ny, nx) & (np.arange(nx * ny).reshape(ny, nx) % 7 == 0)] = np.nan
+    assume(not np.isnan(heights).all())
+    agl = draw(st.sampled_from([30.0, 50.0, 80.0]))
+    params = VoxelParams(z_max_m=10.0 * math.ceil((np.nanmax(heights) + agl + 10.0) / 10.0),
+                         clearance_m=draw(st.sampled_from([0.0, 10.0])),
+                         side_rule=draw(st.sampled_from(["paper", "max8"])), max_agl_m=agl)
+    region = Region(heights, params, draw(st.sampled_from([4, 5, 8])))
+    try:
+        free = np.argwhere(voxelise(heights, params).free)
+    except InvalidTerrain:
+        assume(False)
+    assume(len(free) >= 2)
+    a, b = draw(st.lists(st.integers(0, len(free) - 1), min_size=2, max_size=2, unique=True))
+    return region, tuple(int(v) for v in free[a]), tuple(int(v) for v in free[b])
+
+
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=regions(), samples=winds(), options=options_any, margin=st.sampled_from([0, 1]),
+       classic=st.booleans())
+def test_corridor_plans_are_the_whole_region_s(case, samples, options, margin, classic):
+    region, start, goal = case
+    expected, got, stats = _both(region, start, goal, WindSeries.from_samples(samples), options,
+                                 margin_tiles=margin, compare_classic=classic)
+    assert_same_plan(expected, got)
+    event("error" if stats is None else f"widenings: {min(stats.widenings, 2)}")
+    if stats is not None:
+        assert stats.band_voxels <= stats.box_voxels
+        assert len(set(region.asked)) == len(region.asked), "a tile was read twice"
+
+
+def wall_region(gap_at: int | None, nx: int = 48, ny: int = 40) -> Region:
+    """Flat land with a wall across x = 20 that no band clears, open (if ``gap_at``) over rows
+    gap_at .. gap_at + 2 only."""
+    heights = np.zeros((ny, nx))
+    heights[:, 20:22] = 900.0
+    if gap_at is not None:
+        heights[gap_at : gap_at + 3, 20:22] = 0.0
+    return Region(heights, VoxelParams(z_max_m=200.0, max_agl_m=120.0, clearance_m=10.0), 8)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [PlanOptions(), PlanOptions(objective="time"), PlanOptions(objective="distance", neighborhood="full26"),
+     PlanOptions(lambda1=0.5, lambda2=0.5, heuristic="admissible", wind_cost="energy_scaled")],
+    ids=["classic", "time", "distance-full26", "admissible"],
+)
+def test_a_detour_outside_the_first_corridor_widens_it(options):
+    """The straight line meets a wall; the only gap is far to the north, outside the first corridor:
+    the search must widen, and the plan is still plan()'s on the whole region."""
+    region = wall_region(gap_at=34)
+    start, goal = (4, 6, 5), (44, 6, 5)
+    first = corridor_tiles(start, [goal], region.cells, region.size, 1)
+    assert all(ty * 8 + 8 <= 34 for _, ty in first), "the gap must lie outside the first corridor"
+    wind = WindSeries.from_samples([(0.0, (2.0, -1.0, 0.0)), (30.0, (-1.0, 2.0, 0.5))])
+    expected, got, stats = _both(region, start, goal, wind, options, compare_classic=True)
+    assert_same_plan(expected, got)
+    assert stats.widenings > 0 and stats.tiles > len(first)
+    assert got.voxels[:, 1].max() >= 34  # through the gap
+
+
+def test_no_path_is_final_only_once_the_search_never_touched_the_edge():
+    """A wall with no gap: the corridor widens until the start's whole side is searched, and then
+    reports plan()'s no_path, with the same expansions."""
+    region = wall_region(gap_at=None)
+    expected, got, _ = _both(region, (4, 6, 5), (44, 30, 5), None, PlanOptions(objective="time"))
+    assert isinstance(expected, NoPath) and isinstance(got, NoPath)
+    assert_same_plan(expected, got)
+    assert (5, 0) not in region.asked  # east of the wall and off the line: never needed
+
+
+def test_no_fly_volumes_across_tile_edges():
+    """Volumes spanning several tiles (AGL and AMSL, one up to the top) on hilly ground: the corridor's
+    bands are blocked as nofly_mask() blocks the whole region's voxels."""
+    heights = np.round(hilly_heights(40, 36, 250.0, hills=7, seed=12), 1)
+    region = Region(heights, VoxelParams(z_max_m=400.0, max_agl_m=100.0), 8)
+    volumes = [
+        {"geometry": {"type": "Polygon", "coordinates": [[[150, -50], [245, -50], [245, 400], [150, 400],
+                                                          [150, -50]]]},
+         "crs": "local", "floor_m": 0.0, "ceiling_m": 60.0, "ref": "agl"},  # across: fly over it
+        {"geometry": {"type": "Polygon", "coordinates": [[[75, 180], [160, 215], [120, 320], [75, 180]]]},
+         "crs": "local", "floor_m": 120.0, "ceiling_m": None, "ref": "amsl"},
+    ]
+    lo, _ = column_bands(heights, region.params)
+    start, goal = (2, 4, int(lo[2, 4]) + 2), (37, 30, int(lo[37, 30]) + 3)
+    for options in (PlanOptions(), PlanOptions(objective="time", neighborhood="full26")):
+        expected, got, stats = _both(region, start, goal, WindSeries.constant((1.0, 0.5, 0.0)), options,
+                                     volumes=volumes, keep_all_voxels=True)
+        assert not isinstance(expected, PlanningError)
+        assert_same_plan(expected, got)
+        free_plan, _, _ = _both(region, start, goal, WindSeries.constant((1.0, 0.5, 0.0)), options)
+        assert free_plan.metrics != got.metrics  # the volumes change the path
+
+
+def test_the_corridor_workspace_is_sized_by_its_bands():
+    """600 m of relief, a 120 m ceiling: the corridor's state is per band voxel, several times less
+    than a dense box over the same cells would need."""
+    heights = hilly_heights(96, 64, 600.0, hills=12, seed=4)
+    params = VoxelParams(z_max_m=10.0 * math.ceil((heights.max() + 130.0) / 10.0), max_agl_m=120.0)
+    region = Region(heights, params, 16)
+    lo, _ = column_bands(heights, params)
+    start, goal = (3, 3, int(lo[3, 3]) + 3), (90, 60, int(lo[90, 60]) + 3)
+    expected, got, stats = _both(region, start, goal, None, PlanOptions(objective="time"))
+    assert_same_plan(expected, got)
+    assert stats.band_voxels * 4 < stats.box_voxels
+    assert stats.workspace_bytes < 28 * stats.box_voxels / 3
+
+
+def test_endpoint_errors_are_plan_s_with_region_indices():
+    region = wall_region(gap_at=10)
+    ok = (4, 6, 5)
+    for start, goal, error in [((4, 60, 5), ok, OutOfBounds), (ok, (4, 6, 40), OutOfBounds),
+                               ((20, 6, 5), ok, StartBlocked), (ok, (45, 30, 0), GoalBlocked),
+                               (ok, (45, 30, 19), GoalBlocked)]:
+        expected, got, _ = _both(region, start, goal, None, PlanOptions())
+        assert isinstance(expected, error)
+        assert_same_plan(expected, got)
+
+
+def test_budgets_and_limits():
+    region = wall_region(gap_at=34)
+    start, goal = (4, 6, 5), (44, 6, 5)
+    options = PlanOptions(objective="time", max_expansions=3000)
+    expected, got, _ = _both(region, start, goal, None, options)
+    assert isinstance(expected, SearchLimit)
+    assert_same_plan(expected, got)
+    with pytest.raises(TooLarge) as info:
+        region.plan(start, goal, None, PlanOptions(), max_voxels=10_000)
+    assert info.value.figures["limit"] == 10_000 and info.value.figures["actual"] > 10_000
+    with pytest.raises(SearchLimit) as info:  # far more than 1024 expansions: the clock is read
+        region.plan(start, goal, None, PlanOptions(objective="time", deadline_s=1e-9))
+    assert info.value.limit == "deadline"
+
+
+def test_the_first_corridor_is_the_tiles_along_the_line():
+    tiles = corridor_tiles((0, 0, 0), [(39, 9, 0)], (40, 40), 8, margin_tiles=0)
+    assert tiles == {(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (4, 1)}  # v = (j + 0.5)/8 is 0.97 at u = 4
+    assert corridor_tiles((0, 0, 0), [(0, 0, 3)], (40, 40), 8, 1) == {(0, 0), (0, 1), (1, 0), (1, 1)}
