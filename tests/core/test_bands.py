@@ -16,11 +16,11 @@ from core import (
     PlanOptions,
     VoxelParams,
     WindSeries,
+    kernel,
     plan,
     voxelise,
     voxelise_banded,
 )
-from core import kernel
 from core.geo import Georeference, local_point_to_index, waypoint_geo
 from core.matrix import plan_many
 from core.nofly import local_volumes, nofly_band_free, nofly_mask
@@ -230,6 +230,13 @@ def test_a_dense_terrain_needs_no_band_table():
 # --------------------------------------------------------------------------- the terrain
 
 
+def volume(corners, floor_m, ceiling_m, ref):
+    """A no-fly volume over a polygon in local metres."""
+    ring = [list(c) for c in corners] + [list(corners[0])]
+    return {"geometry": {"type": "Polygon", "coordinates": [ring]}, "crs": "local", "floor_m": floor_m,
+            "ceiling_m": ceiling_m, "ref": ref}
+
+
 @pytest.fixture(scope="module")
 def hills():
     heights = hilly_heights(30, 25, 300.0, hills=5, seed=1)
@@ -254,10 +261,8 @@ def test_voxelise_banded_stores_voxelise_s_free_voxels(hills):
 def test_no_fly_volumes_on_bands_block_what_the_dense_mask_blocks(hills):
     heights, params = hills
     volumes = [
-        {"geometry": {"type": "Polygon", "coordinates": [[[45, -5], [95, -5], [95, 300], [45, 300], [45, -5]]]},
-         "crs": "local", "floor_m": 0.0, "ceiling_m": 150.0, "ref": "agl"},
-        {"geometry": {"type": "Polygon", "coordinates": [[[150, 100], [210, 130], [160, 190], [150, 100]]]},
-         "crs": "local", "floor_m": 250.0, "ceiling_m": None, "ref": "amsl"},
+        volume([(45, -5), (95, -5), (95, 300), (45, 300)], 0.0, 150.0, "agl"),
+        volume([(150, 100), (210, 130), (160, 190)], 250.0, None, "amsl"),
     ]
     dense = voxelise(heights, params, extra_blocked=nofly_mask(heights, params, volumes))
     lo, count = column_bands(heights, params)

@@ -30,7 +30,7 @@ from core.geo import TooLarge
 from core.nofly import nofly_mask
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
-from tests.core.test_bands import assert_same_plan, options_any
+from tests.core.test_bands import assert_same_plan, options_any, volume
 from tests.core.test_optimality import winds
 
 
@@ -165,11 +165,8 @@ def test_no_fly_volumes_across_tile_edges():
     heights = np.round(hilly_heights(40, 36, 250.0, hills=7, seed=12), 1)
     region = Region(heights, VoxelParams(z_max_m=400.0, max_agl_m=100.0), 8)
     volumes = [
-        {"geometry": {"type": "Polygon", "coordinates": [[[150, -50], [245, -50], [245, 400], [150, 400],
-                                                          [150, -50]]]},
-         "crs": "local", "floor_m": 0.0, "ceiling_m": 60.0, "ref": "agl"},  # across: fly over it
-        {"geometry": {"type": "Polygon", "coordinates": [[[75, 180], [160, 215], [120, 320], [75, 180]]]},
-         "crs": "local", "floor_m": 120.0, "ceiling_m": None, "ref": "amsl"},
+        volume([(150, -50), (245, -50), (245, 400), (150, 400)], 0.0, 60.0, "agl"),  # across: fly over
+        volume([(75, 180), (160, 215), (120, 320)], 120.0, None, "amsl"),
     ]
     lo, _ = column_bands(heights, region.params)
     start, goal = (2, 4, int(lo[2, 4]) + 2), (37, 30, int(lo[37, 30]) + 3)
