@@ -33,16 +33,19 @@ import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
-from core.errors import GoalBlocked, NoPath, SearchLimit, StartBlocked
+from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
 from core.geo import Georeference, TooLarge
-from core.neighborhoods import build_moves
+from core.matrix import ManyResult, plan_many
+from core.neighborhoods import build_moves, move_deltas
 from core.nofly import LocalVolume, local_volumes, nofly_band_free
 from core.planner import (
     CLASSIC,
     Index,
+    PathMetrics,
     Plan,
     PlanOptions,
     SearchStats,
@@ -55,7 +58,7 @@ from core.planner import (
 from core.terrain import BandedTerrain, VoxelParams, check_index
 from core.wind import WindSeries
 
-__all__ = ["CorridorStats", "Tile", "corridor_tiles", "plan_corridor"]
+__all__ = ["CorridorStats", "Tile", "corridor_tiles", "plan_corridor", "plan_many_corridor"]
 
 TileIndex = tuple[int, int]
 
@@ -251,6 +254,56 @@ class _Corridor:
         return found
 
 
+class _Region:
+    """The tiles of a region as one call of the planner reads them: each tile at most once."""
+
+    def __init__(
+        self,
+        get_tile: Callable[[int, int], Tile],
+        region_cells: tuple[int, int],
+        tile_size: int,
+        params: VoxelParams,
+        volumes: list[LocalVolume],
+        max_voxels: int | None,
+    ) -> None:
+        params.validate()
+        self.get_tile, self.cells, self.tile_size, self.params = get_tile, region_cells, tile_size, params
+        self.volumes, self.max_voxels = volumes, max_voxels
+        self.tiles: dict[TileIndex, Tile] = {}
+
+    def corridor(self, wanted: set[TileIndex]) -> _Corridor:
+        """The corridor of the tiles ``wanted``; :class:`TooLarge` over ``max_voxels`` band voxels."""
+        for t in sorted(wanted - self.tiles.keys()):
+            self.tiles[t] = _checked_tile(self.get_tile(*t), t, self.tile_size)
+        corridor = _Corridor({t: self.tiles[t] for t in wanted}, self.cells, self.tile_size, self.params,
+                             self.volumes)
+        if self.max_voxels is not None and corridor.band_voxels > self.max_voxels:
+            raise TooLarge(
+                f"the corridor holds {corridor.band_voxels} band voxels, over the limit of {self.max_voxels}",
+                limit=self.max_voxels,
+                actual=corridor.band_voxels,
+            )
+        return corridor
+
+    def checked_endpoint(self, index: Index, what: str) -> Index:
+        """As :func:`core.planner.checked_endpoint` on the whole region (region indices)."""
+        index = check_index(index, (*self.cells, self.params.nz), what)
+        own = self.corridor({(index[0] // self.tile_size, index[1] // self.tile_size)})
+        if not own.terrain.is_free(own.local(index)):
+            error = StartBlocked if what == "start" else GoalBlocked
+            raise error(own.terrain.blocking_reason(own.local(index), named=index), index=list(index))
+        return index
+
+    def stats(self, tiles: set[TileIndex], widenings: int, corridor: _Corridor) -> CorridorStats:
+        return CorridorStats(
+            tiles=len(tiles),
+            widenings=widenings,
+            band_voxels=corridor.terrain.stored_voxels,
+            box_voxels=corridor.box_voxels,
+            workspace_bytes=workspace(corridor.terrain).nbytes,
+        )
+
+
 def _search_once(
     corridor: _Corridor,
     start: Index,
@@ -304,16 +357,16 @@ def plan_corridor(
     tile_size:
         Cells per tile side (``T``).
     params:
-        The region's voxelisation parameters (``params.nz`` levels, each
-        ``dz_m`` above the last from the datum, cell size ``cell_m``).
+        The region's voxelisation parameters (``params.nz`` levels, level
+        ``k`` at ``k*dz_m`` above the datum, cells of ``cell_m``).
     start, goal:
         The region's voxel indices ``[i, j, k]``.
     wind, options, compare_classic, keep_all_voxels:
         As :func:`core.planner.plan`.  ``options.max_expansions`` bounds each
-        search (``None``: no bound, since a search can never expand more
-        voxels than its corridor's bands hold, as :func:`~core.planner.plan`'s
-        default never binds on the whole region either); ``options.deadline_s``
-        holds for all the searches together.
+        search alike on every corridor (``None``: no bound, since a search
+        never expands more voxels than its corridor's bands hold, as
+        :func:`~core.planner.plan`'s default never binds on the whole region
+        either); ``options.deadline_s`` holds for all the searches together.
     margin_tiles:
         Tiles added on each side of those the start–goal segment crosses, for
         the first corridor.
@@ -321,10 +374,10 @@ def plan_corridor(
         The most band voxels a corridor may hold; a wider one raises
         :class:`~core.geo.TooLarge` (figures ``limit`` and ``actual``).
     nofly:
-        No-fly volumes (:mod:`core.nofly`'s dicts), ``crs`` ``"local"`` being
-        metres from the centre of the region's first cell; they block the
-        corridor's band voxels exactly as :func:`~core.nofly.nofly_mask` blocks
-        the whole region's.
+        No-fly volumes (:mod:`core.nofly`'s dicts; ``crs`` ``"local"`` means
+        metres from the centre of the region's first cell).  They block the
+        corridor's band voxels exactly as :func:`~core.nofly.nofly_mask`
+        blocks the whole region's.
     georef:
         The region's georeference, for volumes in ``lonlat`` or ``terrain``
         coordinates.
@@ -333,47 +386,25 @@ def plan_corridor(
     -------
     plan : Plan
         Equal to :func:`core.planner.plan` on the whole region voxelised in one
-        piece (path, arrival times, metrics, expansions; all indices and
-        positions the region's).  Only ``search.elapsed_ms`` is the final
-        search's own time.
+        piece (path, arrival times, metrics, expansions, heap peak; indices
+        and positions the region's).  Only ``search.elapsed_ms`` is the last
+        search's own.
     stats : CorridorStats
 
     Raises
     ------
     OutOfBounds, StartBlocked, GoalBlocked, InvalidRequest, NoPath, SearchLimit
-        As :func:`core.planner.plan` on the whole region (indices the region's).
+        As :func:`core.planner.plan` on the whole region.
     TooLarge
         A corridor would hold more than ``max_voxels`` band voxels.
     """
     options.validate()
-    params.validate()
     wind = wind or WindSeries.constant()
     began = time.perf_counter()
     deadline_at = math.inf if options.deadline_s is None else began + options.deadline_s
-    volumes = local_volumes(nofly, georef)
-    cache: dict[TileIndex, Tile] = {}
-
-    def corridor_of(wanted: set[TileIndex]) -> _Corridor:
-        for t in sorted(wanted - cache.keys()):
-            cache[t] = _checked_tile(get_tile(*t), t, tile_size)
-        corridor = _Corridor({t: cache[t] for t in wanted}, region_cells, tile_size, params, volumes)
-        if max_voxels is not None and corridor.band_voxels > max_voxels:
-            raise TooLarge(
-                f"the corridor holds {corridor.band_voxels} band voxels, over the limit of {max_voxels}",
-                limit=max_voxels,
-                actual=corridor.band_voxels,
-            )
-        return corridor
-
-    shape = (*region_cells, params.nz)
-    ends = []
-    for index, what, error in ((start, "start", StartBlocked), (goal, "goal", GoalBlocked)):
-        index = check_index(index, shape, what)
-        own = corridor_of({(index[0] // tile_size, index[1] // tile_size)})
-        if not own.terrain.is_free(own.local(index)):
-            raise error(own.terrain.blocking_reason(own.local(index), named=index), index=list(index))
-        ends.append(index)
-    start, goal = ends
+    region = _Region(get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels)
+    start = region.checked_endpoint(start, "start")
+    goal = region.checked_endpoint(goal, "goal")
 
     tiles = corridor_tiles(start, [goal], region_cells, tile_size, margin_tiles)
     a = options.aircraft  # the moves of the search (and of the classic A*: the same neighbourhood)
@@ -384,7 +415,7 @@ def plan_corridor(
     settled: list[tuple[np.ndarray, SearchStats]] = []
     widenings = 0
     while True:
-        corridor = corridor_of(tiles)
+        corridor = region.corridor(tiles)
         s, g = corridor.local(start), corridor.local(goal)
         wider: set[TileIndex] = set()
         for kind in kinds[len(settled):]:  # a search settled on a corridor is settled on any wider one
@@ -402,14 +433,82 @@ def plan_corridor(
         widenings += 1
     (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
     plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
-    ws = workspace(corridor.terrain)
-    return plan, CorridorStats(
-        tiles=len(tiles),
-        widenings=widenings,
-        band_voxels=corridor.terrain.stored_voxels,
-        box_voxels=corridor.box_voxels,
-        workspace_bytes=ws.nbytes,
-    )
+    return plan, region.stats(tiles, widenings, corridor)
+
+
+class _Widen(Exception):
+    """A search of :func:`plan_many_corridor` touched the corridor's edge: widen and start again."""
+
+
+def _widen_if_touched(corridor: _Corridor, deltas: np.ndarray) -> None:
+    """Raise :class:`_Widen` with the tiles to add if the search that just ended touched the edge."""
+    contact = corridor.contact_tiles(deltas)
+    if contact:
+        raise _Widen(contact)
+
+
+def plan_many_corridor(
+    get_tile: Callable[[int, int], Tile],
+    region_cells: tuple[int, int],
+    tile_size: int,
+    params: VoxelParams,
+    start: Index,
+    goals: list[Index],
+    wind: WindSeries | None = None,
+    options: PlanOptions = CLASSIC,
+    *,
+    method: str = "auto",
+    margin_tiles: int = 1,
+    max_voxels: int | None = None,
+    nofly: list[dict] | None = None,
+    georef: Georeference | None = None,
+) -> tuple[ManyResult, CorridorStats]:
+    """:func:`core.matrix.plan_many` across a tiled region, on one corridor that covers every goal.
+
+    The first corridor holds the tiles along the segments from ``start`` to
+    each goal (and ``margin_tiles`` around them).  Every search of the row
+    (a one-to-many tree, or a pairwise search) is checked as it ends, as in
+    :func:`plan_corridor` but along all 26 moves (which covers both
+    neighbourhoods and every main axis); the first that touched the edge
+    widens the corridor, and the row starts again.  The result equals
+    :func:`~core.matrix.plan_many` on the whole region: metrics and errors
+    per goal, method, searches and expansions.  Deadlines hold per goal and
+    corridor, as :func:`~core.matrix.plan_many`'s per goal.
+
+    Parameters and errors as :func:`plan_corridor` and :func:`~core.matrix.plan_many`
+    (a bad goal is that goal's error; region indices throughout).
+    """
+    if method not in ("auto", "pairwise"):
+        raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
+    options.validate()
+    wind = wind or WindSeries.constant()
+    region = _Region(get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels)
+    start = region.checked_endpoint(start, "start")
+    errors: list[PlanningError | None] = [None] * len(goals)
+    valid: list[tuple[int, Index]] = []
+    for n, goal in enumerate(goals):
+        try:
+            valid.append((n, region.checked_endpoint(goal, "goal")))
+        except PlanningError as exc:
+            errors[n] = exc
+    tiles = corridor_tiles(start, [g for _, g in valid], region_cells, tile_size, margin_tiles)
+    every_move = move_deltas("full26", None)
+    widenings = 0
+    while True:
+        corridor = region.corridor(tiles)
+        try:
+            row = plan_many(corridor.terrain, corridor.local(start), [corridor.local(g) for _, g in valid],
+                            wind, options, method, partial(_widen_if_touched, corridor, every_move))
+        except _Widen as widen:
+            tiles |= widen.args[0]
+            widenings += 1
+            continue
+        break
+    metrics: list[PathMetrics | None] = [None] * len(goals)
+    for (n, _), m, e in zip(valid, row.metrics, row.errors, strict=True):
+        metrics[n], errors[n] = m, e
+    result = ManyResult(metrics, errors, row.method, row.searches, row.expanded)
+    return result, region.stats(tiles, widenings, corridor)
 
 
 def _checked_tile(tile: Tile, index: TileIndex, tile_size: int) -> Tile:

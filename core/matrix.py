@@ -10,6 +10,7 @@ one :func:`core.planner.plan` returns for that pair.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,19 +68,23 @@ def plan_many(
     wind: WindSeries | None = None,
     options: PlanOptions = CLASSIC,
     method: str = "auto",
+    searched: Callable[[], None] | None = None,
 ) -> ManyResult:
     """Measure the transits from ``start`` to each of ``goals`` (voxel indices).
 
     ``method`` is ``auto`` (one-to-many where :func:`one_to_many_exact`) or
     ``pairwise``.  Raises for a bad start or bad options (as
     :func:`core.planner.plan`); a bad or unreachable goal is that goal's error.
+    ``searched``, if given, is called as each search ends (a pairwise search,
+    or a one-to-many tree), while the terrain's workspace still holds the
+    voxels it closed (:func:`core.planner.closed_voxels`).
     """
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
     options.validate()
     wind = wind or WindSeries.constant()
     start = checked_endpoint(terrain, start, "start")
-    result = _Row(len(goals))
+    result = _Row(len(goals), searched)
     valid: list[tuple[int, Index]] = []
     for n, goal in enumerate(goals):
         try:
@@ -103,11 +108,16 @@ def plan_many(
 class _Row:
     """The results of one source, filled in destination by destination."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, searched: Callable[[], None] | None = None) -> None:
         self.metrics: list[PathMetrics | None] = [None] * n
         self.errors: list[PlanningError | None] = [None] * n
         self.searches = 0
         self.expanded = 0
+        self.searched = searched
+
+    def search_ended(self) -> None:
+        if self.searched is not None:
+            self.searched()
 
     def measure(self, terrain: Terrain, n: int, voxels, wind: WindSeries, options: PlanOptions) -> None:
         self.metrics[n], _ = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
@@ -119,7 +129,9 @@ class _Row:
         except PlanningError as exc:
             self.errors[n] = exc
             self.expanded += int(exc.figures.get("expanded", 0) or 0)
+            self.search_ended()
             return
+        self.search_ended()
         self.expanded += stats.expanded
         self.measure(terrain, n, voxels, wind, options)
 
@@ -166,6 +178,7 @@ def _one_to_many(
     for position, (n, goal) in enumerate(order):
         if resume and size > RESUME_OPEN_PER_EXPANSION * expanded / settled:
             row.expanded += int(expanded)
+            row.search_ended()
             resume = False
         if not resume:
             generation = ws.next_generation()
@@ -208,7 +221,9 @@ def _one_to_many(
             continue
         # Out of budget: the paths found so far stand; the rest get searches of their own.
         row.expanded += int(expanded)
+        row.search_ended()
         for m, other in order[position:]:
             row.pairwise(terrain, start, m, other, wind, options)
         return
     row.expanded += int(expanded)
+    row.search_ended()

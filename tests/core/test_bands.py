@@ -116,12 +116,17 @@ def _outcome(terrain, start, goal, wind, options):
         return exc
 
 
+def assert_same_error(a, b):
+    """The same error, message and figures (but the time it took)."""
+    assert type(a) is type(b) and str(a) == str(b)
+    timeless = ({k: v for k, v in e.figures.items() if k != "elapsed_ms"} for e in (a, b))
+    assert next(timeless) == next(timeless)
+
+
 def assert_same_plan(a, b):
     """Two plans (or two errors) alike to the last bit, the search's own figures included."""
     if isinstance(a, PlanningError):
-        assert type(a) is type(b) and str(a) == str(b)
-        timeless = ({k: v for k, v in e.figures.items() if k != "elapsed_ms"} for e in (a, b))
-        assert next(timeless) == next(timeless)
+        assert_same_error(a, b)
         return
     assert a.voxels.tobytes() == b.voxels.tobytes()
     assert a.arrival_s.tobytes() == b.arrival_s.tobytes()

@@ -25,12 +25,13 @@ from core import (
     plan,
     voxelise,
 )
-from core.corridor import Tile, corridor_tiles, plan_corridor
+from core.corridor import Tile, corridor_tiles, plan_corridor, plan_many_corridor
+from core.matrix import plan_many
 from core.geo import TooLarge
 from core.nofly import nofly_mask
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
-from tests.core.test_bands import assert_same_plan, options_any, volume
+from tests.core.test_bands import assert_same_error, assert_same_plan, options_any, volume
 from tests.core.test_optimality import winds
 
 
@@ -117,6 +118,57 @@ def test_corridor_plans_are_the_whole_region_s(case, samples, options, margin, c
     if stats is not None:
         assert stats.band_voxels <= stats.box_voxels
         assert len(set(region.asked)) == len(region.asked), "a tile was read twice"
+
+
+@st.composite
+def rows(draw):
+    """A region, a source and several goals among its free voxels, and sometimes a goal that is blocked
+    or off the region."""
+    region, a, b = draw(regions())
+    whole = voxelise(region.heights, region.params)
+    free = np.argwhere(whole.free)
+    picks = draw(st.lists(st.integers(0, len(free) - 1), min_size=1, max_size=5))
+    goals = [b] + [tuple(int(v) for v in free[p]) for p in picks]
+    if draw(st.booleans()):
+        blocked = np.argwhere(~whole.free.astype(bool))
+        goals.append(tuple(int(v) for v in blocked[draw(st.integers(0, len(blocked) - 1))]))
+        goals.append((region.cells[0], 0, 0))
+    return region, a, goals
+
+
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=rows(), samples=winds(), options=options_any, method=st.sampled_from(["auto", "pairwise"]))
+def test_corridor_rows_are_the_whole_region_s(case, samples, options, method):
+    """plan_many on one corridor covering every goal: per goal the metrics and the error, the method,
+    searches and expansions of plan_many on the whole region."""
+    region, start, goals = case
+    wind = WindSeries.from_samples(samples)
+    expected = plan_many(voxelise(region.heights, region.params), start, goals, wind, options, method)
+    got, stats = plan_many_corridor(region.tile, region.cells, region.size, region.params, start, goals,
+                                    wind, options, method=method)
+    assert (got.metrics, got.method, got.searches, got.expanded) == (
+        expected.metrics, expected.method, expected.searches, expected.expanded)
+    for a, b in zip(expected.errors, got.errors, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert_same_error(a, b)
+    event(f"widenings: {min(stats.widenings, 2)}")
+
+
+def test_a_row_widens_for_the_goals_behind_the_wall():
+    region = wall_region(gap_at=34)
+    start = (4, 6, 5)
+    goals = [(44, 6, 5), (30, 2, 8), (10, 12, 4), (40, 4, 6)]  # the gap (row 35) is off every line
+    whole = voxelise(region.heights, region.params)
+    for options in (PlanOptions(objective="time"), PlanOptions(neighborhood="full26")):
+        expected = plan_many(whole, start, goals, None, options)
+        got, stats = plan_many_corridor(region.tile, region.cells, region.size, region.params, start,
+                                        goals, None, options)
+        assert got.metrics == expected.metrics and all(m is not None for m in got.metrics)
+        assert (got.searches, got.expanded) == (expected.searches, expected.expanded)
+        assert stats.widenings > 0
 
 
 def wall_region(gap_at: int | None, nx: int = 48, ny: int = 40) -> Region:
