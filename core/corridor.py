@@ -67,12 +67,19 @@ TileIndex = tuple[int, int]
 class Tile:
     """One tile of a region's voxels, with a one-cell ring of its neighbours' columns."""
 
-    tx: int  # tile index (x east, y north), cells per side
+    # Tile index (x east, y north), cells per side.  The tile's own column at array position
+    # [j, i] is the region's cell ix = tx*size + (i - 1), iy = ty*size + (j - 1).
+    tx: int
     ty: int
     size: int
-    heights_m: np.ndarray  # (size+2, size+2) float64, [j, i], south-up; NaN = nodata or outside the region; [1:-1, 1:-1] are the tile's own cells, the outer ring the neighbouring columns  # noqa: E501
-    band_lo: np.ndarray  # (size+2, size+2) int32, [j, i]: lowest free level k of each column
-    band_count: np.ndarray  # (size+2, size+2) int32, [j, i]: free levels of the column (0 = blocked)
+    # (size+2, size+2) float64, [j, i], south-up; NaN = nodata or outside the region;
+    # [1:-1, 1:-1] are the tile's own cells, the outer ring the neighbouring columns.
+    heights_m: np.ndarray
+    # (size+2, size+2) int32, [j, i]: lowest free level k of each column.
+    band_lo: np.ndarray
+    # (size+2, size+2) int32, [j, i]: free levels of the column (0 = blocked).  A column's free
+    # levels are the interval of paper Eq. 1 under z <= ground + max_agl_m (core.terrain.column_bands).
+    band_count: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -180,7 +187,6 @@ class _Corridor:
         inside_e[:, [0, -1]] = inside_e[[0, -1], :] = False  # the window's ring is never inside
         self.inside_e, self.lo_e, self.count_e = inside_e, lo_e, count_e
         counts = count_e.reshape(-1).astype(np.int64)
-        self.base_e = np.concatenate([[0], np.cumsum(counts)[:-1]])
         if volumes:
             self.free_e = nofly_band_free(heights_e, params, lo_e, count_e, volumes,
                                           (self.origin[0] - 1, self.origin[1] - 1))
@@ -237,6 +243,8 @@ class _Corridor:
         ci, cj = np.repeat(ci, counts), np.repeat(cj, counts)
         closed = closed_voxels(self.terrain, np.stack([ci - 1, cj - 1, ck], axis=1))
         ci, cj, ck = ci[closed], cj[closed], ck[closed]
+        counts_e = count_e.reshape(-1).astype(np.int64)
+        base_e = np.cumsum(counts_e) - counts_e  # where each column's band starts in free_e
         found: set[TileIndex] = set()
         for di, dj, dk in deltas:
             if not (di or dj):
@@ -245,7 +253,7 @@ class _Corridor:
             out = ~inside[ni, nj]
             lo, count = lo_e[ni, nj], count_e[ni, nj]
             in_band = out & (nk >= lo) & (nk < lo + count)
-            at = self.base_e[ni * h2 + nj] + nk - lo
+            at = base_e[ni * h2 + nj] + nk - lo
             free = in_band.copy()
             free[in_band] = self.free_e[at[in_band]] != 0
             gi = ni[free] - 1 + self.origin[0]

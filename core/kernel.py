@@ -589,7 +589,7 @@ class Workspace:
         """Per-voxel state, in bytes (the heap, which grows with the search
         rather than the grid, is reported by :attr:`heap_bytes`, the band
         table by :attr:`nbytes`)."""
-        return (self._labels.nbytes + self.meta.nbytes) / self.voxels
+        return (self._labels.nbytes + self.meta.nbytes) / max(self.voxels, 1)
 
     @property
     def heap_bytes(self) -> int:

@@ -2,9 +2,16 @@
 
 Frames: ``heights_m[j][i]`` has i along x (east) and j along y (north), row 0
 at the southern edge.  Voxel ``(i, j, k)`` is centred at
-``(i*cell_m, j*cell_m, k*dz_m)`` above the datum.  The voxel mask is stored as
-a C-ordered ``(nx, ny, nz)`` array, so the flat index of ``(i, j, k)`` is
-``(i*ny + j)*nz + k``: the search kernel works on that flat index.
+``(i*cell_m, j*cell_m, k*dz_m)`` above the datum, and its flat index is
+``(i*ny + j)*nz + k``, the order of a C-ordered ``(nx, ny, nz)`` array: the
+search kernel names voxels by it.
+
+A column's free levels form one interval (Eq. 1 bounds them from below, the
+ceiling and ``max_agl_m`` from above; :func:`column_bands`).  A
+:class:`VoxelTerrain` keeps a dense ``(nx, ny, nz)`` mask; a
+:class:`BandedTerrain` keeps only each column's band, which on real terrain
+under an AGL ceiling is a fraction of the box from the lowest valley to the
+highest peak's ceiling.
 """
 
 from __future__ import annotations

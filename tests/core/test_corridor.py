@@ -26,8 +26,8 @@ from core import (
     voxelise,
 )
 from core.corridor import Tile, corridor_tiles, plan_corridor, plan_many_corridor
-from core.matrix import plan_many
 from core.geo import TooLarge
+from core.matrix import plan_many
 from core.nofly import nofly_mask
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
