@@ -19,7 +19,8 @@ whose neighbours differ are those of the corridor's edge columns that have a
 free neighbour, along one of the search's moves, in a column outside the
 corridor: if the search closed none of them, it is the region's search
 step by step, with its path, its expansions, its exhaustion ("no path") and
-its stop at an expansion budget.  Otherwise the tiles of those neighbours join
+its stop at an expansion budget.  Otherwise the tiles of those neighbours, and
+``margin_tiles`` around them (fewer rounds where a search spreads far), join
 the corridor and the search runs again.  The neighbours' bands come from the
 one-cell ring each tile carries, so no tile outside the corridor is read to
 decide.  Whether a step is feasible in the wind plays no part in the test, so
@@ -128,12 +129,19 @@ def corridor_tiles(
 
     Indices are the region's voxels ``(i, j, k)``; tiles ``(tx, ty)``.
     """
-    ntx, nty = (-(-n // tile_size) for n in region_cells)
     crossed: set[TileIndex] = set()
     for end in ends:
         crossed |= _tiles_of_segment(start, end, tile_size)
+    return _around(crossed, region_cells, tile_size, margin_tiles)
+
+
+def _around(
+    tiles: set[TileIndex], region_cells: tuple[int, int], tile_size: int, margin_tiles: int
+) -> set[TileIndex]:
+    """The region's tiles within ``margin_tiles`` (Chebyshev) of ``tiles``."""
+    ntx, nty = (-(-n // tile_size) for n in region_cells)
     out = set()
-    for tx, ty in crossed:
+    for tx, ty in tiles:
         for dx in range(-margin_tiles, margin_tiles + 1):
             for dy in range(-margin_tiles, margin_tiles + 1):
                 if 0 <= tx + dx < ntx and 0 <= ty + dy < nty:
@@ -377,7 +385,7 @@ def plan_corridor(
         either); ``options.deadline_s`` holds for all the searches together.
     margin_tiles:
         Tiles added on each side of those the start–goal segment crosses, for
-        the first corridor.
+        the first corridor, and of those a widening adds.
     max_voxels:
         The most band voxels a corridor may hold; a wider one raises
         :class:`~core.geo.TooLarge` (figures ``limit`` and ``actual``).
@@ -437,7 +445,7 @@ def plan_corridor(
             settled.append((voxels + np.array([*corridor.origin, 0]), stats))
         if not wider:
             break
-        tiles |= wider
+        tiles |= _around(wider, region_cells, tile_size, margin_tiles)
         widenings += 1
     (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
     plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
@@ -508,7 +516,7 @@ def plan_many_corridor(
             row = plan_many(corridor.terrain, corridor.local(start), [corridor.local(g) for _, g in valid],
                             wind, options, method, partial(_widen_if_touched, corridor, every_move))
         except _Widen as widen:
-            tiles |= widen.args[0]
+            tiles |= _around(widen.args[0], region_cells, tile_size, margin_tiles)
             widenings += 1
             continue
         break
