@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from contextlib import asynccontextmanager
 from importlib.metadata import version
@@ -16,6 +17,7 @@ from service import (
     routes_jobs,
     routes_ops,
     routes_plans,
+    routes_region,
     routes_terrains,
     routes_wind,
     uploads,
@@ -25,6 +27,7 @@ from service.metrics import Metrics
 from service.middleware import ServiceMiddleware
 from service.planning import PlanService
 from service.pool import PlannerPool
+from service.region import RegionConfig, describe
 from service.settings import Settings
 from service.store import build_store
 from service.terrains import TerrainService
@@ -68,18 +71,30 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             metrics.pending.set(n)
             metrics.queue_depth.set(max(0, n - planner.size))
 
+        region_config = RegionConfig.from_settings(settings)
+        region = None if region_config is None else await asyncio.to_thread(region_config.open)
         planner = pool
         if planner is None:
-            planner = PlannerPool(settings.workers, settings.queue_size, settings.worker_terrains)
+            planner = PlannerPool(
+                settings.workers, settings.queue_size, settings.worker_terrains, region=region_config
+            )
             await planner.start()
+        if region_config is not None and planner.region != region_config:
+            raise RuntimeError("the planner pool was built for another region than DOWNWIND_DEM")
         planner.on_depth = on_depth
         terrains = TerrainService(store, settings, metrics)
         app.state.store, app.state.pool, app.state.terrains = store, planner, terrains
-        app.state.plans = PlanService(store, planner, terrains, settings, metrics)
+        app.state.region = None if region is None else describe(region_config, region)
+        app.state.plans = PlanService(store, planner, terrains, settings, metrics, region)
         # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
         jobs = JobService.build(settings, planner, terrains, app.state.plans.keep)
         app.state.jobs = jobs
-        log.info("downwind ready: %d workers, %s store", planner.size, store.name)
+        log.info(
+            "downwind ready: %d workers, %s store%s",
+            planner.size,
+            store.name,
+            "" if region is None else f", region {settings.dem} ({region.nx} x {region.ny} cells)",
+        )
         try:
             yield
         finally:
@@ -88,6 +103,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             if pool is None:
                 await planner.close()
             terrains.close()
+            if region is not None:
+                region.close()
             await store.close()
             log.info("downwind stopped")
 
@@ -103,7 +120,15 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
     app.state.settings = settings
     app.state.metrics = metrics
     errors.install(app)
-    for module in (routes_terrains, routes_plans, routes_fleet, routes_jobs, routes_wind, routes_ops):
+    for module in (
+        routes_terrains,
+        routes_region,
+        routes_plans,
+        routes_fleet,
+        routes_jobs,
+        routes_wind,
+        routes_ops,
+    ):
         app.include_router(module.router)
     routes_docs.install(app)
     uploads.install_openapi(app)

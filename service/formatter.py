@@ -8,6 +8,7 @@ import numpy as np
 
 from core import PathMetrics, Plan, VoxelTerrain, WindSeries
 from core.geo import Georeference
+from core.terrain import Terrain
 
 #: The DEM metadata (core.geo.GeoGrid.metadata) that a terrain's response carries.
 _GEO_KEYS = (
@@ -89,7 +90,7 @@ def geo_fields(
     idx = np.asarray(indices, dtype=np.int64).reshape(-1, 3)
     p = terrain.params
     z = idx[:, 2] * p.dz_m
-    ground = np.asarray(terrain.heights_m)[idx[:, 1], idx[:, 0]]
+    ground = terrain.heights_m[idx[:, 1], idx[:, 0]]  # an array, or a region's tiles
     lon = lat = None
     if georef is not None and georef.has_lonlat:
         lon, lat = georef.to_lonlat(idx[:, 0] * p.cell_m, idx[:, 1] * p.cell_m)
@@ -137,20 +138,24 @@ def plan(
     result: Plan,
     *,
     plan_id: str,
-    terrain_id: str,
-    terrain: VoxelTerrain,
+    terrain_id: str | None,
+    terrain: Terrain,
     path: str,
     requested_start_m: list[float] | None = None,
     requested_goal_m: list[float] | None = None,
     georef: Georeference | None = None,
+    region_id: str | None = None,
+    corridor: dict[str, int] | None = None,
 ) -> dict[str, Any]:
     """A plan's response body (api.md "Plans"); on a georeferenced terrain each point
-    and waypoint also carries ``lonlat``."""
+    and waypoint also carries ``lonlat``.  A plan on the region has no ``terrain_id`` but the
+    ``region_id``, and its ``search.corridor`` says what it searched."""
     s = result.search
     geo = geo_fields(terrain, georef, [tuple(w.index) for w in result.waypoints])
     out: dict[str, Any] = {
         "plan_id": plan_id,
         "terrain_id": terrain_id,
+        **({} if region_id is None else {"region_id": region_id}),
         "objective": result.objective,
         "path": path,
         "start": point(terrain, result.start, requested_start_m, georef),
@@ -173,6 +178,7 @@ def plan(
             "expanded": int(s.expanded),
             "elapsed_ms": _f(s.elapsed_ms),
             "heap_peak": int(s.heap_peak),
+            **({} if corridor is None else {"corridor": corridor}),
         },
         "classic": None,
     }

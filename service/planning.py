@@ -5,11 +5,14 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import secrets
 import time
 from collections import OrderedDict
+from typing import Any
 
 from core.exports import export_plan
+from core.region import RegionDEM
 from service import worker
 from service.errors import ApiError, too_large, unavailable
 from service.metrics import Metrics
@@ -22,6 +25,21 @@ from service.terrains import TerrainService, georeference_of
 log = logging.getLogger("service.planning")
 
 
+class WaypointGround:
+    """``heights_m[j, i]`` of the columns a region plan's waypoints stand on (their altitude above
+    the datum less their altitude above the ground), for the exports: no DEM is read again."""
+
+    def __init__(self, waypoints: list[dict[str, Any]]) -> None:
+        self._ground = {
+            (w["index"][1], w["index"][0]): w["alt_amsl_m"] - w["alt_agl_m"]
+            for w in waypoints
+            if w.get("alt_agl_m") is not None
+        }
+
+    def __getitem__(self, key: tuple[int, int]) -> float:
+        return self._ground.get((int(key[0]), int(key[1])), math.nan)
+
+
 class PlanService:
     """Runs plans in the pool and keeps their bodies for ``GET /v1/plans/{id}``.
 
@@ -30,10 +48,17 @@ class PlanService:
     """
 
     def __init__(
-        self, store: Store, pool: PlannerPool, terrains: TerrainService, settings: Settings, metrics: Metrics
+        self,
+        store: Store,
+        pool: PlannerPool,
+        terrains: TerrainService,
+        settings: Settings,
+        metrics: Metrics,
+        region: RegionDEM | None = None,
     ) -> None:
         self._store, self._pool, self._terrains = store, pool, terrains
         self._settings, self._metrics = settings, metrics
+        self._region = region  # the service's region (opened for its georeference), or None
         self._local: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
 
     def task(self, req: PlanRequest) -> dict:
@@ -57,10 +82,15 @@ class PlanService:
     async def create(self, req: PlanRequest) -> bytes:
         """Plan ``req`` and return the response's JSON bytes."""
         task = self.task(req)
-        local = await self._terrains.acquire(req.terrain_id)
         plan_id = "p_" + secrets.token_hex(12)
+        if req.terrain_id is None:
+            self.require_region()
+            call: tuple = (worker.run_region_plan, plan_id, task)
+        else:
+            local = await self._terrains.acquire(req.terrain_id)
+            call = (worker.run_plan, local.ref, plan_id, task)
         try:
-            status, result = await self._pool.run(worker.run_plan, local.ref, plan_id, task)
+            status, result = await self._pool.run(*call)
         except Overloaded as exc:
             self._metrics.plans.labels("overloaded").inc()
             raise ApiError(
@@ -81,6 +111,15 @@ class PlanService:
         self._metrics.expansions.observe(expanded)
         await self.keep(plan_id, body)
         return body
+
+    def require_region(self) -> None:
+        """422 for a request without a ``terrain_id`` on a service that has no region."""
+        if self._region is None:
+            raise ApiError(
+                "invalid_request",
+                "terrain_id is required: this service has no region to plan on without one (DOWNWIND_DEM)",
+                errors=[{"loc": ["body", "terrain_id"], "msg": "field required (the service has no region)"}],
+            )
 
     async def keep(self, plan_id: str, body: bytes) -> None:
         """Keep a finished plan for ``GET /v1/plans/{plan_id}`` (store and local LRU)."""
@@ -122,8 +161,14 @@ class PlanService:
         ``terrain_not_found`` if it has been deleted since).
         """
         plan = json.loads(await self.get(plan_id))
-        local = await self._terrains.acquire(plan["terrain_id"])
-        georef = georeference_of(local.meta)
+        if plan.get("terrain_id") is None:  # a region plan: its waypoints carry their ground heights
+            self.require_region()
+            georef = self._region.georeference
+            heights: Any = WaypointGround(plan["waypoints"])
+        else:
+            local = await self._terrains.acquire(plan["terrain_id"])
+            georef = georeference_of(local.meta)
+            heights = local.heights()
         properties = {
             "plan_id": plan_id,
             "terrain_id": plan["terrain_id"],
@@ -131,5 +176,5 @@ class PlanService:
             "metrics": plan.get("metrics"),
         }
         return await asyncio.to_thread(
-            export_plan, fmt, plan["waypoints"], georef, local.heights(), name=plan_id, properties=properties
+            export_plan, fmt, plan["waypoints"], georef, heights, name=plan_id, properties=properties
         )

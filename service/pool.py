@@ -17,6 +17,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from service import worker
+from service.region import RegionConfig
 
 log = logging.getLogger("service.pool")
 
@@ -43,10 +44,12 @@ class PlannerPool:
         queue_size: int,
         worker_terrains: int = 2,
         on_depth: Callable[[int], None] = lambda depth: None,
+        region: RegionConfig | None = None,
     ) -> None:
         self.size = size
         self.queue_size = queue_size
         self._worker_terrains = worker_terrains
+        self.region = region
         self.on_depth = on_depth
         # spawn, not fork: the parent runs an event loop and threads, which fork would copy mid-flight.
         self._context = multiprocessing.get_context("spawn")
@@ -66,7 +69,7 @@ class PlannerPool:
             max_workers=self.size,
             mp_context=self._context,
             initializer=worker.init,
-            initargs=(self._worker_terrains,),
+            initargs=(self._worker_terrains, self.region),
         )
 
     async def start(self) -> None:

@@ -17,12 +17,16 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import redis
-from core.corridor import Tile
-from core.region import RegionDEM, open_region, tile_from_bytes, tile_key, tile_to_bytes, voxelise_tile
+from core.corridor import Tile, plan_corridor
 
-from core.terrain import VoxelParams
+from core.errors import PlanningError
+from core.region import RegionDEM, TileKey, open_region, tile_from_bytes, tile_to_bytes, voxelise_tile
+from core.terrain import MAX_LEVELS, Terrain, VoxelParams
+from service import formatter
 from service.settings import Settings
+from service.translate import plan_options, problem_of, snap, wind_of
 
 log = logging.getLogger("service.region")
 
@@ -127,9 +131,10 @@ class TileCache:
     _bytes: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def key(self, tx: int, ty: int) -> str:
-        """The tile's Redis key (region content, voxel settings, tile size and index)."""
-        return tile_key(self.region.content_id, tx, ty, self.config.tile_cells, self.params)
+    def key(self, tx: int, ty: int) -> TileKey:
+        """What tile ``(tx, ty)`` is made for; its ``.key`` is the Redis key (region content, voxel
+        settings, tile size and index)."""
+        return TileKey.of(self.region.content_id, tx, ty, self.config.tile_cells, self.params)
 
     def get(self, tx: int, ty: int) -> Tile:
         """Tile ``(tx, ty)``: from memory, else Redis, else voxelised from the DEM (and stored)."""
@@ -145,40 +150,34 @@ class TileCache:
         self._remember(tile)
         return tile
 
-    def _expect(self, tx: int, ty: int) -> dict[str, Any]:
-        return {
-            "region_id": self.region.content_id,
-            "tx": tx,
-            "ty": ty,
-            "size": self.config.tile_cells,
-            "params": self.params,
-        }
-
     def _from_redis(self, tx: int, ty: int) -> Tile | None:
         if self.redis_client is None:
             return None
+        key = self.key(tx, ty)
         try:
-            data = self.redis_client.get(self.key(tx, ty))
+            data = self.redis_client.get(key.key)
         except redis.RedisError as exc:
             self.stats.redis_errors += 1
             log.warning("tile (%d, %d) not read from Redis: %s", tx, ty, exc)
             return None
         if data is None:
             return None
-        tile = tile_from_bytes(data, **self._expect(tx, ty))
-        if tile is None:
+        arrays = tile_from_bytes(data, expect=key)
+        if arrays is None:
             self.stats.corrupt += 1
             log.warning("tile (%d, %d) in Redis did not decode as this tile: voxelised again", tx, ty)
             return None
         self.stats.redis_hits += 1
-        return tile
+        return Tile(tx, ty, self.config.tile_cells, *arrays)
 
     def _voxelise(self, tx: int, ty: int) -> Tile:
-        tile = voxelise_tile(self.region, tx, ty, self.config.tile_cells, self.params)
+        arrays = voxelise_tile(self.region, tx, ty, self.config.tile_cells, self.params)
+        tile = Tile(tx, ty, self.config.tile_cells, *arrays)
         self.stats.voxelised += 1
         if self.redis_client is not None:
+            key = self.key(tx, ty)
             try:
-                self.redis_client.set(self.key(tx, ty), tile_to_bytes(tile, **self._expect(tx, ty)))
+                self.redis_client.set(key.key, tile_to_bytes(key, *arrays))
             except redis.RedisError as exc:
                 self.stats.redis_errors += 1
                 log.warning("tile (%d, %d) not written to Redis: %s", tx, ty, exc)
@@ -199,3 +198,116 @@ class TileCache:
     def bytes_held(self) -> int:
         """Bytes of tiles in this process's LRU."""
         return self._bytes
+
+
+class RegionFrame(Terrain):
+    """The whole region as a terrain for snapping points, checking endpoints and formatting a plan:
+    each column's height and band come from its tile (:class:`TileCache`), so nothing is voxelised
+    but the tiles asked for."""
+
+    def __init__(self, cache: TileCache) -> None:
+        self.cache = cache
+        self.params = cache.params
+        self._workspace = None
+        region, size = cache.region, cache.config.tile_cells
+        self._size = size
+        top = region.height_range_m
+        levels = MAX_LEVELS if top is None else int((top[1] + cache.params.max_agl_m) / cache.params.dz_m) + 2
+        self._shape = (region.nx, region.ny, min(levels, MAX_LEVELS))
+        self.heights_m = _TileHeights(self)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(nx, ny, nz)`` of the region's planning grid (nz: up to the highest ceiling)."""
+        return self._shape
+
+    def column(self, i: int, j: int) -> tuple[float, int, int]:
+        """Ground height (m, NaN for nodata) and band ``(lo, count)`` of column ``(i, j)``."""
+        tile = self.cache.get(i // self._size, j // self._size)
+        a, b = j % self._size + 1, i % self._size + 1
+        return float(tile.heights_m[a, b]), int(tile.band_lo[a, b]), int(tile.band_count[a, b])
+
+    def height_at(self, i: int, j: int) -> float:
+        """Terrain height of column ``(i, j)`` in metres (NaN for nodata)."""
+        return self.column(int(i), int(j))[0]
+
+    def is_free(self, index: tuple[int, int, int]) -> bool:
+        """Whether voxel ``index`` lies in its column's band (no-fly volumes are the corridor's)."""
+        i, j, k = (int(v) for v in index)
+        _, lo, count = self.column(i, j)
+        return lo <= k < lo + count
+
+
+class _TileHeights:
+    """``heights_m[j, i]`` of a :class:`RegionFrame` (ints or equal-length index arrays)."""
+
+    def __init__(self, frame: RegionFrame) -> None:
+        self._frame = frame
+
+    def __getitem__(self, key: tuple[Any, Any]) -> Any:
+        j, i = key
+        if np.ndim(j) == 0:
+            return self._frame.height_at(int(i), int(j))
+        return np.array([self._frame.height_at(int(a), int(b)) for b, a in zip(j, i, strict=True)])
+
+
+class RegionRuntime:
+    """The region in one worker process: the DEM opened once, its tile cache, and plans on it."""
+
+    def __init__(self, config: RegionConfig) -> None:
+        self.config = config
+        self.region = config.open()
+        self.params = config.params(self.region)
+        client = None
+        if config.redis_url:
+            client = redis.Redis.from_url(
+                config.redis_url,
+                socket_timeout=config.redis_timeout_s,
+                socket_connect_timeout=config.redis_timeout_s,
+            )
+        self.tiles = TileCache(config, self.region, self.params, client)
+        self.frame = RegionFrame(self.tiles)
+
+    def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
+        """Plan one request on the region; returns as :func:`service.worker.plan_body`."""
+        read_before = (self.region.bytes_read, self.tiles.stats.voxelised)
+        georef = self.region.georeference
+        try:
+            start, start_m = snap(self.frame, georef, request["start"], "start")
+            goal, goal_m = snap(self.frame, georef, request["goal"], "goal")
+            result, stats = plan_corridor(
+                self.tiles.get,
+                (self.region.nx, self.region.ny),
+                self.config.tile_cells,
+                self.params,
+                start,
+                goal,
+                wind_of(request),
+                plan_options(request),
+                max_voxels=self.config.max_corridor_voxels,
+                compare_classic=request["compare_classic"],
+                keep_all_voxels=request["path"] == "voxels",
+            )
+        except PlanningError as exc:
+            return "error", problem_of(exc)
+        corridor = {
+            "tiles": int(stats.tiles),
+            "widenings": int(stats.widenings),
+            "band_voxels": int(stats.band_voxels),
+            "box_voxels": int(stats.box_voxels),
+            "tiles_voxelised": self.tiles.stats.voxelised - read_before[1],
+            "dem_bytes_read": self.region.bytes_read - read_before[0],
+        }
+        body = formatter.plan(
+            result,
+            plan_id=plan_id,
+            terrain_id=None,
+            terrain=self.frame,
+            path=request["path"],
+            requested_start_m=start_m,
+            requested_goal_m=goal_m,
+            georef=georef,
+            region_id=self.region.content_id,
+            corridor=corridor,
+        )
+        return "ok", (body, result.search.elapsed_ms, result.search.expanded)

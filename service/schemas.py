@@ -511,6 +511,47 @@ class WaypointOut(_Model):
     )
 
 
+class RegionTilesOut(_Model):
+    """How the region is cut into tiles."""
+
+    cells: int = Field(description="Cells per side of a tile.")
+    nx: int = Field(description="Tiles along x (east).")
+    ny: int = Field(description="Tiles along y (north).")
+
+
+class RegionVoxelsOut(_Model):
+    """The voxel settings of the region's tiles."""
+
+    dz_m: float = Field(description="Height of a voxel, metres.")
+    clearance_m: float = Field(description="Clearance above the terrain, metres.")
+    side_rule: Literal["paper", "max8"]
+    max_agl_m: float = Field(description="Ceiling above the ground, metres.")
+
+
+class RegionShape(_Model):
+    """Size of the region's planning grid, in cells."""
+
+    nx: int = Field(description="Cells along x (east).")
+    ny: int = Field(description="Cells along y (north).")
+
+
+class RegionOut(_Model):
+    """The region the service plans on when a request has no `terrain_id`."""
+
+    region_id: str = Field(description="Content id of the DEM and its planning grid.")
+    crs: str | None = Field(
+        description="The planning CRS, as WKT (metric; a geographic DEM is in its UTM zone)."
+    )
+    epsg: int | None = Field(description="Its EPSG code, where it has one.")
+    bounds: list[float] = Field(description="[west, south, east, north] cell edges in the CRS, metres.")
+    bounds_lonlat: list[float] | None = Field(description="The same box in degrees; null for a local CRS.")
+    cell_m: float = Field(description="Cell size, metres.")
+    shape: RegionShape
+    tiles: RegionTilesOut
+    voxels: RegionVoxelsOut
+    max_corridor_voxels: int = Field(description="Most band voxels a plan's corridor may hold.")
+
+
 class CorridorOut(_Model):
     """The corridor of region tiles a region plan searched (docs/api.md "Regions")."""
 

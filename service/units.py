@@ -20,6 +20,7 @@ from core.geo import Georeference
 from core.matrix import plan_many
 from service import formatter
 from service.errors import ApiError
+from service.translate import plan_options, problem_of, snap, wind_of
 
 
 def problem_body(problem: dict[str, Any]) -> dict[str, Any]:
@@ -110,7 +111,6 @@ def _execute_plan(
 
 
 def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeference | None) -> dict[str, Any]:
-    from service.worker import plan_options, snap, wind_of
 
     began = time.perf_counter()
     request = unit["request"]
@@ -166,8 +166,6 @@ def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeferen
 
 
 def _reason(exc: PlanningError) -> dict[str, Any]:
-    from service.worker import problem_of
-
     problem = problem_of(exc)
     return {"code": problem["code"], "detail": problem["detail"]}
 

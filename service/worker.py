@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from core import Aircraft, PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
-from core.geo import Georeference, NotGeoreferenced, crs_point_to_index, resolve_lonlat_point
+from core import PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
+from core.geo import Georeference
 from core.matrix import plan_many
 from service import formatter
-from service.errors import from_core
+from service.region import RegionConfig, RegionRuntime
+from service.translate import plan_options, problem_of, snap, wind_of
 
 log = logging.getLogger("service.worker")
 
@@ -42,17 +43,35 @@ class TerrainRef:
 
 _cache: OrderedDict[tuple[str, str], tuple[VoxelTerrain, shared_memory.SharedMemory]] = OrderedDict()
 _cache_size = 2
+#: This process's view of the service's region (its DEM and tile cache), if the service has one.
+_region: RegionRuntime | None = None
 
 
-def init(cache_size: int) -> None:
-    """Worker initializer: size the terrain cache and load the compiled kernel.
+def init(cache_size: int, region: RegionConfig | None = None) -> None:
+    """Worker initializer: size the terrain cache, open the region, and load the compiled kernel.
 
     The first search in a process JIT-loads numba's cache (0.5-5 s); doing it
     here keeps that off the first request.
     """
-    global _cache_size
+    global _cache_size, _region
     _cache_size = cache_size
+    _region = None if region is None else RegionRuntime(region)
     warm()
+
+
+def run_region_plan(plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
+    """Plan one request on the service's region; returns as :func:`run_plan`."""
+    if _region is None:  # the pool was built without the region: a bug in the caller
+        raise RuntimeError("this worker has no region")
+    return _encoded(*_region.plan_body(plan_id, request))
+
+
+def _encoded(status: str, result: Any) -> tuple[str, Any]:
+    """A :func:`plan_body` result with the body serialised here, off the event loop."""
+    if status == "error":
+        return status, result
+    body, elapsed_ms, expanded = result
+    return "ok", (json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), elapsed_ms, expanded)
 
 
 def warm() -> None:
@@ -91,27 +110,6 @@ def _terrain(ref: TerrainRef) -> VoxelTerrain:
     return terrain
 
 
-def snap(
-    terrain: VoxelTerrain, georef: Georeference | None, spec: dict[str, Any], what: str
-) -> tuple[tuple[int, int, int], list | None]:
-    """A point of a request as a voxel index, and the position asked for (m) when it came as
-    ``position_m`` (the response says where it snapped)."""
-    if spec.get("index") is not None:
-        return terrain.check_index(tuple(spec["index"]), what), None
-    if spec.get("lonlat") is not None:
-        lon, lat = spec["lonlat"]
-        return resolve_lonlat_point(terrain, georef, lon, lat, spec["alt_m"], spec["alt_ref"], what), None
-    if spec.get("crs_xy") is not None:
-        if georef is None:
-            raise NotGeoreferenced(
-                f"{what} is given in CRS coordinates, and the terrain has no CRS (it came from a plain "
-                "height field): give it as index or position_m"
-            )
-        x, y = spec["crs_xy"]
-        return crs_point_to_index(terrain, georef, x, y, spec["alt_m"], spec["alt_ref"], what), None
-    return terrain.snap(tuple(spec["position_m"]), what), list(spec["position_m"])
-
-
 def run_plan(ref: TerrainRef, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
     """Plan one request on a shared terrain.
 
@@ -128,48 +126,11 @@ def run_plan(ref: TerrainRef, plan_id: str, request: dict[str, Any]) -> tuple[st
     return plan_on(terrain, ref.terrain_id, georef, plan_id, request)
 
 
-def problem_of(exc: PlanningError) -> dict[str, Any]:
-    """A core exception as an ApiError's fields (code, detail, errors, extra): picklable."""
-    err = from_core(exc)
-    return {"code": err.code, "detail": err.detail, "errors": err.errors, "extra": err.extra}
-
-
-def plan_options(request: dict[str, Any]) -> PlanOptions:
-    """The core options of a validated plan request (a ``PlanRequest`` dump with the server's caps)."""
-    weights = request.get("weights") or {}
-    return PlanOptions(
-        objective=request["objective"],
-        lambda1=weights.get("lambda1", 1.0),
-        lambda2=weights.get("lambda2", 0.0),
-        heuristic=request["heuristic"],
-        wind_cost=request["wind_cost"],
-        neighborhood=request["neighborhood"],
-        flight_model=request["flight_model"],
-        aircraft=Aircraft(**request["aircraft"]),
-        max_expansions=request["max_expansions"],
-        deadline_s=request["deadline_s"],
-    )
-
-
-def wind_of(request: dict[str, Any]) -> WindSeries | None:
-    """The request's wind series, or None for calm air."""
-    w = request.get("wind")
-    if not w:
-        return None
-    return WindSeries.from_samples(
-        [(s["t_s"], tuple(s["vector_mps"])) for s in w["samples"]], w.get("interpolation", "step")
-    )
-
-
 def plan_on(
     terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
 ) -> tuple[str, Any]:
     """Plan one request on a terrain already in this process; returns as :func:`run_plan`."""
-    status, result = plan_body(terrain, terrain_id, georef, plan_id, request)
-    if status == "error":
-        return status, result
-    body, elapsed_ms, expanded = result
-    return "ok", (json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), elapsed_ms, expanded)
+    return _encoded(*plan_body(terrain, terrain_id, georef, plan_id, request))
 
 
 def plan_body(
