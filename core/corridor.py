@@ -90,8 +90,9 @@ class CorridorStats:
     ``tiles`` in the final corridor, ``widenings`` (searches run again on a
     wider corridor), ``band_voxels`` the final corridor's band voxels (its
     search state), ``box_voxels`` what a dense box over the same rectangle of
-    cells would have held, ``workspace_bytes`` the final workspace (labels,
-    meta, band table and open list).
+    cells, from the lowest free level to the highest, would have held,
+    ``workspace_bytes`` the final workspace (labels, meta, band table and open
+    list).
     """
 
     tiles: int
@@ -210,7 +211,11 @@ class _Corridor:
             params.nz,
             self.free_e[own_voxel],
         )
-        self.box_voxels = w * h * params.nz
+        # The box a dense grid would need: every column from the corridor's lowest free level to its
+        # highest (the valley floor's band to the highest ground's ceiling).
+        own = inside_e & (count_e > 0)
+        levels = int((lo_e + count_e)[own].max() - lo_e[own].min()) if own.any() else 0
+        self.box_voxels = w * h * levels
         self._terrain: BandedTerrain | None = None
 
     @property

@@ -73,11 +73,16 @@ class RegionConfig:
         return open_region(self.dem, crs=self.dem_crs, cell_m=self.cell_m)
 
     def params(self, region: RegionDEM) -> VoxelParams:
-        """The voxel settings of the region's tiles (``z_max_m`` is unused: bands end at ``max_agl_m``)."""
+        """The voxel settings of the region's tiles.
+
+        Each column's band ends ``max_agl_m`` above its ground, so the levels need no ceiling of their
+        own: ``z_max_m`` allows as many as a terrain may have.  Only the bands take memory, and a
+        plan's ties do not depend on the number of levels (docs/model.md "Ties").
+        """
         return VoxelParams(
             cell_m=region.cell_m,
             dz_m=self.dz_m,
-            z_max_m=self.max_agl_m,
+            z_max_m=(MAX_LEVELS - 2) * self.dz_m,
             clearance_m=self.clearance_m,
             side_rule=self.side_rule,  # type: ignore[arg-type]
             max_agl_m=self.max_agl_m,
@@ -209,11 +214,8 @@ class RegionFrame(Terrain):
         self.cache = cache
         self.params = cache.params
         self._workspace = None
-        region, size = cache.region, cache.config.tile_cells
-        self._size = size
-        top = region.height_range_m
-        levels = MAX_LEVELS if top is None else int((top[1] + cache.params.max_agl_m) / cache.params.dz_m) + 2
-        self._shape = (region.nx, region.ny, min(levels, MAX_LEVELS))
+        self._size = cache.config.tile_cells
+        self._shape = (cache.region.nx, cache.region.ny, cache.params.nz)
         self.heights_m = _TileHeights(self)
 
     @property

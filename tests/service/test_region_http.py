@@ -1,0 +1,232 @@
+"""Plans on the service's region: lon/lat in, the same plan as on the whole region in one piece out,
+with tiles shared through Redis between service processes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+import redis
+from rasterio.transform import from_origin
+
+from core import PlanOptions, plan
+from core.region import open_region
+from core.terrain import voxelise_banded
+from core.wind import WindSeries, wind_vector_from
+from service.pool import PlannerPool
+from service.region import RegionConfig
+from tests.service.conftest import TEST_REDIS_URL, settings_for, start_app
+
+UTM = "EPSG:32633"
+CELL = 10.0
+NX, NY = 150, 110
+WEST, NORTH = 500_000.0, 5_200_000.0
+TILE = 32
+
+
+def _heights() -> np.ndarray:
+    """South-up hills 300 m high over a 200 m plain, a ridge across the middle."""
+    j, i = np.mgrid[0:NY, 0:NX].astype(np.float64)
+    h = (
+        200.0
+        + 300.0 * np.exp(-(((i - 40) / 20) ** 2 + ((j - 70) / 18) ** 2))
+        + 180.0 * np.exp(-(((i - 110) / 15) ** 2 + ((j - 30) / 25) ** 2))
+        + 20.0 * np.sin(i / 6.0) * np.cos(j / 8.0)
+    )
+    return h.astype(np.float32).astype(np.float64)
+
+
+@pytest.fixture(scope="module")
+def region_tif(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("region") / "region.tif"
+    north_up = _heights()[::-1]
+    profile = dict(
+        driver="GTiff",
+        width=NX,
+        height=NY,
+        count=1,
+        dtype="float32",
+        crs=UTM,
+        nodata=-9999.0,
+        transform=from_origin(WEST, NORTH, CELL, CELL),
+        tiled=True,
+        blockxsize=32,
+        blockysize=32,
+    )
+    with rasterio.open(path, "w", **profile) as dst:
+        dst.write(north_up.astype(np.float32), 1)
+    return path
+
+
+def _settings(region_tif: Path, store: str, **overrides):
+    return settings_for(store, dem=str(region_tif), tile_cells=TILE, workers=1, **overrides)
+
+
+@pytest.fixture
+async def region_app(region_tif):
+    """A factory of running apps on the region, each with its own worker process (a service process)."""
+    started = []
+
+    async def factory(store: str = "redis", **overrides):
+        settings = _settings(region_tif, store, **overrides)
+        pool = PlannerPool(1, 4, region=RegionConfig.from_settings(settings))
+        await pool.start()
+        harness, ctx = await start_app(settings, pool)
+        started.append((harness, ctx, pool))
+        return harness
+
+    yield factory
+    for harness, ctx, pool in reversed(started):
+        await harness.client.aclose()
+        await ctx.__aexit__(None, None, None)
+        await pool.close()
+
+
+def _lonlat(region, i: int, j: int) -> list[float]:
+    return list(region.georeference.to_lonlat(i * CELL, j * CELL))
+
+
+WIND = {
+    "samples": [{"t_s": 0, "speed_mps": 4, "from_deg": 250}, {"t_s": 40, "speed_mps": 6, "from_deg": 280}]
+}
+
+
+@pytest.fixture
+def flushed(region_tif):
+    client = redis.Redis.from_url(TEST_REDIS_URL)
+    client.flushdb()
+    yield client
+    client.flushdb()
+    client.close()
+
+
+async def test_region_is_described(region_app, region_tif, flushed):
+    app = await region_app()
+    body = (await app.client.get("/v1/region")).json()
+    with open_region(str(region_tif)) as region:
+        assert body["region_id"] == region.content_id
+    assert body["epsg"] == 32633 and body["cell_m"] == CELL
+    assert body["shape"] == {"nx": NX, "ny": NY}
+    assert body["tiles"] == {"cells": TILE, "nx": 5, "ny": 4}
+    assert body["voxels"]["max_agl_m"] == 120
+    w, s, e, n = body["bounds_lonlat"]
+    assert w < 15 < e and s < 46.95 < n  # EPSG:32633 around 15 E, 47 N
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"objective": "distance", "neighborhood": "full26"},
+        {"objective": "weighted", "compare_classic": True},
+    ],
+    ids=["time-default", "distance", "weighted-classic"],
+)
+async def test_lonlat_plan_equals_the_whole_region_in_one_piece(region_app, region_tif, flushed, options):
+    app = await region_app()
+    with open_region(str(region_tif)) as region:
+        start, goal = _lonlat(region, 5, 8), _lonlat(region, 140, 100)
+        params = RegionConfig.from_settings(_settings(region_tif, "redis")).params(region)
+        heights = region.read_window(0, 0, NX, NY)
+    body = {
+        "start": {"lonlat": start, "alt_m": 30, "alt_ref": "agl"},
+        "goal": {"lonlat": goal, "alt_m": 30, "alt_ref": "agl"},
+        "wind": WIND,
+        "path": "voxels",
+        **options,
+    }
+    r = await app.client.post("/v1/plans", json=body)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["terrain_id"] is None and out["region_id"]
+    corridor = out["search"]["corridor"]
+    assert 0 < corridor["tiles"] <= 20 and corridor["band_voxels"] < corridor["box_voxels"]
+
+    whole = voxelise_banded(heights, params)
+    wind = WindSeries.from_samples(
+        [(s["t_s"], wind_vector_from(s["speed_mps"], s["from_deg"])) for s in WIND["samples"]]
+    )
+    fields = {"objective": "time", **{k: v for k, v in options.items() if k != "compare_classic"}}
+    expected = plan(
+        whole,
+        tuple(out["start"]["index"]),
+        tuple(out["goal"]["index"]),
+        wind,
+        PlanOptions(**fields),
+        compare_classic=options.get("compare_classic", False),
+        keep_all_voxels=True,
+    )
+    assert [w["index"] for w in out["waypoints"]] == expected.voxels.tolist()
+    assert out["metrics"]["flight_time_s"] == expected.metrics.flight_time_s
+    assert out["metrics"]["length_m"] == expected.metrics.length_m
+    assert out["search"]["expanded"] == expected.search.expanded
+    if options.get("compare_classic"):
+        assert out["classic"]["metrics"]["flight_time_s"] == expected.classic.metrics.flight_time_s
+    for w in out["waypoints"]:
+        i, j, k = w["index"]
+        assert w["alt_agl_m"] == pytest.approx(k * 10.0 - heights[j, i])
+        assert 10 < w["alt_agl_m"] <= 120 + 1e-9
+    assert out["start"]["alt_agl_m"] == pytest.approx(30, abs=5)
+
+
+async def test_tiles_are_read_once_and_shared_through_redis(region_app, region_tif, flushed):
+    body = {
+        "start": {"lonlat": None, "alt_m": 30},
+        "goal": {"lonlat": None, "alt_m": 30},
+        "wind": WIND,
+    }
+    with open_region(str(region_tif)) as region:
+        body["start"]["lonlat"], body["goal"]["lonlat"] = _lonlat(region, 10, 10), _lonlat(region, 130, 90)
+    first_app = await region_app()
+    cold = (await first_app.client.post("/v1/plans", json=body)).json()["search"]["corridor"]
+    assert cold["tiles_voxelised"] > 0 and cold["dem_bytes_read"] > 0
+    hot = (await first_app.client.post("/v1/plans", json=body)).json()["search"]["corridor"]
+    assert hot["tiles_voxelised"] == 0 and hot["dem_bytes_read"] == 0  # this worker's memory
+    tile_keys = flushed.keys("downwind:v1:tile:*")
+    assert len(tile_keys) == cold["tiles_voxelised"]
+
+    second_app = await region_app()  # another service process, its worker's memory empty
+    warm = (await second_app.client.post("/v1/plans", json=body)).json()
+    assert (
+        warm["search"]["corridor"]["tiles_voxelised"] == 0
+        and warm["search"]["corridor"]["dem_bytes_read"] == 0
+    )
+    assert (
+        warm["waypoints"] == (await first_app.client.get(f"/v1/plans/{warm['plan_id']}")).json()["waypoints"]
+    )
+
+    flushed.set(tile_keys[0], b"DWTL garbage")  # a corrupt tile is a miss: voxelised again
+    other = tile_keys[1]
+    flushed.set(other, flushed.get(tile_keys[2]))  # another tile's bytes under this key: a miss too
+    third_app = await region_app()
+    again = (await third_app.client.post("/v1/plans", json=body)).json()
+    assert again["search"]["corridor"]["tiles_voxelised"] == 2
+    assert again["metrics"] == warm["metrics"]
+
+
+async def test_region_plan_exports(region_app, region_tif, flushed):
+    app = await region_app()
+    with open_region(str(region_tif)) as region:
+        body = {
+            "start": {"lonlat": _lonlat(region, 20, 20), "alt_m": 40},
+            "goal": {"lonlat": _lonlat(region, 120, 80), "alt_m": 40},
+        }
+    plan_id = (await app.client.post("/v1/plans", json=body)).json()["plan_id"]
+    for fmt in ("geojson", "qgc-plan", "wpl", "kml"):
+        r = await app.client.get(f"/v1/plans/{plan_id}/export?format={fmt}")
+        assert r.status_code == 200, (fmt, r.text)
+    geo = (await app.client.get(f"/v1/plans/{plan_id}/export?format=geojson")).json()
+    coords = geo["features"][0]["geometry"]["coordinates"]
+    assert coords[0][:2] == pytest.approx(body["start"]["lonlat"], abs=1e-4)
+
+
+async def test_without_a_region_a_plan_needs_a_terrain(make_app):
+    app = await make_app("memory")
+    r = await app.client.post(
+        "/v1/plans", json={"start": {"lonlat": [8, 47], "alt_m": 30}, "goal": {"index": [1, 1, 1]}}
+    )
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["body", "terrain_id"]
+    r = await app.client.get("/v1/region")
+    assert r.status_code == 404 and r.json()["code"] == "region_not_configured"
