@@ -31,7 +31,7 @@ import struct
 import threading
 import warnings
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import escape
@@ -54,13 +54,13 @@ from core.geo import (
     gdal_errors,
     planning_grid,
 )
-from core.terrain import MAX_ABS_HEIGHT_M, SIDE_RULES, VoxelParams, blocking_height_m
+from core.terrain import MAX_ABS_HEIGHT_M, MAX_LEVELS, SIDE_RULES, VoxelParams, column_bands
 
 __all__ = [
     "REGION_MAX_AGL_M",
     "RegionDEM",
     "TileKey",
-    "column_bands",
+    "window_bands",
     "open_region",
     "region_max_agl_m",
     "tile_from_bytes",
@@ -580,7 +580,7 @@ def region_max_agl_m(params: VoxelParams) -> float:
     return REGION_MAX_AGL_M if params.max_agl_m is None else float(params.max_agl_m)
 
 
-def column_bands(heights_m: np.ndarray, params: VoxelParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_bands(heights_m: np.ndarray, params: VoxelParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The free band of every inner column of a height window (paper Eq. 1).
 
     Parameters
@@ -597,46 +597,31 @@ def column_bands(heights_m: np.ndarray, params: VoxelParams) -> tuple[np.ndarray
     Returns
     -------
     heights, band_lo, band_count:
-        ``(H - 2, W - 2)`` arrays: the inner heights (float64), and for each
-        column the lowest free level ``band_lo`` and the number of free levels
-        ``band_count`` (int32; 0 = blocked, and then ``band_lo`` is 0).  Level
-        ``k`` (``z = k * dz_m``) is free iff ``z`` is above the blocking height
-        of Eq. 1 and ``z <= ground + max_agl_m``; levels below ``z = 0`` do not
-        exist.
+        ``(H - 2, W - 2)`` arrays, ``[j, i]``: the inner heights (float64), and
+        for each column the lowest free level ``band_lo`` and the number of
+        free levels ``band_count`` (int32; 0 = blocked, and then ``band_lo`` is
+        0).
 
     Notes
     -----
-    A column's result is exactly what :func:`core.terrain.voxelise` gives it on
-    any grid that contains the window, with NaN in the window standing for
-    both nodata and the grid's edge (``voxelise`` replaces a missing neighbour
-    by the cell itself in both cases): the blocking heights come from the same
-    :func:`core.terrain.blocking_height_m`, and the band ends from the same
-    comparisons with the same ``z = arange(nz) * dz_m``.
+    The bands are :func:`core.terrain.column_bands` of the window, so a
+    column's result is exactly what :func:`core.terrain.voxelise` gives it on
+    any grid that contains the window, NaN in the window standing for both
+    nodata and the grid's edge (``voxelise`` replaces a missing neighbour by
+    the cell itself in both cases).
     """
     h = np.asarray(heights_m, dtype=np.float64)
     if h.ndim != 2 or h.shape[0] < 3 or h.shape[1] < 3:
         raise InvalidTerrain(f"a height window must be at least 3 x 3 cells, got shape {h.shape}")
-    dz = params.dz_m
-    inner = h[1:-1, 1:-1]
-    top = blocking_height_m(h, params.clearance_m, params.side_rule)[1:-1, 1:-1]  # Eq. 1, rules 1-3
-    ceiling = inner + region_max_agl_m(params)  # model.md: max_agl_m, as voxelise adds it
-    valid = ~np.isnan(inner)
-    highest = float(np.max(ceiling[valid])) if valid.any() else 0.0
-    # voxelise's levels, z = arange(nz) * dz, far enough up that the topmost
-    # level lies above every ceiling: a prefix of voxelise's own z.
-    nz = max(int(math.floor(highest / dz)) + 3, 1)
-    z = np.arange(nz, dtype=np.float64) * dz
-    while z[-1] <= highest:
-        nz *= 2
-        z = np.arange(nz, dtype=np.float64) * dz
-    # z is sorted, so "z[k] > top" holds exactly for k >= lo, and
-    # "z[k] <= ceiling" exactly for k < end: side="right" finds the first z
-    # that compares greater, which is voxelise's own comparison.
-    lo = np.searchsorted(z, np.where(valid, top, 0.0), side="right")
-    end = np.searchsorted(z, np.where(valid, ceiling, 0.0), side="right")
-    count = np.where(valid, np.maximum(end - lo, 0), 0)
-    lo = np.where(count > 0, lo, 0)
-    return inner.copy(), lo.astype(np.int32), count.astype(np.int32)
+    inner = h[1:-1, 1:-1].copy()
+    if np.isnan(h).all():  # off the region, or nodata throughout: every column blocked
+        blocked = np.zeros(inner.shape, dtype=np.int32)
+        return inner, blocked, blocked.copy()
+    # As many levels as a terrain may have: every band ends at its own AGL ceiling below them.
+    unbounded = replace(params, z_max_m=(MAX_LEVELS - 2) * params.dz_m, max_agl_m=region_max_agl_m(params))
+    lo, count = column_bands(h, unbounded)
+    lo, count = lo.T[1:-1, 1:-1], count.T[1:-1, 1:-1]
+    return inner, np.where(count > 0, lo, 0).astype(np.int32), np.ascontiguousarray(count)
 
 
 def _check_tile(
@@ -687,7 +672,7 @@ def voxelise_tile(
         Heights are float64 metres (NaN: nodata or off the region); the free
         levels of a column are ``band_lo <= k < band_lo + band_count`` (int32),
         voxel for voxel those of :func:`core.terrain.voxelise` on the whole
-        region in one piece (see :func:`column_bands`).
+        region in one piece (see :func:`window_bands`).
 
     Raises
     ------
@@ -705,7 +690,7 @@ def voxelise_tile(
     """
     tx, ty, size = _check_tile(region, tx, ty, size, params)
     window = region.read_window(tx * size - 2, ty * size - 2, size + 4, size + 4)
-    return column_bands(window, params)
+    return window_bands(window, params)
 
 
 # ---------------------------------------------------------------------------

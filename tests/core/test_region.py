@@ -21,7 +21,7 @@ from core.geo import InvalidCRS, InvalidRaster, NotGeoreferenced, read_dem
 from core.region import (
     REGION_MAX_AGL_M,
     TileKey,
-    column_bands,
+    window_bands,
     open_region,
     tile_from_bytes,
     tile_key,
@@ -610,10 +610,10 @@ def test_bad_tiles(files):
     side_rule=st.sampled_from(["paper", "max8"]),
     agl=st.sampled_from([120.0, 15.0, 0.5]),
 )
-def test_column_bands_equal_voxelise(grid, dz, clearance, side_rule, agl):
+def test_window_bands_equal_voxelise(grid, dz, clearance, side_rule, agl):
     h = np.array(grid, dtype=np.float64)
     params = VoxelParams(dz_m=dz, clearance_m=clearance, side_rule=side_rule, max_agl_m=agl)
-    heights, lo, count = column_bands(np.pad(h, 1, constant_values=np.nan), params)
+    heights, lo, count = window_bands(np.pad(h, 1, constant_values=np.nan), params)
     assert np.array_equal(heights, h, equal_nan=True)
     try:
         want_lo, want_count = oracle_bands(h, params)
