@@ -234,6 +234,7 @@ def from_core(exc: ce.PlanningError) -> ApiError:
         extra = {
             "limit": _json_safe(exc.figures.get("limit")),
             "value": _json_safe(exc.figures.get("actual")),
+            **({"setting": exc.figures["setting"]} if "setting" in exc.figures else {}),
         }
     return ApiError(code, exc.message, errors=errors, figures=_json_safe(exc.figures), **extra)
 

@@ -28,7 +28,14 @@ class FleetService:
         self._plans, self._terrains, self._pool = plans, terrains, pool
         self._jobs, self._settings = jobs, settings
 
-    async def _run(self, terrain_id: str, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    async def _require_terrain(self, terrain_id: str | None) -> None:
+        """404 if the terrain is unknown; without one, 422 unless the service has a region."""
+        if terrain_id is None:
+            self._plans.require_region()
+        else:
+            await self._terrains.acquire(terrain_id)
+
+    async def _run(self, terrain_id: str | None, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
         return await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
 
     # ------------------------------------------------------------------------------------- batch
@@ -71,7 +78,7 @@ class FleetService:
 
     async def batch(self, req: BatchRequest) -> tuple[int, dict[str, Any]]:
         """``(200, results)``, or ``(202, job)`` for an async batch."""
-        await self._terrains.acquire(req.terrain_id)  # 404 for the whole batch if the terrain is unknown
+        await self._require_terrain(req.terrain_id)  # 404 for the whole batch if the terrain is unknown
         work = self.batch_units(req)
         context = {"terrain_id": req.terrain_id}
         if req.run_async:
@@ -123,7 +130,7 @@ class FleetService:
 
     async def matrix(self, req: MatrixRequest) -> tuple[int, dict[str, Any]]:
         """``(200, matrix)``, or ``(202, job)`` for an async matrix."""
-        await self._terrains.acquire(req.terrain_id)
+        await self._require_terrain(req.terrain_id)
         work = self.matrix_units(req)
         context = {"terrain_id": req.terrain_id}
         if req.run_async:

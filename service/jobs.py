@@ -435,7 +435,7 @@ async def run_units_locally(
     pool,
     terrains,
     keep_plan: Callable[[str, bytes], Awaitable[None]],
-    terrain_id: str,
+    terrain_id: str | None,
     units: list[dict],
     *,
     on_result: Callable[[int, dict], Awaitable[None]] | None = None,
@@ -455,7 +455,11 @@ async def run_units_locally(
     queue is full, the call fails with 503 ``overloaded``, or with
     ``wait_when_busy`` waits for room (what a job does).
     """
-    local = await terrains.acquire(terrain_id)
+    if terrain_id is None:  # the service's region: every worker holds it
+        call: tuple = (worker.run_region_unit,)
+    else:
+        local = await terrains.acquire(terrain_id)
+        call = (worker.run_unit, local.ref)
     results: list[dict | None] = [None] * len(units)
     indices = iter(range(len(units)))
 
@@ -463,7 +467,7 @@ async def run_units_locally(
         died = 0
         while True:
             try:
-                return await pool.run(worker.run_unit, local.ref, unit)
+                return await pool.run(*call, unit)
             except Overloaded as exc:
                 if not wait_when_busy:
                     raise ApiError(
@@ -584,7 +588,7 @@ class JobService:
         s = self._settings
         job_id = new_job_id()
         total = sum(work_units.unit_weight(u) for u in units)
-        if self._queue is not None and self._terrains is not None:
+        if self._queue is not None and self._terrains is not None and context["terrain_id"] is not None:
             await self._ensure_terrain_stored(context["terrain_id"])
         await self._call("create", job_id, kind, context, units, total, s.job_max_age_s)
         if units:

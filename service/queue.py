@@ -36,6 +36,8 @@ from core.geo import Georeference
 from service import codec, units
 from service.errors import ApiError
 from service.jobs import FINISHED, RedisJobStore
+from service.planners import Planner, TerrainPlanner
+from service.region import RegionConfig, RegionRuntime
 from service.settings import Settings
 from service.store import PREFIX, decode_terrain, plan_key, terrain_key
 
@@ -196,6 +198,17 @@ class _Worker:
         self.store = redis.Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
         self.terrains: OrderedDict[str, tuple[VoxelTerrain, Georeference | None]] = OrderedDict()
         self.lock = threading.Lock()
+        config = RegionConfig.from_settings(settings)
+        self.region = None if config is None else RegionRuntime(config)  # the service's region, if any
+
+    def planner(self, terrain_id: str | None) -> Planner:
+        """What a job's units run on: its terrain (TerrainGone if the store lost it), or the region."""
+        if terrain_id is None:
+            if self.region is None:
+                raise TerrainGone("the region: this worker has no DOWNWIND_DEM")
+            return self.region
+        terrain, georef = self.terrain(terrain_id)
+        return TerrainPlanner(terrain, terrain_id, georef)
 
     def terrain(self, terrain_id: str) -> tuple[VoxelTerrain, Georeference | None]:
         from service.terrains import georeference_of, params_of, tombstone_key
@@ -262,7 +275,7 @@ def run_unit(job_id: str, index: int) -> None:
         return
     terrain_id = record["context"]["terrain_id"]
     try:
-        terrain, georef = w.terrain(terrain_id)
+        planner = w.planner(terrain_id)
     except TerrainGone:
         problem = ApiError(
             "terrain_not_found",
@@ -272,7 +285,7 @@ def run_unit(job_id: str, index: int) -> None:
         w.jobs.fail(job_id, problem, ttl)
         return
     try:
-        result, plans = units.execute_unit(unit, terrain, terrain_id, georef)
+        result, plans = units.execute_unit(unit, planner)
     except Exception as exc:  # a bug, not the request: the job says so instead of retrying forever
         log.exception("job %s unit %d failed", job_id, index)
         problem = ApiError("unavailable", f"a worker failed on unit {index}: {type(exc).__name__}: {exc}")

@@ -12,6 +12,7 @@ decodes to another key's tile, is a miss: it is voxelised again and rewritten.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -19,16 +20,21 @@ from typing import Any
 
 import numpy as np
 import redis
-from core.corridor import Tile, plan_corridor
 
-from core.errors import PlanningError
+from core.corridor import CorridorStats, Tile, plan_corridor, plan_many_corridor
+from core.geo import TooLarge
+from core.matrix import ManyResult
+from core.planner import Plan, PlanOptions
 from core.region import RegionDEM, TileKey, open_region, tile_from_bytes, tile_to_bytes, voxelise_tile
 from core.terrain import MAX_LEVELS, Terrain, VoxelParams
-from service import formatter
+from core.wind import WindSeries
+from service.planners import Index, Planner
 from service.settings import Settings
-from service.translate import plan_options, problem_of, snap, wind_of
 
 log = logging.getLogger("service.region")
+
+#: The setting that bounds a region plan's corridor (named in its 413).
+CORRIDOR_SETTING = "DOWNWIND_MAX_CORRIDOR_VOXELS"
 
 
 @dataclass(frozen=True)
@@ -253,7 +259,7 @@ class _TileHeights:
         return np.array([self._frame.height_at(int(a), int(b)) for b, a in zip(j, i, strict=True)])
 
 
-class RegionRuntime:
+class RegionRuntime(Planner):
     """The region in one worker process: the DEM opened once, its tile cache, and plans on it."""
 
     def __init__(self, config: RegionConfig) -> None:
@@ -269,14 +275,55 @@ class RegionRuntime:
             )
         self.tiles = TileCache(config, self.region, self.params, client)
         self.frame = RegionFrame(self.tiles)
+        self.georef = self.region.georeference
+        self._plan_began = threading.local()  # the reads when this thread's plan began
 
     def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
-        """Plan one request on the region; returns as :func:`service.worker.plan_body`."""
-        read_before = (self.region.bytes_read, self.tiles.stats.voxelised)
-        georef = self.region.georeference
+        """As :meth:`Planner.plan_body`; the corridor's figures count what snapping the points read too."""
+        self._plan_began.reads = self._reads()
+        return super().plan_body(plan_id, request)
+
+    def _reads(self) -> tuple[int, int]:
+        return self.region.bytes_read, self.tiles.stats.voxelised
+
+    def _corridor(self, stats: CorridorStats, before: tuple[int, int]) -> dict[str, int]:
+        return {
+            "tiles": int(stats.tiles),
+            "widenings": int(stats.widenings),
+            "band_voxels": int(stats.band_voxels),
+            "box_voxels": int(stats.box_voxels),
+            "tiles_voxelised": self.tiles.stats.voxelised - before[1],
+            "dem_bytes_read": self.region.bytes_read - before[0],
+        }
+
+    def _too_long(self, exc: TooLarge, start: Index, goals: list[Index]) -> TooLarge:
+        """The corridor limit's error, saying how long a transit the region allows: a corridor's band
+        voxels grow about linearly with the transit's length."""
+        length_m = max(math.dist(start[:2], g[:2]) for g in goals) * self.params.cell_m
+        limit, actual = int(exc.figures["limit"]), int(exc.figures["actual"])
+        tile_m = self.config.tile_cells * self.params.cell_m
+        allowed_km = max(length_m * limit / max(actual, 1), tile_m) / 1000
+        return TooLarge(
+            f"{CORRIDOR_SETTING} = {limit}; the corridor of this {length_m / 1000:.1f} km transit needs "
+            f"{actual:,} band voxels. Here the region allows transits of up to about {allowed_km:.1f} km "
+            "(split a longer one, or raise the setting)",
+            limit=limit,
+            actual=actual,
+            setting=CORRIDOR_SETTING,
+            transit_m=length_m,
+            allowed_transit_km=round(allowed_km, 1),
+        )
+
+    def search(
+        self,
+        start: Index,
+        goal: Index,
+        wind: WindSeries | None,
+        options: PlanOptions,
+        request: dict[str, Any],
+    ) -> tuple[Plan, dict[str, Any]]:
+        before = getattr(self._plan_began, "reads", None) or self._reads()
         try:
-            start, start_m = snap(self.frame, georef, request["start"], "start")
-            goal, goal_m = snap(self.frame, georef, request["goal"], "goal")
             result, stats = plan_corridor(
                 self.tiles.get,
                 (self.region.nx, self.region.ny),
@@ -284,32 +331,32 @@ class RegionRuntime:
                 self.params,
                 start,
                 goal,
-                wind_of(request),
-                plan_options(request),
+                wind,
+                options,
                 max_voxels=self.config.max_corridor_voxels,
                 compare_classic=request["compare_classic"],
                 keep_all_voxels=request["path"] == "voxels",
             )
-        except PlanningError as exc:
-            return "error", problem_of(exc)
-        corridor = {
-            "tiles": int(stats.tiles),
-            "widenings": int(stats.widenings),
-            "band_voxels": int(stats.band_voxels),
-            "box_voxels": int(stats.box_voxels),
-            "tiles_voxelised": self.tiles.stats.voxelised - read_before[1],
-            "dem_bytes_read": self.region.bytes_read - read_before[0],
-        }
-        body = formatter.plan(
-            result,
-            plan_id=plan_id,
-            terrain_id=None,
-            terrain=self.frame,
-            path=request["path"],
-            requested_start_m=start_m,
-            requested_goal_m=goal_m,
-            georef=georef,
-            region_id=self.region.content_id,
-            corridor=corridor,
-        )
-        return "ok", (body, result.search.elapsed_ms, result.search.expanded)
+        except TooLarge as exc:
+            raise self._too_long(exc, start, [goal]) from None
+        return result, {"region_id": self.region.content_id, "corridor": self._corridor(stats, before)}
+
+    def plan_many(
+        self, start: Index, goals: list[Index], wind: WindSeries | None, options: PlanOptions, method: str
+    ) -> ManyResult:
+        try:
+            many, _ = plan_many_corridor(
+                self.tiles.get,
+                (self.region.nx, self.region.ny),
+                self.config.tile_cells,
+                self.params,
+                start,
+                goals,
+                wind,
+                options,
+                method=method,
+                max_voxels=self.config.max_corridor_voxels,
+            )
+        except TooLarge as exc:
+            raise self._too_long(exc, start, goals) from None
+        return many

@@ -326,8 +326,9 @@ class WindSample(_Model):
                 raise ValueError("give either vector_mps, or speed_mps and from_deg, not both")
         elif not all(forecast):
             raise ValueError("a wind sample needs vector_mps, or both speed_mps and from_deg")
-        else:
+        else:  # normalised to the vector: what the planner and any re-validation (batch defaults) read
             self.vector_mps = list(wind_vector_from(self.speed_mps, self.from_deg))
+            self.speed_mps = self.from_deg = None
         return self
 
 
@@ -678,7 +679,12 @@ class BatchRequest(_Model):
         },
     )
 
-    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    terrain_id: str | None = Field(
+        None,
+        min_length=1,
+        max_length=100,
+        description="Id from `POST /v1/terrains`; leave it out to plan on the service's region.",
+    )
     defaults: PlanFields = Field(
         default_factory=PlanFields, description="Plan fields for every item (an item's own field wins)."
     )
@@ -694,7 +700,7 @@ class BatchRequest(_Model):
 class BatchOut(_Model):
     """A batch's results, in the items' order: a plan (`ok: true`) or a problem object (`ok: false`)."""
 
-    terrain_id: str
+    terrain_id: str | None
     count: int
     succeeded: int
     failed: int
@@ -724,7 +730,12 @@ class MatrixRequest(SearchFields):
         },
     )
 
-    terrain_id: str = Field(min_length=1, max_length=100, description="Id from `POST /v1/terrains`.")
+    terrain_id: str | None = Field(
+        None,
+        min_length=1,
+        max_length=100,
+        description="Id from `POST /v1/terrains`; leave it out to plan on the service's region.",
+    )
     points: list[PointIn] | None = Field(None, min_length=1, description="Sources and destinations alike.")
     sources: list[PointIn] | None = Field(None, min_length=1, description="Rows (with `destinations`).")
     destinations: list[PointIn] | None = Field(None, min_length=1, description="Columns (with `sources`).")
@@ -748,7 +759,7 @@ class UnreachableOut(_Model):
 class MatrixOut(_Model):
     """Matrices with a row per source and a column per destination; null where a pair has no path."""
 
-    terrain_id: str
+    terrain_id: str | None
     method: Literal["one_to_many", "pairwise"] = Field(
         description="How the rows ran: one-to-many searches (where exact), or one search per pair."
     )

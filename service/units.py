@@ -15,11 +15,10 @@ import json
 import time
 from typing import Any
 
-from core import PlanningError, VoxelTerrain
-from core.geo import Georeference
-from core.matrix import plan_many
+from core import PlanningError
 from service import formatter
 from service.errors import ApiError
+from service.planners import Planner
 from service.translate import plan_options, problem_of, snap, wind_of
 
 
@@ -74,31 +73,25 @@ def unit_weight(unit: dict[str, Any]) -> int:
     return len(unit["destinations"]) if unit["type"] == "matrix_row" else 1
 
 
-def execute_unit(
-    unit: dict[str, Any], terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None
-) -> tuple[dict[str, Any], dict[str, bytes]]:
-    """Run one unit on a terrain loaded in this process.
+def execute_unit(unit: dict[str, Any], planner: Planner) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Run one unit on a terrain loaded in this process, or on the region (``planner``).
 
     Returns the unit's result (JSON-ready) and the plan bodies to store, by plan
     id (``GET /v1/plans/{plan_id}`` serves a batch's plans like any other).
     Planning errors never raise: they are the result.
     """
     if unit["type"] == "plan":
-        return _execute_plan(unit, terrain, terrain_id, georef)
+        return _execute_plan(unit, planner)
     if unit["type"] == "matrix_row":
-        return _execute_row(unit, terrain, georef), {}
+        return _execute_row(unit, planner), {}
     raise ValueError(f"unknown unit type {unit['type']!r}")
 
 
-def _execute_plan(
-    unit: dict[str, Any], terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None
-) -> tuple[dict[str, Any], dict[str, bytes]]:
-    from service.worker import plan_body  # the worker module imports this one
-
+def _execute_plan(unit: dict[str, Any], planner: Planner) -> tuple[dict[str, Any], dict[str, bytes]]:
     head = {"id": unit["id"]}
     if unit["problem"] is not None:
         return {**head, "ok": False, **unit["problem"]}, {}
-    status, result = plan_body(terrain, terrain_id, georef, unit["plan_id"], unit["request"])
+    status, result = planner.plan_body(unit["plan_id"], unit["request"])
     if status == "error":
         return {**head, "ok": False, **problem_body(result)}, {}
     plan, _elapsed_ms, _expanded = result
@@ -110,8 +103,8 @@ def _execute_plan(
     return {**head, "ok": True, **out}, {unit["plan_id"]: body}
 
 
-def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeference | None) -> dict[str, Any]:
-
+def _execute_row(unit: dict[str, Any], planner: Planner) -> dict[str, Any]:
+    terrain, georef = planner.frame, planner.georef
     began = time.perf_counter()
     request = unit["request"]
     n = len(unit["destinations"])
@@ -145,7 +138,7 @@ def _execute_row(unit: dict[str, Any], terrain: VoxelTerrain, georef: Georeferen
         start, asked = snap(terrain, georef, unit["source"], "start")
         row["source"] = formatter.point(terrain, start, asked, georef)
         options = plan_options(request)
-        many = plan_many(terrain, start, goals, wind_of(request), options, method=unit["method"])
+        many = planner.plan_many(start, goals, wind_of(request), options, unit["method"])
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
         reason = _reason(exc)
         row["unreachable"] = [{"destination": j, **reason} for j in range(n)]

@@ -21,9 +21,10 @@ import numpy as np
 from core import PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
 from core.geo import Georeference
 from core.matrix import plan_many
-from service import formatter
+from service import units
+from service.planners import TerrainPlanner
 from service.region import RegionConfig, RegionRuntime
-from service.translate import plan_options, problem_of, snap, wind_of
+from service.translate import problem_of
 
 log = logging.getLogger("service.worker")
 
@@ -61,9 +62,13 @@ def init(cache_size: int, region: RegionConfig | None = None) -> None:
 
 def run_region_plan(plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
     """Plan one request on the service's region; returns as :func:`run_plan`."""
+    return _encoded(*_region_runtime().plan_body(plan_id, request))
+
+
+def _region_runtime() -> RegionRuntime:
     if _region is None:  # the pool was built without the region: a bug in the caller
         raise RuntimeError("this worker has no region")
-    return _encoded(*_region.plan_body(plan_id, request))
+    return _region
 
 
 def _encoded(status: str, result: Any) -> tuple[str, Any]:
@@ -130,38 +135,7 @@ def plan_on(
     terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
 ) -> tuple[str, Any]:
     """Plan one request on a terrain already in this process; returns as :func:`run_plan`."""
-    return _encoded(*plan_body(terrain, terrain_id, georef, plan_id, request))
-
-
-def plan_body(
-    terrain: VoxelTerrain, terrain_id: str, georef: Georeference | None, plan_id: str, request: dict[str, Any]
-) -> tuple[str, Any]:
-    """As :func:`plan_on`, with the response body as a dict (for callers that embed it)."""
-    try:
-        start, start_m = snap(terrain, georef, request["start"], "start")
-        goal, goal_m = snap(terrain, georef, request["goal"], "goal")
-        result = plan(
-            terrain,
-            start,
-            goal,
-            wind_of(request),
-            plan_options(request),
-            compare_classic=request["compare_classic"],
-            keep_all_voxels=request["path"] == "voxels",
-        )
-    except PlanningError as exc:
-        return "error", problem_of(exc)
-    body = formatter.plan(
-        result,
-        plan_id=plan_id,
-        terrain_id=terrain_id,
-        terrain=terrain,
-        path=request["path"],
-        requested_start_m=start_m,
-        requested_goal_m=goal_m,
-        georef=georef,
-    )
-    return "ok", (body, result.search.elapsed_ms, result.search.expanded)
+    return _encoded(*TerrainPlanner(terrain, terrain_id, georef).plan_body(plan_id, request))
 
 
 def run_unit(ref: TerrainRef, unit: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -169,11 +143,14 @@ def run_unit(ref: TerrainRef, unit: dict[str, Any]) -> tuple[dict[str, Any], dic
 
     Returns the unit's result and the plan bodies to store, by plan id.
     """
-    from service import units  # units imports this module
-
     try:
         terrain = _terrain(ref)
     except PlanningError as exc:  # core exceptions do not pickle
         raise RuntimeError(f"terrain {ref.terrain_id} could not be attached: {exc}") from None
     georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
-    return units.execute_unit(unit, terrain, ref.terrain_id, georef)
+    return units.execute_unit(unit, TerrainPlanner(terrain, ref.terrain_id, georef))
+
+
+def run_region_unit(unit: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Run one work unit of a batch or matrix on the service's region; returns as :func:`run_unit`."""
+    return units.execute_unit(unit, _region_runtime())

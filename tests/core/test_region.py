@@ -21,12 +21,12 @@ from core.geo import InvalidCRS, InvalidRaster, NotGeoreferenced, read_dem
 from core.region import (
     REGION_MAX_AGL_M,
     TileKey,
-    window_bands,
     open_region,
     tile_from_bytes,
     tile_key,
     tile_to_bytes,
     voxelise_tile,
+    window_bands,
 )
 from tests.conftest import REAL_DEM
 

@@ -3,6 +3,7 @@ with tiles shared through Redis between service processes."""
 
 from __future__ import annotations
 
+import asyncio
 from pathlib import Path
 
 import numpy as np
@@ -230,3 +231,51 @@ async def test_without_a_region_a_plan_needs_a_terrain(make_app):
     assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["body", "terrain_id"]
     r = await app.client.get("/v1/region")
     assert r.status_code == 404 and r.json()["code"] == "region_not_configured"
+
+
+async def test_batch_and_matrix_on_the_region_equal_single_plans(region_app, region_tif, flushed):
+    app = await region_app()
+    with open_region(str(region_tif)) as region:
+        cells = [(8, 8), (140, 100), (75, 20), (30, 95)]
+        points = [{"lonlat": _lonlat(region, i, j), "alt_m": 30} for i, j in cells]
+    singles = {}
+    for a, src in enumerate(points):
+        for b, dst in enumerate(points):
+            r = await app.client.post("/v1/plans", json={"start": src, "goal": dst, "wind": WIND})
+            singles[a, b] = r.json()["metrics"]["flight_time_s"] if r.status_code == 200 else None
+    matrix = await app.client.post("/v1/matrix", json={"points": points, "wind": WIND})
+    assert matrix.status_code == 200, matrix.text
+    m = matrix.json()
+    assert m["terrain_id"] is None
+    for (a, b), t in singles.items():
+        assert m["flight_time_s"][a][b] == t, (a, b)
+    batch = await app.client.post(
+        "/v1/plans/batch",
+        json={"defaults": {"wind": WIND}, "items": [{"id": "x", "start": points[0], "goal": points[1]}]},
+    )
+    assert batch.status_code == 200, batch.text
+    assert batch.json()["results"][0]["ok"], batch.json()
+    assert batch.json()["results"][0]["metrics"]["flight_time_s"] == singles[0, 1]
+    job = await app.client.post("/v1/matrix", json={"points": points, "wind": WIND, "async": True})
+    assert job.status_code == 202, job.text
+    for _ in range(600):
+        state = (await app.client.get(f"/v1/jobs/{job.json()['job_id']}")).json()
+        if state["state"] in ("done", "failed"):
+            break
+        await asyncio.sleep(0.1)
+    assert state["state"] == "done", state
+    assert state["result"]["flight_time_s"] == m["flight_time_s"]
+
+
+async def test_a_corridor_over_the_limit_says_how_long_a_transit_fits(region_app, region_tif, flushed):
+    app = await region_app(max_corridor_voxels=20_000)
+    with open_region(str(region_tif)) as region:
+        body = {
+            "start": {"lonlat": _lonlat(region, 5, 5), "alt_m": 30},
+            "goal": {"lonlat": _lonlat(region, 145, 105), "alt_m": 30},
+        }
+    r = await app.client.post("/v1/plans", json=body)
+    assert r.status_code == 413, r.text
+    problem = r.json()
+    assert problem["setting"] == "DOWNWIND_MAX_CORRIDOR_VOXELS" and problem["limit"] == 20_000
+    assert "km" in problem["detail"] and problem["figures"]["allowed_transit_km"] > 0
