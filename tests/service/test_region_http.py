@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import numpy as np
 import pytest
@@ -62,7 +63,7 @@ def region_tif(tmp_path_factory) -> Path:
 
 
 def _settings(region_tif: Path, store: str, **overrides):
-    return settings_for(store, dem=str(region_tif), tile_cells=TILE, workers=1, **overrides)
+    return settings_for(store, **{"dem": str(region_tif), "tile_cells": TILE, "workers": 1, **overrides})
 
 
 @pytest.fixture
@@ -279,3 +280,107 @@ async def test_a_corridor_over_the_limit_says_how_long_a_transit_fits(region_app
     problem = r.json()
     assert problem["setting"] == "DOWNWIND_MAX_CORRIDOR_VOXELS" and problem["limit"] == 20_000
     assert "km" in problem["detail"] and problem["figures"]["allowed_transit_km"] > 0
+
+
+def _quads(region_tif: Path) -> tuple[Path, Path]:
+    """The region as four GeoTIFFs in a folder, and a VRT over them."""
+    root = region_tif.parent / "quads"
+    if (root / "mosaic.vrt").exists():
+        return root / "tiles", root / "mosaic.vrt"
+    (root / "tiles").mkdir(parents=True)
+    north_up = _heights()[::-1]
+    split_r, split_c = 47, 61
+    sources = []
+    with rasterio.open(region_tif) as ds:
+        wkt = ds.crs.to_wkt()
+    for name, rows, cols in [
+        ("nw", slice(0, split_r), slice(0, split_c)),
+        ("ne", slice(0, split_r), slice(split_c, NX)),
+        ("sw", slice(split_r, NY), slice(0, split_c)),
+        ("se", slice(split_r, NY), slice(split_c, NX)),
+    ]:
+        part = north_up[rows, cols]
+        profile = dict(
+            driver="GTiff",
+            width=part.shape[1],
+            height=part.shape[0],
+            count=1,
+            dtype="float32",
+            crs=UTM,
+            nodata=-9999.0,
+            transform=from_origin(WEST + cols.start * CELL, NORTH - rows.start * CELL, CELL, CELL),
+        )
+        with rasterio.open(root / "tiles" / f"{name}.tif", "w", **profile) as dst:
+            dst.write(part.astype(np.float32), 1)
+        size = f'xSize="{part.shape[1]}" ySize="{part.shape[0]}"'
+        sources.append(
+            f'<SimpleSource><SourceFilename relativeToVRT="1">tiles/{name}.tif</SourceFilename>'
+            f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" {size}/>'
+            f'<DstRect xOff="{cols.start}" yOff="{rows.start}" {size}/></SimpleSource>'
+        )
+    (root / "mosaic.vrt").write_text(
+        f'<VRTDataset rasterXSize="{NX}" rasterYSize="{NY}"><SRS>{escape(wkt)}</SRS>'
+        f"<GeoTransform>{WEST}, {CELL}, 0, {NORTH}, 0, {-CELL}</GeoTransform>"
+        '<VRTRasterBand dataType="Float32" band="1"><NoDataValue>-9999</NoDataValue>'
+        + "".join(sources)
+        + "</VRTRasterBand></VRTDataset>"
+    )
+    return root / "tiles", root / "mosaic.vrt"
+
+
+@pytest.mark.parametrize("form", ["vrt", "folder"])
+async def test_a_vrt_and_a_folder_of_tiles_plan_as_the_single_file(region_app, region_tif, flushed, form):
+    folder, vrt = _quads(region_tif)
+    with open_region(str(region_tif)) as region:
+        body = {
+            "start": {"lonlat": _lonlat(region, 10, 100), "alt_m": 30},
+            "goal": {"lonlat": _lonlat(region, 140, 5), "alt_m": 30},
+            "wind": WIND,
+            "path": "voxels",
+        }
+    single = (await (await region_app()).client.post("/v1/plans", json=body)).json()
+    mosaic_app = await region_app(dem=str(vrt if form == "vrt" else folder))
+    mosaic = (await mosaic_app.client.post("/v1/plans", json=body)).json()
+    assert mosaic["waypoints"] == single["waypoints"] and mosaic["metrics"] == single["metrics"]
+    assert mosaic["region_id"] != single["region_id"]  # other files, another content id
+
+
+async def test_a_lonlat_ascii_grid_with_its_crs_setting(region_app, tmp_path, flushed):
+    """An ESRI ASCII grid in degrees has no CRS of its own: DOWNWIND_DEM_CRS gives it, and the region is
+    its UTM zone."""
+    n_rows, n_cols, res = 60, 80, 0.0005  # about 55 m x 38 m cells at 47 N
+    r, c = np.mgrid[0:n_rows, 0:n_cols].astype(np.float64)
+    h = 400.0 + 150.0 * np.exp(-(((c - 40) / 12) ** 2 + ((r - 30) / 10) ** 2))
+    asc = tmp_path / "lonlat.asc"
+    asc.write_text(
+        f"ncols {n_cols}\nnrows {n_rows}\nxllcorner 8.5\nyllcorner 47.3\ncellsize {res}\nNODATA_value -9999\n"
+        + "\n".join(" ".join(f"{v:.3f}" for v in row) for row in h)
+        + "\n"
+    )
+    app = await region_app(dem=str(asc), dem_crs="EPSG:4326", tile_cells=16)
+    region = (await app.client.get("/v1/region")).json()
+    assert region["epsg"] == 32632  # 8.5 E: UTM zone 32 N
+    r = await app.client.post(
+        "/v1/plans",
+        json={
+            "start": {"lonlat": [8.505, 47.305], "alt_m": 30},
+            "goal": {"lonlat": [8.535, 47.327], "alt_m": 30},
+        },
+    )
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert plan["start"]["lonlat"] == pytest.approx([8.505, 47.305], abs=5e-4)
+    assert plan["goal"]["lonlat"] == pytest.approx([8.535, 47.327], abs=5e-4)
+    assert plan["metrics"]["climb_m"] >= 0 and all(w["alt_agl_m"] > 10 for w in plan["waypoints"])
+
+
+async def test_the_python_client_plans_on_the_region(region_app, region_tif, flushed):
+    from downwind_client import AsyncClient, lonlat_point
+
+    app = await region_app()
+    with open_region(str(region_tif)) as region:
+        start, goal = _lonlat(region, 10, 10), _lonlat(region, 120, 90)
+    async with AsyncClient("http://downwind.test", http_client=app.client) as dw:
+        assert (await dw.region())["shape"] == {"nx": NX, "ny": NY}
+        plan = await dw.plan(None, lonlat_point(*start, 30), lonlat_point(*goal, 30), wind="0:4@250;40:6@280")
+    assert plan["terrain_id"] is None and plan["search"]["corridor"]["tiles"] > 0
