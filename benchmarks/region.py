@@ -7,7 +7,8 @@ code a planner worker runs:
 
 - cold: nothing cached (Redis flushed, a new process);
 - warm: the tiles in Redis, not in the process (a new process);
-- hot: the tiles in the process (the same plan again);
+- hot (tiles): the tiles in the process, the corridor assembled again;
+- hot: the same plan again, with the corridor it grew into kept (``DOWNWIND_WORKER_CORRIDOR_BYTES``);
 - grid: the same search with :func:`core.plan` on the corridor's rectangle voxelised beforehand
   (its workspace already allocated), the opponent of "hot".
 
@@ -148,7 +149,10 @@ def child(args: argparse.Namespace) -> None:
 
     request["wind"] = WindIn.model_validate(WIND).model_dump()
     out: dict = {}
-    for mode in ("first", "again"):
+    for mode in ("first", "tiles", "again"):
+        if mode == "tiles":  # tiles in memory, the corridor assembled afresh
+            runtime.corridors.clear()
+            runtime.corridors.grown.clear()
         began = time.perf_counter()
         status, result = runtime.plan_body(f"p_{mode}", request)
         elapsed = time.perf_counter() - began

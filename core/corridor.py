@@ -31,10 +31,13 @@ region's.
 from __future__ import annotations
 
 import math
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -286,14 +289,53 @@ class _Region:
         params: VoxelParams,
         volumes: list[LocalVolume],
         max_voxels: int | None,
+        kept: KeptCorridors | None = None,
     ) -> None:
         params.validate()
         self.get_tile, self.cells, self.tile_size, self.params = get_tile, region_cells, tile_size, params
         self.volumes, self.max_voxels = volumes, max_voxels
         self.tiles: dict[TileIndex, Tile] = {}
+        self.kept = kept
+        self.taken: dict[Hashable, _Corridor] = {}
 
     def corridor(self, wanted: set[TileIndex]) -> _Corridor:
-        """The corridor of the tiles ``wanted``; :class:`TooLarge` over ``max_voxels`` band voxels."""
+        """The corridor of the tiles ``wanted``; :class:`TooLarge` over ``max_voxels`` band voxels.
+
+        A corridor kept from an earlier call (``kept``) is taken out of it for this call alone, so that
+        its workspace serves one search at a time; it goes back when the call ends (:meth:`give_back`).
+        """
+        key = self._key(wanted)
+        if key in self.taken:
+            return self.taken[key]
+        corridor = None if self.kept is None else self.kept.pop(key, None)
+        if corridor is None:
+            corridor = self._assemble(wanted)
+        self.taken[key] = corridor
+        return corridor
+
+    def grown(self, first: set[TileIndex]) -> set[TileIndex]:
+        """Where to start from the corridor ``first``: the corridor an earlier call grew it into.
+
+        Any corridor gives the region's answer once its search touches no edge, so starting wider
+        changes nothing but the searches a widening would have run again."""
+        hint = None if self.kept is None else self.kept.grown.get(self._key(first))
+        return set(first) if hint is None else set(hint)
+
+    def remember_growth(self, first: set[TileIndex], final: set[TileIndex]) -> None:
+        """Note that ``first`` had to grow into ``final`` (for :meth:`grown`)."""
+        if self.kept is not None and final != first:
+            self.kept.grown[self._key(first)] = frozenset(final)
+
+    def _key(self, tiles: set[TileIndex]) -> Hashable:
+        return (frozenset(tiles), self.tile_size, self.params, repr(self.volumes))
+
+    def give_back(self) -> None:
+        """Return the corridors this call used to ``kept``, for the next call through the same tiles."""
+        if self.kept is not None:
+            self.kept.update(self.taken)
+        self.taken = {}
+
+    def _assemble(self, wanted: set[TileIndex]) -> _Corridor:
         for t in sorted(wanted - self.tiles.keys()):
             self.tiles[t] = _checked_tile(self.get_tile(*t), t, self.tile_size)
         corridor = _Corridor({t: self.tiles[t] for t in wanted}, self.cells, self.tile_size, self.params,
@@ -365,6 +407,7 @@ def plan_corridor(
     keep_all_voxels: bool = False,
     nofly: list[dict] | None = None,
     georef: Georeference | None = None,
+    corridors: KeptCorridors | None = None,
 ) -> tuple[Plan, CorridorStats]:
     """Plan a transit across a tiled region on a corridor of tiles, exactly as on the whole region.
 
@@ -402,6 +445,12 @@ def plan_corridor(
     georef:
         The region's georeference, for volumes in ``lonlat`` or ``terrain``
         coordinates.
+    corridors:
+        Optional store of assembled corridors (banded terrains with their
+        workspaces) kept between calls, such as a small LRU: a call through
+        the same tiles takes its corridor out of it (so that one search at a
+        time uses a workspace) instead of assembling it again, and puts it
+        back when it ends.
 
     Returns
     -------
@@ -423,38 +472,45 @@ def plan_corridor(
     wind = wind or WindSeries.constant()
     began = time.perf_counter()
     deadline_at = math.inf if options.deadline_s is None else began + options.deadline_s
-    region = _Region(get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels)
-    start = region.checked_endpoint(start, "start")
-    goal = region.checked_endpoint(goal, "goal")
+    region = _Region(
+        get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels, corridors
+    )
+    try:
+        start = region.checked_endpoint(start, "start")
+        goal = region.checked_endpoint(goal, "goal")
 
-    tiles = corridor_tiles(start, [goal], region_cells, tile_size, margin_tiles)
-    a = options.aircraft  # the moves of the search (and of the classic A*: the same neighbourhood)
-    deltas = build_moves(options.neighborhood, start, goal, params.cell_m, params.dz_m,
-                         a.r1_j_per_m, a.r2_j_per_m).delta
-    # The plan's search, then (as plan() runs it) the classic A* it is compared with.
-    kinds = [options] + ([classic_of(options)] if compare_classic else [])
-    settled: list[tuple[np.ndarray, SearchStats]] = []
-    widenings = 0
-    while True:
-        corridor = region.corridor(tiles)
-        s, g = corridor.local(start), corridor.local(goal)
-        wider: set[TileIndex] = set()
-        for kind in kinds[len(settled):]:  # a search settled on a corridor is settled on any wider one
-            outcome, contact = _search_once(corridor, s, g, wind, kind, deltas, deadline_at)
-            if contact:
-                wider |= contact
+        first = corridor_tiles(start, [goal], region_cells, tile_size, margin_tiles)
+        tiles = region.grown(first)
+        a = options.aircraft  # the moves of the search (and of the classic A*: the same neighbourhood)
+        deltas = build_moves(options.neighborhood, start, goal, params.cell_m, params.dz_m,
+                             a.r1_j_per_m, a.r2_j_per_m).delta
+        # The plan's search, then (as plan() runs it) the classic A* it is compared with.
+        kinds = [options] + ([classic_of(options)] if compare_classic else [])
+        settled: list[tuple[np.ndarray, SearchStats]] = []
+        widenings = 0
+        while True:
+            corridor = region.corridor(tiles)
+            s, g = corridor.local(start), corridor.local(goal)
+            wider: set[TileIndex] = set()
+            for kind in kinds[len(settled):]:  # a search settled on a corridor is settled on any wider one
+                outcome, contact = _search_once(corridor, s, g, wind, kind, deltas, deadline_at)
+                if contact:
+                    wider |= contact
+                    break
+                if isinstance(outcome, NoPath | SearchLimit):
+                    raise outcome  # the region's search ends so too
+                voxels, stats = outcome
+                settled.append((voxels + np.array([*corridor.origin, 0]), stats))
+            if not wider:
                 break
-            if isinstance(outcome, NoPath | SearchLimit):
-                raise outcome  # the region's search ends so too
-            voxels, stats = outcome
-            settled.append((voxels + np.array([*corridor.origin, 0]), stats))
-        if not wider:
-            break
-        tiles |= _around(wider, region_cells, tile_size, margin_tiles)
-        widenings += 1
-    (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
-    plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
-    return plan, region.stats(tiles, widenings, corridor)
+            tiles |= _around(wider, region_cells, tile_size, margin_tiles)
+            widenings += 1
+        (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
+        plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
+        region.remember_growth(first, tiles)
+        return plan, region.stats(tiles, widenings, corridor)
+    finally:
+        region.give_back()
 
 
 class _Widen(Exception):
@@ -483,6 +539,7 @@ def plan_many_corridor(
     max_voxels: int | None = None,
     nofly: list[dict] | None = None,
     georef: Georeference | None = None,
+    corridors: KeptCorridors | None = None,
 ) -> tuple[ManyResult, CorridorStats]:
     """:func:`core.matrix.plan_many` across a tiled region, on one corridor that covers every goal.
 
@@ -503,33 +560,101 @@ def plan_many_corridor(
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
     options.validate()
     wind = wind or WindSeries.constant()
-    region = _Region(get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels)
-    start = region.checked_endpoint(start, "start")
-    errors: list[PlanningError | None] = [None] * len(goals)
-    valid: list[tuple[int, Index]] = []
-    for n, goal in enumerate(goals):
-        try:
-            valid.append((n, region.checked_endpoint(goal, "goal")))
-        except PlanningError as exc:
-            errors[n] = exc
-    tiles = corridor_tiles(start, [g for _, g in valid], region_cells, tile_size, margin_tiles)
-    every_move = move_deltas("full26", None)
-    widenings = 0
-    while True:
-        corridor = region.corridor(tiles)
-        try:
-            row = plan_many(corridor.terrain, corridor.local(start), [corridor.local(g) for _, g in valid],
-                            wind, options, method, partial(_widen_if_touched, corridor, every_move))
-        except _Widen as widen:
-            tiles |= _around(widen.args[0], region_cells, tile_size, margin_tiles)
-            widenings += 1
-            continue
-        break
-    metrics: list[PathMetrics | None] = [None] * len(goals)
-    for (n, _), m, e in zip(valid, row.metrics, row.errors, strict=True):
-        metrics[n], errors[n] = m, e
-    result = ManyResult(metrics, errors, row.method, row.searches, row.expanded)
-    return result, region.stats(tiles, widenings, corridor)
+    region = _Region(
+        get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels, corridors
+    )
+    try:
+        start = region.checked_endpoint(start, "start")
+        errors: list[PlanningError | None] = [None] * len(goals)
+        valid: list[tuple[int, Index]] = []
+        for n, goal in enumerate(goals):
+            try:
+                valid.append((n, region.checked_endpoint(goal, "goal")))
+            except PlanningError as exc:
+                errors[n] = exc
+        first = corridor_tiles(start, [g for _, g in valid], region_cells, tile_size, margin_tiles)
+        tiles = region.grown(first)
+        every_move = move_deltas("full26", None)
+        widenings = 0
+        while True:
+            corridor = region.corridor(tiles)
+            try:
+                goals_here = [corridor.local(g) for _, g in valid]
+                row = plan_many(corridor.terrain, corridor.local(start), goals_here,
+                                wind, options, method, partial(_widen_if_touched, corridor, every_move))
+            except _Widen as widen:
+                tiles |= _around(widen.args[0], region_cells, tile_size, margin_tiles)
+                widenings += 1
+                continue
+            break
+        metrics: list[PathMetrics | None] = [None] * len(goals)
+        for (n, _), m, e in zip(valid, row.metrics, row.errors, strict=True):
+            metrics[n], errors[n] = m, e
+        result = ManyResult(metrics, errors, row.method, row.searches, row.expanded)
+        region.remember_growth(first, tiles)
+        return result, region.stats(tiles, widenings, corridor)
+    finally:
+        region.give_back()
+
+
+class KeptCorridors(OrderedDict):
+    """An LRU of assembled corridors for :func:`plan_corridor`'s ``corridors``, bounded in bytes.
+
+    A corridor costs its search state (:func:`core.planner.workspace`, about 28 bytes per band
+    voxel, plus its open list) and its bands; once the total passes ``max_bytes`` the least recently
+    used corridors go.  A call takes its corridor out while it searches, so threads sharing the LRU
+    never search one workspace at once; the LRU's own operations hold a lock.
+    """
+
+    def __init__(self, max_bytes: int, max_hints: int = 4096) -> None:
+        super().__init__()
+        self.max_bytes = max_bytes
+        self._lock = threading.RLock()
+        #: first corridor -> the corridor it grew into (plan_corridor's starting hint), bounded.
+        self.grown: _BoundedDict = _BoundedDict(max_hints)
+
+    def pop(self, key: Hashable, default: Any = None) -> Any:
+        with self._lock:
+            return super().pop(key, default)
+
+    def update(self, other: Any = (), /, **kwargs: Any) -> None:
+        with self._lock:
+            for key, corridor in dict(other, **kwargs).items():
+                self[key] = corridor
+
+    @staticmethod
+    def size(corridor: Any) -> int:
+        """Bytes a kept corridor holds (its workspace, its terrain's bands and masks)."""
+        terrain = corridor.terrain
+        held = terrain.heights_m.nbytes + terrain.band_lo.nbytes * 2 + terrain.base.nbytes
+        held += terrain.band_free.nbytes
+        ws = terrain._workspace
+        return held + (ws.nbytes if ws is not None else 0)
+
+    @property
+    def bytes_held(self) -> int:
+        """What the kept corridors hold, in bytes."""
+        return sum(self.size(c) for c in self.values())
+
+    def __setitem__(self, key: Hashable, corridor: Any) -> None:
+        with self._lock:
+            super().__setitem__(key, corridor)
+            self.move_to_end(key)
+            while self and self.bytes_held > self.max_bytes:
+                self.popitem(last=False)
+
+
+class _BoundedDict(OrderedDict):
+    """A dict that forgets its oldest entries past ``size``."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self.size = size
+
+    def __setitem__(self, key: Hashable, value: Any) -> None:
+        super().__setitem__(key, value)
+        while len(self) > self.size:
+            self.popitem(last=False)
 
 
 def _checked_tile(tile: Tile, index: TileIndex, tile_size: int) -> Tile:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import redis
 
-from core.corridor import CorridorStats, Tile, plan_corridor, plan_many_corridor
+from core.corridor import CorridorStats, KeptCorridors, Tile, plan_corridor, plan_many_corridor
 from core.geo import TooLarge
 from core.matrix import ManyResult
 from core.planner import Plan, PlanOptions
@@ -50,6 +50,7 @@ class RegionConfig:
     max_agl_m: float
     tile_cells: int
     tile_bytes: int
+    corridor_bytes: int
     max_corridor_voxels: int
     redis_url: str | None
     redis_timeout_s: float
@@ -69,6 +70,7 @@ class RegionConfig:
             max_agl_m=s.region_max_agl_m,
             tile_cells=s.tile_cells,
             tile_bytes=s.worker_tile_bytes,
+            corridor_bytes=s.worker_corridor_bytes,
             max_corridor_voxels=s.max_corridor_voxels,
             redis_url=s.redis_url,
             redis_timeout_s=s.redis_timeout_s,
@@ -274,6 +276,7 @@ class RegionRuntime(Planner):
                 socket_connect_timeout=config.redis_timeout_s,
             )
         self.tiles = TileCache(config, self.region, self.params, client)
+        self.corridors = KeptCorridors(config.corridor_bytes)  # a repeated transit reuses its corridor
         self.frame = RegionFrame(self.tiles)
         self.georef = self.region.georeference
         self._plan_began = threading.local()  # the reads when this thread's plan began
@@ -334,6 +337,7 @@ class RegionRuntime(Planner):
                 wind,
                 options,
                 max_voxels=self.config.max_corridor_voxels,
+                corridors=self.corridors,
                 compare_classic=request["compare_classic"],
                 keep_all_voxels=request["path"] == "voxels",
             )
@@ -356,6 +360,7 @@ class RegionRuntime(Planner):
                 options,
                 method=method,
                 max_voxels=self.config.max_corridor_voxels,
+                corridors=self.corridors,
             )
         except TooLarge as exc:
             raise self._too_long(exc, start, goals) from None

@@ -114,6 +114,12 @@ class Settings(BaseSettings):
         ge=0,
         description="Memory each worker process keeps for region tiles (LRU), bytes.",
     )
+    worker_corridor_bytes: int = Field(
+        256 * 1024 * 1024,
+        ge=0,
+        description="Memory each worker process keeps for assembled region corridors and their search "
+        "state (LRU), bytes: a transit planned again through the same tiles skips assembling them.",
+    )
     max_corridor_voxels: int = Field(
         60_000_000,
         gt=0,

@@ -21,6 +21,7 @@ import numpy as np
 from core import PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
 from core.geo import Georeference
 from core.matrix import plan_many
+from core.terrain import voxelise_banded
 from service import units
 from service.planners import TerrainPlanner
 from service.region import RegionConfig, RegionRuntime
@@ -80,12 +81,14 @@ def _encoded(status: str, result: Any) -> tuple[str, Any]:
 
 
 def warm() -> None:
-    """Run tiny plans with each objective so every kernel specialisation is loaded."""
-    terrain = voxelise(np.zeros((3, 3)), VoxelParams(z_max_m=40))
+    """Run tiny plans with each objective, on a dense and on a banded terrain (a region's corridor),
+    so every kernel specialisation is loaded before the first request."""
+    params = VoxelParams(z_max_m=40)
     wind = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
-    for objective in ("weighted", "time", "distance"):
-        plan(terrain, (0, 0, 3), (2, 2, 3), wind, PlanOptions(objective=objective), compare_classic=True)
-    plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], wind, PlanOptions(objective="time"))  # resuming
+    for terrain in (voxelise(np.zeros((3, 3)), params), voxelise_banded(np.zeros((3, 3)), params)):
+        for objective in ("weighted", "time", "distance"):
+            plan(terrain, (0, 0, 3), (2, 2, 3), wind, PlanOptions(objective=objective), compare_classic=True)
+        plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], wind, PlanOptions(objective="time"))  # resuming
 
 
 def ping() -> int:

@@ -25,7 +25,7 @@ from core import (
     plan,
     voxelise,
 )
-from core.corridor import Tile, corridor_tiles, plan_corridor, plan_many_corridor
+from core.corridor import KeptCorridors, Tile, corridor_tiles, plan_corridor, plan_many_corridor
 from core.geo import TooLarge
 from core.matrix import plan_many
 from core.nofly import nofly_mask
@@ -277,3 +277,27 @@ def test_the_first_corridor_is_the_tiles_along_the_line():
     tiles = corridor_tiles((0, 0, 0), [(39, 9, 0)], (40, 40), 8, margin_tiles=0)
     assert tiles == {(0, 0), (1, 0), (2, 0), (3, 0), (4, 0), (4, 1)}  # v = (j + 0.5)/8 is 0.97 at u = 4
     assert corridor_tiles((0, 0, 0), [(0, 0, 3)], (40, 40), 8, 1) == {(0, 0), (0, 1), (1, 0), (1, 1)}
+
+
+@pytest.mark.parametrize("budget", [1 << 30, 0], ids=["kept", "nothing-kept"])
+def test_kept_corridors_give_the_same_plans(budget):
+    """A transit planned again with the corridors kept reuses the corridor it grew into (no widening,
+    no assembly) and is still plan()'s on the whole region; a budget of 0 keeps nothing."""
+    region = wall_region(gap_at=34)
+    start, goal = (4, 6, 5), (44, 6, 5)
+    wind = WindSeries.from_samples([(0.0, (2.0, -1.0, 0.0)), (30.0, (-1.0, 2.0, 0.5))])
+    kept = KeptCorridors(budget)
+    expected, first, stats = _both(region, start, goal, wind, PlanOptions(objective="time"), corridors=kept)
+    assert_same_plan(expected, first)
+    assert stats.widenings > 0
+    asked = len(region.asked)
+    _, again, stats_again = _both(region, start, goal, wind, PlanOptions(objective="time"), corridors=kept)
+    assert_same_plan(expected, again)
+    if budget:
+        assert stats_again.widenings == 0 and len(region.asked) == asked  # no tile read again
+        assert 0 < kept.bytes_held <= budget
+    else:
+        assert len(kept) == 0
+    other = PlanOptions(objective="distance", neighborhood="full26")  # another search on kept corridors
+    expected_other, got_other, _ = _both(region, start, goal, None, other, corridors=kept)
+    assert_same_plan(expected_other, got_other)
