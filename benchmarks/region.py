@@ -122,7 +122,8 @@ def child(args: argparse.Namespace) -> None:
 
     settings = Settings(dem=args.dem, redis_url=args.redis, tile_cells=args.tile)
     runtime = RegionRuntime(RegionConfig.from_settings(settings))
-    warm()  # as a planner worker does when it starts: the compiled kernel loaded before any plan
+    warm()  # as a planner worker does when it starts: the compiled kernels loaded before any plan
+    runtime.warm()
     (i0, j0), (i1, j1) = json.loads(args.pair)
     georef = runtime.region.georeference
 
@@ -153,6 +154,13 @@ def child(args: argparse.Namespace) -> None:
         if mode == "tiles":  # tiles in memory, the corridor assembled afresh
             runtime.corridors.clear()
             runtime.corridors.grown.clear()
+            # What warm pays for Redis alone: the plan's tiles fetched (one MGET) and decoded again.
+            keys = list(runtime.tiles._lru)
+            runtime.tiles._lru.clear()
+            runtime.tiles._bytes = 0
+            began = time.perf_counter()
+            runtime.tiles.prefetch(keys)
+            out["redis_ms"] = (time.perf_counter() - began) * 1000
         began = time.perf_counter()
         status, result = runtime.plan_body(f"p_{mode}", request)
         elapsed = time.perf_counter() - began
@@ -269,7 +277,8 @@ def main() -> None:
                 rows.append((length, cold, warm))
                 print(
                     f"  {length:g} km pair {n}: cold {cold['first']['ms']:.0f} ms, warm "
-                    f"{warm['first']['ms']:.0f} ms, hot {warm['again']['ms']:.0f} ms, grid "
+                    f"{warm['first']['ms']:.0f} ms, hot (tiles) {warm['tiles']['ms']:.0f} ms, hot "
+                    f"{warm['again']['ms']:.0f} ms, grid "
                     f"{warm['grid']['ms']:.0f} ms, expanded {warm['again']['expanded']}",
                     flush=True,
                 )
@@ -284,24 +293,31 @@ def main() -> None:
             modes = [
                 ("cold", [c["first"] for _, c, _ in mine], [c["peak_rss"] for _, c, _ in mine]),
                 ("warm", [w["first"] for _, _, w in mine], [w["peak_rss"] for _, _, w in mine]),
+                ("hot (tiles)", [w["tiles"] for _, _, w in mine], [w["peak_rss"] for _, _, w in mine]),
                 ("hot", [w["again"] for _, _, w in mine], [w["peak_rss"] for _, _, w in mine]),
             ]
             for name, runs, rss in modes:
                 p50 = statistics.median
                 print(
                     f"| {length:g} km | {name} | {p50(r['ms'] for r in runs):,.0f} ms | "
-                    f"{p50(r['dem_bytes_read'] for r in runs):,.0f} | {p50(r['tiles_voxelised'] for r in runs):.0f} | "
+                    f"{p50(r['dem_bytes_read'] for r in runs):,.0f} | "
+                    f"{p50(r['tiles_voxelised'] for r in runs):.0f} | "
                     f"{p50(rss) / 2**20:,.0f} MiB | {p50(r['band_voxels'] for r in runs):,.0f} | "
                     f"{p50(r['box_voxels'] for r in runs):,.0f} | {p50(r['expanded'] for r in runs):,.0f} |"
                 )
             grid = statistics.median(w["grid"]["ms"] for _, _, w in mine)
             hot = statistics.median(w["again"]["ms"] for _, _, w in mine)
+            hot_tiles = statistics.median(w["tiles"]["ms"] for _, _, w in mine)
             warm_ms = statistics.median(w["first"]["ms"] for _, _, w in mine)
             same = all(w["grid"]["flight_time_s"] == w["again"]["flight_time_s"] for _, _, w in mine)
+            redis_ms = statistics.median(w["redis_ms"] for _, _, w in mine)
             print(f"| {length:g} km | grid (pre-built) | {grid:,.0f} ms | | | | | | |")
             print(
-                f"|  | hot / grid | {hot / grid:.2f}x | warm - hot {warm_ms - hot:+,.0f} ms | "
-                f"same flight time: {same} | | | | |"
+                f"| {length:g} km | the tiles from Redis alone (MGET + decode) | {redis_ms:,.1f} ms | | | | | | |"
+            )
+            print(
+                f"|  | hot / grid | {hot / grid:.2f}x (hot (tiles): {hot_tiles / grid:.2f}x) | warm - hot "
+                f"(tiles) {warm_ms - hot_tiles:+,.0f} ms | same flight time: {same} | | | | |"
             )
     finally:
         server.kill()

@@ -15,13 +15,21 @@ import logging
 import math
 import threading
 from collections import OrderedDict
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import redis
 
-from core.corridor import CorridorStats, KeptCorridors, Tile, plan_corridor, plan_many_corridor
+from core.corridor import (
+    CorridorStats,
+    KeptCorridors,
+    Tile,
+    corridor_tiles,
+    plan_corridor,
+    plan_many_corridor,
+)
 from core.geo import TooLarge
 from core.matrix import ManyResult
 from core.planner import Plan, PlanOptions
@@ -163,6 +171,36 @@ class TileCache:
         self._remember(tile)
         return tile
 
+    def prefetch(self, tiles: Iterable[tuple[int, int]]) -> None:
+        """Bring the tiles a plan will read from Redis in one round trip (MGET), where this process
+        lacks them; the rest are voxelised when asked for."""
+        if self.redis_client is None:
+            return
+        with self._lock:
+            wanted = sorted(t for t in set(tiles) if t not in self._lru)
+        if not wanted:
+            return
+        keys = [self.key(tx, ty) for tx, ty in wanted]
+        try:
+            values = self.redis_client.mget([k.key for k in keys])
+        except redis.RedisError as exc:
+            self.stats.redis_errors += 1
+            log.warning("tiles not read from Redis: %s", exc)
+            return
+        for (tx, ty), key, data in zip(wanted, keys, values, strict=True):
+            tile = None if data is None else self._decoded(tx, ty, key, data)
+            if tile is not None:
+                self._remember(tile)
+
+    def _decoded(self, tx: int, ty: int, key: TileKey, data: bytes) -> Tile | None:
+        arrays = tile_from_bytes(data, expect=key)
+        if arrays is None:
+            self.stats.corrupt += 1
+            log.warning("tile (%d, %d) in Redis did not decode as this tile: voxelised again", tx, ty)
+            return None
+        self.stats.redis_hits += 1
+        return Tile(tx, ty, self.config.tile_cells, *arrays)
+
     def _from_redis(self, tx: int, ty: int) -> Tile | None:
         if self.redis_client is None:
             return None
@@ -175,13 +213,7 @@ class TileCache:
             return None
         if data is None:
             return None
-        arrays = tile_from_bytes(data, expect=key)
-        if arrays is None:
-            self.stats.corrupt += 1
-            log.warning("tile (%d, %d) in Redis did not decode as this tile: voxelised again", tx, ty)
-            return None
-        self.stats.redis_hits += 1
-        return Tile(tx, ty, self.config.tile_cells, *arrays)
+        return self._decoded(tx, ty, key, data)
 
     def _voxelise(self, tx: int, ty: int) -> Tile:
         arrays = voxelise_tile(self.region, tx, ty, self.config.tile_cells, self.params)
@@ -281,6 +313,32 @@ class RegionRuntime(Planner):
         self.georef = self.region.georeference
         self._plan_began = threading.local()  # the reads when this thread's plan began
 
+    def warm(self) -> None:
+        """One short plan in the middle of the region, so that what a first plan would load once (the
+        banded kernel on tiles as Redis gives them, the CRS transforms) is loaded before requests."""
+        size = self.config.tile_cells
+        i, j = self.region.nx // 2, self.region.ny // 2
+        request = {
+            "start": {"index": [i, j, 0]},
+            "goal": {"index": [min(i + size // 2, self.region.nx - 1), j, 0]},
+            "wind": {"interpolation": "step", "samples": [{"t_s": 0.0, "vector_mps": [1.0, 0.5, 0.0]}]},
+            "objective": "time",
+            "weights": {"lambda1": 1.0, "lambda2": 0.0},
+            "heuristic": "paper",
+            "wind_cost": "paper",
+            "neighborhood": "forward17",
+            "flight_model": "wind_triangle",
+            "aircraft": {"airspeed_mps": 6.0, "r1_j_per_m": 106.0, "r2_j_per_m": 340.0, "power_w": None},
+            "compare_classic": False,
+            "path": "waypoints",
+            "deadline_s": 5.0,
+            "max_expansions": 1_000_000,
+        }
+        for point in ("start", "goal"):  # the middle of each column's band
+            _, lo, count = self.frame.column(*request[point]["index"][:2])
+            request[point]["index"][2] = lo + count // 2 if count else 0
+        self.plan_body("p_warm", request)  # whatever it answers (a blocked middle, say): loaded now
+
     def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
         """As :meth:`Planner.plan_body`; the corridor's figures count what snapping the points read too."""
         self._plan_began.reads = self._reads()
@@ -326,6 +384,8 @@ class RegionRuntime(Planner):
         request: dict[str, Any],
     ) -> tuple[Plan, dict[str, Any]]:
         before = getattr(self._plan_began, "reads", None) or self._reads()
+        size = self.config.tile_cells
+        self.tiles.prefetch(corridor_tiles(start, [goal], (self.region.nx, self.region.ny), size, 1))
         try:
             result, stats = plan_corridor(
                 self.tiles.get,

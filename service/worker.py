@@ -59,6 +59,8 @@ def init(cache_size: int, region: RegionConfig | None = None) -> None:
     _cache_size = cache_size
     _region = None if region is None else RegionRuntime(region)
     warm()
+    if _region is not None:
+        _region.warm()
 
 
 def run_region_plan(plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
