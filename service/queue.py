@@ -9,7 +9,7 @@ back on the queue.  Each worker process beats (and runs that maintenance)
 every third of the timeout from a thread of its own, also while its only
 worker thread is busy with a long unit.
 
-The actor reads the unit from the job store (:class:`service.jobs.RedisJobStore`),
+The actor reads the unit from the job store (:class:`service.jobstores.RedisJobStore`),
 the terrain from the Redis store (the same bytes the API keeps), runs
 :func:`service.units.execute_unit`, stores the plans as ``GET /v1/plans/{id}``
 expects them, and records the result in one atomic step: a redelivered unit
@@ -35,7 +35,7 @@ from core import VoxelTerrain
 from core.geo import Georeference
 from service import codec, units
 from service.errors import ApiError
-from service.jobs import FINISHED, RedisJobStore
+from service.jobstores import FINISHED, RedisJobStore
 from service.planners import Planner, TerrainPlanner
 from service.region import RegionConfig, RegionRuntime
 from service.settings import Settings

@@ -11,13 +11,13 @@ import pytest
 
 from service import units
 from service.errors import ApiError
-from service.jobs import (
+from service.jobs import JobService
+from service.jobstores import (
     CANCELLED,
     DONE,
     FAILED,
     QUEUED,
     RUNNING,
-    JobService,
     MemoryJobStore,
     RedisJobStore,
     job_key,
