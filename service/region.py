@@ -337,6 +337,9 @@ class RegionRuntime(Planner):
         for point in ("start", "goal"):  # the middle of each column's band
             _, lo, count = self.frame.column(*request[point]["index"][:2])
             request[point]["index"][2] = lo + count // 2 if count else 0
+        if self.georef.has_lonlat:  # and the lon/lat transforms, which cost tens of ms to set up
+            lonlat = self.georef.to_lonlat(i * self.params.cell_m, j * self.params.cell_m)
+            request["start"] = {"lonlat": list(lonlat), "alt_m": 30.0, "alt_ref": "agl"}
         self.plan_body("p_warm", request)  # whatever it answers (a blocked middle, say): loaded now
 
     def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from core import PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, plan, voxelise
+from core import PlanningError, PlanOptions, VoxelParams, VoxelTerrain, WindSeries, kernel, plan, voxelise
 from core.geo import Georeference
 from core.matrix import plan_many
 from core.terrain import voxelise_banded
@@ -85,6 +85,9 @@ def _encoded(status: str, result: Any) -> tuple[str, Any]:
 def warm() -> None:
     """Run tiny plans with each objective, on a dense and on a banded terrain (a region's corridor),
     so every kernel specialisation is loaded before the first request."""
+    # The search reads the clock (an object-mode block, compiled on its first call) every
+    # CLOCK_EVERY expansions, which no tiny plan reaches: without this the first real plan compiles it.
+    kernel.monotonic_s()
     params = VoxelParams(z_max_m=40)
     wind = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
     for terrain in (voxelise(np.zeros((3, 3)), params), voxelise_banded(np.zeros((3, 3)), params)):
