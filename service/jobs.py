@@ -29,6 +29,7 @@ from service.jobstores import (
     JobStore,
     MemoryJobStore,
     RedisJobStore,
+    corrupt_record,
     new_job_id,
 )
 from service.pool import Overloaded, WorkerDied
@@ -277,7 +278,12 @@ class JobService:
             results += [None] * (record["count"] - len(results))
             if any(r is None for r in results):  # cannot be, unless the results expired in between
                 raise not_found(job_id, self._settings.job_ttl_s)
-            result = await asyncio.to_thread(work_units.assemble, record["kind"], record["context"], results)
+            try:
+                result = await asyncio.to_thread(
+                    work_units.assemble, record["kind"], record["context"], results
+                )
+            except (KeyError, TypeError, ValueError, IndexError) as exc:  # results of the wrong shape
+                record = corrupt_record(job_id, f"its results do not assemble ({type(exc).__name__}: {exc})")
         return {
             "job_id": job_id,
             "kind": record["kind"],

@@ -31,6 +31,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import redis
+from redis.exceptions import ResponseError
 
 from service.store import PREFIX
 
@@ -65,6 +66,44 @@ def now_iso() -> str:
     """The time now, ISO-8601 UTC to the second (``2026-12-13T19:30:00Z``)."""
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
+
+
+STATES = (QUEUED, RUNNING, DONE, FAILED, CANCELLED)
+KINDS = ("batch", "matrix")
+
+
+def record_problem(record: dict[str, Any]) -> str | None:
+    """What is wrong with a job record read from a store, or None when it is one of docs/fleet.md's."""
+    if record["state"] not in STATES:
+        return f"state {record['state']!r} is none of {', '.join(STATES)}"
+    if record["kind"] not in KINDS:
+        return f"kind {record['kind']!r} is neither batch nor matrix"
+    if not isinstance(record["context"], dict) or not (0 <= record["done"] <= record["total"]):
+        return "its context or progress is malformed"
+    if record["count"] < 0 or (record["error"] is not None and not isinstance(record["error"], dict)):
+        return "its unit count or error is malformed"
+    return None
+
+
+def corrupt_record(job_id: str, why: str) -> dict[str, Any]:
+    """The record a corrupt job reads as: ``failed`` with 503 ``unavailable``, saying so; never a 500."""
+    log.warning("job %s: corrupt record in the store: %s", job_id, why)
+    stamp = now_iso()
+    record = new_record(job_id, "batch", {"terrain_id": None}, 0, 0)
+    record.update(
+        state=FAILED,
+        created_at=stamp,
+        updated_at=stamp,
+        corrupt=True,
+        error={
+            "type": "https://downwind.dev/errors/unavailable",
+            "title": "Service unavailable",
+            "status": 503,
+            "code": "unavailable",
+            "detail": "this job's record in the job store is corrupt: submit the job again",
+        },
+    )
+    return record
 
 
 def new_record(job_id: str, kind: str, context: dict, count: int, total: int) -> dict[str, Any]:
@@ -330,22 +369,30 @@ class RedisJobStore(JobStore):
         pipe.execute()
 
     def get(self, job_id):
-        raw = self.client.hgetall(job_key(job_id))
+        try:
+            raw = self.client.hgetall(job_key(job_id))
+        except ResponseError as exc:  # another Redis type under this key: this job's problem alone
+            return corrupt_record(job_id, f"the key holds no job record ({exc})")
         if not raw:
             return None
-        r = {_text(k): _text(v) for k, v in raw.items()}
-        return {
-            "job_id": job_id,
-            "kind": r["kind"],
-            "state": r["state"],
-            "done": int(r["done"]),
-            "total": int(r["total"]),
-            "count": int(r["count"]),
-            "created_at": r["created_at"],
-            "updated_at": r["updated_at"],
-            "context": json.loads(r["context"]),
-            "error": json.loads(r["error"]) if r.get("error") else None,
-        }
+        try:
+            r = {_text(k): _text(v) for k, v in raw.items()}
+            record = {
+                "job_id": job_id,
+                "kind": r["kind"],
+                "state": r["state"],
+                "done": int(r["done"]),
+                "total": int(r["total"]),
+                "count": int(r["count"]),
+                "created_at": r["created_at"],
+                "updated_at": r["updated_at"],
+                "context": json.loads(r["context"]),
+                "error": json.loads(r["error"]) if r.get("error") else None,
+            }
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+            return corrupt_record(job_id, f"a field does not parse ({type(exc).__name__}: {exc})")
+        problem = record_problem(record)
+        return record if problem is None else corrupt_record(job_id, problem)
 
     def unit(self, job_id, index):
         raw = self.client.hget(units_key(job_id), str(index))
@@ -355,11 +402,21 @@ class RedisJobStore(JobStore):
         return bool(self.client.hexists(results_key(job_id), str(index)))
 
     def results(self, job_id):
-        raw = self.client.hgetall(results_key(job_id))
-        count = max((int(k) for k in raw), default=-1) + 1
-        out: list[dict | None] = [None] * count
+        try:
+            raw = self.client.hgetall(results_key(job_id))
+        except ResponseError:
+            return []  # not a hash of results: none recorded (the job then reads as corrupt)
+        found: dict[int, dict] = {}
         for k, v in raw.items():
-            out[int(k)] = json.loads(v)
+            try:
+                index, result = int(k), json.loads(v)
+            except ValueError:
+                continue  # an entry that does not parse is no result
+            if index >= 0 and isinstance(result, dict):
+                found[index] = result
+        out: list[dict | None] = [None] * (max(found, default=-1) + 1)
+        for index, result in found.items():
+            out[index] = result
         return out
 
     def start(self, job_id):

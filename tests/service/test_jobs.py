@@ -369,3 +369,36 @@ async def test_readyz_tells_whether_the_broker_answers(make_app, flushed_redis):
     assert r.status_code == 200 and r.json()["jobs"] == "up"
     local = await make_app("memory")
     assert (await local.client.get("/readyz")).json()["jobs_kind"] == "local"
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("done", "abc"), ("context", "{not json"), ("state", "exploded"), ("kind", "poem"), ("total", "")],
+    ids=["done-not-a-number", "context-not-json", "state-outside-the-enum", "kind-unknown", "total-empty"],
+)
+async def test_a_corrupt_job_record_reads_as_a_failed_job_not_a_500(make_app, flushed_redis, field, value):
+    app = await make_app("redis", broker_url=TEST_REDIS_URL)
+    store = RedisJobStore(TEST_REDIS_URL)
+    job_id, _ = make_job(store)
+    flushed_redis.hset(job_key(job_id), field, value)
+    r = await app.client.get(f"/v1/jobs/{job_id}")
+    assert r.status_code == 200, r.text
+    assert r.json()["state"] == "failed" and r.json()["error"]["code"] == "unavailable"
+    store.close()
+
+
+async def test_a_job_key_of_another_type_and_results_of_the_wrong_shape(make_app, flushed_redis):
+    app = await make_app("redis", broker_url=TEST_REDIS_URL)
+    store = RedisJobStore(TEST_REDIS_URL)
+    flushed_redis.set(job_key("j_" + "0" * 24), b"a string, not a hash")
+    r = await app.client.get("/v1/jobs/j_" + "0" * 24)
+    assert r.status_code == 200 and r.json()["state"] == "failed", r.text
+    job_id, work = make_job(store, count=2, n=1)
+    for index in range(2):
+        store.record(job_id, index, {"row": index, "nothing": "a matrix row would have"}, 1, 60)
+    assert store.get(job_id)["state"] == DONE
+    r = await app.client.get(f"/v1/jobs/{job_id}")
+    assert r.status_code == 200 and r.json()["state"] == "failed", r.text
+    flushed_redis.hset(results_key(job_id), "x", "not json")  # an entry that does not parse is no result
+    assert len(store.results(job_id)) == 2
+    store.close()
