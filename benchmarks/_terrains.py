@@ -39,8 +39,17 @@ class TerrainSpec:
 
     def at_level(self, k: int) -> TerrainSpec:
         """The same terrain with start and goal moved to level ``k``."""
-        return TerrainSpec(self.name, self.nx, self.ny, self.max_height_m, self.hills, self.seed,
-                           self.z_max_m, self.start[:2] + (k,), self.goal[:2] + (k,))
+        return TerrainSpec(
+            self.name,
+            self.nx,
+            self.ny,
+            self.max_height_m,
+            self.hills,
+            self.seed,
+            self.z_max_m,
+            self.start[:2] + (k,),
+            self.goal[:2] + (k,),
+        )
 
 
 # 20x20x21 is the paper's (0-196.5 m under a 200 m ceiling).
@@ -52,17 +61,20 @@ TERRAINS = {
     # straight-line time heuristic expands over half the voxels there; the
     # Zermelo bound a few thousand).  "hills": at level 20 (200 m) half of the
     # straight line is blocked and every search must explore round the hills.
-    "400x400x60 open": TerrainSpec("400x400x60 open", 400, 400, 400.0, 40, 7, 590.0,
-                                   (5, 5, 45), (394, 390, 45)),
-    "400x400x60 hills": TerrainSpec("400x400x60 hills", 400, 400, 400.0, 40, 7, 590.0,
-                                    (5, 5, 20), (394, 390, 20)),
+    "400x400x60 open": TerrainSpec(
+        "400x400x60 open", 400, 400, 400.0, 40, 7, 590.0, (5, 5, 45), (394, 390, 45)
+    ),
+    "400x400x60 hills": TerrainSpec(
+        "400x400x60 hills", 400, 400, 400.0, 40, 7, 590.0, (5, 5, 20), (394, 390, 20)
+    ),
 }
 BIG = ("400x400x60 open", "400x400x60 hills")
 SMALL = ("20x20x21", "100x100x40")
 
 #: The 13 "forward" offsets of the 26-neighbourhood; each undirected edge once.
-HALF26 = [(di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1)
-          if (di, dj, dk) > (0, 0, 0)]
+HALF26 = [
+    (di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1) if (di, dj, dk) > (0, 0, 0)
+]
 
 
 def edges26(free: np.ndarray, cell_m: float, dz_m: float):
@@ -85,4 +97,4 @@ def edges26(free: np.ndarray, cell_m: float, dz_m: float):
 def path_length_m(voxels: np.ndarray, cell_m: float, dz_m: float) -> float:
     """Track length (m) of an ``(n, 3)`` voxel path."""
     d = np.diff(np.asarray(voxels, dtype=np.float64), axis=0) * np.array([cell_m, cell_m, dz_m])
-    return float(np.sqrt((d ** 2).sum(axis=1)).sum())
+    return float(np.sqrt((d**2).sum(axis=1)).sum())

@@ -37,7 +37,10 @@ def tiles_of(heights: np.ndarray, params: core.VoxelParams, size: int):
     shape = (-(-ny // size) * size + 2, -(-nx // size) * size + 2)
     h, b_lo, b_count = np.full(shape, np.nan), np.zeros(shape, np.int32), np.zeros(shape, np.int32)
     h[1 : ny + 1, 1 : nx + 1], b_lo[1 : ny + 1, 1 : nx + 1], b_count[1 : ny + 1, 1 : nx + 1] = (
-        heights, lo.T, count.T)
+        heights,
+        lo.T,
+        count.T,
+    )
 
     def get_tile(tx: int, ty: int) -> Tile:
         w = (slice(ty * size, ty * size + size + 2), slice(tx * size, tx * size + size + 2))
@@ -61,18 +64,26 @@ def main() -> None:
     lo, _ = column_bands(heights, params)
     nx, ny = args.nx, args.ny
     transits = {
-        "east, low": ((5, ny // 2, int(lo[5, ny // 2]) + 3),
-                      (nx - 6, ny // 2 + 7, int(lo[nx - 6, ny // 2 + 7]) + 3)),
+        "east, low": (
+            (5, ny // 2, int(lo[5, ny // 2]) + 3),
+            (nx - 6, ny // 2 + 7, int(lo[nx - 6, ny // 2 + 7]) + 3),
+        ),
         "diagonal": ((5, 5, int(lo[5, 5]) + 4), (nx - 6, ny - 6, int(lo[nx - 6, ny - 6]) + 4)),
-        "short": ((nx // 3, ny // 3, int(lo[nx // 3, ny // 3]) + 2),
-                  (nx // 3 + 40, ny // 3 + 25, int(lo[nx // 3 + 40, ny // 3 + 25]) + 2)),
+        "short": (
+            (nx // 3, ny // 3, int(lo[nx // 3, ny // 3]) + 2),
+            (nx // 3 + 40, ny // 3 + 25, int(lo[nx // 3 + 40, ny // 3 + 25]) + 2),
+        ),
     }
     wind = core.WindSeries.from_samples([(0.0, (2.0, 1.0, 0.0)), (60.0, (-1.0, 2.0, 0.0))])
-    print(f"Region {nx} x {ny} cells of 10 m, {params.nz} levels (relief {heights.max():.0f} m, "
-          f"ceiling 120 m AGL), tiles of {args.tile}: dense box {whole.free.size:,} voxels, "
-          f"{whole.free_voxels:,} free (voxelised in {voxelise_s:.2f} s).\n")
-    print("| transit | objective | whole: state MB | whole: plan ms | corridor: tiles | widenings "
-          "| band voxels | box voxels | state MB | plan ms | equal |")
+    print(
+        f"Region {nx} x {ny} cells of 10 m, {params.nz} levels (relief {heights.max():.0f} m, "
+        f"ceiling 120 m AGL), tiles of {args.tile}: dense box {whole.free.size:,} voxels, "
+        f"{whole.free_voxels:,} free (voxelised in {voxelise_s:.2f} s).\n"
+    )
+    print(
+        "| transit | objective | whole: state MB | whole: plan ms | corridor: tiles | widenings "
+        "| band voxels | box voxels | state MB | plan ms | equal |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name, (start, goal) in transits.items():
         for options in (core.PlanOptions(), core.PlanOptions(objective="time")):
@@ -85,11 +96,16 @@ def main() -> None:
             began = time.perf_counter()
             got, stats = plan_corridor(get_tile, (nx, ny), args.tile, params, start, goal, wind, options)
             corridor_ms = (time.perf_counter() - began) * 1e3
-            equal = (np.array_equal(expected.voxels, got.voxels) and expected.metrics == got.metrics
-                     and expected.search.expanded == got.search.expanded)
-            print(f"| {name} | {options.objective} | {whole_mb:,.0f} | {whole_ms:,.0f} | {stats.tiles} | "
-                  f"{stats.widenings} | {stats.band_voxels:,} | {stats.box_voxels:,} | "
-                  f"{stats.workspace_bytes / 2**20:,.1f} | {corridor_ms:,.0f} | {equal} |")
+            equal = (
+                np.array_equal(expected.voxels, got.voxels)
+                and expected.metrics == got.metrics
+                and expected.search.expanded == got.search.expanded
+            )
+            print(
+                f"| {name} | {options.objective} | {whole_mb:,.0f} | {whole_ms:,.0f} | {stats.tiles} | "
+                f"{stats.widenings} | {stats.band_voxels:,} | {stats.box_voxels:,} | "
+                f"{stats.workspace_bytes / 2**20:,.1f} | {corridor_ms:,.0f} | {equal} |"
+            )
 
 
 if __name__ == "__main__":

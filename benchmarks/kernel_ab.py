@@ -47,8 +47,9 @@ def worker(root: str, repeat: int) -> None:
         terrain = terrain or spec.build()  # both transits fly over the same terrain
         for nb in NEIGHBORHOODS:
             for label, objective, l1, l2, heuristic in CONFIGS:
-                options = core.PlanOptions(objective=objective, lambda1=l1, lambda2=l2,
-                                           heuristic=heuristic, neighborhood=nb)
+                options = core.PlanOptions(
+                    objective=objective, lambda1=l1, lambda2=l2, heuristic=heuristic, neighborhood=nb
+                )
                 w = None if objective == "distance" else wind
                 core.plan(terrain, spec.start, spec.goal, w, options)  # compile, page faults
                 times = []
@@ -56,17 +57,23 @@ def worker(root: str, repeat: int) -> None:
                     p = core.plan(terrain, spec.start, spec.goal, w, options)
                     times.append(p.search.elapsed_ms)
                 rows[f"{name} | {label} | {nb}"] = {
-                    "ms": statistics.median(times), "expanded": p.search.expanded,
-                    "length_m": p.metrics.length_m}
+                    "ms": statistics.median(times),
+                    "expanded": p.search.expanded,
+                    "length_m": p.metrics.length_m,
+                }
     print("RESULT " + json.dumps(rows))
 
 
 def run(root: str, repeat: int) -> dict:
-    proc = subprocess.run([sys.executable, __file__, "--worker", root, "--repeat", str(repeat)],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [sys.executable, __file__, "--worker", root, "--repeat", str(repeat)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
-            return json.loads(line[len("RESULT "):])
+            return json.loads(line[len("RESULT ") :])
     raise SystemExit(f"{root}: {proc.stderr.strip()[-2000:]}")
 
 
@@ -86,8 +93,10 @@ def main() -> None:
         for version in ("a", "b") if r % 2 == 0 else ("b", "a"):
             runs[version].append(run(getattr(args, version), args.repeat))
             print(f"round {r + 1}/{args.rounds}: {version} done", file=sys.stderr)
-    print(f"\nA = {args.a}, B = {args.b}; {args.rounds} rounds (ABBA...), median of {args.repeat} "
-          "searches per child, then the median over rounds.\n")
+    print(
+        f"\nA = {args.a}, B = {args.b}; {args.rounds} rounds (ABBA...), median of {args.repeat} "
+        "searches per child, then the median over rounds.\n"
+    )
     print("| transit | configuration | neighbourhood | A ms | B ms | B / A | same path |")
     print("|---|---|---|---:|---:|---:|---|")
     ratios = []

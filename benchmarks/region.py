@@ -313,7 +313,8 @@ def main() -> None:
             redis_ms = statistics.median(w["redis_ms"] for _, _, w in mine)
             print(f"| {length:g} km | grid (pre-built) | {grid:,.0f} ms | | | | | | |")
             print(
-                f"| {length:g} km | the tiles from Redis alone (MGET + decode) | {redis_ms:,.1f} ms | | | | | | |"
+                f"| {length:g} km | the tiles from Redis alone (MGET + decode) | {redis_ms:,.1f} ms "
+                "| | | | | | |"
             )
             print(
                 f"|  | hot / grid | {hot / grid:.2f}x (hot (tiles): {hot_tiles / grid:.2f}x) | warm - hot "

@@ -47,6 +47,7 @@ LIBRARIES = ("skimage MCP_Geometric", "networkx astar_path", "pathfinding3d A*")
 
 # --------------------------------------------------------------------------- worker side
 
+
 def _pin_one_cpu() -> None:
     # Targets are "on one core": the kernel is single-threaded anyway, but
     # pinning keeps numpy/BLAS threads and the scheduler from blurring that.
@@ -66,28 +67,44 @@ def _ours(spec, repeat: int) -> dict:
     import numpy as np
 
     import core
+
     terrain = spec.build()
     wind = core.WindSeries.from_samples(WIND_SAMPLES)
     base_rss = _peak_rss_bytes()
     rows = []
     for nb in NEIGHBORHOODS:
         for label, objective, l1, l2, heuristic in CONFIGS:
-            options = core.PlanOptions(objective=objective, lambda1=l1, lambda2=l2, heuristic=heuristic,
-                                       neighborhood=nb)
+            options = core.PlanOptions(
+                objective=objective, lambda1=l1, lambda2=l2, heuristic=heuristic, neighborhood=nb
+            )
             w = None if objective == "distance" else wind
             core.plan(terrain, spec.start, spec.goal, w, options)  # warm-up (compile, page faults)
             times, result = [], None
             for _ in range(repeat):
                 result = core.plan(terrain, spec.start, spec.goal, w, options)
                 times.append(result.search.elapsed_ms)
-            rows.append({"label": label, "objective": objective, "neighborhood": nb,
-                         "ms": _median_ms(times), "expanded": result.search.expanded,
-                         "heap_peak": result.search.heap_peak, "length_m": result.metrics.length_m,
-                         "flight_time_s": result.metrics.flight_time_s})
+            rows.append(
+                {
+                    "label": label,
+                    "objective": objective,
+                    "neighborhood": nb,
+                    "ms": _median_ms(times),
+                    "expanded": result.search.expanded,
+                    "heap_peak": result.search.heap_peak,
+                    "length_m": result.metrics.length_m,
+                    "flight_time_s": result.metrics.flight_time_s,
+                }
+            )
     ws = terrain._workspace
-    out = {"rows": rows, "voxels": int(terrain.free.size), "free": terrain.free_voxels,
-           "bytes_per_voxel": float(ws.bytes_per_voxel), "heap_bytes": int(ws.heap_bytes),
-           "state_bytes": int(ws.bytes_per_voxel * ws.voxels), "base_rss": base_rss}
+    out = {
+        "rows": rows,
+        "voxels": int(terrain.free.size),
+        "free": terrain.free_voxels,
+        "bytes_per_voxel": float(ws.bytes_per_voxel),
+        "heap_bytes": int(ws.heap_bytes),
+        "state_bytes": int(ws.bytes_per_voxel * ws.voxels),
+        "base_rss": base_rss,
+    }
 
     # Reuse: the first plan on a fresh terrain object allocates the workspace,
     # the second finds it on the terrain.  The classic weighted search (forward17).
@@ -124,10 +141,15 @@ def _ours(spec, repeat: int) -> dict:
             a.fill(-1)
         fill_ms.append((time.perf_counter() - began) * 1e3)
         del arrays
-    out["reuse"] = {"first_plan_ms": _median_ms(first), "second_plan_ms": _median_ms(second),
-                    "first_search_ms": _median_ms(first_search),
-                    "second_search_ms": _median_ms(second_search), "same_workspace": same,
-                    "zeros_ms": _median_ms(zeros_ms), "empty_fill_ms": _median_ms(fill_ms)}
+    out["reuse"] = {
+        "first_plan_ms": _median_ms(first),
+        "second_plan_ms": _median_ms(second),
+        "first_search_ms": _median_ms(first_search),
+        "second_search_ms": _median_ms(second_search),
+        "same_workspace": same,
+        "zeros_ms": _median_ms(zeros_ms),
+        "empty_fill_ms": _median_ms(fill_ms),
+    }
     out["peak_rss"] = _peak_rss_bytes()
     return out
 
@@ -150,17 +172,25 @@ def _lib_skimage(terrain, spec, repeat: int) -> dict:
         search.append((time.perf_counter() - began) * 1e3)
         cost = float(cumulative[spec.goal])
         from _terrains import path_length_m
+
         length = path_length_m(np.array(route), p.cell_m, p.dz_m)
         reached = int(np.count_nonzero(np.isfinite(cumulative)))
         del mcp, cumulative, costs
-    return {"build_ms": _median_ms(build), "search_ms": _median_ms(search), "cost_m": cost,
-            "path_length_m": length, "expanded": reached, "expanded_note": "reached"}
+    return {
+        "build_ms": _median_ms(build),
+        "search_ms": _median_ms(search),
+        "cost_m": cost,
+        "path_length_m": length,
+        "expanded": reached,
+        "expanded_note": "reached",
+    }
 
 
 def _lib_networkx(terrain, spec, repeat: int) -> dict:
     import networkx as nx
     import numpy as np
     from _terrains import edges26
+
     p = terrain.params
     shape = terrain.free.shape
     began = time.perf_counter()
@@ -169,7 +199,7 @@ def _lib_networkx(terrain, spec, repeat: int) -> dict:
         graph.add_weighted_edges_from(zip(u.tolist(), v.tolist(), [w] * len(u), strict=False))
     build_ms = (time.perf_counter() - began) * 1e3
     nyz, nz = shape[1] * shape[2], shape[2]
-    cell2, dz2 = p.cell_m ** 2, p.dz_m ** 2
+    cell2, dz2 = p.cell_m**2, p.dz_m**2
 
     def heuristic(a, b):
         # Straight-line metres between flat indices, in plain integer
@@ -196,9 +226,15 @@ def _lib_networkx(terrain, spec, repeat: int) -> dict:
         return d["weight"]
 
     nx.astar_path(graph, source, target, heuristic=heuristic, weight=counting_weight)
-    return {"build_ms": build_ms, "search_ms": _median_ms(search), "cost_m": cost,
-            "path_length_m": cost, "expanded": len(expanded_nodes), "expanded_note": "expanded",
-            "edges": graph.number_of_edges()}
+    return {
+        "build_ms": build_ms,
+        "search_ms": _median_ms(search),
+        "cost_m": cost,
+        "path_length_m": cost,
+        "expanded": len(expanded_nodes),
+        "expanded_note": "expanded",
+        "edges": graph.number_of_edges(),
+    }
 
 
 def _lib_pathfinding3d(terrain, spec, repeat: int) -> dict:
@@ -208,6 +244,7 @@ def _lib_pathfinding3d(terrain, spec, repeat: int) -> dict:
     from pathfinding3d.core.grid import Grid
     from pathfinding3d.core.heuristic import euclidean
     from pathfinding3d.finder.a_star import AStarFinder
+
     p = terrain.params
     if p.cell_m != p.dz_m:
         raise SystemExit("pathfinding3d's steps cost 1, sqrt 2, sqrt 3: it needs cubic voxels")
@@ -224,29 +261,41 @@ def _lib_pathfinding3d(terrain, spec, repeat: int) -> dict:
         search.append((time.perf_counter() - began) * 1e3)
     voxels = np.array([(n.x, n.y, n.z) for n in path])
     length = path_length_m(voxels, p.cell_m, p.dz_m)
-    return {"build_ms": build_ms, "search_ms": _median_ms(search), "cost_m": float(path[-1].g) * p.cell_m,
-            "path_length_m": length, "expanded": int(runs), "expanded_note": "expanded",
-            "version": _version("pathfinding3d")}
+    return {
+        "build_ms": build_ms,
+        "search_ms": _median_ms(search),
+        "cost_m": float(path[-1].g) * p.cell_m,
+        "path_length_m": length,
+        "expanded": int(runs),
+        "expanded_note": "expanded",
+        "version": _version("pathfinding3d"),
+    }
 
 
 def _version(dist: str) -> str:
     from importlib.metadata import version
+
     return version(dist)
 
 
 def _library(name: str, spec, repeat: int) -> dict:
     terrain = spec.build()
     base_rss = _peak_rss_bytes()
-    runner = {"skimage MCP_Geometric": _lib_skimage, "networkx astar_path": _lib_networkx,
-              "pathfinding3d A*": _lib_pathfinding3d}[name]
+    runner = {
+        "skimage MCP_Geometric": _lib_skimage,
+        "networkx astar_path": _lib_networkx,
+        "pathfinding3d A*": _lib_pathfinding3d,
+    }[name]
     out = runner(terrain, spec, repeat)
-    out.update(base_rss=base_rss, peak_rss=_peak_rss_bytes(), voxels=int(terrain.free.size),
-               free=terrain.free_voxels)
+    out.update(
+        base_rss=base_rss, peak_rss=_peak_rss_bytes(), voxels=int(terrain.free.size), free=terrain.free_voxels
+    )
     return out
 
 
 def _compile(spec, import_s: float) -> dict:
     import core
+
     terrain = spec.build()
     wind = core.WindSeries.from_samples(WIND_SAMPLES)
     out = {"import_s": import_s}
@@ -265,8 +314,10 @@ def worker(args: argparse.Namespace) -> None:
     _pin_one_cpu()
     began = time.perf_counter()
     import core  # noqa: F401  (timed: numba's import is part of a cold start)
+
     import_s = time.perf_counter() - began
     from _terrains import TERRAINS
+
     spec = TERRAINS[args.terrain]
     if args.level is not None:
         spec = spec.at_level(args.level)
@@ -281,16 +332,26 @@ def worker(args: argparse.Namespace) -> None:
 
 # --------------------------------------------------------------------------- driver side
 
-def run_worker(kind: str, terrain: str, repeat: int, level: int | None = None,
-               env: dict | None = None) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", kind, "--terrain", terrain,
-           "--repeat", str(repeat)]
+
+def run_worker(
+    kind: str, terrain: str, repeat: int, level: int | None = None, env: dict | None = None
+) -> dict:
+    cmd = [
+        sys.executable,
+        str(Path(__file__).resolve()),
+        "--worker",
+        kind,
+        "--terrain",
+        terrain,
+        "--repeat",
+        str(repeat),
+    ]
     if level is not None:
         cmd += ["--level", str(level)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env or os.environ.copy())
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
-            return json.loads(line[len("RESULT "):])
+            return json.loads(line[len("RESULT ") :])
     return {"error": (proc.stderr.strip().splitlines() or [f"exit {proc.returncode}"])[-1]}
 
 
@@ -313,16 +374,18 @@ def verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
-def library_estimate(name: str, small: dict, small_ours: dict, big_voxels: int, big_free: int,
-                     big_ours_expanded: int) -> tuple[float, float]:
+def library_estimate(
+    name: str, small: dict, small_ours: dict, big_voxels: int, big_free: int, big_ours_expanded: int
+) -> tuple[float, float]:
     """(bytes, seconds) a library would need on the big terrain, scaled from the
     100 terrain: memory per voxel (pathfinding3d holds every voxel as an
     object, networkx every free one), build time likewise, search time per
     expansion of our own distance search (the same A* on the same graph)."""
     per = big_voxels / small["voxels"] if name == "pathfinding3d A*" else big_free / small["free"]
     mem = (small["peak_rss"] - small["base_rss"]) * per
-    ours_small = next(r for r in small_ours["rows"]
-                      if r["objective"] == "distance" and r["neighborhood"] == "full26")
+    ours_small = next(
+        r for r in small_ours["rows"] if r["objective"] == "distance" and r["neighborhood"] == "full26"
+    )
     search_s = small["search_ms"] / 1e3 * big_ours_expanded / max(ours_small["expanded"], 1)
     return mem, small["build_ms"] / 1e3 * per + search_s
 
@@ -330,14 +393,24 @@ def library_estimate(name: str, small: dict, small_ours: dict, big_voxels: int, 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="only the two small terrains")
-    parser.add_argument("--repeat", type=int, default=None,
-                        help="runs per measurement (default 5, 3 on the 400 terrain)")
-    parser.add_argument("--level400", type=int, default=None,
-                        help="start/goal level for both 400 transits (default: 45 open, 20 hills)")
-    parser.add_argument("--mem-limit-gb", type=float, default=4.0,
-                        help="skip a library estimated to need more memory than this")
-    parser.add_argument("--time-limit-s", type=float, default=300.0,
-                        help="skip a library estimated to take longer than this")
+    parser.add_argument(
+        "--repeat", type=int, default=None, help="runs per measurement (default 5, 3 on the 400 terrain)"
+    )
+    parser.add_argument(
+        "--level400",
+        type=int,
+        default=None,
+        help="start/goal level for both 400 transits (default: 45 open, 20 hills)",
+    )
+    parser.add_argument(
+        "--mem-limit-gb",
+        type=float,
+        default=4.0,
+        help="skip a library estimated to need more memory than this",
+    )
+    parser.add_argument(
+        "--time-limit-s", type=float, default=300.0, help="skip a library estimated to take longer than this"
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--terrain", help=argparse.SUPPRESS)
     parser.add_argument("--level", type=int, default=None, help=argparse.SUPPRESS)
@@ -348,19 +421,23 @@ def main() -> None:
         return
 
     from _terrains import BIG, SMALL, TERRAINS
+
     names = list(SMALL) if args.quick else list(TERRAINS)
     print("# Downwind search benchmark\n")
-    print(f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs (each measurement in its own "
-          f"process pinned to one CPU). Wind {WIND_SAMPLES} (step), calm for `distance`. "
-          f"Times are the kernel's `search.elapsed_ms`, medians.\n")
+    print(
+        f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs (each measurement in its own "
+        f"process pinned to one CPU). Wind {WIND_SAMPLES} (step), calm for `distance`. "
+        f"Times are the kernel's `search.elapsed_ms`, medians.\n"
+    )
 
     ours, libs = {}, {}
     for name in names:
         repeat = args.repeat or (3 if name in BIG else 5)
         level = args.level400 if name in BIG else None
         spec = TERRAINS[name] if level is None else TERRAINS[name].at_level(level)
-        print(f"... {name}: start {spec.start} goal {spec.goal}, repeat {repeat}", file=sys.stderr,
-              flush=True)
+        print(
+            f"... {name}: start {spec.start} goal {spec.goal}, repeat {repeat}", file=sys.stderr, flush=True
+        )
         ours[name] = run_worker("ours", name, repeat, level)
         if "error" in ours[name]:
             raise SystemExit(f"{name}: our kernel failed: {ours[name]['error']}")
@@ -368,13 +445,19 @@ def main() -> None:
         for lib in LIBRARIES:
             if name in BIG and "100x100x40" in libs and "error" not in libs["100x100x40"][lib]:
                 o = ours[name]
-                big_expanded = next(r["expanded"] for r in o["rows"]
-                                    if r["objective"] == "distance" and r["neighborhood"] == "full26")
-                mem, secs = library_estimate(lib, libs["100x100x40"][lib], ours["100x100x40"],
-                                             o["voxels"], o["free"], big_expanded)
+                big_expanded = next(
+                    r["expanded"]
+                    for r in o["rows"]
+                    if r["objective"] == "distance" and r["neighborhood"] == "full26"
+                )
+                mem, secs = library_estimate(
+                    lib, libs["100x100x40"][lib], ours["100x100x40"], o["voxels"], o["free"], big_expanded
+                )
                 if mem > args.mem_limit_gb * 2**30 or secs > args.time_limit_s:
-                    libs[name][lib] = {"skipped": f"skipped: would need ~{mem / 2**30:.1f} GB "
-                                                  f"and ~{secs:,.0f} s (scaled from 100x100x40)"}
+                    libs[name][lib] = {
+                        "skipped": f"skipped: would need ~{mem / 2**30:.1f} GB "
+                        f"and ~{secs:,.0f} s (scaled from 100x100x40)"
+                    }
                     continue
             lib_repeat = 1 if name in BIG and lib != "skimage MCP_Geometric" else repeat
             print(f"...   {lib}", file=sys.stderr, flush=True)
@@ -391,24 +474,33 @@ def main() -> None:
 
 def report(names: list[str], ours: dict, libs: dict) -> list[str]:
     from _terrains import BIG, TERRAINS
+
     targets: list[str] = []
     for name in names:
         o = ours[name]
         print(f"\n## {name} ({o['voxels']:,} voxels, {o['free']:,} free)\n")
-        print(f"Kernel state {o['bytes_per_voxel']:.1f} bytes/voxel = {fmt_mb(o['state_bytes'])}, "
-              f"heap {fmt_mb(o['heap_bytes'])}; process peak RSS {fmt_mb(o['peak_rss'])} "
-              f"(after building the terrain: {fmt_mb(o['base_rss'])}).\n")
+        print(
+            f"Kernel state {o['bytes_per_voxel']:.1f} bytes/voxel = {fmt_mb(o['state_bytes'])}, "
+            f"heap {fmt_mb(o['heap_bytes'])}; process peak RSS {fmt_mb(o['peak_rss'])} "
+            f"(after building the terrain: {fmt_mb(o['base_rss'])}).\n"
+        )
         print("| method | neighbourhood | search ms | expanded | expansions/s | heap peak | length m |")
         print("|---|---|---:|---:|---:|---:|---:|")
         for r in o["rows"]:
-            print(f"| {r['label']} | {r['neighborhood']} | {fmt_ms(r['ms'])} | {r['expanded']:,} | "
-                  f"{fmt_rate(r['expanded'], r['ms'])} | {r['heap_peak']:,} | {r['length_m']:.2f} |")
+            print(
+                f"| {r['label']} | {r['neighborhood']} | {fmt_ms(r['ms'])} | {r['expanded']:,} | "
+                f"{fmt_rate(r['expanded'], r['ms'])} | {r['heap_peak']:,} | {r['length_m']:.2f} |"
+            )
         ref = next(r for r in o["rows"] if r["objective"] == "distance" and r["neighborhood"] == "full26")
-        print(f"\nThe static graph (distance, full26, calm): ours {fmt_ms(ref['ms'])} ms, "
-              f"{ref['expanded']:,} expanded, length {ref['length_m']:.6f} m.\n")
-        print("| library | build ms | search ms | expanded | expansions/s | peak RSS (Δ over terrain) "
-              "| search / ours | (build+search) / ours "
-              "| cost matches |")
+        print(
+            f"\nThe static graph (distance, full26, calm): ours {fmt_ms(ref['ms'])} ms, "
+            f"{ref['expanded']:,} expanded, length {ref['length_m']:.6f} m.\n"
+        )
+        print(
+            "| library | build ms | search ms | expanded | expansions/s | peak RSS (Δ over terrain) "
+            "| search / ours | (build+search) / ours "
+            "| cost matches |"
+        )
         print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
         fastest = None
         for lib, r in libs[name].items():
@@ -419,20 +511,24 @@ def report(names: list[str], ours: dict, libs: dict) -> list[str]:
             rel_path = abs(r["path_length_m"] - ref["length_m"]) / ref["length_m"]
             match = f"{verdict(max(rel, rel_path) <= 1e-6)} (rel {max(rel, rel_path):.1e})"
             note = "" if r["expanded_note"] == "expanded" else " reached"
-            print(f"| {lib} | {fmt_ms(r['build_ms'])} | {fmt_ms(r['search_ms'])} | {r['expanded']:,}{note} | "
-                  f"{fmt_rate(r['expanded'], r['search_ms'])} | {fmt_mb(r['peak_rss'])} "
-                  f"({fmt_mb(r['peak_rss'] - r['base_rss'])}) | {r['search_ms'] / ref['ms']:,.1f}x | "
-                  f"{(r['build_ms'] + r['search_ms']) / ref['ms']:,.1f}x | {match} |")
+            print(
+                f"| {lib} | {fmt_ms(r['build_ms'])} | {fmt_ms(r['search_ms'])} | {r['expanded']:,}{note} | "
+                f"{fmt_rate(r['expanded'], r['search_ms'])} | {fmt_mb(r['peak_rss'])} "
+                f"({fmt_mb(r['peak_rss'] - r['base_rss'])}) | {r['search_ms'] / ref['ms']:,.1f}x | "
+                f"{(r['build_ms'] + r['search_ms']) / ref['ms']:,.1f}x | {match} |"
+            )
             if fastest is None or r["search_ms"] < fastest[1]["search_ms"]:
                 fastest = (lib, r)
         ru = o["reuse"]
-        print(f"\nReuse (classic weighted, forward17): first plan on a fresh terrain object "
-              f"{fmt_ms(ru['first_plan_ms'])} ms (search {fmt_ms(ru['first_search_ms'])} ms), second "
-              f"{fmt_ms(ru['second_plan_ms'])} ms (search {fmt_ms(ru['second_search_ms'])} ms), "
-              f"workspace reused: {ru['same_workspace']}. "
-              f"Allocating {o['bytes_per_voxel']:.0f} bytes/voxel afresh: "
-              f"np.zeros {fmt_ms(ru['zeros_ms'])} ms (lazy), "
-              f"np.empty + fill {fmt_ms(ru['empty_fill_ms'])} ms.")
+        print(
+            f"\nReuse (classic weighted, forward17): first plan on a fresh terrain object "
+            f"{fmt_ms(ru['first_plan_ms'])} ms (search {fmt_ms(ru['first_search_ms'])} ms), second "
+            f"{fmt_ms(ru['second_plan_ms'])} ms (search {fmt_ms(ru['second_search_ms'])} ms), "
+            f"workspace reused: {ru['same_workspace']}. "
+            f"Allocating {o['bytes_per_voxel']:.0f} bytes/voxel afresh: "
+            f"np.zeros {fmt_ms(ru['zeros_ms'])} ms (lazy), "
+            f"np.empty + fill {fmt_ms(ru['empty_fill_ms'])} ms."
+        )
         if name not in BIG:
             continue
         if fastest:
@@ -440,10 +536,12 @@ def report(names: list[str], ours: dict, libs: dict) -> list[str]:
             ratio = r["search_ms"] / ref["ms"]
             ratio_b = (r["build_ms"] + r["search_ms"]) / ref["ms"]
             targets.append(f"**{name}**")
-            targets.append(f"{verdict(ratio >= 10)} distance/full26 >= 10x faster than the fastest library "
-                           f"in search alone: {lib} {fmt_ms(r['search_ms'])} ms "
-                           f"vs ours {fmt_ms(ref['ms'])} ms "
-                           f"= {ratio:.1f}x ({ratio_b:.1f}x with its build)")
+            targets.append(
+                f"{verdict(ratio >= 10)} distance/full26 >= 10x faster than the fastest library "
+                f"in search alone: {lib} {fmt_ms(r['search_ms'])} ms "
+                f"vs ours {fmt_ms(ref['ms'])} ms "
+                f"= {ratio:.1f}x ({ratio_b:.1f}x with its build)"
+            )
         else:
             targets.append("FAIL distance/full26 vs libraries: no library ran")
         for r in o["rows"]:
@@ -451,23 +549,31 @@ def report(names: list[str], ours: dict, libs: dict) -> list[str]:
                 rate = r["expanded"] / (r["ms"] / 1e3)
                 short = " (too short a search for a rate; not counted)" if r["expanded"] < 10_000 else ""
                 v = "n/a " if short else verdict(rate >= 1.5e6) + " "
-                targets.append(f"{v}weighted >= 1.5 M expansions/s, time-varying wind, {r['label']}, "
-                               f"{r['neighborhood']}: {rate / 1e6:.2f} M/s ({r['expanded']:,} in "
-                               f"{fmt_ms(r['ms'])} ms){short}")
+                targets.append(
+                    f"{v}weighted >= 1.5 M expansions/s, time-varying wind, {r['label']}, "
+                    f"{r['neighborhood']}: {rate / 1e6:.2f} M/s ({r['expanded']:,} in "
+                    f"{fmt_ms(r['ms'])} ms){short}"
+                )
         t = next(r for r in o["rows"] if r["objective"] == "time" and r["neighborhood"] == "forward17")
-        targets.append(f"{verdict(t['ms'] <= 300)} time objective, changing wind, forward17 <= 0.3 s: "
-                       f"{t['ms'] / 1e3:.3f} s ({t['expanded']:,} expanded)")
-        targets.append(f"{verdict(o['bytes_per_voxel'] <= 40)} kernel state <= 40 bytes/voxel: "
-                       f"{o['bytes_per_voxel']:.1f} (+ heap {fmt_mb(o['heap_bytes'])})")
+        targets.append(
+            f"{verdict(t['ms'] <= 300)} time objective, changing wind, forward17 <= 0.3 s: "
+            f"{t['ms'] / 1e3:.3f} s ({t['expanded']:,} expanded)"
+        )
+        targets.append(
+            f"{verdict(o['bytes_per_voxel'] <= 40)} kernel state <= 40 bytes/voxel: "
+            f"{o['bytes_per_voxel']:.1f} (+ heap {fmt_mb(o['heap_bytes'])})"
+        )
         ok = ru["same_workspace"] and ru["second_plan_ms"] <= ru["first_plan_ms"]
-        targets.append(f"{verdict(ok)} second search reuses the state: "
-                       f"first plan {fmt_ms(ru['first_plan_ms'])} ms, "
-                       f"second {fmt_ms(ru['second_plan_ms'])} ms "
-                       f"(searches {fmt_ms(ru['first_search_ms'])} / "
-                       f"{fmt_ms(ru['second_search_ms'])} ms), same workspace {ru['same_workspace']}; "
-                       f"fresh {o['bytes_per_voxel']:.0f} B/voxel: "
-                       f"np.empty+fill {fmt_ms(ru['empty_fill_ms'])} ms, "
-                       f"np.zeros {fmt_ms(ru['zeros_ms'])} ms")
+        targets.append(
+            f"{verdict(ok)} second search reuses the state: "
+            f"first plan {fmt_ms(ru['first_plan_ms'])} ms, "
+            f"second {fmt_ms(ru['second_plan_ms'])} ms "
+            f"(searches {fmt_ms(ru['first_search_ms'])} / "
+            f"{fmt_ms(ru['second_search_ms'])} ms), same workspace {ru['same_workspace']}; "
+            f"fresh {o['bytes_per_voxel']:.0f} B/voxel: "
+            f"np.empty+fill {fmt_ms(ru['empty_fill_ms'])} ms, "
+            f"np.zeros {fmt_ms(ru['zeros_ms'])} ms"
+        )
     del TERRAINS
     return targets
 
@@ -479,15 +585,19 @@ def compile_table() -> None:
         cold = run_worker("compile", "20x20x21", 1, env=env)
         warm = run_worker("compile", "20x20x21", 1, env=env)
     print("\n## Compile time (20x20x21, first calls in a fresh process)\n")
-    print("| numba cache | import core s | first weighted plan s | first time plan s "
-          "| first distance plan s | a later plan s |")
+    print(
+        "| numba cache | import core s | first weighted plan s | first time plan s "
+        "| first distance plan s | a later plan s |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     for label, r in (("cold (empty NUMBA_CACHE_DIR)", cold), ("warm (same dir, new process)", warm)):
         if "error" in r:
             print(f"| {label} | error: {r['error']} | | | | |")
             continue
-        print(f"| {label} | {r['import_s']:.3f} | {r['first_weighted_s']:.3f} | {r['first_time_s']:.3f} | "
-              f"{r['first_distance_s']:.3f} | {r['second_s']:.4f} |")
+        print(
+            f"| {label} | {r['import_s']:.3f} | {r['first_weighted_s']:.3f} | {r['first_time_s']:.3f} | "
+            f"{r['first_distance_s']:.3f} | {r['second_s']:.4f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -200,8 +200,9 @@ class _Corridor:
         self.inside_e, self.lo_e, self.count_e = inside_e, lo_e, count_e
         counts = count_e.reshape(-1).astype(np.int64)
         if volumes:
-            self.free_e = nofly_band_free(heights_e, params, lo_e, count_e, volumes,
-                                          (self.origin[0] - 1, self.origin[1] - 1))
+            self.free_e = nofly_band_free(
+                heights_e, params, lo_e, count_e, volumes, (self.origin[0] - 1, self.origin[1] - 1)
+            )
         else:
             self.free_e = np.ones(int(counts.sum()), dtype=np.uint8)
         own_voxel = np.repeat(inside_e.reshape(-1), counts)
@@ -246,8 +247,9 @@ class _Corridor:
         edge = np.zeros_like(inside)
         for di, dj in steps:  # inside columns with an outside column one step away
             shifted = np.ones_like(inside)  # beyond the window: outside
-            shifted[max(0, -di): w2 - max(0, di), max(0, -dj): h2 - max(0, dj)] = ~inside[
-                max(0, di): w2 - max(0, -di), max(0, dj): h2 - max(0, -dj)]
+            shifted[max(0, -di) : w2 - max(0, di), max(0, -dj) : h2 - max(0, dj)] = ~inside[
+                max(0, di) : w2 - max(0, -di), max(0, dj) : h2 - max(0, -dj)
+            ]
             edge |= inside & shifted
         ci, cj = np.nonzero(edge)
         counts = count_e[ci, cj]
@@ -338,8 +340,9 @@ class _Region:
     def _assemble(self, wanted: set[TileIndex]) -> _Corridor:
         for t in sorted(wanted - self.tiles.keys()):
             self.tiles[t] = _checked_tile(self.get_tile(*t), t, self.tile_size)
-        corridor = _Corridor({t: self.tiles[t] for t in wanted}, self.cells, self.tile_size, self.params,
-                             self.volumes)
+        corridor = _Corridor(
+            {t: self.tiles[t] for t in wanted}, self.cells, self.tile_size, self.params, self.volumes
+        )
         if self.max_voxels is not None and corridor.band_voxels > self.max_voxels:
             raise TooLarge(
                 f"the corridor holds {corridor.band_voxels} band voxels, over the limit of {self.max_voxels}",
@@ -482,8 +485,9 @@ def plan_corridor(
         first = corridor_tiles(start, [goal], region_cells, tile_size, margin_tiles)
         tiles = region.grown(first)
         a = options.aircraft  # the moves of the search (and of the classic A*: the same neighbourhood)
-        deltas = build_moves(options.neighborhood, start, goal, params.cell_m, params.dz_m,
-                             a.r1_j_per_m, a.r2_j_per_m).delta
+        deltas = build_moves(
+            options.neighborhood, start, goal, params.cell_m, params.dz_m, a.r1_j_per_m, a.r2_j_per_m
+        ).delta
         # The plan's search, then (as plan() runs it) the classic A* it is compared with.
         kinds = [options] + ([classic_of(options)] if compare_classic else [])
         settled: list[tuple[np.ndarray, SearchStats]] = []
@@ -492,7 +496,7 @@ def plan_corridor(
             corridor = region.corridor(tiles)
             s, g = corridor.local(start), corridor.local(goal)
             wider: set[TileIndex] = set()
-            for kind in kinds[len(settled):]:  # a search settled on a corridor is settled on any wider one
+            for kind in kinds[len(settled) :]:  # a search settled on a corridor is settled on any wider one
                 outcome, contact = _search_once(corridor, s, g, wind, kind, deltas, deadline_at)
                 if contact:
                     wider |= contact
@@ -580,8 +584,15 @@ def plan_many_corridor(
             corridor = region.corridor(tiles)
             try:
                 goals_here = [corridor.local(g) for _, g in valid]
-                row = plan_many(corridor.terrain, corridor.local(start), goals_here,
-                                wind, options, method, partial(_widen_if_touched, corridor, every_move))
+                row = plan_many(
+                    corridor.terrain,
+                    corridor.local(start),
+                    goals_here,
+                    wind,
+                    options,
+                    method,
+                    partial(_widen_if_touched, corridor, every_move),
+                )
             except _Widen as widen:
                 tiles |= _around(widen.args[0], region_cells, tile_size, margin_tiles)
                 widenings += 1
@@ -661,8 +672,9 @@ def _checked_tile(tile: Tile, index: TileIndex, tile_size: int) -> Tile:
     """``tile`` if it is the tile asked for, with arrays of its shape; else ValueError (a bug)."""
     n = tile_size + 2
     if (tile.tx, tile.ty, tile.size) != (*index, tile_size):
-        raise ValueError(f"asked for tile {index} of {tile_size} cells, got ({tile.tx}, {tile.ty}) of "
-                         f"{tile.size}")
+        raise ValueError(
+            f"asked for tile {index} of {tile_size} cells, got ({tile.tx}, {tile.ty}) of {tile.size}"
+        )
     for name in ("heights_m", "band_lo", "band_count"):
         if np.shape(getattr(tile, name)) != (n, n):
             raise ValueError(f"tile {index}: {name} is {np.shape(getattr(tile, name))}, not ({n}, {n})")

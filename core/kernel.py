@@ -230,12 +230,23 @@ def _heap_pop(heap, size, label, col_l):
 P_CELL, P_DZ, P_LAMBDA1, P_LAMBDA2, P_H_WEIGHT, P_R1, P_R2, P_H_SPEED, P_ZERMELO_VA = range(9)
 
 
-def pack_params(*, cell_m: float, dz_m: float, lambda1: float, lambda2: float, h_weight: float,
-                r1_j_per_m: float, r2_j_per_m: float, h_speed_mps: float,
-                zermelo_airspeed_mps: float) -> np.ndarray:
+def pack_params(
+    *,
+    cell_m: float,
+    dz_m: float,
+    lambda1: float,
+    lambda2: float,
+    h_weight: float,
+    r1_j_per_m: float,
+    r2_j_per_m: float,
+    h_speed_mps: float,
+    zermelo_airspeed_mps: float,
+) -> np.ndarray:
     """The kernel's float parameters, in the order of the ``P_*`` slots."""
-    return np.array([cell_m, dz_m, lambda1, lambda2, h_weight, r1_j_per_m, r2_j_per_m, h_speed_mps,
-                     zermelo_airspeed_mps], dtype=np.float64)
+    return np.array(
+        [cell_m, dz_m, lambda1, lambda2, h_weight, r1_j_per_m, r2_j_per_m, h_speed_mps, zermelo_airspeed_mps],
+        dtype=np.float64,
+    )
 
 
 @njit(cache=True, inline="always")
@@ -256,21 +267,74 @@ def _heuristic(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
 
 
 @njit(cache=True)
-def astar(grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
-          label, columns, meta, generation, heap, max_expansions, deadline_s):
+def astar(
+    grid,
+    start,
+    goal,
+    moves,
+    wind,
+    objective,
+    heuristic,
+    strong_wind,
+    params,
+    label,
+    columns,
+    meta,
+    generation,
+    heap,
+    max_expansions,
+    deadline_s,
+):
     """Run one A* search from ``start`` to ``goal``; see :func:`search`.
 
     Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``.
     """
     status, expanded, infeasible, heap, size, peak = search(
-        grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
-        label, columns, meta, generation, heap, 0, False, -1, 0, 0, max_expansions, deadline_s)[:6]
+        grid,
+        start,
+        goal,
+        moves,
+        wind,
+        objective,
+        heuristic,
+        strong_wind,
+        params,
+        label,
+        columns,
+        meta,
+        generation,
+        heap,
+        0,
+        False,
+        -1,
+        0,
+        0,
+        max_expansions,
+        deadline_s,
+    )[:6]
     return status, expanded, infeasible, heap, peak
 
 
 @njit(cache=True)
-def _key(heuristic, objective, node, stored, gi, gj, gk, ny, nz, cell, dz, label, columns, params,
-         seg_start, seg_wind, strong_wind):
+def _key(
+    heuristic,
+    objective,
+    node,
+    stored,
+    gi,
+    gj,
+    gk,
+    ny,
+    nz,
+    cell,
+    dz,
+    label,
+    columns,
+    params,
+    seg_start,
+    seg_wind,
+    strong_wind,
+):
     """The open list's (f, second key) of flat ``node`` (stored at ``stored``) from its labels, for
     the goal ``(gi, gj, gk)``."""
     col_g, col_t, col_l = columns
@@ -292,9 +356,29 @@ def _second_key(objective, track, rx, ry, rz):
 
 
 @njit(cache=True)
-def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, params,
-           label, columns, meta, generation, heap, size, resume, carry, expanded, infeasible,
-           max_expansions, deadline_s):
+def search(
+    grid,
+    start,
+    goal,
+    moves,
+    wind,
+    objective,
+    heuristic,
+    strong_wind,
+    params,
+    label,
+    columns,
+    meta,
+    generation,
+    heap,
+    size,
+    resume,
+    carry,
+    expanded,
+    infeasible,
+    max_expansions,
+    deadline_s,
+):
     """Run an A* search on a banded voxel grid, or go on with one toward another goal.
 
     A new search passes ``resume=False``.  To go on toward a new ``goal`` with
@@ -383,8 +467,25 @@ def search(grid, start, goal, moves, wind, objective, heuristic, strong_wind, pa
             at = _stored(band, nz, node)
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
-            f, second = _key(heuristic, objective, node, at, gi, gj, gk, ny, nz, cell, dz, label, columns,
-                             params, seg_start, seg_wind, strong_wind)
+            f, second = _key(
+                heuristic,
+                objective,
+                node,
+                at,
+                gi,
+                gj,
+                gk,
+                ny,
+                nz,
+                cell,
+                dz,
+                label,
+                columns,
+                params,
+                seg_start,
+                seg_wind,
+                strong_wind,
+            )
             heap[kept, 0] = _snap(f, f_grid)
             heap[kept, 1] = _snap(second, s_grid)
             heap[kept, 2] = node

@@ -197,7 +197,9 @@ def _to_local(geom, crs: str, georef: Georeference | None, i: int):
         raise InvalidRequest(
             f"volume {i}'s boundary is {geom.length:.3g} degrees long; at most "
             f"{MAX_LONLAT_PIECES * LONLAT_PIECE_DEG:g} degrees are allowed (clip it to the terrain)",
-            field="nofly", limit=MAX_LONLAT_PIECES)
+            field="nofly",
+            limit=MAX_LONLAT_PIECES,
+        )
     return shapely.transform(shapely.segmentize(geom, LONLAT_PIECE_DEG), project)
 
 

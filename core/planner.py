@@ -370,12 +370,24 @@ def prepare_search(
     objective = {"weighted": kernel.OBJ_WEIGHTED, "time": kernel.OBJ_TIME, "distance": kernel.OBJ_DISTANCE}[
         options.objective
     ]
-    params = kernel.pack_params(cell_m=p.cell_m, dz_m=p.dz_m, lambda1=options.lambda1,
-                                lambda2=options.lambda2, h_weight=h_weight, r1_j_per_m=a.r1_j_per_m,
-                                r2_j_per_m=a.r2_j_per_m, h_speed_mps=h_speed,
-                                zermelo_airspeed_mps=zermelo_va)
-    kernel_moves = (np.ascontiguousarray(moves.delta[:, 0]), np.ascontiguousarray(moves.delta[:, 1]),
-                    np.ascontiguousarray(moves.delta[:, 2]), moves.length_m, moves.energy_j)
+    params = kernel.pack_params(
+        cell_m=p.cell_m,
+        dz_m=p.dz_m,
+        lambda1=options.lambda1,
+        lambda2=options.lambda2,
+        h_weight=h_weight,
+        r1_j_per_m=a.r1_j_per_m,
+        r2_j_per_m=a.r2_j_per_m,
+        h_speed_mps=h_speed,
+        zermelo_airspeed_mps=zermelo_va,
+    )
+    kernel_moves = (
+        np.ascontiguousarray(moves.delta[:, 0]),
+        np.ascontiguousarray(moves.delta[:, 1]),
+        np.ascontiguousarray(moves.delta[:, 2]),
+        moves.length_m,
+        moves.energy_j,
+    )
     return PreparedSearch(
         terrain=terrain,
         options=options,
@@ -445,10 +457,22 @@ def search_path(
     began = time.perf_counter()
     deadline = prep.deadline(began) if deadline_at is None else deadline_at
     status, expanded, infeasible, ws.heap, peak = kernel.astar(
-        ws.grid, prep.flat(start), flat_goal, prep.kernel_moves, prep.wind_tables,
-        prep.objective, prep.h_kind, prep.strong_wind, prep.params,
-        *ws.labels(prep.objective), ws.meta, ws.next_generation(), ws.heap, prep.max_expansions,
-        deadline)
+        ws.grid,
+        prep.flat(start),
+        flat_goal,
+        prep.kernel_moves,
+        prep.wind_tables,
+        prep.objective,
+        prep.h_kind,
+        prep.strong_wind,
+        prep.params,
+        *ws.labels(prep.objective),
+        ws.meta,
+        ws.next_generation(),
+        ws.heap,
+        prep.max_expansions,
+        deadline,
+    )
     elapsed_ms = (time.perf_counter() - began) * 1000.0
     if status != kernel.FOUND:
         prep.raise_for(status, expanded, infeasible, elapsed_ms)

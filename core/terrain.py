@@ -231,8 +231,11 @@ class VoxelTerrain(Terrain):
         """``(c*nz, 0, nz)`` per column ``c``."""
         nx, ny, nz = self.shape
         columns = nx * ny
-        return (np.arange(columns, dtype=np.int64) * nz, np.zeros(columns, dtype=np.int32),
-                np.full(columns, nz, dtype=np.int32))
+        return (
+            np.arange(columns, dtype=np.int64) * nz,
+            np.zeros(columns, dtype=np.int32),
+            np.full(columns, nz, dtype=np.int32),
+        )
 
     def stored_free(self) -> np.ndarray:
         """The mask itself, flattened (a view)."""
@@ -294,10 +297,13 @@ class BandedTerrain(Terrain):
         if self.nz != self.params.nz:
             raise InvalidTerrain(
                 f"nz = {self.nz} levels, and the parameters' ceiling z_max_m={self.params.z_max_m:g} m "
-                f"gives {self.params.nz}", field="nz"
+                f"gives {self.params.nz}",
+                field="nz",
             )
-        if np.any(self.band_count < 0) or np.any((self.band_count > 0) & (
-                (self.band_lo < 0) | (self.band_lo.astype(np.int64) + self.band_count > self.nz))):
+        if np.any(self.band_count < 0) or np.any(
+            (self.band_count > 0)
+            & ((self.band_lo < 0) | (self.band_lo.astype(np.int64) + self.band_count > self.nz))
+        ):
             raise InvalidTerrain(f"a column's band reaches outside the levels [0, {self.nz})")
         counts = self.band_count.reshape(-1).astype(np.int64)
         # base[c]: where column c's band starts among the stored voxels.
@@ -407,8 +413,10 @@ def as_height_field(heights_m: object) -> np.ndarray:
     if np.isnan(h).all():
         raise InvalidTerrain("heights_m has no valid height: every cell is nodata")
     if np.nanmax(np.abs(h)) > MAX_ABS_HEIGHT_M:
-        raise InvalidTerrain(f"heights_m has a height beyond +-{MAX_ABS_HEIGHT_M:g} m: not a terrain "
-                             "in metres", limit=MAX_ABS_HEIGHT_M)
+        raise InvalidTerrain(
+            f"heights_m has a height beyond +-{MAX_ABS_HEIGHT_M:g} m: not a terrain in metres",
+            limit=MAX_ABS_HEIGHT_M,
+        )
     return h
 
 

@@ -206,8 +206,10 @@ def estimate_wind_ned(
     fastest = float(max(np.abs(gps).max(initial=0.0), np.abs(body).max(initial=0.0)))
     if fastest > MAX_TELEMETRY_SPEED_MPS:
         # Beyond any aircraft, and large enough to overflow the estimate.
-        raise InvalidWind(f"a telemetry velocity component of {fastest:.3g} m/s is beyond "
-                          f"{MAX_TELEMETRY_SPEED_MPS:g} m/s", limit=MAX_TELEMETRY_SPEED_MPS)
+        raise InvalidWind(
+            f"a telemetry velocity component of {fastest:.3g} m/s is beyond {MAX_TELEMETRY_SPEED_MPS:g} m/s",
+            limit=MAX_TELEMETRY_SPEED_MPS,
+        )
     # Eq. 3: the air-relative velocity in NED is T^T times the body-frame one, for every sample at once.
     air_ned = np.einsum("nji,nj->ni", direction_cosine_matrix(att[:, 0], att[:, 1], att[:, 2]), body)
     return gps - air_ned
@@ -231,8 +233,9 @@ def mean_wind_series(times_s: np.ndarray, wind_mps: np.ndarray, bin_s: float) ->
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is caught just below
         position = np.floor((t - t.min()) / bin_s)
     if not np.isfinite(position).all() or position.max() >= MAX_SEGMENTS:
-        raise InvalidWind(f"the telemetry spans more than {MAX_SEGMENTS} bins of {bin_s:g} s",
-                          limit=MAX_SEGMENTS)
+        raise InvalidWind(
+            f"the telemetry spans more than {MAX_SEGMENTS} bins of {bin_s:g} s", limit=MAX_SEGMENTS
+        )
     # One pass over the samples (a bin's mean from per-bin sums), not one mask of all of them per bin.
     bins, slot = np.unique(position.astype(np.int64), return_inverse=True)
     count = np.bincount(slot, minlength=len(bins)).astype(np.float64)

@@ -93,8 +93,7 @@ class NoFlyVolume(_Model):
     """
 
     model_config = ConfigDict(
-        strict=True,
-        extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [NOFLY_EXAMPLE]}
+        strict=True, extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [NOFLY_EXAMPLE]}
     )
 
     geometry: PolygonGeometry
@@ -477,7 +476,9 @@ class PlanRequest(PlanFields, _Transit):  # this base order puts terrain_id, sta
 
     model_config = ConfigDict(
         strict=True,
-        extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]}
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={"examples": [PAPER_FIXED, PAPER_VARIABLE]},
     )
 
 

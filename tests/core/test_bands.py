@@ -49,8 +49,9 @@ def banded_from_dense(terrain, holes: bool = False) -> BandedTerrain:
     if not holes:
         assert band_free.all(), "a column's free levels are not contiguous"
         band_free = None
-    return BandedTerrain(terrain.heights_m, terrain.params, lo.astype(np.int32), count.astype(np.int32),
-                         nz, band_free)
+    return BandedTerrain(
+        terrain.heights_m, terrain.params, lo.astype(np.int32), count.astype(np.int32), nz, band_free
+    )
 
 
 @st.composite
@@ -134,7 +135,11 @@ def assert_same_plan(a, b):
     assert (a.start, a.goal, a.objective, a.options) == (b.start, b.goal, b.objective, b.options)
     assert a.classic == b.classic
     assert (a.search.expanded, a.search.heap_peak, a.search.neighborhood, a.search.main_axis) == (
-        b.search.expanded, b.search.heap_peak, b.search.neighborhood, b.search.main_axis)
+        b.search.expanded,
+        b.search.heap_peak,
+        b.search.neighborhood,
+        b.search.main_axis,
+    )
 
 
 @settings(
@@ -150,8 +155,9 @@ def test_banded_plans_are_the_dense_plans(case, samples, options):
     assert all(banded.is_free(tuple(v)) == dense.is_free(tuple(v)) for v in np.ndindex(dense.shape))
     for start in points[:2]:
         for goal in points:
-            assert_same_plan(_outcome(dense, start, goal, wind, options),
-                             _outcome(banded, start, goal, wind, options))
+            assert_same_plan(
+                _outcome(dense, start, goal, wind, options), _outcome(banded, start, goal, wind, options)
+            )
 
 
 @settings(
@@ -186,18 +192,32 @@ def test_banded_plans_against_the_oracle(case, samples, neighborhood, lam1):
         free[v] = banded.is_free(v)
     start, goal = points[0], points[1]
     for objective, wind_samples in (("time", samples), ("weighted", samples[:1])):
-        options = PlanOptions(objective=objective, neighborhood=neighborhood, lambda1=lam1,
-                              lambda2=1.0 - lam1, heuristic="admissible")
-        expected = oracle.dijkstra(free, start, goal, objective=objective, samples=wind_samples,
-                                   neighborhood=neighborhood, lam1=lam1, lam2=1.0 - lam1)
+        options = PlanOptions(
+            objective=objective,
+            neighborhood=neighborhood,
+            lambda1=lam1,
+            lambda2=1.0 - lam1,
+            heuristic="admissible",
+        )
+        expected = oracle.dijkstra(
+            free,
+            start,
+            goal,
+            objective=objective,
+            samples=wind_samples,
+            neighborhood=neighborhood,
+            lam1=lam1,
+            lam2=1.0 - lam1,
+        )
         got = _outcome(banded, start, goal, WindSeries.from_samples(wind_samples), options)
         if expected is None:
             assert isinstance(got, PlanningError)
             continue
         assert not isinstance(got, PlanningError), "no path on the bands where the oracle found one"
         assert all(free[tuple(v)] for v in got.voxels)
-        cost = oracle.path_cost(got.voxels, objective=objective, samples=wind_samples, lam1=lam1,
-                                lam2=1.0 - lam1)
+        cost = oracle.path_cost(
+            got.voxels, objective=objective, samples=wind_samples, lam1=lam1, lam2=1.0 - lam1
+        )
         assert cost == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
@@ -221,8 +241,10 @@ def test_the_workspace_holds_band_voxels_only():
     start = (3, 3, int(banded.band_lo[3, 3]) + 2)
     goal = (nx - 4, ny - 4, int(banded.band_lo[nx - 4, ny - 4]) + 2)
     dense = voxelise(heights, params)
-    assert_same_plan(_outcome(dense, start, goal, None, PlanOptions(objective="time")),
-                     _outcome(banded, start, goal, None, PlanOptions(objective="time")))
+    assert_same_plan(
+        _outcome(dense, start, goal, None, PlanOptions(objective="time")),
+        _outcome(banded, start, goal, None, PlanOptions(objective="time")),
+    )
 
 
 def test_a_dense_terrain_needs_no_band_table():
@@ -238,8 +260,13 @@ def test_a_dense_terrain_needs_no_band_table():
 def volume(corners, floor_m, ceiling_m, ref):
     """A no-fly volume over a polygon in local metres."""
     ring = [list(c) for c in corners] + [list(corners[0])]
-    return {"geometry": {"type": "Polygon", "coordinates": [ring]}, "crs": "local", "floor_m": floor_m,
-            "ceiling_m": ceiling_m, "ref": ref}
+    return {
+        "geometry": {"type": "Polygon", "coordinates": [ring]},
+        "crs": "local",
+        "floor_m": floor_m,
+        "ceiling_m": ceiling_m,
+        "ref": ref,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -275,13 +302,17 @@ def test_no_fly_volumes_on_bands_block_what_the_dense_mask_blocks(hills):
     banded = voxelise_banded(heights, params, band_free)
     assert banded.free_voxels == dense.free_voxels < voxelise(heights, params).free_voxels
     assert all(banded.is_free(v) == dense.is_free(v) for v in np.ndindex(dense.shape))
-    blocked = next(v for v in np.ndindex(dense.shape)
-                   if not banded.is_free(v) and lo[v[:2]] <= v[2] < lo[v[:2]] + count[v[:2]])
+    blocked = next(
+        v
+        for v in np.ndindex(dense.shape)
+        if not banded.is_free(v) and lo[v[:2]] <= v[2] < lo[v[:2]] + count[v[:2]]
+    )
     assert "no-fly" in banded.blocking_reason(blocked)
     start, goal = (2, 12, int(lo[2, 12]) + 1), (27, 12, int(lo[27, 12]) + 1)
     for options in (PlanOptions(), PlanOptions(objective="time", neighborhood="full26")):
-        assert_same_plan(_outcome(dense, start, goal, None, options),
-                         _outcome(banded, start, goal, None, options))
+        assert_same_plan(
+            _outcome(dense, start, goal, None, options), _outcome(banded, start, goal, None, options)
+        )
 
 
 def test_the_terrain_interface_on_bands(hills):
@@ -302,8 +333,10 @@ def test_the_terrain_interface_on_bands(hills):
         assert banded.blocking_reason(index) == dense.blocking_reason(index)
     assert banded.blocking_reason((7, 4, 30), named=(107, 204, 30)).startswith("voxel [107,204,30]")
     p = plan(banded, (2, 2, int(banded.band_lo[2, 2])), (27, 20, int(banded.band_lo[27, 20])))
-    assert path_metrics(banded, p.voxels, WindSeries.constant(), PlanOptions().aircraft,
-                        "wind_triangle")[0] == p.metrics
+    assert (
+        path_metrics(banded, p.voxels, WindSeries.constant(), PlanOptions().aircraft, "wind_triangle")[0]
+        == p.metrics
+    )
 
 
 @pytest.mark.parametrize(

@@ -59,8 +59,9 @@ class Region:
         return Tile(tx, ty, t, self._h[window].copy(), self._lo[window].copy(), self._count[window].copy())
 
     def plan(self, start, goal, wind, options, **kwargs):
-        return plan_corridor(self.tile, self.cells, self.size, self.params, start, goal, wind, options,
-                             **kwargs)
+        return plan_corridor(
+            self.tile, self.cells, self.size, self.params, start, goal, wind, options, **kwargs
+        )
 
 
 def _both(region: Region, start, goal, wind, options, volumes=None, **kwargs):
@@ -69,8 +70,15 @@ def _both(region: Region, start, goal, wind, options, volumes=None, **kwargs):
     whole = voxelise(region.heights, region.params, extra_blocked=extra)
     classic = kwargs.get("compare_classic", False)
     try:
-        expected = plan(whole, start, goal, wind, options, compare_classic=classic,
-                        keep_all_voxels=kwargs.get("keep_all_voxels", False))
+        expected = plan(
+            whole,
+            start,
+            goal,
+            wind,
+            options,
+            compare_classic=classic,
+            keep_all_voxels=kwargs.get("keep_all_voxels", False),
+        )
     except PlanningError as exc:
         expected = exc
     try:
@@ -83,17 +91,27 @@ def _both(region: Region, start, goal, wind, options, volumes=None, **kwargs):
 @st.composite
 def regions(draw):
     nx, ny = draw(st.integers(6, 34)), draw(st.integers(6, 34))
-    heights = hilly_heights(nx, ny, draw(st.sampled_from([60.0, 150.0, 300.0])),
-                            hills=draw(st.integers(1, 8)), seed=draw(st.integers(0, 10_000)))
+    heights = hilly_heights(
+        nx,
+        ny,
+        draw(st.sampled_from([60.0, 150.0, 300.0])),
+        hills=draw(st.integers(1, 8)),
+        seed=draw(st.integers(0, 10_000)),
+    )
     heights = np.round(heights, 1)
     if draw(st.booleans()):
-        heights[np.asarray(draw(st.lists(st.booleans(), min_size=nx * ny, max_size=nx * ny))).reshape(
-            ny, nx) & (np.arange(nx * ny).reshape(ny, nx) % 7 == 0)] = np.nan
+        heights[
+            np.asarray(draw(st.lists(st.booleans(), min_size=nx * ny, max_size=nx * ny))).reshape(ny, nx)
+            & (np.arange(nx * ny).reshape(ny, nx) % 7 == 0)
+        ] = np.nan
     assume(not np.isnan(heights).all())
     agl = draw(st.sampled_from([30.0, 50.0, 80.0]))
-    params = VoxelParams(z_max_m=10.0 * math.ceil((np.nanmax(heights) + agl + 10.0) / 10.0),
-                         clearance_m=draw(st.sampled_from([0.0, 10.0])),
-                         side_rule=draw(st.sampled_from(["paper", "max8"])), max_agl_m=agl)
+    params = VoxelParams(
+        z_max_m=10.0 * math.ceil((np.nanmax(heights) + agl + 10.0) / 10.0),
+        clearance_m=draw(st.sampled_from([0.0, 10.0])),
+        side_rule=draw(st.sampled_from(["paper", "max8"])),
+        max_agl_m=agl,
+    )
     region = Region(heights, params, draw(st.sampled_from([4, 5, 8])))
     try:
         free = np.argwhere(voxelise(heights, params).free)
@@ -107,12 +125,24 @@ def regions(draw):
 @settings(
     max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
-@given(case=regions(), samples=winds(), options=options_any, margin=st.sampled_from([0, 1]),
-       classic=st.booleans())
+@given(
+    case=regions(),
+    samples=winds(),
+    options=options_any,
+    margin=st.sampled_from([0, 1]),
+    classic=st.booleans(),
+)
 def test_corridor_plans_are_the_whole_region_s(case, samples, options, margin, classic):
     region, start, goal = case
-    expected, got, stats = _both(region, start, goal, WindSeries.from_samples(samples), options,
-                                 margin_tiles=margin, compare_classic=classic)
+    expected, got, stats = _both(
+        region,
+        start,
+        goal,
+        WindSeries.from_samples(samples),
+        options,
+        margin_tiles=margin,
+        compare_classic=classic,
+    )
     assert_same_plan(expected, got)
     event("error" if stats is None else f"widenings: {min(stats.widenings, 2)}")
     if stats is not None:
@@ -146,10 +176,15 @@ def test_corridor_rows_are_the_whole_region_s(case, samples, options, method):
     region, start, goals = case
     wind = WindSeries.from_samples(samples)
     expected = plan_many(voxelise(region.heights, region.params), start, goals, wind, options, method)
-    got, stats = plan_many_corridor(region.tile, region.cells, region.size, region.params, start, goals,
-                                    wind, options, method=method)
+    got, stats = plan_many_corridor(
+        region.tile, region.cells, region.size, region.params, start, goals, wind, options, method=method
+    )
     assert (got.metrics, got.method, got.searches, got.expanded) == (
-        expected.metrics, expected.method, expected.searches, expected.expanded)
+        expected.metrics,
+        expected.method,
+        expected.searches,
+        expected.expanded,
+    )
     for a, b in zip(expected.errors, got.errors, strict=True):
         assert (a is None) == (b is None)
         if a is not None:
@@ -164,8 +199,9 @@ def test_a_row_widens_for_the_goals_behind_the_wall():
     whole = voxelise(region.heights, region.params)
     for options in (PlanOptions(objective="time"), PlanOptions(neighborhood="full26")):
         expected = plan_many(whole, start, goals, None, options)
-        got, stats = plan_many_corridor(region.tile, region.cells, region.size, region.params, start,
-                                        goals, None, options)
+        got, stats = plan_many_corridor(
+            region.tile, region.cells, region.size, region.params, start, goals, None, options
+        )
         assert got.metrics == expected.metrics and all(m is not None for m in got.metrics)
         assert (got.searches, got.expanded) == (expected.searches, expected.expanded)
         assert stats.widenings > 0
@@ -183,8 +219,12 @@ def wall_region(gap_at: int | None, nx: int = 48, ny: int = 40) -> Region:
 
 @pytest.mark.parametrize(
     "options",
-    [PlanOptions(), PlanOptions(objective="time"), PlanOptions(objective="distance", neighborhood="full26"),
-     PlanOptions(lambda1=0.5, lambda2=0.5, heuristic="admissible", wind_cost="energy_scaled")],
+    [
+        PlanOptions(),
+        PlanOptions(objective="time"),
+        PlanOptions(objective="distance", neighborhood="full26"),
+        PlanOptions(lambda1=0.5, lambda2=0.5, heuristic="admissible", wind_cost="energy_scaled"),
+    ],
     ids=["classic", "time", "distance-full26", "admissible"],
 )
 def test_a_detour_outside_the_first_corridor_widens_it(options):
@@ -223,8 +263,15 @@ def test_no_fly_volumes_across_tile_edges():
     lo, _ = column_bands(heights, region.params)
     start, goal = (2, 4, int(lo[2, 4]) + 2), (37, 30, int(lo[37, 30]) + 3)
     for options in (PlanOptions(), PlanOptions(objective="time", neighborhood="full26")):
-        expected, got, stats = _both(region, start, goal, WindSeries.constant((1.0, 0.5, 0.0)), options,
-                                     volumes=volumes, keep_all_voxels=True)
+        expected, got, stats = _both(
+            region,
+            start,
+            goal,
+            WindSeries.constant((1.0, 0.5, 0.0)),
+            options,
+            volumes=volumes,
+            keep_all_voxels=True,
+        )
         assert not isinstance(expected, PlanningError)
         assert_same_plan(expected, got)
         free_plan, _, _ = _both(region, start, goal, WindSeries.constant((1.0, 0.5, 0.0)), options)
@@ -250,9 +297,13 @@ def test_the_corridor_workspace_is_sized_by_its_bands():
 def test_endpoint_errors_are_plan_s_with_region_indices():
     region = wall_region(gap_at=10)
     ok = (4, 6, 5)
-    for start, goal, error in [((4, 60, 5), ok, OutOfBounds), (ok, (4, 6, 40), OutOfBounds),
-                               ((20, 6, 5), ok, StartBlocked), (ok, (45, 30, 0), GoalBlocked),
-                               (ok, (45, 30, 19), GoalBlocked)]:
+    for start, goal, error in [
+        ((4, 60, 5), ok, OutOfBounds),
+        (ok, (4, 6, 40), OutOfBounds),
+        ((20, 6, 5), ok, StartBlocked),
+        (ok, (45, 30, 0), GoalBlocked),
+        (ok, (45, 30, 19), GoalBlocked),
+    ]:
         expected, got, _ = _both(region, start, goal, None, PlanOptions())
         assert isinstance(expected, error)
         assert_same_plan(expected, got)

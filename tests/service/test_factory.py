@@ -15,8 +15,13 @@ from service.settings import Settings
 def test_import_builds_no_app():
     # In a fresh interpreter with settings that would not even validate: importing must not read them.
     code = "import service.main as m; assert m._app is None; print('ok')"
-    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "DOWNWIND_WORKERS": "0"},
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, "DOWNWIND_WORKERS": "0"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
