@@ -207,7 +207,7 @@ class _Corridor:
             self.free_e = np.ones(int(counts.sum()), dtype=np.uint8)
         own_voxel = np.repeat(inside_e.reshape(-1), counts)
         self.band_voxels = int(np.count_nonzero(own_voxel))
-        self._terrain_args = (
+        self._terrain_args: tuple[np.ndarray, VoxelParams, np.ndarray, np.ndarray, int, np.ndarray] | None = (
             np.where(inside_e, heights_e.T, np.nan)[1:-1, 1:-1].T,
             params,
             lo_e[1:-1, 1:-1],
@@ -217,8 +217,8 @@ class _Corridor:
         )
         # The box a dense grid would need: every column from the corridor's lowest free level to its
         # highest (the valley floor's band to the highest ground's ceiling).
-        own = inside_e & (count_e > 0)
-        levels = int((lo_e + count_e)[own].max() - lo_e[own].min()) if own.any() else 0
+        owned = inside_e & (count_e > 0)
+        levels = int((lo_e + count_e)[owned].max() - lo_e[owned].min()) if owned.any() else 0
         self.box_voxels = w * h * levels
         self._terrain: BandedTerrain | None = None
 
@@ -226,8 +226,12 @@ class _Corridor:
     def terrain(self) -> BandedTerrain:
         """The corridor as a banded terrain (made on first use)."""
         if self._terrain is None:
+            if self._terrain_args is None:
+                raise RuntimeError(
+                    "the corridor's terrain arguments were released before its terrain was made"
+                )
             self._terrain = BandedTerrain(*self._terrain_args)
-            self._terrain_args = ()
+            self._terrain_args = None
         return self._terrain
 
     def local(self, index: Index) -> Index:

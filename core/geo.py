@@ -516,7 +516,8 @@ class PlanningGrid:
 
         tr = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
         # densify so the lon/lat box of a projected box is not cut at its corners
-        return tuple(float(v) for v in tr.transform_bounds(*self.bounds, densify_pts=21))
+        west, south, east, north = tr.transform_bounds(*self.bounds, densify_pts=21)
+        return float(west), float(south), float(east), float(north)
 
     @property
     def georeference(self) -> Georeference:
@@ -677,7 +678,11 @@ def planning_grid(
         # in unit; its UTM zone is a metric frame for it.
         non_metric = factor is None or abs(factor - 1.0) > 1e-9
 
-    if is_geographic or non_metric:
+    out_crs: CRS | None
+    out_wkt: str | None
+    epsg: int | None
+    # Both flags imply a source CRS; the first test says so to the type checker.
+    if src_crs is not None and (is_geographic or non_metric):
         from pyproj import Transformer
 
         cx, cy = 0.5 * (west + east), 0.5 * (south + north)

@@ -146,7 +146,8 @@ HEAP_COLUMNS_BANDED = 4
 
 
 @njit(cache=True, inline="always")
-def _entry_less(heap, a, b, label, col_l) -> bool:
+def _entry_less(heap, a, b, label, col_l) -> bool | np.bool_:
+    # (np.bool_: numpy scalars compare to one when the function runs uncompiled.)
     # Rows are (f, second key, node[, stored index]), compared lexicographically
     # on the first three; f and the second key were rounded to the search's
     # grid when pushed (KEY_GRID_BITS).  Between otherwise equal entries the

@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import SupportsInt, cast
 
 import numpy as np
 
@@ -128,7 +129,8 @@ class _Row:
             voxels, stats = search_path(terrain, start, goal, wind, options)
         except PlanningError as exc:
             self.errors[n] = exc
-            self.expanded += int(exc.figures.get("expanded", 0) or 0)
+            # A search error's "expanded" figure is an int where it is raised (core.planner).
+            self.expanded += int(cast(SupportsInt, exc.figures.get("expanded", 0) or 0))
             self.search_ended()
             return
         self.search_ended()

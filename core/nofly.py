@@ -300,7 +300,8 @@ def volume_cover(
     if not parts:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, empty, empty
-    return tuple(np.concatenate(a).astype(np.int64) for a in zip(*parts, strict=True))
+    ci, cj, k_from, k_to = (np.concatenate(a).astype(np.int64) for a in zip(*parts, strict=True))
+    return ci, cj, k_from, k_to
 
 
 def nofly_mask(

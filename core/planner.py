@@ -247,7 +247,8 @@ def _waypoints(
     model = FLIGHT_MODELS[flight_model]
     out = []
     for n in keep:
-        index = tuple(int(v) for v in voxels[n])
+        i, j, k = (int(v) for v in voxels[n])
+        index = (i, j, k)
         w = seg_wind[segment_at(seg_start, arrival[n])]
         speed = None
         if n + 1 < len(voxels):

@@ -324,15 +324,21 @@ class BandedTerrain(Terrain):
         nx, ny = self.band_lo.shape
         return int(nx), int(ny), self.nz
 
+    def _band_mask(self) -> np.ndarray:
+        """``band_free``, which ``__post_init__`` always fills in (all free when not given)."""
+        if self.band_free is None:
+            raise InvalidTerrain("band_free is unset: a BandedTerrain's __post_init__ did not run")
+        return self.band_free
+
     @property
     def stored_voxels(self) -> int:
         """How many voxels the bands hold."""
-        return int(self.band_free.size)
+        return int(self._band_mask().size)
 
     @property
     def free_voxels(self) -> int:
         """How many voxels are free."""
-        return int(np.count_nonzero(self.band_free))
+        return int(np.count_nonzero(self._band_mask()))
 
     def stored_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(base, lo, count)`` per column."""
@@ -340,7 +346,7 @@ class BandedTerrain(Terrain):
 
     def stored_free(self) -> np.ndarray:
         """The band mask."""
-        return self.band_free
+        return self._band_mask()
 
     def _stored_at(self, index: tuple[int, int, int]) -> int:
         """The stored index of a voxel of the box, or -1 outside its column's band."""
@@ -353,7 +359,7 @@ class BandedTerrain(Terrain):
     def is_free(self, index: tuple[int, int, int]) -> bool:
         """Whether the UAV may occupy voxel ``index``."""
         at = self._stored_at(index)
-        return at >= 0 and bool(self.band_free[at])
+        return at >= 0 and bool(self._band_mask()[at])
 
     def _in_nofly(self, index: tuple[int, int, int]) -> bool:
         return self._stored_at(index) >= 0 and not self.is_free(index)
@@ -363,7 +369,7 @@ def _neighbour_or_self(h: np.ndarray, axis: int, shift: int) -> np.ndarray:
     """Height of the neighbour ``shift`` cells along ``axis``; the cell itself
     where that neighbour is off the grid or nodata (model.md, Eq. 1)."""
     shifted = np.roll(h, shift, axis=axis)
-    edge = [slice(None)] * h.ndim
+    edge: list[slice | int] = [slice(None)] * h.ndim
     edge[axis] = 0 if shift > 0 else -1
     shifted[tuple(edge)] = h[tuple(edge)]
     return np.where(np.isnan(shifted), h, shifted)
@@ -511,7 +517,7 @@ def voxelise(
             raise InvalidTerrain(f"no-fly mask has shape {extra_blocked.shape}, expected {free.shape}")
         free &= ~extra_blocked
     free = np.ascontiguousarray(free, dtype=np.uint8)
-    _require_free(free.any(), h, params)
+    _require_free(bool(free.any()), h, params)
     return VoxelTerrain(heights_m=h, params=params, free=free)
 
 

@@ -239,7 +239,9 @@ def mean_wind_series(times_s: np.ndarray, wind_mps: np.ndarray, bin_s: float) ->
     # One pass over the samples (a bin's mean from per-bin sums), not one mask of all of them per bin.
     bins, slot = np.unique(position.astype(np.int64), return_inverse=True)
     count = np.bincount(slot, minlength=len(bins)).astype(np.float64)
-    means = np.stack([np.bincount(slot, weights=w[:, c], minlength=len(bins)) for c in range(3)], axis=1)
-    means /= count[:, None]
-    samples = [(float(b * bin_s), tuple(float(v) for v in m)) for b, m in zip(bins, means, strict=True)]
+    sums = np.stack([np.bincount(slot, weights=w[:, c], minlength=len(bins)) for c in range(3)], axis=1)
+    means = sums / count[:, None]
+    samples = [
+        (float(b * bin_s), (float(m[0]), float(m[1]), float(m[2]))) for b, m in zip(bins, means, strict=True)
+    ]
     return WindSeries.from_samples(samples, "step")

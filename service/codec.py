@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import struct
 import zlib
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,7 @@ class CorruptValue(ValueError):
     """A stored value that does not parse (truncated, foreign or of another version)."""
 
 
-def encode(kind: int, meta: dict[str, Any], arrays: list[np.ndarray] = ()) -> bytes:
+def encode(kind: int, meta: dict[str, Any], arrays: Sequence[np.ndarray] = ()) -> bytes:
     """Pack ``meta`` (JSON-able) and ``arrays`` (float64, uint8 or int64) into bytes."""
     meta_bytes = json.dumps(meta, separators=(",", ":"), allow_nan=False).encode()
     parts = [_HEAD.pack(MAGIC, VERSION, kind, len(meta_bytes), len(arrays))]

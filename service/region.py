@@ -17,7 +17,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, SupportsInt, cast
 
 import numpy as np
 import redis
@@ -361,7 +361,9 @@ class RegionRuntime(Planner):
         """The corridor limit's error, saying how long a transit the region allows: a corridor's band
         voxels grow about linearly with the transit's length."""
         length_m = max(math.dist(start[:2], g[:2]) for g in goals) * self.params.cell_m
-        limit, actual = int(exc.figures["limit"]), int(exc.figures["actual"])
+        # TooLarge's limit and actual are counts of voxels (core.corridor).
+        limit = int(cast(SupportsInt, exc.figures["limit"]))
+        actual = int(cast(SupportsInt, exc.figures["actual"]))
         tile_m = self.config.tile_cells * self.params.cell_m
         allowed_km = max(length_m * limit / max(actual, 1), tile_m) / 1000
         return TooLarge(

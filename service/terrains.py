@@ -16,6 +16,7 @@ import logging
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from multiprocessing import shared_memory
+from typing import SupportsInt, cast
 
 import numpy as np
 
@@ -323,9 +324,10 @@ class TerrainService:
             bytes_over = exc.figures.get("unit") == "bytes"
             raise too_large(
                 "this DEM has" if bytes_over else "this DEM's grid has",
-                int(exc.figures["actual"]),
+                # read_dem's TooLarge figures are counts of bytes or cells.
+                int(cast(SupportsInt, exc.figures["actual"])),
                 "bytes" if bytes_over else "cells",
-                int(exc.figures["limit"]),
+                int(cast(SupportsInt, exc.figures["limit"])),
                 "DOWNWIND_MAX_UPLOAD_BYTES" if bytes_over else cells_setting,
             ) from exc
         params = replace(params, cell_m=grid.cell_m)

@@ -106,7 +106,7 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
             items = [(0.0, seq)]
         else:
             items = seq
-    samples = []
+    samples: list[dict[str, Any]] = []
     for item in items:
         if isinstance(item, Mapping) and "vector_mps" not in item:
             samples.append(

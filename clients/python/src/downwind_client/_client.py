@@ -83,7 +83,7 @@ class _JobWatch:
         """``(finished, seconds to wait)`` after one poll; raises when the job failed, was
         cancelled, or the deadline passed."""
         state = str(job.get("state"))
-        progress = job.get("progress") or {}
+        progress: Mapping[str, Any] = job.get("progress") or {}
         now = (int(progress.get("done") or 0), int(progress.get("total") or 0), state)
         if on_progress is not None and now != self.seen:
             on_progress(*now)

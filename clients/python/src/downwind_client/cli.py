@@ -453,17 +453,17 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
+def _lonlat_point(lonlat: list[float], args: argparse.Namespace) -> dict[str, Any]:
+    """``--from``/``--to`` (``[lon, lat]``, as :func:`_bodies.parse_lonlat` returns it) at ``--alt``."""
+    lon, lat = lonlat
+    return _bodies.lonlat_point(lon, lat, args.alt, args.alt_ref)
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     if args.batch is not None:
         return _cmd_plan_batch(args)
-    start = (
-        args.start
-        if args.from_lonlat is None
-        else _bodies.lonlat_point(*args.from_lonlat, args.alt, args.alt_ref)
-    )
-    goal = (
-        args.goal if args.to_lonlat is None else _bodies.lonlat_point(*args.to_lonlat, args.alt, args.alt_ref)
-    )
+    start = args.start if args.from_lonlat is None else _lonlat_point(args.from_lonlat, args)
+    goal = args.goal if args.to_lonlat is None else _lonlat_point(args.to_lonlat, args)
     if start is None or goal is None:
         print(
             "downwind plan: give the start (--start I,J,K or --from LON,LAT) and the goal (--goal I,J,K or "
@@ -575,7 +575,7 @@ class _Usage(Exception):
     """A bad command line or input file: exit 2, nothing sent."""
 
 
-def _wait(dw: Client, job: Job, args: argparse.Namespace, label: str) -> Any:
+def _wait(dw: Client, job: Mapping[str, Any], args: argparse.Namespace, label: str) -> Any:
     """Poll an async job to its end, with a progress bar fed by ``wait_for_job``; Ctrl-C cancels it."""
     if "job_id" not in job:  # a service that answered at once
         return job
