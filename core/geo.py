@@ -20,7 +20,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -38,6 +38,7 @@ __all__ = [
     "NotGeoreferenced",
     "PlanningGrid",
     "RESAMPLING_METHODS",
+    "ResamplingMethod",
     "TooLarge",
     "gdal_errors",
     "planning_grid",
@@ -95,8 +96,9 @@ class NodataPoint(OutOfBounds):
     code = "nodata_point"
 
 
-#: Resampling methods a caller may name (rasterio.enums.Resampling members).
-RESAMPLING_METHODS: tuple[str, ...] = (
+#: Resampling methods a caller may name (rasterio.enums.Resampling members), as a type for
+#: the service's schemas and as the tuple :data:`RESAMPLING_METHODS`.
+ResamplingMethod = Literal[
     "nearest",
     "bilinear",
     "cubic",
@@ -109,7 +111,8 @@ RESAMPLING_METHODS: tuple[str, ...] = (
     "med",
     "q1",
     "q3",
-)
+]
+RESAMPLING_METHODS: tuple[str, ...] = get_args(ResamplingMethod)
 
 # Two pixel sizes closer than this (relative) count as one square cell.
 _SQUARE_RTOL = 1e-6

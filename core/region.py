@@ -40,7 +40,7 @@ import numpy as np
 import rasterio
 from rasterio.enums import Resampling
 from rasterio.errors import NotGeoreferencedWarning
-from rasterio.io import MemoryFile
+from rasterio.io import DatasetReader, MemoryFile
 from rasterio.vrt import WarpedVRT
 from rasterio.windows import Window
 
@@ -142,11 +142,13 @@ def _mosaic_vrt(folder: Path) -> tuple[str, list[str]]:
     xres, yres = first.transform.a, first.transform.e
     crs_wkts = {t.crs_wkt for t in tiles}
     if len(crs_wkts) > 1:
-        if None in crs_wkts:
+        known = [(t, t.crs_wkt) for t in tiles if t.crs_wkt is not None]
+        if len(known) < len(tiles):
             raise InvalidRaster("some tiles of the folder have a CRS and others none")
-        ref = CRS.from_wkt(first.crs_wkt)
-        for t in tiles[1:]:
-            if not ref.equals(CRS.from_wkt(t.crs_wkt), ignore_axis_order=True):
+        # Every tile has a CRS here, so known[0] is the first tile.
+        ref = CRS.from_wkt(known[0][1])
+        for t, wkt in known[1:]:
+            if not ref.equals(CRS.from_wkt(wkt), ignore_axis_order=True):
                 raise InvalidRaster(
                     f"tiles {os.path.basename(first.path)} and {os.path.basename(t.path)} have different CRSs"
                 )
@@ -242,8 +244,8 @@ class RegionDEM:
         self.bytes_read = 0
         self.notes: list[str] = []
         self._memfile: MemoryFile | None = None
-        self._src = None
-        self._ds = None
+        self._src: DatasetReader | None = None
+        self._ds: DatasetReader | WarpedVRT | None = None
         self._closed = False
         root = Path(path)
         if not root.exists():
@@ -283,13 +285,27 @@ class RegionDEM:
         self.bounds = grid.bounds
         self.bounds_lonlat = grid.bounds_lonlat
         self.is_geographic_source = grid.is_geographic_source
-        self.source_shape = (int(self._src.height), int(self._src.width))
-        self._sample_bytes = np.dtype(self._ds.dtypes[0]).itemsize
+        src = self._source()
+        self.source_shape = (int(src.height), int(src.width))
+        self._sample_bytes = np.dtype(self._dataset().dtypes[0]).itemsize
+
+    def _source(self) -> DatasetReader:
+        """The opened source (the file, or the folder's VRT); ``__init__`` opens it or raises."""
+        if self._src is None:
+            raise ValueError("the region's source dataset is not open")
+        return self._src
+
+    def _dataset(self) -> DatasetReader | WarpedVRT:
+        """What windows are read from: the source, or its warp onto the planning grid."""
+        if self._ds is None:
+            raise ValueError("the region's dataset is not open")
+        return self._ds
 
     def _warp(self, grid: PlanningGrid, resampling: str) -> WarpedVRT:
         src_crs, dst_crs = grid.warp_crs()
+        src = self._source()
         return WarpedVRT(
-            self._src,
+            src,
             src_crs=src_crs,
             src_transform=grid.src_transform,
             crs=dst_crs,
@@ -302,8 +318,8 @@ class RegionDEM:
             # One resampling scale (target pixels per source pixel) for the
             # whole grid, rather than one per warped chunk: the kernel of a
             # downsampling method is then the same in every block.
-            XSCALE=repr(grid.nx / self._src.width),
-            YSCALE=repr(grid.ny / self._src.height),
+            XSCALE=repr(grid.nx / src.width),
+            YSCALE=repr(grid.ny / src.height),
         )
 
     # ------------------------------------------------------------------ reading
@@ -351,7 +367,7 @@ class RegionDEM:
             if self._closed:
                 raise ValueError("the region is closed")
             with rasterio.Env(**_READ_OPTIONS):
-                band = self._ds.read(1, window=window, masked=True)
+                band = self._dataset().read(1, window=window, masked=True)
             self.windows_read += 1
             self.bytes_read += band.size * self._sample_bytes
         heights = np.ma.filled(band.astype(np.float64), np.nan)[::-1, :]
@@ -421,7 +437,7 @@ class RegionDEM:
             return self._height_range
 
     def _cheap_height_range(self) -> tuple[float, float] | None:
-        src = self._src
+        src = self._source()
         tags = src.tags(1)
         try:
             lo, hi = float(tags["STATISTICS_MINIMUM"]), float(tags["STATISTICS_MAXIMUM"])

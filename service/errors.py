@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -252,13 +252,24 @@ def validation_problem(exc: RequestValidationError | ValidationError, loc_prefix
     """A 422 ``invalid_request`` listing each offending field (never echoing its value,
     which may be NaN and would not even serialise); ``loc_prefix`` places a part of
     the body (a batch item) within it."""
-    errors = [
+    errors: list[dict[str, Any]] = [
         {"loc": [*loc_prefix, *(_loc_item(x) for x in e.get("loc", ()))], "msg": str(e.get("msg", "invalid"))}
         for e in exc.errors()
     ]
-    first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
+    first: dict[str, Any] = errors[0] if errors else {"loc": [], "msg": "invalid request"}
     where = ".".join(str(x) for x in first["loc"])
     return ApiError("invalid_request", f"{where}: {first['msg']}" if where else first["msg"], errors=errors)
+
+
+_E = TypeVar("_E", bound=Exception)
+
+
+def _handled(exc: Exception, kind: type[_E]) -> _E:
+    """``exc`` as the class its handler was added for: Starlette types every handler's argument as
+    Exception, but calls it only with that class (or a subclass)."""
+    if not isinstance(exc, kind):
+        raise TypeError(f"the {kind.__name__} handler was given a {type(exc).__name__}") from exc
+    return exc
 
 
 def install(app: FastAPI) -> None:
@@ -267,16 +278,17 @@ def install(app: FastAPI) -> None:
     Deliberately no catch-all: any other exception is a bug and stays a 500.
     """
 
-    async def on_api_error(request: Request, exc: ApiError) -> JSONResponse:
-        return problem_response(exc)
+    async def on_api_error(request: Request, exc: Exception) -> JSONResponse:
+        return problem_response(_handled(exc, ApiError))
 
-    async def on_core_error(request: Request, exc: ce.PlanningError) -> JSONResponse:
-        return problem_response(from_core(exc))
+    async def on_core_error(request: Request, exc: Exception) -> JSONResponse:
+        return problem_response(from_core(_handled(exc, ce.PlanningError)))
 
-    async def on_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return problem_response(validation_problem(exc))
+    async def on_validation(request: Request, exc: Exception) -> JSONResponse:
+        return problem_response(validation_problem(_handled(exc, RequestValidationError)))
 
-    async def on_http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def on_http(request: Request, exc: Exception) -> JSONResponse:
+        exc = _handled(exc, StarletteHTTPException)
         code = {
             404: "not_found",
             405: "method_not_allowed",

@@ -79,7 +79,7 @@ def metrics(m: PathMetrics) -> dict[str, Any]:
 
 
 def geo_fields(
-    terrain: VoxelTerrain, georef: Georeference | None, indices: list[tuple[int, int, int]]
+    terrain: Terrain, georef: Georeference | None, indices: list[tuple[int, int, int]]
 ) -> list[dict[str, Any]]:
     """Per voxel: ``alt_amsl_m`` and ``alt_agl_m`` always, ``lonlat`` on a georeferenced terrain.
 
@@ -102,14 +102,14 @@ def geo_fields(
             "alt_amsl_m": _f(z[n]),
             "alt_agl_m": None if np.isnan(g) else _f(z[n] - g),
         }
-        if lon is not None:
+        if lon is not None and lat is not None:
             item["lonlat"] = [_f(lon[n]), _f(lat[n])]
         out.append(item)
     return out
 
 
 def point(
-    terrain: VoxelTerrain,
+    terrain: Terrain,
     index: tuple[int, int, int],
     requested_position_m: list[float] | None = None,
     georef: Georeference | None = None,
@@ -119,7 +119,7 @@ def point(
     if requested_position_m is not None:
         out["requested_position_m"] = _vec(requested_position_m)
     if georef is not None:  # a plain height field's start and goal stay as they were
-        out.update(geo_fields(terrain, georef, [tuple(index)])[0])
+        out.update(geo_fields(terrain, georef, [index])[0])
     return out
 
 
@@ -151,7 +151,7 @@ def plan(
     and waypoint also carries ``lonlat``.  A plan on the region has no ``terrain_id`` but the
     ``region_id``, and its ``search.corridor`` says what it searched."""
     s = result.search
-    geo = geo_fields(terrain, georef, [tuple(w.index) for w in result.waypoints])
+    geo = geo_fields(terrain, georef, [w.index for w in result.waypoints])
     out: dict[str, Any] = {
         "plan_id": plan_id,
         "terrain_id": terrain_id,

@@ -250,6 +250,9 @@ class RegionFrame(Terrain):
     each column's height and band come from its tile (:class:`TileCache`), so nothing is voxelised
     but the tiles asked for."""
 
+    # A _TileHeights: indexed [j, i] (ints or index arrays) as Terrain's array is, never read whole.
+    heights_m: Any
+
     def __init__(self, cache: TileCache) -> None:
         self.cache = cache
         self.params = cache.params
@@ -309,7 +312,7 @@ class RegionRuntime(Planner):
             )
         self.tiles = TileCache(config, self.region, self.params, client)
         self.corridors = KeptCorridors(config.corridor_bytes)  # a repeated transit reuses its corridor
-        self.frame = RegionFrame(self.tiles)
+        self.frame: RegionFrame = RegionFrame(self.tiles)
         self.georef = self.region.georeference
         self._plan_began = threading.local()  # the reads when this thread's plan began
 
@@ -318,7 +321,7 @@ class RegionRuntime(Planner):
         banded kernel on tiles as Redis gives them, the CRS transforms) is loaded before requests."""
         size = self.config.tile_cells
         i, j = self.region.nx // 2, self.region.ny // 2
-        request = {
+        request: dict[str, Any] = {
             "start": {"index": [i, j, 0]},
             "goal": {"index": [min(i + size // 2, self.region.nx - 1), j, 0]},
             "wind": {"interpolation": "step", "samples": [{"t_s": 0.0, "vector_mps": [1.0, 0.5, 0.0]}]},

@@ -23,6 +23,13 @@ REDOC_DIR = STATIC_DIR / "redoc"
 FAVICON = "/docs/assets/fastapi/favicon.png"
 
 
+def _openapi_url(app: FastAPI) -> str:
+    """Where the pages load the schema from; an app built without one has no docs to show."""
+    if app.openapi_url is None:
+        raise RuntimeError("the docs pages need the OpenAPI schema, and the app has openapi_url=None")
+    return app.openapi_url
+
+
 def install(app: FastAPI) -> None:
     """Mount the assets and add /docs and /redoc."""
     router = APIRouter(include_in_schema=False)
@@ -31,7 +38,7 @@ def install(app: FastAPI) -> None:
     @router.get("/docs")
     async def swagger_ui() -> HTMLResponse:
         return get_swagger_ui_html(
-            openapi_url=app.openapi_url,
+            openapi_url=_openapi_url(app),
             title=f"{app.title} - API docs",
             swagger_js_url="/docs/assets/swagger/swagger-ui-bundle.js",
             swagger_css_url="/docs/assets/swagger/swagger-ui.css",
@@ -46,7 +53,7 @@ def install(app: FastAPI) -> None:
     @router.get("/redoc")
     async def redoc_ui() -> HTMLResponse:
         return get_redoc_html(
-            openapi_url=app.openapi_url,
+            openapi_url=_openapi_url(app),
             title=f"{app.title} - ReDoc",
             redoc_js_url="/docs/assets/redoc/redoc.standalone.js",
             redoc_favicon_url=FAVICON,

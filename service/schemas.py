@@ -10,8 +10,9 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic.config import JsonDict
 
-from core.geo import RESAMPLING_METHODS
+from core.geo import ResamplingMethod
 from core.planner import AIRSPEED_RANGE_MPS, MAX_ENERGY_PER_M_J, MAX_POWER_W
 from core.wind import wind_vector_from
 
@@ -23,7 +24,7 @@ Index3 = Annotated[list[Annotated[int, Field(ge=0, le=2**31 - 1)]], Field(min_le
 #: the examples run as they stand once that terrain is uploaded (a test keeps it in step).
 PAPER_TERRAIN_ID = "t_e52830d377d8cd520f38df14"
 
-PAPER_FIXED = {
+PAPER_FIXED: JsonDict = {
     "terrain_id": "t_e52830d377d8cd520f38df14",
     "start": {"index": [0, 5, 6]},
     "goal": {"index": [20, 17, 17]},
@@ -32,7 +33,7 @@ PAPER_FIXED = {
     "weights": {"lambda1": 0.6, "lambda2": 0.4},
     "compare_classic": True,
 }
-PAPER_VARIABLE = {
+PAPER_VARIABLE: JsonDict = {
     "terrain_id": "t_e52830d377d8cd520f38df14",
     "start": {"index": [4, 4, 7]},
     "goal": {"index": [19, 19, 14]},
@@ -62,7 +63,7 @@ class _Model(BaseModel):
 Position2 = Annotated[list[Finite], Field(min_length=2, max_length=3)]
 Ring = Annotated[list[Position2], Field(min_length=4, max_length=100_000)]
 
-NOFLY_EXAMPLE = {
+NOFLY_EXAMPLE: JsonDict = {
     "geometry": {
         "type": "Polygon",
         "coordinates": [[[60.0, 40.0], [140.0, 40.0], [140.0, 160.0], [60.0, 160.0], [60.0, 40.0]]],
@@ -178,7 +179,7 @@ class TerrainUploadForm(_Model):
         description="Resample to square cells of this size, metres; default native.",
     )
     # The core's list of methods, so that the two never drift apart.
-    resampling: Literal[RESAMPLING_METHODS] = Field(
+    resampling: ResamplingMethod = Field(
         "bilinear", description="Resampling method used when the grid is resampled or reprojected."
     )
     crs: str | None = Field(
@@ -323,7 +324,7 @@ class WindSample(_Model):
         if self.vector_mps is not None:
             if any(forecast):
                 raise ValueError("give either vector_mps, or speed_mps and from_deg, not both")
-        elif not all(forecast):
+        elif self.speed_mps is None or self.from_deg is None:
             raise ValueError("a wind sample needs vector_mps, or both speed_mps and from_deg")
         else:  # normalised to the vector: what the planner and any re-validation (batch defaults) read
             self.vector_mps = list(wind_vector_from(self.speed_mps, self.from_deg))

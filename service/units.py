@@ -148,6 +148,8 @@ def _execute_row(unit: dict[str, Any], planner: Planner) -> dict[str, Any]:
         if error is not None:
             row["unreachable"].append({"destination": j, **_reason(error)})
             continue
+        if metrics is None:  # ManyResult holds the metrics or the error of every destination
+            raise RuntimeError(f"plan_many returned neither metrics nor an error for destination {j}")
         m = formatter.metrics(metrics)
         row["flight_time_s"][j] = m["flight_time_s"]
         row["distance_energy_j"][j] = m["distance_energy_j"]
