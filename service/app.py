@@ -73,18 +73,22 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
 
         region_config = RegionConfig.from_settings(settings)
         region = None if region_config is None else await asyncio.to_thread(region_config.open)
-        planner = pool
-        if planner is None:
+        if pool is None:
             planner = PlannerPool(
                 settings.workers, settings.queue_size, settings.worker_terrains, region=region_config
             )
             await planner.start()
+        else:
+            planner = pool
         if region_config is not None and planner.region != region_config:
             raise RuntimeError("the planner pool was built for another region than DOWNWIND_DEM")
         planner.on_depth = on_depth
         terrains = TerrainService(store, settings, metrics)
         app.state.store, app.state.pool, app.state.terrains = store, planner, terrains
-        app.state.region = None if region is None else describe(region_config, region)
+        # region is opened from region_config, so both are None or neither is
+        app.state.region = (
+            None if region is None or region_config is None else describe(region_config, region)
+        )
         app.state.plans = PlanService(store, planner, terrains, settings, metrics, region)
         # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
         jobs = JobService.build(settings, planner, terrains, app.state.plans.keep)

@@ -36,7 +36,12 @@ class FleetService:
             await self._terrains.acquire(terrain_id)
 
     async def _run(self, terrain_id: str | None, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        return await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
+        rows = await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
+        # Nothing cancels these units, so every slot holds its unit's result.
+        done = [r for r in rows if r is not None]
+        if len(done) != len(rows):
+            raise RuntimeError(f"{len(rows) - len(done)} of {len(rows)} units returned no result")
+        return done
 
     # ------------------------------------------------------------------------------------- batch
 
@@ -80,7 +85,7 @@ class FleetService:
         """``(200, results)``, or ``(202, job)`` for an async batch."""
         await self._require_terrain(req.terrain_id)  # 404 for the whole batch if the terrain is unknown
         work = self.batch_units(req)
-        context = {"terrain_id": req.terrain_id}
+        context: dict[str, Any] = {"terrain_id": req.terrain_id}
         if req.run_async:
             return 202, await self._jobs.submit("batch", context, work)
         results = await self._run(req.terrain_id, work)
@@ -132,7 +137,7 @@ class FleetService:
         """``(200, matrix)``, or ``(202, job)`` for an async matrix."""
         await self._require_terrain(req.terrain_id)
         work = self.matrix_units(req)
-        context = {"terrain_id": req.terrain_id}
+        context: dict[str, Any] = {"terrain_id": req.terrain_id}
         if req.run_async:
             return 202, await self._jobs.submit("matrix", context, work)
         began = time.perf_counter()

@@ -29,7 +29,7 @@ import threading
 import time
 from collections.abc import Awaitable, Callable
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Any, Literal, Protocol, cast
 
 import redis
 from pydantic import BaseModel, Field
@@ -38,8 +38,9 @@ from redis.exceptions import RedisError
 from service import units as work_units
 from service import worker
 from service.errors import ApiError, unavailable
-from service.pool import Overloaded, WorkerDied
+from service.pool import Overloaded, PlannerPool, WorkerDied
 from service.store import PREFIX
+from service.terrains import TerrainService
 
 log = logging.getLogger("service.jobs")
 
@@ -182,7 +183,8 @@ class _MemoryJob:
     __slots__ = ("record", "units", "results", "expires")
 
     def __init__(self, record: dict, units: list[dict], expires: float) -> None:
-        self.record, self.units, self.results, self.expires = record, units, {}, expires
+        self.results: dict[int, dict] = {}
+        self.record, self.units, self.expires = record, units, expires
 
 
 class MemoryJobStore(JobStore):
@@ -507,6 +509,14 @@ async def run_units_locally(
 # ---------------------------------------------------------------------------------------- the service
 
 
+class _Queue(Protocol):
+    """What the service asks of the broker's queue (:class:`service.queue.JobQueue`)."""
+
+    def enqueue(self, job_id: str, count: int) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class JobService:
     """Submit, follow and cancel jobs.  Build it with :meth:`local` or :meth:`distributed`."""
 
@@ -516,9 +526,11 @@ class JobService:
         self._in_thread = in_thread  # a blocking store (Redis) is called off the event loop
         self._tasks: set[asyncio.Task] = set()
         # local mode
-        self._pool = self._terrains = self._keep_plan = None
+        self._pool: PlannerPool | None = None
+        self._terrains: TerrainService | None = None
+        self._keep_plan: Callable[[str, bytes], Awaitable[None]] | None = None
         # distributed mode
-        self._queue = None
+        self._queue: _Queue | None = None
 
     @classmethod
     def local(cls, pool, terrains, keep_plan, settings) -> JobService:
@@ -576,7 +588,8 @@ class JobService:
         if self._queue is None:
             return "up"
         try:
-            await asyncio.to_thread(self.store.client.ping)
+            # A queue is only set up with its RedisJobStore (distributed()).
+            await asyncio.to_thread(cast(RedisJobStore, self.store).client.ping)
         except (RedisError, OSError) as exc:
             return f"down: {exc}"
         return "up"
@@ -617,6 +630,8 @@ class JobService:
         """The workers read the terrain from the store: put it back if this process holds it and the
         store lost it (evicted), so that an accepted job does not fail for that."""
         terrains = self._terrains
+        if terrains is None:
+            raise RuntimeError("this job service was built without the terrain service")
         local = await terrains.acquire(terrain_id)
         await terrains.ensure_stored(local)
 
@@ -667,6 +682,8 @@ class JobService:
         try:
             if store.start(job_id) in FINISHED:
                 return
+            if self._keep_plan is None:
+                raise RuntimeError("a local job service needs keep_plan, where its plans go")
             await run_units_locally(
                 self._pool,
                 self._terrains,

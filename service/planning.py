@@ -12,6 +12,7 @@ from collections import OrderedDict
 from typing import Any
 
 from core.exports import export_plan
+from core.geo import Georeference
 from core.region import RegionDEM
 from service import worker
 from service.errors import ApiError, too_large, unavailable
@@ -112,14 +113,15 @@ class PlanService:
         await self.keep(plan_id, body)
         return body
 
-    def require_region(self) -> None:
-        """422 for a request without a ``terrain_id`` on a service that has no region."""
+    def require_region(self) -> RegionDEM:
+        """The region; 422 for a request without a ``terrain_id`` on a service that has no region."""
         if self._region is None:
             raise ApiError(
                 "invalid_request",
                 "terrain_id is required: this service has no region to plan on without one (DOWNWIND_DEM)",
                 errors=[{"loc": ["body", "terrain_id"], "msg": "field required (the service has no region)"}],
             )
+        return self._region
 
     async def keep(self, plan_id: str, body: bytes) -> None:
         """Keep a finished plan for ``GET /v1/plans/{plan_id}`` (store and local LRU)."""
@@ -162,8 +164,7 @@ class PlanService:
         """
         plan = json.loads(await self.get(plan_id))
         if plan.get("terrain_id") is None:  # a region plan: its waypoints carry their ground heights
-            self.require_region()
-            georef = self._region.georeference
+            georef: Georeference | None = self.require_region().georeference
             heights: Any = WaypointGround(plan["waypoints"])
         else:
             local = await self._terrains.acquire(plan["terrain_id"])

@@ -122,7 +122,6 @@ def build_broker(settings: Settings) -> DownwindBroker:
     broker.add_middleware(Heartbeat(settings.job_heartbeat_timeout_s / 3))
     broker.add_middleware(Warm())
     dramatiq.actor(
-        run_unit,
         broker=broker,
         actor_name=ACTOR,
         queue_name=QUEUE,
@@ -132,8 +131,8 @@ def build_broker(settings: Settings) -> DownwindBroker:
         retry_when=_retry_when,
         on_retry_exhausted=GAVE_UP,
         time_limit=TIME_LIMIT_MS,
-    )
-    dramatiq.actor(unit_gave_up, broker=broker, actor_name=GAVE_UP, queue_name=QUEUE, max_retries=MAX_RETRIES)
+    )(run_unit)
+    dramatiq.actor(broker=broker, actor_name=GAVE_UP, queue_name=QUEUE, max_retries=MAX_RETRIES)(unit_gave_up)
     return broker
 
 
@@ -194,6 +193,10 @@ class _Worker:
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
+        if settings.redis_url is None:
+            raise RuntimeError(
+                "a job worker needs DOWNWIND_REDIS_URL: it loads terrains and stores plans there"
+            )
         self.jobs = RedisJobStore(settings.broker_url or settings.redis_url, timeout_s=10.0)
         self.store = redis.Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
         self.terrains: OrderedDict[str, tuple[VoxelTerrain, Georeference | None]] = OrderedDict()
@@ -288,8 +291,8 @@ def run_unit(job_id: str, index: int) -> None:
         result, plans = units.execute_unit(unit, planner)
     except Exception as exc:  # a bug, not the request: the job says so instead of retrying forever
         log.exception("job %s unit %d failed", job_id, index)
-        problem = ApiError("unavailable", f"a worker failed on unit {index}: {type(exc).__name__}: {exc}")
-        w.jobs.fail(job_id, problem.body(), ttl)
+        error = ApiError("unavailable", f"a worker failed on unit {index}: {type(exc).__name__}: {exc}")
+        w.jobs.fail(job_id, error.body(), ttl)
         return
     for plan_id, body in plans.items():
         w.put_plan(plan_id, body)

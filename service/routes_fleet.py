@@ -14,7 +14,7 @@ from service.schemas import BatchOut, BatchRequest, MatrixOut, MatrixRequest
 
 router = APIRouter(tags=["fleet"], dependencies=[Depends(require_api_key)], responses=problems(401))
 
-_ACCEPTED = {
+_ACCEPTED: dict[int | str, dict[str, Any]] = {
     202: {
         "model": JobAccepted,
         "description": 'With `"async": true`: the job, `queued`; `Location` is `/v1/jobs/{job_id}`.',

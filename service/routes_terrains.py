@@ -57,7 +57,9 @@ async def get_terrain_heights(terrains: TerrainsDep, terrain_id: str = TerrainId
     """A terrain's height field in metres (`heights_m[j][i]`, row 0 south, null for nodata)."""
     meta = await terrains.get(terrain_id)
     h = await terrains.heights(terrain_id)
-    rows = np.where(np.isnan(h), None, h).tolist()
+    cells = h.astype(object)  # Python floats, and None (JSON null) for nodata
+    cells[np.isnan(h)] = None
+    rows = cells.tolist()
     return {"terrain_id": terrain_id, "cell_m": meta["cell_m"], "heights_m": rows}
 
 

@@ -257,7 +257,8 @@ class RedisStore(Store):
         await self._call("ping", force=True)
 
     async def close(self) -> None:
-        await self._client.aclose()
+        # types-redis (4.x) predates aclose (redis 5); redis's own inline types have it.
+        await self._client.aclose()  # type: ignore[attr-defined, unused-ignore]
 
 
 def build_store(redis_url: str | None, timeout_s: float = 0.5, retry_s: float = 1.0) -> Store:

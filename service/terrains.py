@@ -86,6 +86,14 @@ def georeference_of(meta: dict) -> Georeference | None:
     return None if data is None else Georeference.from_dict(data)
 
 
+def shm_buffer(shm: shared_memory.SharedMemory) -> memoryview:
+    """The segment's mapping, which the segment drops (``buf`` None) once it is closed."""
+    buf = shm.buf
+    if buf is None:
+        raise ValueError(f"the shared-memory segment {shm.name} is closed")
+    return buf
+
+
 @dataclass
 class LocalTerrain:
     """A terrain held by this process: metadata, and the shared memory the workers read."""
@@ -97,7 +105,7 @@ class LocalTerrain:
     def heights(self) -> np.ndarray:
         """A copy of the ``(ny, nx)`` heights, metres (NaN = nodata)."""
         n_h = int(np.prod(self.ref.heights_shape)) * 8
-        return np.frombuffer(self.shm.buf[:n_h], np.float64).reshape(self.ref.heights_shape).copy()
+        return np.frombuffer(shm_buffer(self.shm)[:n_h], np.float64).reshape(self.ref.heights_shape).copy()
 
     def release(self) -> None:
         """Unmap and unlink the segment (workers that still map it keep their mapping)."""
@@ -137,8 +145,9 @@ class TerrainService:
         free = np.ascontiguousarray(stored.free, dtype=np.uint8)
         shm = shared_memory.SharedMemory(create=True, size=heights.nbytes + free.nbytes)
         # Slice assignment copies without leaving a numpy view on the buffer, so close() never fails.
-        shm.buf[: heights.nbytes] = heights.tobytes()
-        shm.buf[heights.nbytes : heights.nbytes + free.nbytes] = free.tobytes()
+        buf = shm_buffer(shm)
+        buf[: heights.nbytes] = heights.tobytes()
+        buf[heights.nbytes : heights.nbytes + free.nbytes] = free.tobytes()
         meta = stored.meta
         ref = TerrainRef(
             terrain_id=meta["terrain_id"],
@@ -334,8 +343,9 @@ class TerrainService:
         if form.z_max_m is None:
             params = replace(params, z_max_m=float(np.nanmax(grid.heights_m)) + form.max_agl_m)
         volumes = None if form.nofly is None else [v.model_dump() for v in form.nofly]
-        georef = grid.georeference
-        if georef.crs is None and georef.origin_xy == (0.0, 0.0):
+        grid_georef = grid.georeference
+        georef: Georeference | None = grid_georef
+        if grid_georef.crs is None and grid_georef.origin_xy == (0.0, 0.0):
             # No CRS and its first cell centred at (0, 0): the grid says nothing a plain height
             # field does not, so it is that terrain, with the same id as its JSON twin.
             georef = None
@@ -355,11 +365,11 @@ class TerrainService:
         terrain_id = local.meta["terrain_id"]
         try:
             if not await self._store.exists(terrain_key(terrain_id)):
-                shm = local.shm
+                buf = shm_buffer(local.shm)
                 n_h = int(np.prod(local.ref.heights_shape)) * 8
-                heights = np.frombuffer(shm.buf[:n_h], np.float64).reshape(local.ref.heights_shape).copy()
+                heights = np.frombuffer(buf[:n_h], np.float64).reshape(local.ref.heights_shape).copy()
                 free = (
-                    np.frombuffer(shm.buf[n_h : n_h + int(np.prod(local.ref.free_shape))], np.uint8)
+                    np.frombuffer(buf[n_h : n_h + int(np.prod(local.ref.free_shape))], np.uint8)
                     .reshape(local.ref.free_shape)
                     .copy()
                 )

@@ -60,7 +60,8 @@ async def json_terrain(request: Request) -> TerrainCreate:
 
 
 async def _read_capped(upload: UploadFile, max_bytes: int) -> bytes:
-    chunks, total = [], 0
+    chunks: list[bytes] = []
+    total = 0
     while True:
         chunk = await upload.read(_CHUNK)
         if not chunk:

@@ -17,7 +17,6 @@ from typing import Any
 from downwind_client import _bodies, _tables
 from downwind_client._client import DEFAULT_BASE_URL, Client
 from downwind_client._errors import DownwindError, NotFoundError
-from downwind_client._models import Job
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
