@@ -20,7 +20,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -38,6 +38,7 @@ __all__ = [
     "NotGeoreferenced",
     "PlanningGrid",
     "RESAMPLING_METHODS",
+    "ResamplingMethod",
     "TooLarge",
     "gdal_errors",
     "planning_grid",
@@ -95,8 +96,9 @@ class NodataPoint(OutOfBounds):
     code = "nodata_point"
 
 
-#: Resampling methods a caller may name (rasterio.enums.Resampling members).
-RESAMPLING_METHODS: tuple[str, ...] = (
+#: Resampling methods a caller may name (rasterio.enums.Resampling members), as a type for
+#: the service's schemas and as the tuple :data:`RESAMPLING_METHODS`.
+ResamplingMethod = Literal[
     "nearest",
     "bilinear",
     "cubic",
@@ -109,7 +111,8 @@ RESAMPLING_METHODS: tuple[str, ...] = (
     "med",
     "q1",
     "q3",
-)
+]
+RESAMPLING_METHODS: tuple[str, ...] = get_args(ResamplingMethod)
 
 # Two pixel sizes closer than this (relative) count as one square cell.
 _SQUARE_RTOL = 1e-6
@@ -516,7 +519,8 @@ class PlanningGrid:
 
         tr = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
         # densify so the lon/lat box of a projected box is not cut at its corners
-        return tuple(float(v) for v in tr.transform_bounds(*self.bounds, densify_pts=21))
+        west, south, east, north = tr.transform_bounds(*self.bounds, densify_pts=21)
+        return float(west), float(south), float(east), float(north)
 
     @property
     def georeference(self) -> Georeference:
@@ -677,7 +681,11 @@ def planning_grid(
         # in unit; its UTM zone is a metric frame for it.
         non_metric = factor is None or abs(factor - 1.0) > 1e-9
 
-    if is_geographic or non_metric:
+    out_crs: CRS | None
+    out_wkt: str | None
+    epsg: int | None
+    # Both flags imply a source CRS; the first test says so to the type checker.
+    if src_crs is not None and (is_geographic or non_metric):
         from pyproj import Transformer
 
         cx, cy = 0.5 * (west + east), 0.5 * (south + north)

@@ -197,7 +197,9 @@ def _to_local(geom, crs: str, georef: Georeference | None, i: int):
         raise InvalidRequest(
             f"volume {i}'s boundary is {geom.length:.3g} degrees long; at most "
             f"{MAX_LONLAT_PIECES * LONLAT_PIECE_DEG:g} degrees are allowed (clip it to the terrain)",
-            field="nofly", limit=MAX_LONLAT_PIECES)
+            field="nofly",
+            limit=MAX_LONLAT_PIECES,
+        )
     return shapely.transform(shapely.segmentize(geom, LONLAT_PIECE_DEG), project)
 
 
@@ -298,7 +300,8 @@ def volume_cover(
     if not parts:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, empty, empty
-    return tuple(np.concatenate(a).astype(np.int64) for a in zip(*parts, strict=True))
+    ci, cj, k_from, k_to = (np.concatenate(a).astype(np.int64) for a in zip(*parts, strict=True))
+    return ci, cj, k_from, k_to
 
 
 def nofly_mask(

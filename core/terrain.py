@@ -231,8 +231,11 @@ class VoxelTerrain(Terrain):
         """``(c*nz, 0, nz)`` per column ``c``."""
         nx, ny, nz = self.shape
         columns = nx * ny
-        return (np.arange(columns, dtype=np.int64) * nz, np.zeros(columns, dtype=np.int32),
-                np.full(columns, nz, dtype=np.int32))
+        return (
+            np.arange(columns, dtype=np.int64) * nz,
+            np.zeros(columns, dtype=np.int32),
+            np.full(columns, nz, dtype=np.int32),
+        )
 
     def stored_free(self) -> np.ndarray:
         """The mask itself, flattened (a view)."""
@@ -294,10 +297,13 @@ class BandedTerrain(Terrain):
         if self.nz != self.params.nz:
             raise InvalidTerrain(
                 f"nz = {self.nz} levels, and the parameters' ceiling z_max_m={self.params.z_max_m:g} m "
-                f"gives {self.params.nz}", field="nz"
+                f"gives {self.params.nz}",
+                field="nz",
             )
-        if np.any(self.band_count < 0) or np.any((self.band_count > 0) & (
-                (self.band_lo < 0) | (self.band_lo.astype(np.int64) + self.band_count > self.nz))):
+        if np.any(self.band_count < 0) or np.any(
+            (self.band_count > 0)
+            & ((self.band_lo < 0) | (self.band_lo.astype(np.int64) + self.band_count > self.nz))
+        ):
             raise InvalidTerrain(f"a column's band reaches outside the levels [0, {self.nz})")
         counts = self.band_count.reshape(-1).astype(np.int64)
         # base[c]: where column c's band starts among the stored voxels.
@@ -318,15 +324,21 @@ class BandedTerrain(Terrain):
         nx, ny = self.band_lo.shape
         return int(nx), int(ny), self.nz
 
+    def _band_mask(self) -> np.ndarray:
+        """``band_free``, which ``__post_init__`` always fills in (all free when not given)."""
+        if self.band_free is None:
+            raise InvalidTerrain("band_free is unset: a BandedTerrain's __post_init__ did not run")
+        return self.band_free
+
     @property
     def stored_voxels(self) -> int:
         """How many voxels the bands hold."""
-        return int(self.band_free.size)
+        return int(self._band_mask().size)
 
     @property
     def free_voxels(self) -> int:
         """How many voxels are free."""
-        return int(np.count_nonzero(self.band_free))
+        return int(np.count_nonzero(self._band_mask()))
 
     def stored_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(base, lo, count)`` per column."""
@@ -334,7 +346,7 @@ class BandedTerrain(Terrain):
 
     def stored_free(self) -> np.ndarray:
         """The band mask."""
-        return self.band_free
+        return self._band_mask()
 
     def _stored_at(self, index: tuple[int, int, int]) -> int:
         """The stored index of a voxel of the box, or -1 outside its column's band."""
@@ -347,7 +359,7 @@ class BandedTerrain(Terrain):
     def is_free(self, index: tuple[int, int, int]) -> bool:
         """Whether the UAV may occupy voxel ``index``."""
         at = self._stored_at(index)
-        return at >= 0 and bool(self.band_free[at])
+        return at >= 0 and bool(self._band_mask()[at])
 
     def _in_nofly(self, index: tuple[int, int, int]) -> bool:
         return self._stored_at(index) >= 0 and not self.is_free(index)
@@ -357,7 +369,7 @@ def _neighbour_or_self(h: np.ndarray, axis: int, shift: int) -> np.ndarray:
     """Height of the neighbour ``shift`` cells along ``axis``; the cell itself
     where that neighbour is off the grid or nodata (model.md, Eq. 1)."""
     shifted = np.roll(h, shift, axis=axis)
-    edge = [slice(None)] * h.ndim
+    edge: list[slice | int] = [slice(None)] * h.ndim
     edge[axis] = 0 if shift > 0 else -1
     shifted[tuple(edge)] = h[tuple(edge)]
     return np.where(np.isnan(shifted), h, shifted)
@@ -407,8 +419,10 @@ def as_height_field(heights_m: object) -> np.ndarray:
     if np.isnan(h).all():
         raise InvalidTerrain("heights_m has no valid height: every cell is nodata")
     if np.nanmax(np.abs(h)) > MAX_ABS_HEIGHT_M:
-        raise InvalidTerrain(f"heights_m has a height beyond +-{MAX_ABS_HEIGHT_M:g} m: not a terrain "
-                             "in metres", limit=MAX_ABS_HEIGHT_M)
+        raise InvalidTerrain(
+            f"heights_m has a height beyond +-{MAX_ABS_HEIGHT_M:g} m: not a terrain in metres",
+            limit=MAX_ABS_HEIGHT_M,
+        )
     return h
 
 
@@ -503,7 +517,7 @@ def voxelise(
             raise InvalidTerrain(f"no-fly mask has shape {extra_blocked.shape}, expected {free.shape}")
         free &= ~extra_blocked
     free = np.ascontiguousarray(free, dtype=np.uint8)
-    _require_free(free.any(), h, params)
+    _require_free(bool(free.any()), h, params)
     return VoxelTerrain(heights_m=h, params=params, free=free)
 
 

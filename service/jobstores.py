@@ -67,7 +67,6 @@ def now_iso() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-
 STATES = (QUEUED, RUNNING, DONE, FAILED, CANCELLED)
 KINDS = ("batch", "matrix")
 
@@ -176,7 +175,8 @@ class _MemoryJob:
     __slots__ = ("record", "units", "results", "expires")
 
     def __init__(self, record: dict, units: list[dict], expires: float) -> None:
-        self.record, self.units, self.results, self.expires = record, units, {}, expires
+        self.results: dict[int, dict] = {}
+        self.record, self.units, self.expires = record, units, expires
 
 
 class MemoryJobStore(JobStore):

@@ -17,7 +17,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, SupportsInt, cast
 
 import numpy as np
 import redis
@@ -250,6 +250,9 @@ class RegionFrame(Terrain):
     each column's height and band come from its tile (:class:`TileCache`), so nothing is voxelised
     but the tiles asked for."""
 
+    # A _TileHeights: indexed [j, i] (ints or index arrays) as Terrain's array is, never read whole.
+    heights_m: Any
+
     def __init__(self, cache: TileCache) -> None:
         self.cache = cache
         self.params = cache.params
@@ -309,7 +312,7 @@ class RegionRuntime(Planner):
             )
         self.tiles = TileCache(config, self.region, self.params, client)
         self.corridors = KeptCorridors(config.corridor_bytes)  # a repeated transit reuses its corridor
-        self.frame = RegionFrame(self.tiles)
+        self.frame: RegionFrame = RegionFrame(self.tiles)
         self.georef = self.region.georeference
         self._plan_began = threading.local()  # the reads when this thread's plan began
 
@@ -318,7 +321,7 @@ class RegionRuntime(Planner):
         banded kernel on tiles as Redis gives them, the CRS transforms) is loaded before requests."""
         size = self.config.tile_cells
         i, j = self.region.nx // 2, self.region.ny // 2
-        request = {
+        request: dict[str, Any] = {
             "start": {"index": [i, j, 0]},
             "goal": {"index": [min(i + size // 2, self.region.nx - 1), j, 0]},
             "wind": {"interpolation": "step", "samples": [{"t_s": 0.0, "vector_mps": [1.0, 0.5, 0.0]}]},
@@ -337,8 +340,9 @@ class RegionRuntime(Planner):
         for point in ("start", "goal"):  # the middle of each column's band
             _, lo, count = self.frame.column(*request[point]["index"][:2])
             request[point]["index"][2] = lo + count // 2 if count else 0
-        if self.georef.has_lonlat:  # and the lon/lat transforms, which cost tens of ms to set up
-            lonlat = self.georef.to_lonlat(i * self.params.cell_m, j * self.params.cell_m)
+        georef = self.region.georeference
+        if georef.has_lonlat:  # and the lon/lat transforms, which cost tens of ms to set up
+            lonlat = georef.to_lonlat(i * self.params.cell_m, j * self.params.cell_m)
             request["start"] = {"lonlat": list(lonlat), "alt_m": 30.0, "alt_ref": "agl"}
         self.plan_body("p_warm", request)  # whatever it answers (a blocked middle, say): loaded now
 
@@ -364,7 +368,9 @@ class RegionRuntime(Planner):
         """The corridor limit's error, saying how long a transit the region allows: a corridor's band
         voxels grow about linearly with the transit's length."""
         length_m = max(math.dist(start[:2], g[:2]) for g in goals) * self.params.cell_m
-        limit, actual = int(exc.figures["limit"]), int(exc.figures["actual"])
+        # TooLarge's limit and actual are counts of voxels (core.corridor).
+        limit = int(cast(SupportsInt, exc.figures["limit"]))
+        actual = int(cast(SupportsInt, exc.figures["actual"]))
         tile_m = self.config.tile_cells * self.params.cell_m
         allowed_km = max(length_m * limit / max(actual, 1), tile_m) / 1000
         return TooLarge(
