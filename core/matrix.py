@@ -28,7 +28,7 @@ from core.planner import (
     path_metrics,
     prepare_search,
     search_path,
-    workspace,
+    searching,
 )
 from core.terrain import Terrain
 from core.wind import WindSeries
@@ -167,65 +167,68 @@ def _one_to_many(
     get single searches, each with the same budget.
     """
     prep = prepare_search(terrain, start, group[0][1], wind, options)
-    ws = workspace(terrain)
-    p = terrain.params
-    scale = np.array([p.cell_m, p.cell_m, p.dz_m])
-    order = sorted(
-        group,
-        key=lambda item: (float(np.linalg.norm((np.subtract(item[1], start)) * scale)), prep.flat(item[1])),
-    )
-    labels, columns = ws.labels(prep.objective)
-    resume, settled, size, expanded = False, 0, 0, 0
-    generation, carry, infeasible, began = 0, -1, 0, 0.0
-    for position, (n, goal) in enumerate(order):
-        if resume and size > RESUME_OPEN_PER_EXPANSION * expanded / settled:
+    with searching(terrain) as ws:
+        p = terrain.params
+        scale = np.array([p.cell_m, p.cell_m, p.dz_m])
+        order = sorted(
+            group,
+            key=lambda item: (
+                float(np.linalg.norm((np.subtract(item[1], start)) * scale)),
+                prep.flat(item[1]),
+            ),
+        )
+        labels, columns = ws.labels(prep.objective)
+        resume, settled, size, expanded = False, 0, 0, 0
+        generation, carry, infeasible, began = 0, -1, 0, 0.0
+        for position, (n, goal) in enumerate(order):
+            if resume and size > RESUME_OPEN_PER_EXPANSION * expanded / settled:
+                row.expanded += int(expanded)
+                row.search_ended()
+                resume = False
+            if not resume:
+                generation = ws.next_generation()
+                size, carry, expanded, infeasible, settled = 0, -1, 0, 0, 0  # a fresh tree
+                began = time.perf_counter()
+                row.searches += 1
+            flat_goal = prep.flat(goal)
+            status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
+                ws.grid,
+                prep.flat(start),
+                flat_goal,
+                prep.kernel_moves,
+                prep.wind_tables,
+                prep.objective,
+                prep.h_kind,
+                prep.strong_wind,
+                prep.params,
+                labels,
+                columns,
+                ws.meta,
+                generation,
+                ws.heap,
+                size,
+                resume,
+                carry,
+                expanded,
+                infeasible,
+                prep.max_expansions,  # for the whole tree: never more than the single plan gets
+                prep.deadline(time.perf_counter()),  # per goal, as its single plan
+            )
+            resume, settled = True, settled + 1
+            if status == kernel.FOUND:
+                row.measure(terrain, n, prep.path(ws, flat_goal), wind, options)
+                continue
+            if status == kernel.EXHAUSTED:
+                try:  # every voxel the source reaches is settled: this goal is not among them
+                    prep.raise_for(status, expanded, infeasible, (time.perf_counter() - began) * 1000.0)
+                except PlanningError as exc:
+                    row.errors[n] = exc
+                continue
+            # Out of budget: the paths found so far stand; the rest get searches of their own.
             row.expanded += int(expanded)
             row.search_ended()
-            resume = False
-        if not resume:
-            generation = ws.next_generation()
-            size, carry, expanded, infeasible, settled = 0, -1, 0, 0, 0  # a fresh tree
-            began = time.perf_counter()
-            row.searches += 1
-        flat_goal = prep.flat(goal)
-        status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
-            ws.grid,
-            prep.flat(start),
-            flat_goal,
-            prep.kernel_moves,
-            prep.wind_tables,
-            prep.objective,
-            prep.h_kind,
-            prep.strong_wind,
-            prep.params,
-            labels,
-            columns,
-            ws.meta,
-            generation,
-            ws.heap,
-            size,
-            resume,
-            carry,
-            expanded,
-            infeasible,
-            prep.max_expansions,  # for the whole tree: never more than the single plan gets
-            prep.deadline(time.perf_counter()),  # per goal, as its single plan
-        )
-        resume, settled = True, settled + 1
-        if status == kernel.FOUND:
-            row.measure(terrain, n, prep.path(ws, flat_goal), wind, options)
-            continue
-        if status == kernel.EXHAUSTED:
-            try:  # every voxel the source reaches is settled: this goal is not among them
-                prep.raise_for(status, expanded, infeasible, (time.perf_counter() - began) * 1000.0)
-            except PlanningError as exc:
-                row.errors[n] = exc
-            continue
-        # Out of budget: the paths found so far stand; the rest get searches of their own.
+            for m, other in order[position:]:
+                row.pairwise(terrain, start, m, other, wind, options)
+            return
         row.expanded += int(expanded)
         row.search_ended()
-        for m, other in order[position:]:
-            row.pairwise(terrain, start, m, other, wind, options)
-        return
-    row.expanded += int(expanded)
-    row.search_ended()

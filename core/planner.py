@@ -9,7 +9,10 @@ from the search's own sums.
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -418,6 +421,25 @@ def workspace(terrain: Terrain) -> kernel.Workspace:
     return ws
 
 
+_SEARCH_LOCKS = threading.Lock()
+
+
+@contextmanager
+def searching(terrain: Terrain) -> Iterator[kernel.Workspace]:
+    """The terrain's workspace, held by one search at a time.
+
+    The workspace (labels, stamps, open list) is kept on the terrain and reused by every search on it,
+    so two threads planning on one terrain take turns (a reentrant lock: a search may run another in
+    the same thread, as a matrix row's fallback does).  Terrains of their own search in parallel.
+    """
+    lock = terrain.__dict__.get("_search_lock")
+    if lock is None:
+        with _SEARCH_LOCKS:
+            lock = terrain.__dict__.setdefault("_search_lock", threading.RLock())
+    with lock:
+        yield workspace(terrain)
+
+
 def closed_voxels(terrain: Terrain, voxels: np.ndarray) -> np.ndarray:
     """Which of ``voxels`` (``(n, 3)`` indices ``[i, j, k]``) the last search on ``terrain`` closed.
 
@@ -453,38 +475,38 @@ def search_path(
     be checked.
     """
     prep = prepare_search(terrain, start, goal, wind, options)
-    ws = workspace(terrain)
-    flat_goal = prep.flat(goal)
-    began = time.perf_counter()
-    deadline = prep.deadline(began) if deadline_at is None else deadline_at
-    status, expanded, infeasible, ws.heap, peak = kernel.astar(
-        ws.grid,
-        prep.flat(start),
-        flat_goal,
-        prep.kernel_moves,
-        prep.wind_tables,
-        prep.objective,
-        prep.h_kind,
-        prep.strong_wind,
-        prep.params,
-        *ws.labels(prep.objective),
-        ws.meta,
-        ws.next_generation(),
-        ws.heap,
-        prep.max_expansions,
-        deadline,
-    )
-    elapsed_ms = (time.perf_counter() - began) * 1000.0
-    if status != kernel.FOUND:
-        prep.raise_for(status, expanded, infeasible, elapsed_ms)
-    stats = SearchStats(
-        neighborhood=prep.moves.name,
-        main_axis=prep.moves.main_axis,
-        expanded=int(expanded),
-        elapsed_ms=elapsed_ms,
-        heap_peak=int(peak),
-    )
-    return prep.path(ws, flat_goal), stats
+    with searching(terrain) as ws:
+        flat_goal = prep.flat(goal)
+        began = time.perf_counter()
+        deadline = prep.deadline(began) if deadline_at is None else deadline_at
+        status, expanded, infeasible, ws.heap, peak = kernel.astar(
+            ws.grid,
+            prep.flat(start),
+            flat_goal,
+            prep.kernel_moves,
+            prep.wind_tables,
+            prep.objective,
+            prep.h_kind,
+            prep.strong_wind,
+            prep.params,
+            *ws.labels(prep.objective),
+            ws.meta,
+            ws.next_generation(),
+            ws.heap,
+            prep.max_expansions,
+            deadline,
+        )
+        elapsed_ms = (time.perf_counter() - began) * 1000.0
+        if status != kernel.FOUND:
+            prep.raise_for(status, expanded, infeasible, elapsed_ms)
+        stats = SearchStats(
+            neighborhood=prep.moves.name,
+            main_axis=prep.moves.main_axis,
+            expanded=int(expanded),
+            elapsed_ms=elapsed_ms,
+            heap_peak=int(peak),
+        )
+        return prep.path(ws, flat_goal), stats
 
 
 def savings_pct(classic: PathMetrics, improved: PathMetrics) -> dict[str, float | None]:

@@ -11,6 +11,7 @@ from core import (
     InvalidRequest,
     NoPath,
     OutOfBounds,
+    PlanningError,
     PlanOptions,
     SearchLimit,
     StartBlocked,
@@ -233,3 +234,44 @@ def test_errors_survive_pickling_from_a_worker_process(error):
     assert back.figures == error.figures and back.code == error.code
     assert getattr(back, "reason", None) == getattr(error, "reason", None)
     assert getattr(back, "limit", None) == getattr(error, "limit", None)
+
+
+def test_two_threads_planning_on_one_terrain_get_the_plans_of_one_thread():
+    """The terrain's workspace serves one search at a time: threads take turns, so neither reads a path
+    out of labels the other's search has just overwritten."""
+    import sys
+    import threading
+
+    from core.scenarios import hilly_heights
+
+    terrain = voxelise(hilly_heights(40, 40, 150.0), VoxelParams(z_max_m=250))
+    rng = np.random.default_rng(5)
+    free = np.argwhere(terrain.free != 0)
+    pairs = [tuple(map(tuple, free[rng.choice(len(free), 2, replace=False)])) for _ in range(16)]
+    wind = WindSeries.from_samples([(0.0, (2.0, 1.0, 0.0)), (15.0, (-1.0, 2.0, 0.0))])
+    options = PlanOptions(objective="time")
+
+    def solve(a, b):
+        try:
+            return plan(terrain, a, b, wind, options).voxels.tolist()
+        except PlanningError as exc:
+            return type(exc).__name__
+
+    expected = [solve(a, b) for a, b in pairs]
+    got: dict[int, object] = {}
+
+    def run(part: int) -> None:
+        for n in range(part, len(pairs), 2):
+            got[n] = solve(*pairs[n])
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads between every few bytecodes
+    try:
+        threads = [threading.Thread(target=run, args=(part,)) for part in (0, 1)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert [got[n] for n in range(len(pairs))] == expected
