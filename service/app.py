@@ -121,6 +121,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         docs_url=None,
         redoc_url=None,
     )
+    # No redirect to the path with or without a trailing slash: it would be built from the Host header.
+    app.router.redirect_slashes = False
     app.state.settings = settings
     app.state.metrics = metrics
     errors.install(app)
@@ -149,5 +151,6 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         metrics=metrics,
         max_body_bytes=settings.max_body_bytes,
         max_upload_bytes=settings.max_upload_bytes,
+        api_keys=settings.api_keys,
     )
     return app

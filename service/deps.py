@@ -6,13 +6,12 @@ thread, which costs every request a dozen thread hops for nothing.
 
 from __future__ import annotations
 
-import hmac
 from typing import Annotated
 
 from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
-from service.errors import ApiError
+from service.auth import api_key_problem
 from service.jobs import JobService
 from service.metrics import Metrics
 from service.planning import PlanService
@@ -69,21 +68,10 @@ async def require_api_key(
     api_key: Annotated[str | None, Security(_api_key_header)] = None,
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None,
 ) -> None:
-    """401 ``unauthorized`` unless the request carries one of DOWNWIND_API_KEYS (when any are set)."""
-    keys = settings.api_keys
-    if not keys:
-        return
-    given = api_key or (bearer.credentials if bearer else None)
-    # Compare against every key, each in constant time: timing tells nothing about which one nearly matched.
-    ok = False
-    if given is not None:
-        for key in keys:
-            ok |= hmac.compare_digest(given.encode(), key.encode())
-    if not ok:
-        raise ApiError(
-            "unauthorized",
-            "a valid API key is required (X-API-Key or Authorization: Bearer)"
-            if given is None
-            else "the API key is not valid",
-            headers={"WWW-Authenticate": 'Bearer realm="downwind"'},
-        )
+    """401 ``unauthorized`` unless the request carries one of DOWNWIND_API_KEYS (when any are set).
+
+    The middleware has already refused a request without a valid key under ``/v1`` before reading its
+    body; this dependency puts the scheme in the OpenAPI document and guards any route alike."""
+    problem = api_key_problem(settings.api_keys, api_key or (bearer.credentials if bearer else None))
+    if problem is not None:
+        raise problem

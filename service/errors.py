@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 import core.errors as ce
 import core.geo as geo
@@ -272,6 +273,16 @@ def _handled(exc: Exception, kind: type[_E]) -> _E:
     return exc
 
 
+def allowed_methods(request: Request) -> list[str]:
+    """The methods some route of the app serves at this request's path (each asked of the router)."""
+    allowed = []
+    for method in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"):
+        scope = {**request.scope, "method": method}
+        if any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes):
+            allowed.append(method)
+    return allowed
+
+
 def install(app: FastAPI) -> None:
     """Register the exception handlers: ApiError, core errors, validation and HTTP errors.
 
@@ -300,6 +311,8 @@ def install(app: FastAPI) -> None:
             code = "invalid_request" if 400 <= exc.status_code < 500 else "unavailable"
         err = ApiError(code, str(exc.detail), headers=dict(exc.headers or {}))
         err.status = exc.status_code
+        if exc.status_code == 405:  # every method of the path, not only those of the first route that matched
+            err.headers["Allow"] = ", ".join(allowed_methods(request))
         return problem_response(err)
 
     app.add_exception_handler(ApiError, on_api_error)

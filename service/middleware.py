@@ -9,6 +9,7 @@ import re
 import time
 import uuid
 
+from service.auth import api_key_problem, key_of
 from service.errors import PROBLEM_JSON, ApiError, too_large
 from service.metrics import Metrics
 from service.uploads import FORM_SLACK_BYTES
@@ -39,10 +40,16 @@ class ServiceMiddleware:
     """
 
     def __init__(
-        self, app, metrics: Metrics, max_body_bytes: int, max_upload_bytes: int | None = None
+        self,
+        app,
+        metrics: Metrics,
+        max_body_bytes: int,
+        max_upload_bytes: int | None = None,
+        api_keys: list[str] | None = None,
     ) -> None:
         self.app = app
         self.metrics = metrics
+        self.api_keys = api_keys or []
         self.max_body_bytes = max_body_bytes
         self.max_multipart_bytes = max(max_body_bytes, (max_upload_bytes or 0) + FORM_SLACK_BYTES)
 
@@ -73,12 +80,17 @@ class ServiceMiddleware:
             await send(message)
 
         try:
+            # The key first: a stranger's request is refused before its body is read or parsed.
+            refused = None
+            if scope["path"].startswith("/v1/"):
+                refused = api_key_problem(self.api_keys, key_of(headers))
             limit = self._limit(headers)
-            too_large = self._too_large(headers, limit)
-            if too_large is None:
-                too_large, receive = await self._buffer(receive, limit)
-            if too_large is not None:
-                await self._problem(too_large, send_wrapper)
+            if refused is None:
+                refused = self._too_large(headers, limit)
+            if refused is None:
+                refused, receive = await self._buffer(receive, limit)
+            if refused is not None:
+                await self._problem(refused, send_wrapper)
             else:
                 await self.app(scope, receive, send_wrapper)
         finally:
@@ -133,16 +145,12 @@ class ServiceMiddleware:
 
     @staticmethod
     async def _problem(err: ApiError, send) -> None:
-        body = json.dumps(err.body()).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": err.status,
-                "headers": [
-                    (b"content-type", PROBLEM_JSON.encode()),
-                    (b"content-length", str(len(body)).encode()),
-                    (b"connection", b"close"),
-                ],
-            }
-        )
+        body = json.dumps(err.body(), separators=(",", ":")).encode()
+        headers = [
+            (b"content-type", PROBLEM_JSON.encode()),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+            *((k.lower().encode("latin-1"), v.encode("latin-1")) for k, v in err.headers.items()),
+        ]
+        await send({"type": "http.response.start", "status": err.status, "headers": headers})
         await send({"type": "http.response.body", "body": body})

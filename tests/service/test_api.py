@@ -688,3 +688,39 @@ async def test_schemas_are_strict(app, paper_terrain, path, body):
     if path != "/v1/terrains":
         body = {"terrain_id": paper_terrain, **body}
     problem(await app.client.post(path, json=body), 422, "invalid_request")
+
+
+@pytest.mark.parametrize(
+    ("path", "content"),
+    [
+        ("/v1/plans", b"{not json"),
+        ("/v1/plans", b"[" * 5000),
+        ("/v1/plans/batch", b'{"items": "no"}'),
+        ("/v1/matrix", b'{"a": "\xff"}'),
+        ("/v1/wind/estimate", b"{}"),
+        ("/v1/terrains", b"{"),
+    ],
+    ids=["bad-json", "deep-nesting", "bad-batch", "bad-utf8", "wind", "terrain"],
+)
+async def test_without_a_key_nothing_is_parsed(make_app, path, content):
+    """A stranger's request is refused with 401 before its body is read, whatever the body."""
+    app = await make_app("memory", api_keys=["key-one"])
+    r = await app.client.post(path, content=content, headers={"content-type": "application/json"})
+    problem(r, 401, "unauthorized")
+    ok = await app.client.post(
+        path, content=content, headers={"content-type": "application/json", "X-API-Key": "key-one"}
+    )
+    assert ok.status_code in (400, 413, 422) and ok.headers["content-type"].startswith(
+        "application/problem+json"
+    )
+
+
+async def test_405_allows_every_method_of_the_path(app):
+    r = await app.client.put("/v1/jobs/j_000000000000000000000000")
+    body = problem(r, 405, "method_not_allowed")
+    assert set(r.headers["allow"].split(", ")) == {"GET", "DELETE"} and body["detail"]
+
+
+async def test_no_redirect_is_built_from_the_host_header(app):
+    r = await app.client.get("/v1/plans/", headers={"host": "evil.example"})
+    assert r.status_code == 404 and "location" not in r.headers

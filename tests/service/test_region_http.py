@@ -182,12 +182,13 @@ async def test_tiles_are_read_once_and_shared_through_redis(region_app, region_t
     with open_region(str(region_tif)) as region:
         body["start"]["lonlat"], body["goal"]["lonlat"] = _lonlat(region, 10, 10), _lonlat(region, 130, 90)
     first_app = await region_app()
+    warmed = set(flushed.keys("downwind:v1:tile:*"))  # the tiles the worker's warm-up plan made
     cold = (await first_app.client.post("/v1/plans", json=body)).json()["search"]["corridor"]
     assert cold["tiles_voxelised"] > 0 and cold["dem_bytes_read"] > 0
     hot = (await first_app.client.post("/v1/plans", json=body)).json()["search"]["corridor"]
     assert hot["tiles_voxelised"] == 0 and hot["dem_bytes_read"] == 0  # this worker's memory
-    tile_keys = flushed.keys("downwind:v1:tile:*")
-    assert len(tile_keys) == cold["tiles_voxelised"]
+    tile_keys = sorted(set(flushed.keys("downwind:v1:tile:*")) - warmed)
+    assert len(tile_keys) == cold["tiles_voxelised"]  # each tile the plan voxelised went to Redis
 
     second_app = await region_app()  # another service process, its worker's memory empty
     warm = (await second_app.client.post("/v1/plans", json=body)).json()
