@@ -57,7 +57,7 @@ TERRAINS = {
     "20x20x21": TerrainSpec("20x20x21", 20, 20, 196.5, 6, 2020, 200.0, (1, 1, 7), (18, 18, 7)),
     "100x100x40": TerrainSpec("100x100x40", 100, 100, 300.0, 15, 3, 390.0, (2, 2, 12), (97, 96, 12)),
     # Two transits on the big terrain.  "open": at level 45 (450 m) the straight
-    # line clears the hills, the case issue 2's targets describe (the
+    # line clears the hills, the case the speed targets describe (the
     # straight-line time heuristic expands over half the voxels there; the
     # Zermelo bound a few thousand).  "hills": at level 20 (200 m) half of the
     # straight line is blocked and every search must explore round the hills.

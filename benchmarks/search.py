@@ -2,8 +2,8 @@
 
 Prints markdown tables of median search time, nodes expanded, expansions per
 second, peak memory and compile time, on seeded hilly terrains of 20x20x21
-(the paper's), 100x100x40 and 400x400x60 voxels, and checks the targets of
-issue 2 ("Speed") on the 400 terrain.  A benchmark, not a test: it reports
+(the paper's), 100x100x40 and 400x400x60 voxels, and checks the speed targets
+on the 400 terrain.  A benchmark, not a test: it reports
 PASS/FAIL and never asserts.
 
 Every measurement runs in its own child process pinned to one CPU, so that

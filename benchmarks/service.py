@@ -8,7 +8,7 @@ saturation (two clients per worker).  Not a test: it prints a table.
 
     python benchmarks/service.py [--seconds 15] [--objective weighted]
 
-Targets (issue 3): e2e p50 <= 1.3 x search p50 + 15 ms; throughput(2) >= 1.7 x throughput(1); no errors.
+Targets: e2e p50 <= 1.3 x search p50 + 15 ms; throughput(2) >= 1.7 x throughput(1); no errors.
 """
 
 from __future__ import annotations

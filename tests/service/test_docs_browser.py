@@ -1,4 +1,4 @@
-"""/docs and /redoc render in a real headless Chromium with the network cut off (issue 4).
+"""/docs and /redoc render in a real headless Chromium with the network cut off.
 
 One ``sh`` runs inside a new network namespace (``unshare --net``) holding only loopback: it
 starts ``python -m service`` there, waits for /healthz, proves that nothing outside loopback
@@ -126,7 +126,7 @@ def session_script(port: int, work: Path, isolated: bool) -> str:
 
 
 def stop_group(proc: subprocess.Popen) -> None:
-    """SIGTERM the session's process group (service, its pool, Chromium), then SIGKILL what is left."""
+    """SIGTERM the browser run's process group (service, its pool, Chromium), then SIGKILL what is left."""
     for sig, grace in ((signal.SIGTERM, 10), (signal.SIGKILL, 5)):
         try:
             os.killpg(proc.pid, sig)
