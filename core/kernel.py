@@ -119,6 +119,17 @@ def monotonic_s() -> float:
     return now
 
 
+# Two tie mechanisms, for two questions (model.md "Ties").  Relaxing a voxel asks "is this path as
+# cheap as the one it has?": costs summed in another order differ by rounding, so equal means equal
+# within COST_TIE_RTOL of the cost (relative), then the track decides within TRACK_TIE_M (metres: a
+# lattice path's track is a sum of at most a few thousand step lengths), then the lower parent index.
+# The open list asks "which voxel comes first?": there its keys are rounded once, when pushed
+# (KEY_GRID_BITS below), so that its comparisons stay exact and cheap.
+#: Relative tolerance under which two costs of a voxel are equal (rounding of sums in another order).
+COST_TIE_RTOL = 1e-12
+#: Tracks (m) closer than this are equal when two paths of equal cost reach a voxel.
+TRACK_TIE_M = 1e-9
+
 #: Heap keys are rounded to a grid of about this much relative to the search's scale: sums of the same
 #: steps in another order, or f = g + h along a step where h is tight, differ only by rounding, and
 #: must not decide which of two tied voxels comes first.  Rounding once at the push keeps the heap's
@@ -569,15 +580,15 @@ def search(
             nb = node + offsets[m]
             if nb_stamp == seen:
                 g_old = label[nb_at, col_g]
-                tol = 1e-12 * max(1.0, abs(g_old))
+                tol = COST_TIE_RTOL * max(1.0, abs(g_old))
                 if g1 > g_old - tol:
                     if g1 > g_old + tol:
                         continue
                     # Equal cost: prefer the shorter track, then the lower parent index.
                     l_old = label[nb_at, col_l]
-                    if l1 > l_old + 1e-9:
+                    if l1 > l_old + TRACK_TIE_M:
                         continue
-                    if l1 >= l_old - 1e-9 and node >= nb - offsets[nb_meta & MOVE_MASK]:
+                    if l1 >= l_old - TRACK_TIE_M and node >= nb - offsets[nb_meta & MOVE_MASK]:
                         continue
             meta[nb_at] = (seen << MOVE_BITS) | m
             label[nb_at, col_g] = g1  # where columns are shared the values are equal

@@ -275,3 +275,28 @@ def test_two_threads_planning_on_one_terrain_get_the_plans_of_one_thread():
     finally:
         sys.setswitchinterval(interval)
     assert [got[n] for n in range(len(pairs))] == expected
+
+
+def test_the_search_stamps_wrap_around_without_changing_a_plan():
+    """Each search takes a new generation of stamps; when they run out, the stamps are cleared and the
+    count starts again: the searches either side of the wrap give the same plan, and blocked voxels
+    stay blocked."""
+    from core import kernel
+    from core.planner import workspace
+
+    terrain = voxelise(hilly_heights(24, 24, 120.0), VoxelParams(z_max_m=200))
+    free = np.argwhere(terrain.free != 0)
+    a, b = tuple(int(v) for v in free[0]), tuple(int(v) for v in free[-1])
+    wind = WindSeries.from_samples([(0.0, (1.0, 1.0, 0.0)), (10.0, (-1.0, 1.0, 0.0))])
+    expected = plan(terrain, a, b, wind, PlanOptions(objective="time"))
+    ws = workspace(terrain)
+    last = (1 << (31 - kernel.MOVE_BITS)) // 2 - 1  # the last generation a stamp can carry
+    ws.generation = last - 2
+    generations = []
+    for _ in range(4):
+        again = plan(terrain, a, b, wind, PlanOptions(objective="time"))
+        generations.append(ws.generation)
+        assert again.voxels.tolist() == expected.voxels.tolist()
+        assert again.metrics == expected.metrics and again.search.expanded == expected.search.expanded
+    assert generations == [last - 1, last, 1, 2]  # wrapped after the last one
+    assert (ws.meta[terrain.free.reshape(-1) == 0] < 0).all()
