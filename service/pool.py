@@ -11,11 +11,14 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any
 
+from core import kernel
 from service import worker
 from service.region import RegionConfig
 
@@ -25,6 +28,16 @@ log = logging.getLogger("service.pool")
 def _log_warm_failure(task: asyncio.Task) -> None:
     if not task.cancelled() and task.exception() is not None:
         log.error("warming the rebuilt pool failed: %s", task.exception())
+
+
+#: What a first compile of every kernel specialisation took on this project's 2-core machines (s).
+COMPILE_ESTIMATE_S = 60
+
+
+def kernel_cached() -> bool:
+    """Whether numba's on-disk cache of the search kernel exists (beside core/kernel.py)."""
+    cache = Path(kernel.__file__).parent / "__pycache__"
+    return any(cache.glob("kernel.search-*.nbi"))
 
 
 class Overloaded(Exception):
@@ -73,9 +86,20 @@ class PlannerPool:
         )
 
     async def start(self) -> None:
-        """Start the workers and wait until each has loaded the kernel."""
+        """Start the workers and wait until each has loaded the kernel, saying what it is doing: the
+        first start of an install compiles the kernel (tens of seconds, once), later ones load it."""
+        began = time.perf_counter()
+        if kernel_cached():
+            log.info("loading the compiled planner kernel into %d workers", self.size)
+        else:
+            log.info(
+                "compiling the planner kernel, once for this install: about %d s on 2 cores (the compiled "
+                "code is cached beside the sources; later starts load it in about a second)",
+                COMPILE_ESTIMATE_S,
+            )
         self._executor = self._new_executor()
         await self._warm(self._executor)
+        log.info("planner kernel ready in %d workers after %.1f s", self.size, time.perf_counter() - began)
 
     async def _warm(self, executor: ProcessPoolExecutor) -> None:
         loop = asyncio.get_running_loop()
