@@ -31,7 +31,7 @@ def _log_warm_failure(task: asyncio.Task) -> None:
 
 
 #: What a first compile of every kernel specialisation took on this project's 2-core machines (s).
-COMPILE_ESTIMATE_S = 60
+COMPILE_ESTIMATE_S = 15
 
 
 def kernel_cached() -> bool:
