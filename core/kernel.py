@@ -80,6 +80,63 @@ class Grid(NamedTuple):
     band: np.ndarray
 
 
+class Moves(NamedTuple):
+    """The search's moves, one entry each: voxel steps ``(di, dj, dk)``, length (m) and Eq. 7's
+    distance energy (J)."""
+
+    di: np.ndarray
+    dj: np.ndarray
+    dk: np.ndarray
+    length_m: np.ndarray
+    energy_j: np.ndarray
+
+
+class WindTables(NamedTuple):
+    """The wind over time as the search reads it: segment start times (s) and winds (m/s), and per
+    (move, segment) the ground speed (m/s, 0 = infeasible) and Eq. 8's wind cost."""
+
+    seg_start_s: np.ndarray
+    seg_wind: np.ndarray
+    speed: np.ndarray
+    wind_cost: np.ndarray
+
+
+class Cost(NamedTuple):
+    """What the search minimises and how it estimates the rest: ``OBJ_*``, ``H_*``, whether some wind
+    is as fast as the aircraft (the Zermelo bound then needs the straight-line floor), and the floats
+    named ``P_*``."""
+
+    objective: int
+    heuristic: int
+    strong_wind: bool
+    params: np.ndarray
+
+
+class Labels(NamedTuple):
+    """Per stored voxel: ``label`` rows of (cost, arrival time, track) in ``columns`` (g, t, track)
+    (:meth:`Workspace.labels`), ``meta`` the stamp and parent move, and this search's ``generation``."""
+
+    label: np.ndarray
+    columns: tuple[int, int, int]
+    meta: np.ndarray
+    generation: int
+
+
+class Resume(NamedTuple):
+    """Where a search goes on from (:func:`search`): the open list's size, whether to re-key it for
+    a new goal, the voxel carried over (-1: none), and the counts so far."""
+
+    size: int
+    resume: bool
+    carry: int
+    expanded: int
+    infeasible: int
+
+
+#: A new search.
+NEW_SEARCH = Resume(0, False, -1, 0, 0)
+
+
 def band_table(base: np.ndarray, lo: np.ndarray, count: np.ndarray, nz: int) -> np.ndarray:
     """The :class:`Grid` band table from per-column stored offsets and bands.
 
@@ -278,77 +335,24 @@ def _heuristic(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
     return dist / params[P_H_SPEED]
 
 
-@njit(cache=True)
-def astar(
-    grid,
-    start,
-    goal,
-    moves,
-    wind,
-    objective,
-    heuristic,
-    strong_wind,
-    params,
-    label,
-    columns,
-    meta,
-    generation,
-    heap,
-    max_expansions,
-    deadline_s,
-):
+def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, deadline_s):
     """Run one A* search from ``start`` to ``goal``; see :func:`search`.
 
     Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``.
     """
-    status, expanded, infeasible, heap, size, peak = search(
-        grid,
-        start,
-        goal,
-        moves,
-        wind,
-        objective,
-        heuristic,
-        strong_wind,
-        params,
-        label,
-        columns,
-        meta,
-        generation,
-        heap,
-        0,
-        False,
-        -1,
-        0,
-        0,
-        max_expansions,
-        deadline_s,
-    )[:6]
+    status, expanded, infeasible, heap, _size, peak, _carry = search(
+        grid, start, goal, moves, wind, cost, labels, heap, NEW_SEARCH, max_expansions, deadline_s
+    )
     return status, expanded, infeasible, heap, peak
 
 
 @njit(cache=True)
-def _key(
-    heuristic,
-    objective,
-    node,
-    stored,
-    gi,
-    gj,
-    gk,
-    ny,
-    nz,
-    cell,
-    dz,
-    label,
-    columns,
-    params,
-    seg_start,
-    seg_wind,
-    strong_wind,
-):
+def _key(cost, seg_start, seg_wind, label, columns, node, stored, goal_ijk, ny, nz):
     """The open list's (f, second key) of flat ``node`` (stored at ``stored``) from its labels, for
-    the goal ``(gi, gj, gk)``."""
+    the goal ``goal_ijk``."""
+    objective, heuristic, strong_wind, params = cost
+    gi, gj, gk = goal_ijk
+    cell, dz = params[P_CELL], params[P_DZ]
     col_g, col_t, col_l = columns
     rx = (gi - node // (ny * nz)) * cell
     ry = (gj - (node // nz) % ny) * cell
@@ -368,34 +372,12 @@ def _second_key(objective, track, rx, ry, rz):
 
 
 @njit(cache=True)
-def search(
-    grid,
-    start,
-    goal,
-    moves,
-    wind,
-    objective,
-    heuristic,
-    strong_wind,
-    params,
-    label,
-    columns,
-    meta,
-    generation,
-    heap,
-    size,
-    resume,
-    carry,
-    expanded,
-    infeasible,
-    max_expansions,
-    deadline_s,
-):
+def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s):
     """Run an A* search on a banded voxel grid, or go on with one toward another goal.
 
-    A new search passes ``resume=False``.  To go on toward a new ``goal`` with
-    the same generation, pass ``resume=True``, the open list's ``size`` and the
-    ``carry`` the last call returned: the open list is re-keyed
+    A new search passes ``resume_from=NEW_SEARCH``.  To go on toward a new
+    ``goal`` with the same generation, pass a :class:`Resume` with ``resume``
+    true, the open list's ``size`` and the ``carry`` the last call returned: the open list is re-keyed
     for the new goal (every closed voxel keeps its final label), the carried
     voxel, closed but not yet expanded, is expanded first, and the search
     resumes.  With a consistent heuristic each goal gets the labels a fresh
@@ -404,14 +386,14 @@ def search(
     counts on, and ``max_expansions`` bounds their total.
 
     ``grid`` is a :class:`Grid`; ``start``/``goal`` are flat indices of its box.
-    ``moves`` is ``(di, dj, dk, length_m, energy_j)``, one entry per move;
-    ``wind`` is ``(seg_start_s, seg_wind, speed_tab, wcost_tab)`` with the two
-    tables ``(nmoves, nseg)``; ``params`` holds the floats named ``P_*``.
-    ``label`` holds per stored voxel the cost so far, the arrival time and the
-    track in the columns ``columns = (g, t, track)``; objectives whose cost is
-    the time or the track share one column (see :meth:`Workspace.labels`).
-    ``meta`` the stamp and parent move, or ``BLOCKED`` (see :class:`Workspace`);
-    ``generation`` must be new for every search.
+    ``moves`` are :class:`Moves`, ``wind`` :class:`WindTables` (tables
+    ``(nmoves, nseg)``), ``cost`` a :class:`Cost`, ``labels`` the
+    :class:`Labels` of the workspace: ``label`` holds per stored voxel the cost
+    so far, the arrival time and the track in its ``columns`` (g, t, track);
+    objectives whose cost is the time or the track share one column (see
+    :meth:`Workspace.labels`); ``meta`` the stamp and parent move, or
+    ``BLOCKED`` (see :class:`Workspace`); ``generation`` must be new for every
+    search.
 
     The open list is ordered by (f, second key, track, node), f and the second
     key rounded to a grid when pushed.  The second key is the track plus the
@@ -433,6 +415,9 @@ def search(
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
     seg_start, seg_wind, speed_tab, wcost_tab = wind
+    objective, heuristic, strong_wind, params = cost
+    label, columns, meta, generation = labels
+    size, resume, carry, expanded, infeasible = resume_from
     cell, dz = params[P_CELL], params[P_DZ]
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
     nyz = ny * nz
@@ -479,25 +464,7 @@ def search(
             at = _stored(band, nz, node)
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
-            f, second = _key(
-                heuristic,
-                objective,
-                node,
-                at,
-                gi,
-                gj,
-                gk,
-                ny,
-                nz,
-                cell,
-                dz,
-                label,
-                columns,
-                params,
-                seg_start,
-                seg_wind,
-                strong_wind,
-            )
+            f, second = _key(cost, seg_start, seg_wind, label, columns, node, at, (gi, gj, gk), ny, nz)
             heap[kept, 0] = _snap(f, f_grid)
             heap[kept, 1] = _snap(second, s_grid)
             heap[kept, 2] = node

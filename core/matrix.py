@@ -177,7 +177,6 @@ def _one_to_many(
                 prep.flat(item[1]),
             ),
         )
-        labels, columns = ws.labels(prep.objective)
         resume, settled, size, expanded = False, 0, 0, 0
         generation, carry, infeasible, began = 0, -1, 0, 0.0
         for position, (n, goal) in enumerate(order):
@@ -197,20 +196,10 @@ def _one_to_many(
                 flat_goal,
                 prep.kernel_moves,
                 prep.wind_tables,
-                prep.objective,
-                prep.h_kind,
-                prep.strong_wind,
-                prep.params,
-                labels,
-                columns,
-                ws.meta,
-                generation,
+                prep.cost,
+                prep.labels(ws, generation),
                 ws.heap,
-                size,
-                resume,
-                carry,
-                expanded,
-                infeasible,
+                kernel.Resume(size, resume, carry, expanded, infeasible),
                 prep.max_expansions,  # for the whole tree: never more than the single plan gets
                 prep.deadline(time.perf_counter()),  # per goal, as its single plan
             )

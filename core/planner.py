@@ -300,13 +300,20 @@ class PreparedSearch:
     terrain: Terrain
     options: PlanOptions
     moves: Moves
-    kernel_moves: tuple
-    wind_tables: tuple
-    objective: int
-    h_kind: int
-    strong_wind: bool
-    params: np.ndarray
+    kernel_moves: kernel.Moves
+    wind_tables: kernel.WindTables
+    cost: kernel.Cost
     max_expansions: int
+
+    @property
+    def objective(self) -> int:
+        """The kernel's ``OBJ_*`` of the search."""
+        return self.cost.objective
+
+    def labels(self, ws: kernel.Workspace, generation: int) -> kernel.Labels:
+        """The workspace's label arrays for this search's objective, with its generation."""
+        label, columns = ws.labels(self.objective)
+        return kernel.Labels(label, columns, ws.meta, generation)
 
     def flat(self, index: Index) -> int:
         """The flat voxel index of ``[i, j, k]``."""
@@ -385,7 +392,7 @@ def prepare_search(
         h_speed_mps=h_speed,
         zermelo_airspeed_mps=zermelo_va,
     )
-    kernel_moves = (
+    kernel_moves = kernel.Moves(
         np.ascontiguousarray(moves.delta[:, 0]),
         np.ascontiguousarray(moves.delta[:, 1]),
         np.ascontiguousarray(moves.delta[:, 2]),
@@ -397,11 +404,8 @@ def prepare_search(
         options=options,
         moves=moves,
         kernel_moves=kernel_moves,
-        wind_tables=(seg_start, seg_wind, speeds, wcost),
-        objective=objective,
-        h_kind=h_kind,
-        strong_wind=strong_wind,
-        params=params,
+        wind_tables=kernel.WindTables(seg_start, seg_wind, speeds, wcost),
+        cost=kernel.Cost(objective, h_kind, strong_wind, params),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
     )
 
@@ -485,13 +489,8 @@ def search_path(
             flat_goal,
             prep.kernel_moves,
             prep.wind_tables,
-            prep.objective,
-            prep.h_kind,
-            prep.strong_wind,
-            prep.params,
-            *ws.labels(prep.objective),
-            ws.meta,
-            ws.next_generation(),
+            prep.cost,
+            prep.labels(ws, ws.next_generation()),
             ws.heap,
             prep.max_expansions,
             deadline,
