@@ -299,7 +299,13 @@ def test_worker_killed_mid_job_is_redelivered(cluster, workers):
         assert held_units(broker, doomed_ids), "the dead worker's unit should wait for its redelivery"
         # The dead worker's unacked unit comes back once its heartbeat is HEARTBEAT_S old.
         job, _ = poll(c, a.url + location, lambda j: j["state"] in FINISHED, timeout_s=60)
+        # A unit whose result was recorded just before the kill, but not acked, finishes the job
+        # without its redelivery; the redelivery still comes (and counts nothing): wait for it.
+        deadline = time.monotonic() + 4 * float(HEARTBEAT_S) + 10
+        while held_units(broker, doomed_ids) and time.monotonic() < deadline:
+            time.sleep(0.2)
         assert not held_units(broker, doomed_ids)
+        assert c.get(a.url + location).json()["progress"] == {"done": 16, "total": 16}
     broker.close()
     assert job["state"] == "done" and job["progress"] == {"done": 16, "total": 16}
     results = job["result"]["results"]
