@@ -29,7 +29,7 @@ from service.planning import PlanService
 from service.pool import PlannerPool
 from service.region import RegionConfig, describe
 from service.settings import Settings
-from service.store import build_store
+from service.store import StoreUnavailable, build_store
 from service.terrains import TerrainService
 
 log = logging.getLogger("service")
@@ -49,6 +49,30 @@ DESCRIPTION = """Wind-aware 3D transit planning for crop-spraying UAVs (Sun et a
 Units are SI and in each field's name (`length_m`, `t_s`, `airspeed_mps`).  Errors are RFC 9457
 problem details with a stable `code`.  The examples are the paper's scenarios on its 21 x 21 terrain.
 """
+
+
+async def _resync_store(store, plans: PlanService, terrains: TerrainService, every_s: float) -> None:
+    """Give the store back what this process holds and it lacks: the plans and terrains it could not
+    take while it was down, and, when it comes back empty (a restart without persistence, seen as a
+    new instance id), every plan and terrain this process still holds."""
+    try:
+        seen: str | None = await store.instance()
+    except StoreUnavailable:
+        seen = None  # down at start: the first answer is the instance to compare with
+    while True:
+        await asyncio.sleep(every_s)
+        try:
+            instance = await store.instance()
+            restarted = seen is not None and instance != seen
+            if restarted:
+                log.warning("the store restarted empty: giving it back the plans and terrains held here")
+            await plans.resync(restarted)
+            await terrains.resync(restarted)
+            seen = instance
+        except StoreUnavailable:
+            continue  # down: the next round tries again
+        except Exception:  # a bug here must not end the loop that keeps plans from being lost
+            log.exception("store resync failed")
 
 
 def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = None) -> FastAPI:
@@ -99,10 +123,12 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             store.name,
             "" if region is None else f", region {settings.dem} ({region.nx} x {region.ny} cells)",
         )
+        resync = asyncio.create_task(_resync_store(store, app.state.plans, terrains, settings.store_resync_s))
         try:
             yield
         finally:
             # uvicorn has already let in-flight requests finish (SIGTERM); now stop the workers.
+            resync.cancel()
             await jobs.close()
             if pool is None:
                 await planner.close()

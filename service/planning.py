@@ -25,6 +25,9 @@ from service.terrains import TerrainService, georeference_of
 
 log = logging.getLogger("service.planning")
 
+#: Plans a process keeps while the store is down, to give it back (the oldest go first past this).
+MAX_UNSTORED_PLANS = 100_000
+
 
 class WaypointGround:
     """``heights_m[j, i]`` of the columns a region plan's waypoints stand on (their altitude above
@@ -61,6 +64,8 @@ class PlanService:
         self._settings, self._metrics = settings, metrics
         self._region = region  # the service's region (opened for its georeference), or None
         self._local: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
+        #: Plans the store did not take (it was down), by id: kept apart from the LRU until stored.
+        self._unstored: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
 
     def task(self, req: PlanRequest) -> dict:
         """The worker's task for a plan request: its fields with the server's caps."""
@@ -133,13 +138,34 @@ class PlanService:
         try:
             await self._store.put_plan(plan_id, body, ttl)
         except StoreUnavailable as exc:
-            # The plan is still returned; it can be fetched again from this process only.
+            # The plan is still returned and served from here; it goes to the store once it is back.
             self._metrics.store_errors.inc()
-            log.warning("plan %s not stored: %s", plan_id, exc)
+            self._unstored[plan_id] = (body, time.monotonic() + ttl)
+            while len(self._unstored) > MAX_UNSTORED_PLANS:
+                self._unstored.popitem(last=False)
+            log.warning("plan %s not stored yet: %s", plan_id, exc)
+
+    @property
+    def pending(self) -> int:
+        """Plans made here that the store has not taken yet."""
+        return len(self._unstored)
+
+    async def resync(self, restarted: bool) -> None:
+        """Give the store the plans it lacks: those it refused while down and, when it came back empty
+        (``restarted``), every plan this process still holds, each with the rest of its time-to-live."""
+        now = time.monotonic()
+        held = dict(self._local) if restarted else {}
+        held.update(self._unstored)
+        for plan_id, (body, expires) in held.items():
+            if expires <= now:
+                self._unstored.pop(plan_id, None)
+                continue
+            await self._store.put_plan(plan_id, body, max(1, int(expires - now)))  # StoreUnavailable: later
+            self._unstored.pop(plan_id, None)
 
     async def get(self, plan_id: str) -> bytes:
         """A stored plan's JSON bytes (404 ``plan_not_found`` once its TTL has run out)."""
-        item = self._local.get(plan_id)
+        item = self._local.get(plan_id) or self._unstored.get(plan_id)
         if item is not None and time.monotonic() < item[1]:
             return item[0]
         try:

@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from service.deps import JobsDep, MetricsDep, PoolDep, StoreDep
+from service.deps import JobsDep, MetricsDep, PlansDep, PoolDep, StoreDep, TerrainsDep
 from service.schemas import Health, Ready
 from service.store import StoreUnavailable
 
@@ -20,7 +20,9 @@ async def healthz() -> dict:
 
 
 @router.get("/readyz", response_model=Ready, responses={503: {"model": Ready, "description": "Not ready."}})
-async def readyz(store: StoreDep, pool: PoolDep, jobs: JobsDep) -> JSONResponse:
+async def readyz(
+    store: StoreDep, pool: PoolDep, jobs: JobsDep, plans: PlansDep, terrains: TerrainsDep
+) -> JSONResponse:
     """200 when the store (and the job broker, if any) answers and the worker pool is alive,
     503 with the reason otherwise."""
     try:
@@ -39,6 +41,7 @@ async def readyz(store: StoreDep, pool: PoolDep, jobs: JobsDep) -> JSONResponse:
         "workers": pool.size,
         "jobs": jobs_state,
         "jobs_kind": jobs.mode,
+        "pending": {"plans": plans.pending, "terrains": terrains.pending},
     }
     return JSONResponse(body, status_code=200 if ready else 503)
 

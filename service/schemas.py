@@ -888,3 +888,8 @@ class Ready(_Model):
     workers: int
     jobs: str = Field("up", description="The job broker: `up` or `down: <reason>` (always `up` when local).")
     jobs_kind: str = Field("local", description="`local` (the in-process pool) or `dramatiq` (a broker).")
+    pending: dict[str, int] = Field(
+        default_factory=dict,
+        description="What this process holds that the store has not taken yet (`plans`, `terrains`): "
+        "it goes to the store once the store answers again.",
+    )

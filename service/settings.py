@@ -34,6 +34,12 @@ class Settings(BaseSettings):
     redis_url: str | None = Field(None, description="Redis URL; unset means the in-process store.")
     redis_timeout_s: float = Field(0.5, gt=0, description="Redis connect and socket timeout.")
     store_retry_s: float = Field(1.0, ge=0, description="After a Redis failure, how long to skip Redis.")
+    store_resync_s: float = Field(
+        1.0,
+        gt=0,
+        description="How often a process gives the store what it lacks: plans and terrains made while it "
+        "was down, and everything held here when it came back empty.",
+    )
     api_keys: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated API keys; empty means no authentication."
     )

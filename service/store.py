@@ -94,6 +94,11 @@ class Store(abc.ABC):
     async def ping(self) -> None:
         """Raise :class:`StoreUnavailable` unless the store answers."""
 
+    async def instance(self) -> str:
+        """Which store answers: changes when the store restarts (empty, without persistence), so that a
+        process knows to give it back what it holds.  :class:`StoreUnavailable` when it is down."""
+        return self.name
+
     async def close(self) -> None:  # noqa: B027 - optional hook, a no-op for stores without connections
         """Release connections."""
 
@@ -255,6 +260,10 @@ class RedisStore(Store):
 
     async def ping(self) -> None:
         await self._call("ping", force=True)
+
+    async def instance(self) -> str:
+        info = await self._call("info", "server", force=True)
+        return str(info.get("run_id", "")) if isinstance(info, dict) else ""
 
     async def close(self) -> None:
         # types-redis (4.x) predates aclose (redis 5); redis's own inline types have it.

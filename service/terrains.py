@@ -137,6 +137,7 @@ class TerrainService:
         self._metrics = metrics
         self._local: OrderedDict[str, LocalTerrain] = OrderedDict()
         self._inflight: dict[str, asyncio.Future] = {}
+        self._unstored: set[str] = set()  # held here, not yet in the store (it was down)
 
     # -------------------------------------------------------------------------------- local copies
 
@@ -165,10 +166,12 @@ class TerrainService:
             old.release()
         self._local[local.meta["terrain_id"]] = local
         while len(self._local) > self._settings.local_terrains:
-            _, evicted = self._local.popitem(last=False)
+            gone, evicted = self._local.popitem(last=False)
+            self._unstored.discard(gone)
             evicted.release()
 
     def _drop(self, terrain_id: str) -> None:
+        self._unstored.discard(terrain_id)
         local = self._local.pop(terrain_id, None)
         if local is not None:
             local.release()
@@ -360,6 +363,19 @@ class TerrainService:
         mask = nofly_mask(h, params, volumes, georef) if volumes else None
         return voxelise(h, params, extra_blocked=mask)
 
+    @property
+    def pending(self) -> int:
+        """Terrains held here that the store lacked at the last look and could not take."""
+        return len(self._unstored)
+
+    async def resync(self, restarted: bool) -> None:
+        """After the store came back empty (``restarted``), or while some terrain is pending, give it the
+        terrains this process holds and it lacks."""
+        if not (restarted or self._unstored):
+            return
+        for local in list(self._local.values()):
+            await self.ensure_stored(local)
+
     async def ensure_stored(self, local: LocalTerrain) -> None:
         """Re-store a terrain we hold but the store lost (evicted or flushed); deleted ones stay deleted."""
         terrain_id = local.meta["terrain_id"]
@@ -377,8 +393,10 @@ class TerrainService:
                     StoredTerrain(local.meta, heights, free), self._settings.terrain_ttl_s
                 )
                 await self._store.delete(tombstone_key(terrain_id))
+            self._unstored.discard(terrain_id)
         except StoreUnavailable:
-            self._metrics.store_errors.inc()  # we still hold it; the next upload will try again
+            self._metrics.store_errors.inc()  # we still hold it; the resync tries again
+            self._unstored.add(terrain_id)
 
     async def acquire(self, terrain_id: str) -> LocalTerrain:
         """The terrain held locally, loading it from the store if needed.
