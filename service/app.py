@@ -117,6 +117,9 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
         jobs = JobService.build(settings, planner, terrains, app.state.plans.keep)
         app.state.jobs = jobs
+        warning = await jobs.durability_warning()
+        if warning:
+            log.warning("%s", warning)
         log.info(
             "downwind ready: %d workers, %s store%s",
             planner.size,

@@ -241,6 +241,23 @@ class JobService:
             return f"down: {exc}"
         return "up"
 
+    async def durability_warning(self) -> str | None:
+        """Why accepted jobs could be lost with the broker's Redis, or None: it must persist them
+        (``appendonly yes``), since a queue, unlike the store's cache, may not forget."""
+        if self._queue is None:
+            return None
+        client = cast(RedisJobStore, self.store).client
+        try:
+            config = await asyncio.to_thread(client.config_get, "appendonly")
+        except (RedisError, OSError):
+            return None  # down (ping says so), or CONFIG refused (a managed Redis): nothing to tell
+        if str(config.get("appendonly", "")).lower() != "yes":
+            return (
+                "the job broker's Redis keeps no append-only file (appendonly is off): a restart of it "
+                "loses every accepted job; run it with --appendonly yes"
+            )
+        return None
+
     # --------------------------------------------------------------------------------- operations
 
     async def submit(self, kind: str, context: dict, units: list[dict]) -> dict:

@@ -32,6 +32,7 @@ async def readyz(
         store_state = f"down: {exc}"
     pool_state = "up" if pool.alive() else "down"
     jobs_state = await jobs.ping()
+    warnings = [w for w in [await jobs.durability_warning()] if w]
     ready = store_state == "up" and pool_state == "up" and jobs_state == "up"
     body = {
         "status": "ready" if ready else "unready",
@@ -42,6 +43,7 @@ async def readyz(
         "jobs": jobs_state,
         "jobs_kind": jobs.mode,
         "pending": {"plans": plans.pending, "terrains": terrains.pending},
+        "warnings": warnings,
     }
     return JSONResponse(body, status_code=200 if ready else 503)
 

@@ -888,6 +888,9 @@ class Ready(_Model):
     workers: int
     jobs: str = Field("up", description="The job broker: `up` or `down: <reason>` (always `up` when local).")
     jobs_kind: str = Field("local", description="`local` (the in-process pool) or `dramatiq` (a broker).")
+    warnings: list[str] = Field(
+        default_factory=list, description="What works but risks data, such as a broker without persistence."
+    )
     pending: dict[str, int] = Field(
         default_factory=dict,
         description="What this process holds that the store has not taken yet (`plans`, `terrains`): "

@@ -402,3 +402,14 @@ async def test_a_job_key_of_another_type_and_results_of_the_wrong_shape(make_app
     flushed_redis.hset(results_key(job_id), "x", "not json")  # an entry that does not parse is no result
     assert len(store.results(job_id)) == 2
     store.close()
+
+
+async def test_readyz_warns_when_the_broker_keeps_nothing_on_disk(make_app, flushed_redis):
+    """The suite's Redis runs without an append-only file: as a broker it would lose accepted jobs on
+    a restart, and /readyz says so (still ready: it works)."""
+    assert flushed_redis.config_get("appendonly")["appendonly"] == "no"
+    broker = await make_app("redis", broker_url=TEST_REDIS_URL)
+    r = await broker.client.get("/readyz")
+    assert r.status_code == 200 and any("appendonly" in w for w in r.json()["warnings"])
+    local = await make_app("memory")
+    assert (await local.client.get("/readyz")).json()["warnings"] == []
