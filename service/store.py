@@ -225,7 +225,9 @@ class RedisStore(Store):
         self._retry_s = retry_s
         self._down_until = 0.0
 
-    async def _call(self, method: str, *args, force: bool = False, **kwargs):
+    async def _call(self, method: str, *args, force: bool = False, probe: bool = False, **kwargs):
+        """One Redis command.  After a failure the store counts as down for ``retry_s`` (calls fail at
+        once), unless the call was a ``probe``: a background look that must not fail anyone else's."""
         if not force and time.monotonic() < self._down_until:
             raise StoreUnavailable("redis is down (retrying shortly)")
         try:
@@ -235,10 +237,12 @@ class RedisStore(Store):
             log.warning("redis %s refused: %s", method, exc)
             raise WrongType(str(exc)) from exc
         except (TimeoutError, RedisError, OSError) as exc:
-            self._down_until = time.monotonic() + self._retry_s
+            if not probe:
+                self._down_until = time.monotonic() + self._retry_s
             log.warning("redis %s failed: %s", method, exc)
             raise StoreUnavailable(f"redis: {exc}") from exc
-        self._down_until = 0.0
+        if not probe:
+            self._down_until = 0.0
         return result
 
     async def get(self, key: str) -> bytes | None:
@@ -262,7 +266,7 @@ class RedisStore(Store):
         await self._call("ping", force=True)
 
     async def instance(self) -> str:
-        info = await self._call("info", "server", force=True)
+        info = await self._call("info", "server", force=True, probe=True)
         return str(info.get("run_id", "")) if isinstance(info, dict) else ""
 
     async def close(self) -> None:
