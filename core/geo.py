@@ -17,6 +17,7 @@ altitudes are metres above the DEM's vertical datum, which we take as AMSL.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -462,7 +463,9 @@ def read_dem(
             with rasterio.Env(**GDAL_READ_OPTIONS), MemoryFile(bytes(data)) as mem, mem.open() as ds:
                 return _read_open_dataset(ds, cell_m, method, resampling, crs, max_cells, notes)
     except gdal_errors() as exc:
-        raise InvalidRaster(f"cannot read the file as a GeoTIFF or ESRI ASCII grid: {exc}") from exc
+        raise InvalidRaster(
+            f"cannot read the file as a GeoTIFF or ESRI ASCII grid: {without_paths(str(exc))}"
+        ) from exc
 
 
 @dataclass(frozen=True)
@@ -546,6 +549,16 @@ class PlanningGrid:
 #: as float32 unless told otherwise, which would round the heights the file
 #: spells out (and change the terrain id).
 GDAL_READ_OPTIONS: dict[str, str] = {"AAIGRID_DATATYPE": "Float64"}
+
+
+#: A path in a GDAL message: a virtual file (``/vsimem/...``) or two or more segments (``/tmp/x.tif``).
+_PATH = re.compile(r"/vsi[a-z]+/[^\s'\"]*|(?:/[\w.-]+){2,}")
+
+
+def without_paths(message: str) -> str:
+    """A GDAL message with the file paths it names (``/vsimem/...``, the server's folders) taken out:
+    what failed, not where."""
+    return _PATH.sub("the file", message)
 
 
 @lru_cache(maxsize=1)

@@ -53,6 +53,7 @@ from core.geo import (
     PlanningGrid,
     gdal_errors,
     planning_grid,
+    without_paths,
 )
 from core.terrain import MAX_ABS_HEIGHT_M, MAX_LEVELS, SIDE_RULES, VoxelParams, column_bands
 
@@ -271,7 +272,7 @@ class RegionDEM:
                     self.resampling = None
         except gdal_errors() as exc:
             self.close()
-            raise InvalidRaster(f"cannot read {root} as a region DEM: {exc}") from exc
+            raise InvalidRaster(f"cannot read {root} as a region DEM: {without_paths(str(exc))}") from exc
         except BaseException:
             self.close()
             raise

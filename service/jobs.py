@@ -238,7 +238,8 @@ class JobService:
             # A queue is only set up with its RedisJobStore (distributed()).
             await asyncio.to_thread(cast(RedisJobStore, self.store).client.ping)
         except (RedisError, OSError) as exc:
-            return f"down: {exc}"
+            log.warning("readiness: the job broker does not answer: %s", exc)
+            return "down: the job broker does not answer"
         return "up"
 
     async def durability_warning(self) -> str | None:

@@ -289,9 +289,10 @@ def run_unit(job_id: str, index: int) -> None:
         return
     try:
         result, plans = units.execute_unit(unit, planner)
-    except Exception as exc:  # a bug, not the request: the job says so instead of retrying forever
+    except Exception:  # a bug, not the request: the job says so instead of retrying forever
         log.exception("job %s unit %d failed", job_id, index)
-        error = ApiError("unavailable", f"a worker failed on unit {index}: {type(exc).__name__}: {exc}")
+        # What failed, not the Python exception's text (the worker's log has it, with the traceback).
+        error = ApiError("unavailable", f"a worker failed on unit {index} of the job: submit it again")
         w.jobs.fail(job_id, error.body(), ttl)
         return
     for plan_id, body in plans.items():

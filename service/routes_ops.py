@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
@@ -9,6 +11,8 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from service.deps import JobsDep, MetricsDep, PlansDep, PoolDep, StoreDep, TerrainsDep
 from service.schemas import Health, Ready
 from service.store import StoreUnavailable
+
+log = logging.getLogger("service.ops")
 
 router = APIRouter(tags=["operations"])
 
@@ -29,7 +33,9 @@ async def readyz(
         await store.ping()
         store_state = "up"
     except StoreUnavailable as exc:
-        store_state = f"down: {exc}"
+        # What failed, not where: the store's address and the error's text go to the log only.
+        log.warning("readiness: the store does not answer: %s", exc)
+        store_state = f"down: the {store.name} store does not answer"
     pool_state = "up" if pool.alive() else "down"
     jobs_state = await jobs.ping()
     warnings = [w for w in [await jobs.durability_warning()] if w]

@@ -279,3 +279,17 @@ def test_sigterm_finishes_in_flight_plan_and_leaves_no_orphans(services):
         time.sleep(0.1)
     assert not [pid for pid in kids if alive(pid)], "worker processes outlived the service"
     assert "downwind stopped" in s.log.read_text()
+
+
+async def test_less_said_to_strangers(make_app, redis_process):
+    """Problems say what failed, not where: no store address in /readyz, no server path from GDAL."""
+    app = await make_app("memory", redis_url=redis_process.url)
+    redis_process.kill()
+    ready = (await app.client.get("/readyz")).json()
+    assert ready["store"].startswith("down") and str(redis_process.port) not in str(ready)
+    assert "127.0.0.1" not in str(ready)
+    r = await app.client.post(
+        "/v1/terrains", files={"file": ("x.tif", b"II*\x00garbage that is not a tiff", "image/tiff")}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_raster"
+    assert "/vsimem/" not in r.text and "/tmp/" not in r.text
