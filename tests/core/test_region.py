@@ -5,7 +5,6 @@ from __future__ import annotations
 import shutil
 import threading
 from pathlib import Path
-from xml.sax.saxutils import escape
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ import rasterio
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rasterio.enums import Resampling
-from rasterio.transform import from_origin
 
 from core import InvalidTerrain, VoxelParams, voxelise
 from core.errors import InvalidRequest, OutOfBounds
@@ -29,17 +27,16 @@ from core.region import (
     window_bands,
 )
 from tests.conftest import REAL_DEM
+from tests.geotiffs import UTM, write_geotiff, write_quads
 
 DEM = REAL_DEM
 BIG = dict(max_bytes=50_000_000, max_cells=5_000_000)
 
 # The synthetic UTM region: NX x NY cells of 10 m, north-west corner (W0, N0).
-UTM = "EPSG:32633"
 NX, NY, CELL = 237, 203, 10.0
 W0, N0 = 500_000.0, 5_200_000.0
 # Where the four quadrant files meet, in file rows/columns (north-up).
 SPLIT_ROW, SPLIT_COL = 97, 120
-NODATA = -9999.0
 # Planning cells (i, j) that are nodata: on tile edges of size 8 (i or j = 8k - 1, 8k),
 # at the region's edges and corners, and one block inside.
 NODATA_CELLS = [
@@ -80,38 +77,6 @@ def hilly_heights() -> np.ndarray:
     return h
 
 
-def write_geotiff(
-    path: Path,
-    heights_south_up: np.ndarray,
-    west: float,
-    north: float,
-    *,
-    tiled: bool = True,
-    nodata: float = NODATA,
-    crs: str | None = UTM,
-    cell: float = CELL,
-) -> Path:
-    """Write south-up heights (NaN = nodata) as a float32 GeoTIFF, rows north first."""
-    north_up = np.where(np.isnan(heights_south_up), nodata, heights_south_up)[::-1]
-    ny, nx = north_up.shape
-    profile = dict(
-        driver="GTiff",
-        width=nx,
-        height=ny,
-        count=1,
-        dtype="float32",
-        nodata=nodata,
-        transform=from_origin(west, north, cell, cell),
-    )
-    if crs is not None:
-        profile["crs"] = crs
-    if tiled:
-        profile.update(tiled=True, blockxsize=64, blockysize=64)
-    with rasterio.open(path, "w", **profile) as ds:
-        ds.write(north_up.astype("float32"), 1)
-    return path
-
-
 @pytest.fixture(scope="module")
 def ref() -> np.ndarray:
     return hilly_heights()
@@ -121,35 +86,7 @@ def ref() -> np.ndarray:
 def files(tmp_path_factory, ref) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("region")
     out = {"tif": write_geotiff(root / "region.tif", ref, W0, N0)}
-    quads = root / "quads"
-    quads.mkdir()
-    north_up = ref[::-1]
-    sources = []
-    for name, rows, cols in [
-        ("a_nw", slice(0, SPLIT_ROW), slice(0, SPLIT_COL)),
-        ("b_ne", slice(0, SPLIT_ROW), slice(SPLIT_COL, NX)),
-        ("c_sw", slice(SPLIT_ROW, NY), slice(0, SPLIT_COL)),
-        ("d_se", slice(SPLIT_ROW, NY), slice(SPLIT_COL, NX)),
-    ]:
-        part = north_up[rows, cols][::-1]  # back to south-up for write_geotiff
-        path = quads / f"{name}.tif"
-        write_geotiff(path, part, W0 + cols.start * CELL, N0 - rows.start * CELL, tiled=name != "b_ne")
-        ny, nx = part.shape
-        sources.append(
-            f'<SimpleSource><SourceFilename relativeToVRT="1">quads/{name}.tif</SourceFilename>'
-            f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" xSize="{nx}" ySize="{ny}"/>'
-            f'<DstRect xOff="{cols.start}" yOff="{rows.start}" xSize="{nx}" ySize="{ny}"/></SimpleSource>'
-        )
-    with rasterio.open(out["tif"]) as ds:
-        wkt = ds.crs.to_wkt()
-    vrt = root / "mosaic.vrt"
-    vrt.write_text(
-        f'<VRTDataset rasterXSize="{NX}" rasterYSize="{NY}"><SRS>{escape(wkt)}</SRS>'
-        f"<GeoTransform>{W0}, {CELL}, 0, {N0}, 0, {-CELL}</GeoTransform>"
-        f'<VRTRasterBand dataType="Float32" band="1"><NoDataValue>{NODATA}</NoDataValue>'
-        + "".join(sources)
-        + "</VRTRasterBand></VRTDataset>"
-    )
+    quads, vrt = write_quads(root, ref, W0, N0, (SPLIT_ROW, SPLIT_COL), untiled=("b_ne",))
     out["vrt"], out["folder"] = vrt, quads
     out["low"] = write_geotiff(root / "low.tif", ref - 160.0, W0, N0)  # partly below the datum
     return out

@@ -5,13 +5,10 @@ from __future__ import annotations
 
 import asyncio
 from pathlib import Path
-from xml.sax.saxutils import escape
 
 import numpy as np
 import pytest
-import rasterio
 import redis
-from rasterio.transform import from_origin
 
 from core import PlanOptions, plan
 from core.region import open_region
@@ -19,9 +16,9 @@ from core.terrain import voxelise_banded
 from core.wind import WindSeries, wind_vector_from
 from service.pool import PlannerPool
 from service.region import RegionConfig
+from tests.geotiffs import write_geotiff, write_quads
 from tests.service.conftest import TEST_REDIS_URL, settings_for, start_app
 
-UTM = "EPSG:32633"
 CELL = 10.0
 NX, NY = 150, 110
 WEST, NORTH = 500_000.0, 5_200_000.0
@@ -42,24 +39,7 @@ def _heights() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def region_tif(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("region") / "region.tif"
-    north_up = _heights()[::-1]
-    profile = dict(
-        driver="GTiff",
-        width=NX,
-        height=NY,
-        count=1,
-        dtype="float32",
-        crs=UTM,
-        nodata=-9999.0,
-        transform=from_origin(WEST, NORTH, CELL, CELL),
-        tiled=True,
-        blockxsize=32,
-        blockysize=32,
-    )
-    with rasterio.open(path, "w", **profile) as dst:
-        dst.write(north_up.astype(np.float32), 1)
-    return path
+    return write_geotiff(tmp_path_factory.mktemp("region") / "region.tif", _heights(), WEST, NORTH, cell=CELL)
 
 
 def _settings(region_tif: Path, store: str, **overrides):
@@ -284,49 +264,11 @@ async def test_a_corridor_over_the_limit_says_how_long_a_transit_fits(region_app
 
 
 def _quads(region_tif: Path) -> tuple[Path, Path]:
-    """The region as four GeoTIFFs in a folder, and a VRT over them."""
-    root = region_tif.parent / "quads"
+    """The region as four GeoTIFFs in a folder, and a VRT over them (made once per module)."""
+    root = region_tif.parent
     if (root / "mosaic.vrt").exists():
-        return root / "tiles", root / "mosaic.vrt"
-    (root / "tiles").mkdir(parents=True)
-    north_up = _heights()[::-1]
-    split_r, split_c = 47, 61
-    sources = []
-    with rasterio.open(region_tif) as ds:
-        wkt = ds.crs.to_wkt()
-    for name, rows, cols in [
-        ("nw", slice(0, split_r), slice(0, split_c)),
-        ("ne", slice(0, split_r), slice(split_c, NX)),
-        ("sw", slice(split_r, NY), slice(0, split_c)),
-        ("se", slice(split_r, NY), slice(split_c, NX)),
-    ]:
-        part = north_up[rows, cols]
-        profile = dict(
-            driver="GTiff",
-            width=part.shape[1],
-            height=part.shape[0],
-            count=1,
-            dtype="float32",
-            crs=UTM,
-            nodata=-9999.0,
-            transform=from_origin(WEST + cols.start * CELL, NORTH - rows.start * CELL, CELL, CELL),
-        )
-        with rasterio.open(root / "tiles" / f"{name}.tif", "w", **profile) as dst:
-            dst.write(part.astype(np.float32), 1)
-        size = f'xSize="{part.shape[1]}" ySize="{part.shape[0]}"'
-        sources.append(
-            f'<SimpleSource><SourceFilename relativeToVRT="1">tiles/{name}.tif</SourceFilename>'
-            f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" {size}/>'
-            f'<DstRect xOff="{cols.start}" yOff="{rows.start}" {size}/></SimpleSource>'
-        )
-    (root / "mosaic.vrt").write_text(
-        f'<VRTDataset rasterXSize="{NX}" rasterYSize="{NY}"><SRS>{escape(wkt)}</SRS>'
-        f"<GeoTransform>{WEST}, {CELL}, 0, {NORTH}, 0, {-CELL}</GeoTransform>"
-        '<VRTRasterBand dataType="Float32" band="1"><NoDataValue>-9999</NoDataValue>'
-        + "".join(sources)
-        + "</VRTRasterBand></VRTDataset>"
-    )
-    return root / "tiles", root / "mosaic.vrt"
+        return root / "quads", root / "mosaic.vrt"
+    return write_quads(root, _heights(), WEST, NORTH, (47, 61), cell=CELL)
 
 
 @pytest.mark.parametrize("form", ["vrt", "folder"])
