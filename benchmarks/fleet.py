@@ -164,7 +164,7 @@ def main() -> int:
             for n_workers in sorted(set(args.workers)):
                 workers = [
                     procs.start(
-                        [sys.executable, "-m", "service.jobworker", "--processes", "1"],
+                        [sys.executable, "-m", "service.execution.jobworker", "--processes", "1"],
                         env_for(redis_url),
                         f"worker-{n_workers}-{w}.log",
                     )

@@ -114,11 +114,13 @@ def pairs(km_region: float, length_km: float, count: int, seed: int) -> list[tup
 def child(args: argparse.Namespace) -> None:
     """One measurement in a fresh process: prints a JSON line."""
     from core import plan
+    from core.errors import PlanningError
     from core.terrain import BandedTerrain
+    from service.execution.process import warm
     from service.region import RegionConfig, RegionRuntime
+    from service.schemas import PlanRequest
     from service.settings import Settings
     from service.translate import plan_options, wind_of
-    from service.worker import warm
 
     settings = Settings(dem=args.dem, redis_url=args.redis, tile_cells=args.tile)
     runtime = RegionRuntime(RegionConfig.from_settings(settings))
@@ -130,25 +132,16 @@ def child(args: argparse.Namespace) -> None:
     def point(i: int, j: int) -> dict:
         return {"lonlat": list(georef.to_lonlat(i * CELL_M, j * CELL_M)), "alt_m": 30.0, "alt_ref": "agl"}
 
-    request = {
-        "start": point(i0, j0),
-        "goal": point(i1, j1),
-        "wind": WIND,
-        "objective": "time",
-        "heuristic": "paper",
-        "wind_cost": "paper",
-        "neighborhood": "forward17",
-        "flight_model": "wind_triangle",
-        "weights": {"lambda1": 1.0, "lambda2": 0.0},
-        "aircraft": {"airspeed_mps": 10.0, "r1_j_per_m": 106.0, "r2_j_per_m": 340.0, "power_w": None},
-        "compare_classic": False,
-        "path": "waypoints",
-        "deadline_s": 600.0,
-        "max_expansions": None,
-    }
-    from service.schemas import WindIn
-
-    request["wind"] = WindIn.model_validate(WIND).model_dump()
+    request = PlanRequest.model_validate(
+        {
+            "start": point(i0, j0),
+            "goal": point(i1, j1),
+            "wind": WIND,
+            "objective": "time",
+            "aircraft": {"airspeed_mps": 10.0},
+            "deadline_s": 600.0,
+        }
+    )
     out: dict = {}
     for mode in ("first", "tiles", "again"):
         if mode == "tiles":  # tiles in memory, the corridor assembled afresh
@@ -157,17 +150,16 @@ def child(args: argparse.Namespace) -> None:
             # What warm pays for Redis alone: the plan's tiles fetched (one MGET) and decoded again.
             keys = list(runtime.tiles._lru)
             runtime.tiles._lru.clear()
-            runtime.tiles._bytes = 0
             began = time.perf_counter()
             runtime.tiles.prefetch(keys)
             out["redis_ms"] = (time.perf_counter() - began) * 1000
         began = time.perf_counter()
-        status, result = runtime.plan_body(f"p_{mode}", request)
-        elapsed = time.perf_counter() - began
-        if status != "ok":
-            print(json.dumps({"error": result}))
+        try:
+            body = runtime.plan_body(f"p_{mode}", request).body
+        except PlanningError as exc:
+            print(json.dumps({"error": str(exc)}))
             return
-        body = result[0]
+        elapsed = time.perf_counter() - began
         out[mode] = {
             "ms": elapsed * 1000,
             "search_ms": body["search"]["elapsed_ms"],
@@ -180,7 +172,7 @@ def child(args: argparse.Namespace) -> None:
         # The opponent: the corridor's tiles assembled beforehand into one banded grid (what a pre-built
         # terrain would be), the same search run twice, the second with its workspace allocated.
         t = args.tile
-        tiles = {key: tile for key, (tile, _) in runtime.tiles._lru.items()}  # this plan's tiles only
+        tiles = dict(runtime.tiles._lru.items())  # this plan's tiles only
         tx0, ty0 = min(k[0] for k in tiles), min(k[1] for k in tiles)
         tx1, ty1 = max(k[0] for k in tiles), max(k[1] for k in tiles)
         w = min((tx1 + 1) * t, runtime.region.nx) - tx0 * t
@@ -198,9 +190,9 @@ def child(args: argparse.Namespace) -> None:
         s = (start[0] - tx0 * t, start[1] - ty0 * t, start[2])
         g = (goal[0] - tx0 * t, goal[1] - ty0 * t, goal[2])
         options = plan_options(request)
-        plan(terrain, s, g, wind_of(request), options)
+        plan(terrain, s, g, wind_of(request.wind), options)
         began = time.perf_counter()
-        result = plan(terrain, s, g, wind_of(request), options)
+        result = plan(terrain, s, g, wind_of(request.wind), options)
         out["grid"] = {
             "ms": (time.perf_counter() - began) * 1000,
             "expanded": result.search.expanded,

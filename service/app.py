@@ -22,11 +22,11 @@ from service import (
     routes_wind,
     uploads,
 )
-from service.jobs import JobService
+from service.execution.pool import PlannerPool
+from service.jobs import build_jobs, check_settings
 from service.metrics import Metrics
 from service.middleware import ServiceMiddleware
 from service.planning import PlanService
-from service.pool import PlannerPool
 from service.region import RegionConfig, describe
 from service.settings import Settings
 from service.store import StoreUnavailable, build_store
@@ -87,7 +87,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        JobService.check_settings(settings)  # before anything starts: a broker needs the Redis store
+        check_settings(settings)  # before anything starts: a broker needs the Redis store
         store = build_store(settings.redis_url, settings.redis_timeout_s, settings.store_retry_s)
         store.on_lookup = metrics.lookup
 
@@ -115,7 +115,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         )
         app.state.plans = PlanService(store, planner, terrains, settings, metrics, region)
         # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
-        jobs = JobService.build(settings, planner, terrains, app.state.plans.keep)
+        jobs = build_jobs(settings, planner, terrains, app.state.plans.keep)
         app.state.jobs = jobs
         warning = await jobs.durability_warning()
         if warning:

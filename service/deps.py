@@ -12,10 +12,10 @@ from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
 from service.auth import api_key_problem
+from service.execution.pool import PlannerPool
 from service.jobs import JobService
 from service.metrics import Metrics
 from service.planning import PlanService
-from service.pool import PlannerPool
 from service.settings import Settings
 from service.store import Store
 from service.terrains import TerrainService

@@ -197,6 +197,15 @@ def too_large(
     return ApiError("too_large", detail, limit=limit, value=value, setting=setting, **extra)
 
 
+def overloaded(why: str, retry_after_s: int) -> ApiError:
+    """503 ``overloaded`` with ``Retry-After``: every planner process is busy and the queue is full."""
+    return ApiError(
+        "overloaded",
+        f"all planner workers are busy and the queue is full ({why}); retry shortly",
+        headers={"Retry-After": str(retry_after_s)},
+    )
+
+
 def unavailable(detail: str, retry_after_s: int) -> ApiError:
     """503 ``unavailable`` with ``Retry-After``: a store or a worker failed, not the request."""
     return ApiError("unavailable", detail, headers={"Retry-After": str(retry_after_s)})

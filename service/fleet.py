@@ -1,16 +1,16 @@
-"""Batches and matrices: requests become work units (service/units.py), run now or as a job."""
+"""Batches and matrices: requests become typed units (:mod:`service.execution.tasks`), run now or as a job."""
 
 from __future__ import annotations
 
-import secrets
 import time
 from typing import Any
 
 from pydantic import ValidationError
 
-from service import units
 from service.errors import ApiError, too_large, validation_problem
-from service.jobs import run_units_locally
+from service.execution.local import run_units
+from service.execution.runner import assemble
+from service.execution.tasks import BatchItemUnit, MatrixRowUnit
 from service.planning import PlanService
 from service.schemas import BatchRequest, MatrixRequest, PlanRequest, SearchFields
 from service.settings import Settings
@@ -35,8 +35,10 @@ class FleetService:
         else:
             await self._terrains.acquire(terrain_id)
 
-    async def _run(self, terrain_id: str | None, work: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        rows = await run_units_locally(self._pool, self._terrains, self._plans.keep, terrain_id, work)
+    async def _run(
+        self, terrain_id: str | None, work: list[BatchItemUnit] | list[MatrixRowUnit]
+    ) -> list[dict[str, Any]]:
+        rows = await run_units(self._pool, self._terrains, self._plans.keep, terrain_id, work)
         # Nothing cancels these units, so every slot holds its unit's result.
         done = [r for r in rows if r is not None]
         if len(done) != len(rows):
@@ -45,7 +47,7 @@ class FleetService:
 
     # ------------------------------------------------------------------------------------- batch
 
-    def batch_units(self, req: BatchRequest) -> list[dict[str, Any]]:
+    def batch_units(self, req: BatchRequest) -> list[BatchItemUnit]:
         """One unit per item; an item that is not a valid plan request carries its problem instead."""
         s = self._settings
         limit, setting = (
@@ -68,17 +70,17 @@ class FleetService:
         out = []
         for n, item in enumerate(req.items):
             body = {**defaults, **(item.model_extra or {}), "terrain_id": req.terrain_id}
-            plan_id = "p_" + secrets.token_hex(12)
+            unit = BatchItemUnit(index=n, item_id=item.id, detail=req.detail)
             try:
                 task = self._plans.task(PlanRequest.model_validate(body))
             except ValidationError as exc:
                 problem = validation_problem(exc, ("body", "items", n)).body()
-                out.append(units.plan_unit(n, item.id, plan_id, None, req.detail, problem=problem))
+                out.append(unit.model_copy(update={"problem": problem}))
                 continue
             except ApiError as exc:  # e.g. a wind with too many samples
-                out.append(units.plan_unit(n, item.id, plan_id, None, req.detail, problem=exc.body()))
+                out.append(unit.model_copy(update={"problem": exc.body()}))
                 continue
-            out.append(units.plan_unit(n, item.id, plan_id, task, req.detail))
+            out.append(unit.model_copy(update={"task": task}))
         return out
 
     async def batch(self, req: BatchRequest) -> tuple[int, dict[str, Any]]:
@@ -89,11 +91,11 @@ class FleetService:
         if req.run_async:
             return 202, await self._jobs.submit("batch", context, work)
         results = await self._run(req.terrain_id, work)
-        return 200, units.assemble("batch", context, results)
+        return 200, assemble("batch", context, results)
 
     # ------------------------------------------------------------------------------------ matrix
 
-    def matrix_units(self, req: MatrixRequest) -> list[dict[str, Any]]:
+    def matrix_units(self, req: MatrixRequest) -> list[MatrixRowUnit]:
         """One unit per source row."""
         if req.points is not None and (req.sources is not None or req.destinations is not None):
             raise ApiError(
@@ -126,10 +128,13 @@ class FleetService:
                 limit,
                 setting,
             )
-        task = self._plans.task_fields(req.model_dump(include=set(SearchFields.model_fields)))
-        targets = [p.model_dump(exclude_none=True) for p in destinations]
+        search = self._plans.with_caps(
+            SearchFields(**{f: getattr(req, f) for f in SearchFields.model_fields})
+        )
         return [
-            units.matrix_row_unit(row, p.model_dump(exclude_none=True), targets, task, req.method)
+            MatrixRowUnit(
+                row=row, source=p, destinations=list(destinations), search=search, method=req.method
+            )
             for row, p in enumerate(sources)
         ]
 
@@ -143,4 +148,4 @@ class FleetService:
         began = time.perf_counter()
         rows = await self._run(req.terrain_id, work)
         context["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
-        return 200, units.assemble("matrix", context, rows)
+        return 200, assemble("matrix", context, rows)

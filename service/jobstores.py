@@ -1,7 +1,7 @@
 """Job records and their stores (docs/fleet.md): what a job is, kept where.
 
 A job is its record (kind, state, progress, timestamps, the context that
-:func:`service.units.assemble` needs), its units and the results recorded so
+:func:`service.execution.runner.assemble` needs), its units and the results recorded so
 far.  Two stores keep them:
 
 - :class:`MemoryJobStore`, the embedded mode (no broker): the job runs as an
@@ -10,7 +10,7 @@ far.  Two stores keep them:
 - :class:`RedisJobStore`, whenever a broker is configured: keys
   ``downwind:v1:job:{id}`` (a hash), ``...:units`` and ``...:results`` (hashes
   by unit index), on the broker's Redis, whose units ``downwind-worker``
-  processes run (:mod:`service.queue`).  Every change of state is one Lua
+  processes run (:mod:`service.execution.queue`).  Every change of state is one Lua
   script, so a unit delivered twice is recorded and counted once, and a
   cancelled job stays cancelled.
 
@@ -33,9 +33,12 @@ from typing import Any
 import redis
 from redis.exceptions import ResponseError
 
-from service.store import PREFIX
+from service.execution.tasks import UNIT, BatchItemUnit, MatrixRowUnit
+from service.keys import job_key, results_key, units_key
 
 log = logging.getLogger("service.jobstores")
+
+Unit = BatchItemUnit | MatrixRowUnit
 
 QUEUED, RUNNING, DONE, FAILED, CANCELLED = "queued", "running", "done", "failed", "cancelled"
 FINISHED = frozenset({DONE, FAILED, CANCELLED})
@@ -45,21 +48,6 @@ JOB_ID = re.compile(r"j_[0-9a-f]{24}")
 def new_job_id() -> str:
     """``j_`` + 24 hex digits."""
     return "j_" + secrets.token_hex(12)
-
-
-def job_key(job_id: str) -> str:
-    """The job's record (a hash)."""
-    return f"{PREFIX}job:{job_id}"
-
-
-def units_key(job_id: str) -> str:
-    """The job's units, JSON by index (a hash; dropped when the job finishes)."""
-    return f"{PREFIX}job:{job_id}:units"
-
-
-def results_key(job_id: str) -> str:
-    """The job's unit results, JSON by index (a hash)."""
-    return f"{PREFIX}job:{job_id}:results"
 
 
 def now_iso() -> str:
@@ -126,7 +114,7 @@ class JobStore:
     """Job records.  Every method is synchronous and each change is atomic."""
 
     def create(
-        self, job_id: str, kind: str, context: dict, units: list[dict], total: int, max_age_s: int
+        self, job_id: str, kind: str, context: dict, units: list[Unit], total: int, max_age_s: int
     ) -> None:
         """A new ``queued`` job (``done`` at once if it has no work), kept ``max_age_s`` at most."""
         raise NotImplementedError
@@ -135,8 +123,8 @@ class JobStore:
         """The record: job_id, kind, state, done, total, created_at, updated_at, context, error."""
         raise NotImplementedError
 
-    def unit(self, job_id: str, index: int) -> dict[str, Any] | None:
-        """A unit of an unfinished job."""
+    def unit(self, job_id: str, index: int) -> Unit | None:
+        """A unit of an unfinished job (``pydantic.ValidationError`` for a stored unit that is not one)."""
         raise NotImplementedError
 
     def has_result(self, job_id: str, index: int) -> bool:
@@ -174,7 +162,7 @@ class JobStore:
 class _MemoryJob:
     __slots__ = ("record", "units", "results", "expires")
 
-    def __init__(self, record: dict, units: list[dict], expires: float) -> None:
+    def __init__(self, record: dict, units: list[Unit], expires: float) -> None:
         self.results: dict[int, dict] = {}
         self.record, self.units, self.expires = record, units, expires
 
@@ -360,8 +348,7 @@ class RedisJobStore(JobStore):
             pipe.hset(
                 units_key(job_id),
                 mapping={
-                    str(i): json.dumps(u, separators=(",", ":"))
-                    for i, u in enumerate(units[start : start + chunk], start)
+                    str(i): UNIT.dump_json(u) for i, u in enumerate(units[start : start + chunk], start)
                 },
             )
         if units:
@@ -396,7 +383,7 @@ class RedisJobStore(JobStore):
 
     def unit(self, job_id, index):
         raw = self.client.hget(units_key(job_id), str(index))
-        return None if raw is None else json.loads(raw)
+        return None if raw is None else UNIT.validate_json(raw)  # pydantic.ValidationError if corrupt
 
     def has_result(self, job_id, index):
         return bool(self.client.hexists(results_key(job_id), str(index)))

@@ -9,16 +9,18 @@ import math
 import secrets
 import time
 from collections import OrderedDict
-from typing import Any
+from typing import Any, TypeVar
 
+from core import PlanningError
 from core.exports import export_plan
 from core.geo import Georeference
 from core.region import RegionDEM
-from service import worker
-from service.errors import ApiError, too_large, unavailable
+from service.errors import ApiError, from_core, overloaded, too_large, unavailable
+from service.execution.pool import Overloaded, PlannerPool, WorkerDied
+from service.execution.tasks import PlanTask
+from service.lru import LRU
 from service.metrics import Metrics
-from service.pool import Overloaded, PlannerPool, WorkerDied
-from service.schemas import PlanRequest
+from service.schemas import PlanRequest, SearchFields
 from service.settings import Settings
 from service.store import Store, StoreUnavailable
 from service.terrains import TerrainService, georeference_of
@@ -27,6 +29,8 @@ log = logging.getLogger("service.planning")
 
 #: Plans a process keeps while the store is down, to give it back (the oldest go first past this).
 MAX_UNSTORED_PLANS = 100_000
+
+SearchFieldsT = TypeVar("SearchFieldsT", bound=SearchFields)
 
 
 class WaypointGround:
@@ -63,60 +67,57 @@ class PlanService:
         self._store, self._pool, self._terrains = store, pool, terrains
         self._settings, self._metrics = settings, metrics
         self._region = region  # the service's region (opened for its georeference), or None
-        self._local: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
+        # (body, expiry on the monotonic clock), by plan id
+        self._local: LRU[str, tuple[bytes, float]] = LRU(max(settings.local_plans, 1))
         #: Plans the store did not take (it was down), by id: kept apart from the LRU until stored.
         self._unstored: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
 
-    def task(self, req: PlanRequest) -> dict:
-        """The worker's task for a plan request: its fields with the server's caps."""
-        return self.task_fields(req.model_dump())
-
-    def task_fields(self, fields: dict) -> dict:
-        """Plan fields (a request's dump) with the server's caps; 413 for a wind over the sample limit."""
+    def with_caps(self, fields: SearchFieldsT) -> SearchFieldsT:
+        """The request's fields with the server's caps on every search, whatever the request asks
+        (enforced inside the kernel); 413 for a wind over the sample limit."""
         s = self._settings
-        samples = len(fields["wind"]["samples"]) if fields.get("wind") else 0
+        samples = len(fields.wind.samples) if fields.wind else 0
         if samples > s.max_wind_samples:
             raise too_large(
                 "the wind has", samples, "samples", s.max_wind_samples, "DOWNWIND_MAX_WIND_SAMPLES"
             )
-        task = dict(fields)
-        # The server's caps bound every search, whatever the request asks (enforced inside the kernel).
-        task["deadline_s"] = min(fields.get("deadline_s") or s.default_deadline_s, s.max_deadline_s)
-        task["max_expansions"] = min(fields.get("max_expansions") or s.max_expansions, s.max_expansions)
-        return task
+        return fields.model_copy(
+            update={
+                "deadline_s": min(fields.deadline_s or s.default_deadline_s, s.max_deadline_s),
+                "max_expansions": min(fields.max_expansions or s.max_expansions, s.max_expansions),
+            }
+        )
+
+    def task(self, req: PlanRequest) -> PlanTask:
+        """The planner's task for a plan request: a new plan id, the request with the server's caps."""
+        return PlanTask(plan_id="p_" + secrets.token_hex(12), request=self.with_caps(req))
 
     async def create(self, req: PlanRequest) -> bytes:
         """Plan ``req`` and return the response's JSON bytes."""
         task = self.task(req)
-        plan_id = "p_" + secrets.token_hex(12)
         if req.terrain_id is None:
             self.require_region()
-            call: tuple = (worker.run_region_plan, plan_id, task)
+            ref = None
         else:
-            local = await self._terrains.acquire(req.terrain_id)
-            call = (worker.run_plan, local.ref, plan_id, task)
+            ref = (await self._terrains.acquire(req.terrain_id)).ref
         try:
-            status, result = await self._pool.run(*call)
+            outcome = await self._pool.run(ref, task)
         except Overloaded as exc:
             self._metrics.plans.labels("overloaded").inc()
-            raise ApiError(
-                "overloaded",
-                f"all planner workers are busy and the queue is full ({exc}); retry shortly",
-                headers={"Retry-After": str(self._settings.retry_after_s)},
-            ) from exc
+            raise overloaded(str(exc), self._settings.retry_after_s) from exc
         except WorkerDied as exc:
             self._metrics.plans.labels("unavailable").inc()
             self._metrics.pool_restarts.inc()
             raise unavailable(f"{exc}; retry the request", self._settings.retry_after_s) from exc
-        if status == "error":
-            self._metrics.plans.labels(result["code"]).inc()
-            raise ApiError(result["code"], result["detail"], errors=result["errors"], **result["extra"])
-        body, elapsed_ms, expanded = result
+        except PlanningError as exc:
+            problem = from_core(exc)
+            self._metrics.plans.labels(problem.code).inc()
+            raise problem from exc
         self._metrics.plans.labels("ok").inc()
-        self._metrics.search_time.labels(req.objective).observe(elapsed_ms / 1000.0)
-        self._metrics.expansions.observe(expanded)
-        await self.keep(plan_id, body)
-        return body
+        self._metrics.search_time.labels(req.objective).observe(outcome.elapsed_ms / 1000.0)
+        self._metrics.expansions.observe(outcome.expanded)
+        await self.keep(task.plan_id, outcome.body)
+        return outcome.body
 
     def require_region(self) -> RegionDEM:
         """The region; 422 for a request without a ``terrain_id`` on a service that has no region."""
@@ -133,8 +134,6 @@ class PlanService:
         ttl = self._settings.plan_ttl_s
         if self._settings.local_plans:
             self._local[plan_id] = (body, time.monotonic() + ttl)
-            while len(self._local) > self._settings.local_plans:
-                self._local.popitem(last=False)
         try:
             await self._store.put_plan(plan_id, body, ttl)
         except StoreUnavailable as exc:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, SupportsInt, cast
@@ -30,13 +29,16 @@ from core.corridor import (
     plan_corridor,
     plan_many_corridor,
 )
+from core.errors import PlanningError
 from core.geo import TooLarge
 from core.matrix import ManyResult
 from core.planner import Plan, PlanOptions
 from core.region import RegionDEM, TileKey, open_region, tile_from_bytes, tile_to_bytes, voxelise_tile
 from core.terrain import MAX_LEVELS, Terrain, VoxelParams
 from core.wind import WindSeries
-from service.planners import Index, Planner
+from service.execution.planners import Index, PlanBody, Planner
+from service.lru import LRU
+from service.schemas import PlanRequest
 from service.settings import Settings
 
 log = logging.getLogger("service.region")
@@ -139,6 +141,10 @@ class TileStats:
     corrupt: int = 0
 
 
+def _tile_bytes(tile: Tile) -> int:
+    return tile.heights_m.nbytes + tile.band_lo.nbytes + tile.band_count.nbytes
+
+
 @dataclass
 class TileCache:
     """A region's tiles in this process: a memory LRU bounded in bytes, over Redis, over the DEM."""
@@ -148,9 +154,11 @@ class TileCache:
     params: VoxelParams
     redis_client: redis.Redis | None
     stats: TileStats = field(default_factory=TileStats)
-    _lru: OrderedDict[tuple[int, int], tuple[Tile, int]] = field(default_factory=OrderedDict)
-    _bytes: int = 0
+    _lru: LRU[tuple[int, int], Tile] = field(init=False)
     _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def __post_init__(self) -> None:
+        self._lru = LRU(self.config.tile_bytes, getsizeof=_tile_bytes)
 
     def key(self, tx: int, ty: int) -> TileKey:
         """What tile ``(tx, ty)`` is made for; its ``.key`` is the Redis key (region content, voxel
@@ -162,9 +170,8 @@ class TileCache:
         with self._lock:
             hit = self._lru.get((tx, ty))
             if hit is not None:
-                self._lru.move_to_end((tx, ty))
                 self.stats.memory_hits += 1
-                return hit[0]
+                return hit
         tile = self._from_redis(tx, ty)
         if tile is None:
             tile = self._voxelise(tx, ty)
@@ -188,7 +195,7 @@ class TileCache:
             log.warning("tiles not read from Redis: %s", exc)
             return
         for (tx, ty), key, data in zip(wanted, keys, values, strict=True):
-            tile = None if data is None else self._decoded(tx, ty, key, data)
+            tile = None if data is None else self._decoded(tx, ty, key, cast(bytes, data))
             if tile is not None:
                 self._remember(tile)
 
@@ -213,7 +220,7 @@ class TileCache:
             return None
         if data is None:
             return None
-        return self._decoded(tx, ty, key, data)
+        return self._decoded(tx, ty, key, cast(bytes, data))  # a client without decode_responses
 
     def _voxelise(self, tx: int, ty: int) -> Tile:
         arrays = voxelise_tile(self.region, tx, ty, self.config.tile_cells, self.params)
@@ -229,20 +236,14 @@ class TileCache:
         return tile
 
     def _remember(self, tile: Tile) -> None:
-        size = tile.heights_m.nbytes + tile.band_lo.nbytes + tile.band_count.nbytes
         with self._lock:
-            if (tile.tx, tile.ty) in self._lru:
-                return
-            self._lru[(tile.tx, tile.ty)] = (tile, size)
-            self._bytes += size
-            while self._bytes > self.config.tile_bytes and self._lru:
-                _, (_, old) = self._lru.popitem(last=False)
-                self._bytes -= old
+            if (tile.tx, tile.ty) not in self._lru:
+                self._lru[(tile.tx, tile.ty)] = tile
 
     @property
     def bytes_held(self) -> int:
         """Bytes of tiles in this process's LRU."""
-        return self._bytes
+        return int(self._lru.currsize)
 
 
 class RegionFrame(Terrain):
@@ -321,32 +322,30 @@ class RegionRuntime(Planner):
         banded kernel on tiles as Redis gives them, the CRS transforms) is loaded before requests."""
         size = self.config.tile_cells
         i, j = self.region.nx // 2, self.region.ny // 2
-        request: dict[str, Any] = {
-            "start": {"index": [i, j, 0]},
-            "goal": {"index": [min(i + size // 2, self.region.nx - 1), j, 0]},
-            "wind": {"interpolation": "step", "samples": [{"t_s": 0.0, "vector_mps": [1.0, 0.5, 0.0]}]},
-            "objective": "time",
-            "weights": {"lambda1": 1.0, "lambda2": 0.0},
-            "heuristic": "paper",
-            "wind_cost": "paper",
-            "neighborhood": "forward17",
-            "flight_model": "wind_triangle",
-            "aircraft": {"airspeed_mps": 6.0, "r1_j_per_m": 106.0, "r2_j_per_m": 340.0, "power_w": None},
-            "compare_classic": False,
-            "path": "waypoints",
-            "deadline_s": 5.0,
-            "max_expansions": 1_000_000,
-        }
-        for point in ("start", "goal"):  # the middle of each column's band
-            _, lo, count = self.frame.column(*request[point]["index"][:2])
-            request[point]["index"][2] = lo + count // 2 if count else 0
+        goal = (min(i + size // 2, self.region.nx - 1), j)
+        points: dict[str, Any] = {}
+        for name, (a, b) in (("start", (i, j)), ("goal", goal)):  # the middle of each column's band
+            _, lo, count = self.frame.column(a, b)
+            points[name] = {"index": [a, b, lo + count // 2 if count else 0]}
         georef = self.region.georeference
         if georef.has_lonlat:  # and the lon/lat transforms, which cost tens of ms to set up
             lonlat = georef.to_lonlat(i * self.params.cell_m, j * self.params.cell_m)
-            request["start"] = {"lonlat": list(lonlat), "alt_m": 30.0, "alt_ref": "agl"}
-        self.plan_body("p_warm", request)  # whatever it answers (a blocked middle, say): loaded now
+            points["start"] = {"lonlat": list(lonlat), "alt_m": 30.0, "alt_ref": "agl"}
+        request = PlanRequest.model_validate(
+            {
+                **points,
+                "wind": {"samples": [{"t_s": 0.0, "vector_mps": [1.0, 0.5, 0.0]}]},
+                "objective": "time",
+                "deadline_s": 5.0,
+                "max_expansions": 1_000_000,
+            }
+        )
+        try:
+            self.plan_body("p_warm", request)
+        except PlanningError:  # whatever it answers (a blocked middle, say): loaded now
+            pass
 
-    def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
+    def plan_body(self, plan_id: str, request: PlanRequest) -> PlanBody:
         """As :meth:`Planner.plan_body`; the corridor's figures count what snapping the points read too."""
         self._plan_began.reads = self._reads()
         return super().plan_body(plan_id, request)
@@ -390,7 +389,7 @@ class RegionRuntime(Planner):
         goal: Index,
         wind: WindSeries | None,
         options: PlanOptions,
-        request: dict[str, Any],
+        request: PlanRequest,
     ) -> tuple[Plan, dict[str, Any]]:
         before = getattr(self._plan_began, "reads", None) or self._reads()
         size = self.config.tile_cells
@@ -407,8 +406,8 @@ class RegionRuntime(Planner):
                 options,
                 max_voxels=self.config.max_corridor_voxels,
                 corridors=self.corridors,
-                compare_classic=request["compare_classic"],
-                keep_all_voxels=request["path"] == "voxels",
+                compare_classic=request.compare_classic,
+                keep_all_voxels=request.path == "voxels",
             )
         except TooLarge as exc:
             raise self._too_long(exc, start, [goal]) from None

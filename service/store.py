@@ -1,8 +1,10 @@
 """The cache of terrains and plans: Redis, or an in-process store.
 
-Keys are namespaced and versioned (``downwind:v1:terrain:{id}``), values are
-:mod:`service.codec` bytes.  A value that does not decode is logged, counted
-and treated as a miss, never a 500.
+Keys are :mod:`service.keys`', values are :mod:`service.codec` bytes, encoded
+and checked against their key by the functions here alone: the API's async
+:class:`Store` and the job workers' :class:`SyncStore` read and write the same
+values.  A value that does not decode is logged, counted and treated as a
+miss, never a 500.
 """
 
 from __future__ import annotations
@@ -11,29 +13,20 @@ import abc
 import json
 import logging
 import time
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
+import redis
 import redis.asyncio as aioredis
 from redis.exceptions import RedisError, ResponseError
 
 from service import codec
+from service.keys import plan_key, terrain_key, tombstone_key
+from service.lru import LRU
 
 log = logging.getLogger("service.store")
-
-PREFIX = "downwind:v1:"
-
-
-def terrain_key(terrain_id: str) -> str:
-    """Store key of a terrain."""
-    return f"{PREFIX}terrain:{terrain_id}"
-
-
-def plan_key(plan_id: str) -> str:
-    """Store key of a plan."""
-    return f"{PREFIX}plan:{plan_id}"
 
 
 class StoreUnavailable(Exception):
@@ -64,6 +57,34 @@ def decode_terrain(terrain_id: str, data: bytes) -> StoredTerrain:
     if free.shape[:2] != heights.shape[::-1]:
         raise codec.CorruptValue("heights and voxel grid disagree in shape")
     return StoredTerrain(meta=meta, heights_m=heights, free=free)
+
+
+def encode_terrain(terrain: StoredTerrain) -> bytes:
+    """A terrain's store value."""
+    return codec.encode(
+        codec.KIND_TERRAIN,
+        terrain.meta,
+        [np.asarray(terrain.heights_m, np.float64), np.asarray(terrain.free, np.uint8)],
+    )
+
+
+def encode_plan(plan_id: str, body: bytes) -> bytes:
+    """A plan's store value: its JSON body, framed with its id."""
+    return codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
+
+
+def decode_plan(plan_id: str, data: bytes) -> bytes:
+    """A plan's JSON body from its store value; :class:`codec.CorruptValue` unless it is whole and
+    this plan's: the frame's id and the body's own must both be ``plan_id`` (a value that passes the
+    CRC but holds another plan, or no JSON at all, is not what was asked for)."""
+    try:
+        meta, (body,) = codec.decode(data, codec.KIND_PLAN)
+        raw = body.tobytes()
+        if meta.get("plan_id") != plan_id or _plan_id_of(raw) != plan_id:
+            raise codec.CorruptValue("plan value does not match its key")
+    except ValueError as exc:  # CorruptValue is one
+        raise codec.CorruptValue(str(exc)) from exc
+    return raw
 
 
 class Store(abc.ABC):
@@ -121,12 +142,7 @@ class Store(abc.ABC):
 
     async def put_terrain(self, terrain: StoredTerrain, ttl_s: int | None = None) -> None:
         """Store a terrain under its id."""
-        data = codec.encode(
-            codec.KIND_TERRAIN,
-            terrain.meta,
-            [np.asarray(terrain.heights_m, np.float64), np.asarray(terrain.free, np.uint8)],
-        )
-        await self.set(terrain_key(terrain.meta["terrain_id"]), data, ttl_s)
+        await self.set(terrain_key(terrain.meta["terrain_id"]), encode_terrain(terrain), ttl_s)
 
     async def get_plan(self, plan_id: str) -> bytes | None:
         """The JSON body of a stored plan, or None on a miss."""
@@ -135,22 +151,17 @@ class Store(abc.ABC):
             self.on_lookup("plan", "miss")
             return None
         try:
-            meta, (body,) = codec.decode(data, codec.KIND_PLAN)
-            # The frame's id and the body's own must both be this key's: a value that passes the CRC
-            # but holds another plan, or no JSON at all, is not what was asked for.
-            if meta.get("plan_id") != plan_id or _plan_id_of(body.tobytes()) != plan_id:
-                raise codec.CorruptValue("plan value does not match its key")
-        except (codec.CorruptValue, ValueError) as exc:
+            body = decode_plan(plan_id, data)
+        except codec.CorruptValue as exc:
             log.warning("corrupt plan value for %s: %s (treated as a miss)", plan_id, exc)
             self.on_lookup("plan", "corrupt")
             return None
         self.on_lookup("plan", "hit")
-        return body.tobytes()
+        return body
 
     async def put_plan(self, plan_id: str, body: bytes, ttl_s: int) -> None:
         """Store a plan's JSON body for ``ttl_s`` seconds."""
-        data = codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
-        await self.set(plan_key(plan_id), data, ttl_s)
+        await self.set(plan_key(plan_id), encode_plan(plan_id, body), ttl_s)
 
 
 def _plan_id_of(body: bytes) -> object:
@@ -162,14 +173,13 @@ def _plan_id_of(body: bytes) -> object:
 
 
 class MemoryStore(Store):
-    """The embedded store: a bounded in-process LRU with expiry (lost on restart)."""
+    """The embedded store: an in-process LRU bounded in bytes, with expiry (lost on restart)."""
 
     name = "memory"
 
     def __init__(self, max_bytes: int = 2 * 1024**3) -> None:
-        self._data: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
-        self._bytes = 0
-        self._max_bytes = max_bytes
+        # (value, expiry on the monotonic clock, 0 for none), by key
+        self._data: LRU[str, tuple[bytes, float]] = LRU(max_bytes, getsizeof=lambda item: len(item[0]))
 
     def _live(self, key: str) -> bytes | None:
         item = self._data.get(key)
@@ -177,29 +187,18 @@ class MemoryStore(Store):
             return None
         value, expires = item
         if expires and time.monotonic() >= expires:
-            self._drop(key)
+            del self._data[key]
             return None
-        self._data.move_to_end(key)
         return value
-
-    def _drop(self, key: str) -> bool:
-        item = self._data.pop(key, None)
-        if item is not None:
-            self._bytes -= len(item[0])
-        return item is not None
 
     async def get(self, key: str) -> bytes | None:
         return self._live(key)
 
     async def set(self, key: str, value: bytes, ttl_s: int | None = None) -> None:
-        self._drop(key)
         self._data[key] = (bytes(value), time.monotonic() + ttl_s if ttl_s else 0.0)
-        self._bytes += len(value)
-        while self._bytes > self._max_bytes and len(self._data) > 1:
-            self._drop(next(iter(self._data)))
 
     async def delete(self, key: str) -> bool:
-        return self._live(key) is not None and self._drop(key)
+        return self._live(key) is not None and self._data.pop(key, None) is not None
 
     async def exists(self, key: str) -> bool:
         return self._live(key) is not None
@@ -272,6 +271,36 @@ class RedisStore(Store):
     async def close(self) -> None:
         # types-redis (4.x) predates aclose (redis 5); redis's own inline types have it.
         await self._client.aclose()  # type: ignore[attr-defined, unused-ignore]
+
+
+class SyncStore:
+    """The store as a job worker uses it: a blocking Redis client over the same keys and values as
+    :class:`Store` (terrains read, plans written).  Redis errors raise: the job queue retries."""
+
+    def __init__(self, url: str, timeout_s: float = 30.0) -> None:
+        self.client = redis.Redis.from_url(url, socket_connect_timeout=5, socket_timeout=timeout_s)
+
+    def get_terrain(self, terrain_id: str) -> StoredTerrain | None:
+        """A stored terrain, or None on a miss or a value that does not decode (logged)."""
+        data = self.client.get(terrain_key(terrain_id))
+        if data is None:
+            return None
+        try:
+            return decode_terrain(terrain_id, cast(bytes, data))  # a client without decode_responses
+        except codec.CorruptValue as exc:
+            log.warning("corrupt terrain value for %s: %s (treated as a miss)", terrain_id, exc)
+            return None
+
+    def deleted(self, terrain_id: str) -> bool:
+        """Whether the terrain has been deleted (its tombstone is there)."""
+        return bool(self.client.exists(tombstone_key(terrain_id)))
+
+    def put_plan(self, plan_id: str, body: bytes, ttl_s: int) -> None:
+        """Store a plan's JSON body for ``ttl_s`` seconds."""
+        self.client.set(plan_key(plan_id), encode_plan(plan_id, body), ex=ttl_s)
+
+    def close(self) -> None:
+        self.client.close()
 
 
 def build_store(redis_url: str | None, timeout_s: float = 0.5, retry_s: float = 1.0) -> Store:

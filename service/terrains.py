@@ -13,35 +13,32 @@ import asyncio
 import hashlib
 import json
 import logging
-from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from multiprocessing import shared_memory
 from typing import SupportsInt, cast
 
 import numpy as np
 
-from core import VoxelParams, voxelise
+from core import VoxelParams, VoxelTerrain, voxelise
 from core.geo import Georeference, TooLarge, read_dem
 from core.nofly import canonical_volumes, nofly_mask
 from core.terrain import as_height_field
 from service import formatter
 from service.errors import ApiError, too_large, unavailable
+from service.execution.planners import TerrainPlanner
+from service.execution.process import TerrainRef
+from service.keys import terrain_key, tombstone_key
+from service.lru import LRU
 from service.metrics import Metrics
 from service.schemas import TerrainCreate, TerrainUploadForm
 from service.settings import Settings
-from service.store import PREFIX, Store, StoredTerrain, StoreUnavailable, terrain_key
-from service.worker import TerrainRef
+from service.store import Store, StoredTerrain, StoreUnavailable
 
 log = logging.getLogger("service.terrains")
 
 
 #: How long a deletion is remembered, seconds: longer than any process keeps a local copy unused.
 TOMBSTONE_TTL_S = 7 * 24 * 3600
-
-
-def tombstone_key(terrain_id: str) -> str:
-    """Marks a deleted terrain, so that other processes drop their local copy."""
-    return f"{PREFIX}deleted:{terrain_id}"
 
 
 def terrain_id_for(
@@ -116,6 +113,15 @@ class LocalTerrain:
             pass
 
 
+def planner_of(stored: StoredTerrain) -> TerrainPlanner:
+    """A planner on a stored terrain, its arrays copied out of the value (a job worker's)."""
+    meta = stored.meta
+    terrain = VoxelTerrain(
+        heights_m=np.array(stored.heights_m), params=params_of(meta), free=np.array(stored.free)
+    )
+    return TerrainPlanner(terrain, meta["terrain_id"], georeference_of(meta))
+
+
 def params_of(meta: dict) -> VoxelParams:
     """The voxelisation parameters of a terrain's stored metadata."""
     return VoxelParams(
@@ -135,7 +141,7 @@ class TerrainService:
         self._store = store
         self._settings = settings
         self._metrics = metrics
-        self._local: OrderedDict[str, LocalTerrain] = OrderedDict()
+        self._local: LRU[str, LocalTerrain] = LRU(settings.local_terrains, on_evict=self._evicted)
         self._inflight: dict[str, asyncio.Future] = {}
         self._unstored: set[str] = set()  # held here, not yet in the store (it was down)
 
@@ -165,10 +171,10 @@ class TerrainService:
         if old is not None:
             old.release()
         self._local[local.meta["terrain_id"]] = local
-        while len(self._local) > self._settings.local_terrains:
-            gone, evicted = self._local.popitem(last=False)
-            self._unstored.discard(gone)
-            evicted.release()
+
+    def _evicted(self, terrain_id: str, local: LocalTerrain) -> None:
+        self._unstored.discard(terrain_id)
+        local.release()
 
     def _drop(self, terrain_id: str) -> None:
         self._unstored.discard(terrain_id)
@@ -404,17 +410,16 @@ class TerrainService:
         Raises 404 ``terrain_not_found``, or 503 ``unavailable`` when it is not
         held here and the store is down.
         """
-        local = self._local.get(terrain_id)
-        if local is not None:
+        held = self._local.get(terrain_id)
+        if held is not None:
             try:
                 if await self._store.exists(tombstone_key(terrain_id)):
                     self._drop(terrain_id)
                     raise self._not_found(terrain_id)
             except StoreUnavailable:
                 self._metrics.store_errors.inc()  # store down: the local copy is all we need
-            self._local.move_to_end(terrain_id)
             self._metrics.local_cache.labels("hit").inc()
-            return local
+            return held
         self._metrics.local_cache.labels("miss").inc()
         pending = self._inflight.get(terrain_id)
         if pending is not None:
@@ -475,6 +480,4 @@ class TerrainService:
 
     def close(self) -> None:
         """Release every shared-memory segment."""
-        while self._local:
-            _, local = self._local.popitem()
-            local.release()
+        self._local.clear()  # each one evicted, so released

@@ -1,65 +1,58 @@
-"""Validated request fields (a plan request's dump with the server's caps) into the core's inputs,
-and core errors into picklable problems: shared by the planner workers, the region and the job units."""
+"""Validated request fields into the core's inputs: shared by the planners of the terrains and the region."""
 
 from __future__ import annotations
 
-from typing import Any
-
-from core import Aircraft, PlanningError, PlanOptions, WindSeries
+from core import Aircraft, PlanOptions, WindSeries
 from core.geo import Georeference, NotGeoreferenced, crs_point_to_index, resolve_lonlat_point
 from core.terrain import Terrain
-from service.errors import from_core
+from service.schemas import CrsPoint, IndexPoint, LonLatPoint, PointIn, SearchFields, WindIn
 
 
 def snap(
-    terrain: Terrain, georef: Georeference | None, spec: dict[str, Any], what: str
+    terrain: Terrain, georef: Georeference | None, spec: PointIn, what: str
 ) -> tuple[tuple[int, int, int], list | None]:
     """A point of a request as a voxel index, and the position asked for (m) when it came as
     ``position_m`` (the response says where it snapped)."""
-    if spec.get("index") is not None:
-        return terrain.check_index(tuple(spec["index"]), what), None
-    if spec.get("lonlat") is not None:
-        lon, lat = spec["lonlat"]
-        return resolve_lonlat_point(terrain, georef, lon, lat, spec["alt_m"], spec["alt_ref"], what), None
-    if spec.get("crs_xy") is not None:
+    if isinstance(spec, IndexPoint):
+        i, j, k = spec.index
+        return terrain.check_index((i, j, k), what), None
+    if isinstance(spec, LonLatPoint):
+        lon, lat = spec.lonlat
+        return resolve_lonlat_point(terrain, georef, lon, lat, spec.alt_m, spec.alt_ref, what), None
+    if isinstance(spec, CrsPoint):
         if georef is None:
             raise NotGeoreferenced(
                 f"{what} is given in CRS coordinates, and the terrain has no CRS (it came from a plain "
                 "height field): give it as index or position_m"
             )
-        x, y = spec["crs_xy"]
-        return crs_point_to_index(terrain, georef, x, y, spec["alt_m"], spec["alt_ref"], what), None
-    return terrain.snap(tuple(spec["position_m"]), what), list(spec["position_m"])
+        x, y = spec.crs_xy
+        return crs_point_to_index(terrain, georef, x, y, spec.alt_m, spec.alt_ref, what), None
+    x, y, z = spec.position_m
+    return terrain.snap((x, y, z), what), [x, y, z]
 
 
-def problem_of(exc: PlanningError) -> dict[str, Any]:
-    """A core exception as an ApiError's fields (code, detail, errors, extra): picklable."""
-    err = from_core(exc)
-    return {"code": err.code, "detail": err.detail, "errors": err.errors, "extra": err.extra}
-
-
-def plan_options(request: dict[str, Any]) -> PlanOptions:
-    """The core options of a validated plan request (a ``PlanRequest`` dump with the server's caps)."""
-    weights = request.get("weights") or {}
+def plan_options(fields: SearchFields) -> PlanOptions:
+    """The core options of validated search fields (with the server's caps applied)."""
     return PlanOptions(
-        objective=request["objective"],
-        lambda1=weights.get("lambda1", 1.0),
-        lambda2=weights.get("lambda2", 0.0),
-        heuristic=request["heuristic"],
-        wind_cost=request["wind_cost"],
-        neighborhood=request["neighborhood"],
-        flight_model=request["flight_model"],
-        aircraft=Aircraft(**request["aircraft"]),
-        max_expansions=request["max_expansions"],
-        deadline_s=request["deadline_s"],
+        objective=fields.objective,
+        lambda1=fields.weights.lambda1,
+        lambda2=fields.weights.lambda2,
+        heuristic=fields.heuristic,
+        wind_cost=fields.wind_cost,
+        neighborhood=fields.neighborhood,
+        flight_model=fields.flight_model,
+        aircraft=Aircraft(**fields.aircraft.model_dump()),
+        max_expansions=fields.max_expansions,
+        deadline_s=fields.deadline_s,
     )
 
 
-def wind_of(request: dict[str, Any]) -> WindSeries | None:
-    """The request's wind series, or None for calm air."""
-    w = request.get("wind")
-    if not w:
+def wind_of(wind: WindIn | None) -> WindSeries | None:
+    """A request's wind series, or None for calm air."""
+    if wind is None:
         return None
-    return WindSeries.from_samples(
-        [(s["t_s"], tuple(s["vector_mps"])) for s in w["samples"]], w.get("interpolation", "step")
-    )
+    samples = []
+    for s in wind.samples:
+        east, north, up = s.vector_mps or (0.0, 0.0, 0.0)  # the schema has set it from any other form
+        samples.append((s.t_s, (east, north, up)))
+    return WindSeries.from_samples(samples, wind.interpolation)

@@ -13,8 +13,9 @@ PACKAGES = ("core", "service")
 def _modules() -> dict[str, Path]:
     out = {}
     for package in PACKAGES:
-        for path in sorted((ROOT / package).glob("*.py")):
-            out[package if path.stem == "__init__" else f"{package}.{path.stem}"] = path
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     return out
 
 
@@ -78,7 +79,7 @@ def test_the_checker_finds_a_cycle() -> None:
 
 def test_no_import_cycles() -> None:
     graph = import_graph()
-    assert "service.worker" in graph and "core.kernel" in graph["core.planner"]
+    assert "service.execution.process" in graph and "core.kernel" in graph["core.planner"]
     assert strongly_connected(graph) == []
 
 

@@ -11,7 +11,7 @@ import redis
 
 from core.scenarios import hilly_heights
 from service.app import create_app
-from service.pool import PlannerPool
+from service.execution.pool import PlannerPool
 from service.settings import Settings
 from tests.conftest import suite_redis
 

@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from core.scenarios import hilly_heights
-from service.pool import PlannerPool
+from service.execution.pool import PlannerPool
 from tests.conftest import RedisProcess, free_port
 
 PAPER_FIXED = {

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from service import units
 from service.errors import ApiError
-from service.jobs import JobService
+from service.execution.tasks import BatchItemUnit, MatrixRowUnit, unit_weight
+from service.jobs import broker_jobs
 from service.jobstores import (
     CANCELLED,
     DONE,
@@ -20,11 +20,10 @@ from service.jobstores import (
     RUNNING,
     MemoryJobStore,
     RedisJobStore,
-    job_key,
     new_job_id,
-    results_key,
-    units_key,
 )
+from service.keys import job_key, results_key, units_key
+from service.schemas import IndexPoint, SearchFields
 from service.settings import Settings
 from tests.conftest import free_port
 from tests.service.conftest import TEST_REDIS_URL
@@ -32,9 +31,13 @@ from tests.service.conftest import TEST_REDIS_URL
 PAPER = {"start": {"index": [0, 5, 6]}, "goal": {"index": [20, 17, 17]}}
 
 
-def row_unit(row: int, n: int) -> dict:
-    return units.matrix_row_unit(
-        row, {"index": [row, 0, 6]}, [{"index": [j, 5, 6]} for j in range(n)], {}, "auto"
+def row_unit(row: int, n: int) -> MatrixRowUnit:
+    return MatrixRowUnit(
+        row=row,
+        source=IndexPoint(index=[row, 0, 6]),
+        destinations=[IndexPoint(index=[j, 5, 6]) for j in range(n)],
+        search=SearchFields(),
+        method="auto",
     )
 
 
@@ -49,10 +52,10 @@ def store(request):
     s.close()
 
 
-def make_job(store, count: int = 4, n: int = 3, max_age_s: int = 3600) -> tuple[str, list[dict]]:
+def make_job(store, count: int = 4, n: int = 3, max_age_s: int = 3600) -> tuple[str, list[MatrixRowUnit]]:
     work = [row_unit(r, n) for r in range(count)]
     job_id = new_job_id()
-    store.create(job_id, "matrix", {"terrain_id": "t_x"}, work, sum(map(units.unit_weight, work)), max_age_s)
+    store.create(job_id, "matrix", {"terrain_id": "t_x"}, work, sum(map(unit_weight, work)), max_age_s)
     return job_id, work
 
 
@@ -149,7 +152,7 @@ def test_concurrent_duplicate_deliveries_count_once(flushed_redis):
 async def test_service_not_found_and_redis_down():
     dead = f"redis://127.0.0.1:{free_port()}/0"
     settings = Settings(workers=1, redis_url=dead, broker_url=dead, redis_timeout_s=0.2)
-    jobs = JobService.distributed(settings)
+    jobs = broker_jobs(settings)
     try:
         with pytest.raises(ApiError) as err:
             await jobs.get(new_job_id())
@@ -168,7 +171,7 @@ async def test_service_not_found_and_redis_down():
 
 def test_broker_without_store_fails_at_startup():
     with pytest.raises(RuntimeError, match="DOWNWIND_REDIS_URL"):
-        JobService.distributed(Settings(workers=1, broker_url="redis://127.0.0.1:1/0"))
+        broker_jobs(Settings(workers=1, broker_url="redis://127.0.0.1:1/0"))
 
 
 # ------------------------------------------------------------------------------- embedded, over HTTP
@@ -284,7 +287,7 @@ async def test_local_job_on_a_deleted_terrain_fails(make_app, paper_heights):
     app = await make_app("memory")
     c = app.client
     tid = (await c.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
-    work = [units.plan_unit(0, "a", "p_" + "0" * 24, None, "full", problem={"code": "x"})]
+    work = [BatchItemUnit(index=0, item_id="a", detail="full", problem={"code": "x"})]
     await c.delete(f"/v1/terrains/{tid}")
     accepted = await app.state.jobs.submit("batch", {"terrain_id": tid}, work)
     job = await poll(c, f"/v1/jobs/{accepted['job_id']}")
@@ -297,55 +300,65 @@ async def test_local_job_on_a_deleted_terrain_fails(make_app, paper_heights):
 async def test_actor_runs_a_unit_once_and_stores_its_plan(
     make_app, flushed_redis, paper_heights, monkeypatch
 ):
-    from service import queue
+    from service.execution import queue
     from service.schemas import PlanRequest
 
     app = await make_app("redis")  # terrains and plans in the suite's Redis, as the workers see them
     tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
     settings = Settings(workers=1, redis_url=TEST_REDIS_URL, broker_url=TEST_REDIS_URL)
-    monkeypatch.setattr(queue, "_worker", queue._Worker(settings))
+    monkeypatch.setattr(queue, "_worker", queue.JobWorker(settings))
     task = app.state.plans.task(PlanRequest.model_validate({"terrain_id": tid, **PAPER}))
-    work = [units.plan_unit(i, f"i{i}", "p_" + f"{i:x}" * 24, task, "full") for i in range(2)]
+    work = [
+        BatchItemUnit(
+            index=i,
+            item_id=f"i{i}",
+            detail="full",
+            task=task.model_copy(update={"plan_id": "p_" + f"{i:x}" * 24}),
+        )
+        for i in range(2)
+    ]
     jobs = queue._worker.jobs
     job_id = new_job_id()
     jobs.create(job_id, "batch", {"terrain_id": tid}, work, 2, 600)
 
-    await asyncio.to_thread(queue.run_unit, job_id, 0)
-    await asyncio.to_thread(queue.run_unit, job_id, 0)  # delivered twice: counted once
+    await asyncio.to_thread(queue.run_job_unit, job_id, 0)
+    await asyncio.to_thread(queue.run_job_unit, job_id, 0)  # delivered twice: counted once
     rec = jobs.get(job_id)
     assert (rec["state"], rec["done"]) == (RUNNING, 1)
     sync = (await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER})).json()
     stored = (
-        await app.client.get(f"/v1/plans/{work[0]['plan_id']}")
+        await app.client.get(f"/v1/plans/{work[0].task.plan_id}")
     ).json()  # the API finds the worker's plan
     assert stored["metrics"] == sync["metrics"] and stored["waypoints"] == sync["waypoints"]
     assert jobs.results(job_id)[0]["metrics"] == sync["metrics"]
 
     assert jobs.cancel(job_id, 60) == CANCELLED
-    await asyncio.to_thread(queue.run_unit, job_id, 1)  # skipped: nothing runs, nothing is stored
+    await asyncio.to_thread(queue.run_job_unit, job_id, 1)  # skipped: nothing runs, nothing is stored
     assert jobs.get(job_id)["done"] == 1
-    assert (await app.client.get(f"/v1/plans/{work[1]['plan_id']}")).status_code == 404
+    assert (await app.client.get(f"/v1/plans/{work[1].task.plan_id}")).status_code == 404
 
 
 def test_actor_redis_errors_are_retried(monkeypatch):
     from redis.exceptions import ConnectionError as RedisConnectionError
 
-    from service import queue
+    from service.execution import queue
 
     dead = f"redis://127.0.0.1:{free_port()}/0"
-    monkeypatch.setattr(queue, "_worker", queue._Worker(Settings(workers=1, redis_url=dead, broker_url=dead)))
+    monkeypatch.setattr(
+        queue, "_worker", queue.JobWorker(Settings(workers=1, redis_url=dead, broker_url=dead))
+    )
     with pytest.raises(RedisConnectionError):
-        queue.run_unit(new_job_id(), 0)
+        queue.run_job_unit(new_job_id(), 0)
     assert queue._retry_when(0, RedisConnectionError("down"))
     assert not queue._retry_when(queue.MAX_RETRIES, RedisConnectionError("down"))  # bounded
     assert not queue._retry_when(0, ValueError("a bug"))  # only Redis errors are retried
 
 
 def test_actor_gave_up_fails_the_job(flushed_redis, monkeypatch):
-    from service import queue
+    from service.execution import queue
 
     settings = Settings(workers=1, redis_url=TEST_REDIS_URL, broker_url=TEST_REDIS_URL)
-    monkeypatch.setattr(queue, "_worker", queue._Worker(settings))
+    monkeypatch.setattr(queue, "_worker", queue.JobWorker(settings))
     job_id, _ = make_job(queue._worker.jobs)
     broker = queue.build_broker(settings)
     assert broker.get_actor(queue.ACTOR).options["on_retry_exhausted"] == queue.GAVE_UP

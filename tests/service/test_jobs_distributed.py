@@ -21,7 +21,8 @@ import pytest
 import redis
 
 from core.scenarios import hilly_heights
-from service.queue import NAMESPACE, QUEUE
+from service.execution.queue import QUEUE
+from service.keys import QUEUE_NAMESPACE as NAMESPACE
 from tests.conftest import RedisProcess, free_port
 
 pytestmark = [
@@ -138,7 +139,7 @@ class Worker(Proc):
 
     def __init__(self, tmp: Path, redis_url: str) -> None:
         Worker.count += 1
-        args = [sys.executable, "-m", "service.jobworker", "--processes", "1", "--threads", "1"]
+        args = [sys.executable, "-m", "service.execution.jobworker", "--processes", "1", "--threads", "1"]
         super().__init__(args, env_for(redis_url), tmp / f"worker-{Worker.count}.log")
 
     def ready(self) -> Worker:

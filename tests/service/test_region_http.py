@@ -14,7 +14,7 @@ from core import PlanOptions, plan
 from core.region import open_region
 from core.terrain import voxelise_banded
 from core.wind import WindSeries, wind_vector_from
-from service.pool import PlannerPool
+from service.execution.pool import PlannerPool
 from service.region import RegionConfig
 from tests.geotiffs import write_geotiff, write_quads
 from tests.service.conftest import TEST_REDIS_URL, settings_for, start_app

@@ -1,26 +1,36 @@
-"""What plans run on in a worker: an uploaded terrain, or the service's region.
+"""What plans run on in a planner process or a job worker: an uploaded terrain, or the service's region.
 
-A :class:`Planner` turns a validated plan request (a ``PlanRequest`` dump with
-the server's caps) into a response body, and a matrix row's points into
-metrics.  :class:`TerrainPlanner` runs :func:`core.plan` on a terrain held in
-the process; :class:`service.region.RegionRuntime` runs the corridor search on
-the region's tiles.  The single plans, the batch items and the matrix rows of
-every runner (the pool, the in-process jobs, the queue's actor) go through one
-of them, so a plan is made in one place.
+A :class:`Planner` turns a :class:`~service.execution.tasks.PlanTask` into a
+response body, and a matrix row's points into metrics.  :class:`TerrainPlanner`
+runs :func:`core.plan` on a terrain held in the process;
+:class:`service.region.RegionRuntime` runs the corridor search on the region's
+tiles.  Core errors are raised as they are (they pickle): the API maps them
+to problems in one place (:func:`service.errors.from_core`).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
-from core import Plan, PlanningError, PlanOptions, WindSeries, plan
+from core import Plan, PlanOptions, WindSeries, plan
 from core.geo import Georeference
 from core.matrix import ManyResult, plan_many
 from core.terrain import Terrain
 from service import formatter
-from service.translate import plan_options, problem_of, snap, wind_of
+from service.schemas import PlanRequest
+from service.translate import plan_options, snap, wind_of
 
 Index = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class PlanBody:
+    """A plan's response body (a dict, not yet serialised) and what the search took."""
+
+    body: dict[str, Any]
+    elapsed_ms: float
+    expanded: int
 
 
 class Planner:
@@ -32,12 +42,7 @@ class Planner:
     terrain_id: str | None = None
 
     def search(
-        self,
-        start: Index,
-        goal: Index,
-        wind: WindSeries | None,
-        options: PlanOptions,
-        request: dict[str, Any],
+        self, start: Index, goal: Index, wind: WindSeries | None, options: PlanOptions, request: PlanRequest
     ) -> tuple[Plan, dict[str, Any]]:
         """The core's plan for ``request`` and the fields it adds to the body (keyword arguments of
         :func:`service.formatter.plan`)."""
@@ -49,27 +54,23 @@ class Planner:
         """One source to many goals (a matrix row), as :func:`core.matrix.plan_many`."""
         raise NotImplementedError
 
-    def plan_body(self, plan_id: str, request: dict[str, Any]) -> tuple[str, Any]:
-        """``("ok", (body, elapsed_ms, expanded))`` with the response body as a dict, or
-        ``("error", problem)`` with a picklable problem (:func:`service.translate.problem_of`)."""
-        try:
-            start, start_m = snap(self.frame, self.georef, request["start"], "start")
-            goal, goal_m = snap(self.frame, self.georef, request["goal"], "goal")
-            result, extra = self.search(start, goal, wind_of(request), plan_options(request), request)
-        except PlanningError as exc:
-            return "error", problem_of(exc)
+    def plan_body(self, plan_id: str, request: PlanRequest) -> PlanBody:
+        """The response body of one plan; raises the core's :class:`~core.PlanningError`."""
+        start, start_m = snap(self.frame, self.georef, request.start, "start")
+        goal, goal_m = snap(self.frame, self.georef, request.goal, "goal")
+        result, extra = self.search(start, goal, wind_of(request.wind), plan_options(request), request)
         body = formatter.plan(
             result,
             plan_id=plan_id,
             terrain_id=self.terrain_id,
             terrain=self.frame,
-            path=request["path"],
+            path=request.path,
             requested_start_m=start_m,
             requested_goal_m=goal_m,
             georef=self.georef,
             **extra,
         )
-        return "ok", (body, result.search.elapsed_ms, result.search.expanded)
+        return PlanBody(body, result.search.elapsed_ms, result.search.expanded)
 
 
 class TerrainPlanner(Planner):
@@ -79,12 +80,7 @@ class TerrainPlanner(Planner):
         self.frame, self.terrain_id, self.georef = terrain, terrain_id, georef
 
     def search(
-        self,
-        start: Index,
-        goal: Index,
-        wind: WindSeries | None,
-        options: PlanOptions,
-        request: dict[str, Any],
+        self, start: Index, goal: Index, wind: WindSeries | None, options: PlanOptions, request: PlanRequest
     ) -> tuple[Plan, dict[str, Any]]:
         result = plan(
             self.frame,
@@ -92,8 +88,8 @@ class TerrainPlanner(Planner):
             goal,
             wind,
             options,
-            compare_classic=request["compare_classic"],
-            keep_all_voxels=request["path"] == "voxels",
+            compare_classic=request.compare_classic,
+            keep_all_voxels=request.path == "voxels",
         )
         return result, {}
 

@@ -1,6 +1,6 @@
 """The job queue: dramatiq on Redis, and the actor that runs one unit of a job in a ``downwind-worker``.
 
-A job's units are messages ``run_unit(job_id, index)`` on the queue
+A job's units are messages ``run_job_unit(job_id, index)`` on the queue
 ``downwind`` (Redis keys under ``downwind:v1:dramatiq:``).  dramatiq acks a
 message only after the actor returns; a worker process that dies leaves its
 unacked messages behind, and once its heartbeat is older than
@@ -9,42 +9,44 @@ back on the queue.  Each worker process beats (and runs that maintenance)
 every third of the timeout from a thread of its own, also while its only
 worker thread is busy with a long unit.
 
-The actor reads the unit from the job store (:class:`service.jobstores.RedisJobStore`),
-the terrain from the Redis store (the same bytes the API keeps), runs
-:func:`service.units.execute_unit`, stores the plans as ``GET /v1/plans/{id}``
-expects them, and records the result in one atomic step: a redelivered unit
-counts once.  Redis errors raise, and dramatiq retries the unit with backoff.
+The actor reads the typed unit from the job store
+(:class:`service.jobstores.RedisJobStore`), the terrain from the store
+(:class:`service.store.SyncStore`: the same values the API keeps), runs it
+with :func:`service.execution.runner.run`, stores the plans as
+``GET /v1/plans/{id}`` expects them, and records the result in one atomic
+step: a redelivered unit counts once.  Redis errors raise, and dramatiq
+retries the unit with backoff.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from collections import OrderedDict
 from uuid import uuid4
 
 import dramatiq
-import numpy as np
 import redis
 from dramatiq.brokers.redis import RedisBroker
 from dramatiq.common import current_millis, dq_name
 from dramatiq.middleware import Middleware
+from pydantic import ValidationError
 from redis.exceptions import RedisError
 
-from core import VoxelTerrain
-from core.geo import Georeference
-from service import codec, units
 from service.errors import ApiError
+from service.execution import process, runner
+from service.execution.planners import Planner, TerrainPlanner
+from service.execution.tasks import unit_weight
 from service.jobstores import FINISHED, RedisJobStore
-from service.planners import Planner, TerrainPlanner
+from service.keys import QUEUE_NAMESPACE
+from service.lru import LRU
 from service.region import RegionConfig, RegionRuntime
 from service.settings import Settings
-from service.store import PREFIX, decode_terrain, plan_key, terrain_key
+from service.store import SyncStore
+from service.terrains import planner_of
 
-log = logging.getLogger("service.queue")
+log = logging.getLogger("service.execution.queue")
 
 QUEUE = "downwind"
-NAMESPACE = f"{PREFIX}dramatiq"
 ACTOR = "downwind_run_unit"
 GAVE_UP = "downwind_unit_gave_up"
 #: Retries of a unit whose Redis calls failed, with backoff from 0.5 s up to 30 s (about 8 minutes
@@ -99,9 +101,7 @@ class Warm(Middleware):
     """Load the compiled kernel once per worker process, before it takes a unit."""
 
     def after_process_boot(self, broker) -> None:
-        from service.worker import warm
-
-        warm()
+        process.warm()
         log.info("worker process ready: kernel loaded, dramatiq id %s", broker.broker_id)
 
 
@@ -118,7 +118,7 @@ def build_broker(settings: Settings) -> DownwindBroker:
         raise RuntimeError(f"DOWNWIND_BROKER_URL must be a Redis URL (redis://...), not {url!r}")
     client = redis.Redis.from_url(url, socket_connect_timeout=5, socket_timeout=30, health_check_interval=30)
     timeout_ms = int(settings.job_heartbeat_timeout_s * 1000)
-    broker = DownwindBroker(client=client, namespace=NAMESPACE, heartbeat_timeout=timeout_ms)
+    broker = DownwindBroker(client=client, namespace=QUEUE_NAMESPACE, heartbeat_timeout=timeout_ms)
     broker.add_middleware(Heartbeat(settings.job_heartbeat_timeout_s / 3))
     broker.add_middleware(Warm())
     dramatiq.actor(
@@ -131,7 +131,7 @@ def build_broker(settings: Settings) -> DownwindBroker:
         retry_when=_retry_when,
         on_retry_exhausted=GAVE_UP,
         time_limit=TIME_LIMIT_MS,
-    )(run_unit)
+    )(run_job_unit)
     dramatiq.actor(broker=broker, actor_name=GAVE_UP, queue_name=QUEUE, max_retries=MAX_RETRIES)(unit_gave_up)
     return broker
 
@@ -188,8 +188,8 @@ class TerrainGone(Exception):
     """The job's terrain is not in the store (deleted, or never stored)."""
 
 
-class _Worker:
-    """What a worker process keeps: its clients and an LRU of terrains."""
+class JobWorker:
+    """What a job worker process keeps: its clients, and an LRU of the terrains it planned on."""
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
@@ -198,8 +198,8 @@ class _Worker:
                 "a job worker needs DOWNWIND_REDIS_URL: it loads terrains and stores plans there"
             )
         self.jobs = RedisJobStore(settings.broker_url or settings.redis_url, timeout_s=10.0)
-        self.store = redis.Redis.from_url(settings.redis_url, socket_connect_timeout=5, socket_timeout=30)
-        self.terrains: OrderedDict[str, tuple[VoxelTerrain, Georeference | None]] = OrderedDict()
+        self.store = SyncStore(settings.redis_url)
+        self.terrains: LRU[str, TerrainPlanner] = LRU(settings.worker_terrains)
         self.lock = threading.Lock()
         config = RegionConfig.from_settings(settings)
         self.region = None if config is None else RegionRuntime(config)  # the service's region, if any
@@ -210,45 +210,24 @@ class _Worker:
             if self.region is None:
                 raise TerrainGone("the region: this worker has no DOWNWIND_DEM")
             return self.region
-        terrain, georef = self.terrain(terrain_id)
-        return TerrainPlanner(terrain, terrain_id, georef)
-
-    def terrain(self, terrain_id: str) -> tuple[VoxelTerrain, Georeference | None]:
-        from service.terrains import georeference_of, params_of, tombstone_key
-
         with self.lock:
             hit = self.terrains.get(terrain_id)
-            if hit is not None:
-                if self.store.exists(tombstone_key(terrain_id)):
-                    del self.terrains[terrain_id]
-                    raise TerrainGone(terrain_id)
-                self.terrains.move_to_end(terrain_id)
-                return hit
-        data = self.store.get(terrain_key(terrain_id))
-        if data is None:
+        if hit is not None:
+            if self.store.deleted(terrain_id):
+                with self.lock:
+                    self.terrains.pop(terrain_id, None)
+                raise TerrainGone(terrain_id)
+            return hit
+        stored = self.store.get_terrain(terrain_id)
+        if stored is None:
             raise TerrainGone(terrain_id)
-        try:
-            stored = decode_terrain(terrain_id, data)
-        except codec.CorruptValue as exc:
-            log.warning("corrupt terrain value for %s: %s", terrain_id, exc)
-            raise TerrainGone(terrain_id) from exc
-        terrain = VoxelTerrain(
-            heights_m=np.array(stored.heights_m), params=params_of(stored.meta), free=np.array(stored.free)
-        )
-        loaded = (terrain, georeference_of(stored.meta))
+        planner = planner_of(stored)
         with self.lock:
-            self.terrains[terrain_id] = loaded
-            while len(self.terrains) > self.settings.worker_terrains:
-                self.terrains.popitem(last=False)
-        return loaded
-
-    def put_plan(self, plan_id: str, body: bytes) -> None:
-        """As :meth:`service.store.Store.put_plan` encodes it."""
-        data = codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
-        self.store.set(plan_key(plan_id), data, ex=self.settings.plan_ttl_s)
+            self.terrains[terrain_id] = planner
+        return planner
 
 
-_worker: _Worker | None = None
+_worker: JobWorker | None = None
 
 
 def configure() -> None:
@@ -258,20 +237,29 @@ def configure() -> None:
     if not settings.redis_url:
         raise RuntimeError("downwind-worker needs DOWNWIND_REDIS_URL (the store of terrains and plans)")
     logging.getLogger("service").setLevel(settings.log_level.upper())
-    _worker = _Worker(settings)
+    _worker = JobWorker(settings)
     dramatiq.set_broker(build_broker(settings))
 
 
-def run_unit(job_id: str, index: int) -> None:
+def run_job_unit(job_id: str, index: int) -> None:
     """The actor: run unit ``index`` of job ``job_id`` once, whatever the number of deliveries."""
     w = _worker
     if w is None:
-        raise RuntimeError("service.queue.configure() has not run in this process")
+        raise RuntimeError("service.execution.queue.configure() has not run in this process")
     ttl = w.settings.job_ttl_s
     record = w.jobs.get(job_id)
     if record is None or record["state"] in FINISHED or w.jobs.has_result(job_id, index):
         return  # cancelled, finished, expired, or this unit is already in
-    unit = w.jobs.unit(job_id, index)
+    try:
+        unit = w.jobs.unit(job_id, index)
+    except ValidationError:
+        log.error("job %s: unit %d in the store is not a unit", job_id, index)
+        w.jobs.fail(
+            job_id,
+            ApiError("unavailable", f"unit {index} of the job is corrupt: submit it again").body(),
+            ttl,
+        )
+        return
     if unit is None:
         return
     if w.jobs.start(job_id) in FINISHED:
@@ -288,23 +276,23 @@ def run_unit(job_id: str, index: int) -> None:
         w.jobs.fail(job_id, problem, ttl)
         return
     try:
-        result, plans = units.execute_unit(unit, planner)
+        outcome = runner.run(unit, planner)
     except Exception:  # a bug, not the request: the job says so instead of retrying forever
         log.exception("job %s unit %d failed", job_id, index)
         # What failed, not the Python exception's text (the worker's log has it, with the traceback).
         error = ApiError("unavailable", f"a worker failed on unit {index} of the job: submit it again")
         w.jobs.fail(job_id, error.body(), ttl)
         return
-    for plan_id, body in plans.items():
-        w.put_plan(plan_id, body)
-    w.jobs.record(job_id, index, result, units.unit_weight(unit), ttl)
+    for plan_id, body in outcome.plans.items():
+        w.store.put_plan(plan_id, body, w.settings.plan_ttl_s)
+    w.jobs.record(job_id, index, outcome.result, unit_weight(unit), ttl)
 
 
 def unit_gave_up(message: dict, retry_info: dict) -> None:
     """A unit failed for good (its Redis calls, ``MAX_RETRIES`` times): the job fails, 503 ``unavailable``."""
     w = _worker
     if w is None:
-        raise RuntimeError("service.queue.configure() has not run in this process")
+        raise RuntimeError("service.execution.queue.configure() has not run in this process")
     job_id, index = message["args"]
     detail = (
         f"unit {index} failed {retry_info.get('retries', 0) + 1} times (Redis unreachable, or see the "

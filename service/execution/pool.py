@@ -16,13 +16,16 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any
+from typing import overload
 
 from core import kernel
-from service import worker
+from service.execution import process
+from service.execution.process import TerrainRef
+from service.execution.runner import PlanOutcome, UnitOutcome
+from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
 from service.region import RegionConfig
 
-log = logging.getLogger("service.pool")
+log = logging.getLogger("service.execution.pool")
 
 
 def _log_warm_failure(task: asyncio.Task) -> None:
@@ -38,6 +41,13 @@ def kernel_cached() -> bool:
     """Whether numba's on-disk cache of the search kernel exists (beside core/kernel.py)."""
     cache = Path(kernel.__file__).parent / "__pycache__"
     return any(cache.glob("kernel.search-*.nbi"))
+
+
+def _run_in_process(
+    ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
+) -> PlanOutcome | UnitOutcome:
+    """:func:`service.execution.process.run`, by one signature (an executor takes no overloads)."""
+    return process.run(ref, task)
 
 
 class Overloaded(Exception):
@@ -81,7 +91,7 @@ class PlannerPool:
         return ProcessPoolExecutor(
             max_workers=self.size,
             mp_context=self._context,
-            initializer=worker.init,
+            initializer=process.init,
             initargs=(self._worker_terrains, self.region),
         )
 
@@ -104,7 +114,7 @@ class PlannerPool:
     async def _warm(self, executor: ProcessPoolExecutor) -> None:
         loop = asyncio.get_running_loop()
         # With spawn, the first submit launches every worker, and each runs init() before any task.
-        await asyncio.gather(*(loop.run_in_executor(executor, worker.ping) for _ in range(self.size)))
+        await asyncio.gather(*(loop.run_in_executor(executor, process.ping) for _ in range(self.size)))
 
     def _rebuild(self, generation: int) -> None:
         if generation != self._generation or self._closed:
@@ -132,8 +142,15 @@ class PlannerPool:
         ex = self._executor
         return [p.pid for p in (getattr(ex, "_processes", None) or {}).values() if p.pid] if ex else []
 
-    async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
-        """Run ``fn(*args)`` in a worker and return its result.
+    @overload
+    async def run(self, ref: TerrainRef | None, task: PlanTask) -> PlanOutcome: ...
+    @overload
+    async def run(self, ref: TerrainRef | None, task: BatchItemUnit | MatrixRowUnit) -> UnitOutcome: ...
+    async def run(
+        self, ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
+    ) -> PlanOutcome | UnitOutcome:
+        """Run ``task`` in a planner process (:func:`service.execution.process.run`: on the shared
+        terrain ``ref``, or on the region) and return its outcome; core errors are raised as they are.
 
         Raises :class:`Overloaded` when ``size + queue_size`` tasks are already
         pending, :class:`WorkerDied` when the worker died under this task.
@@ -148,7 +165,7 @@ class PlannerPool:
             for attempt in range(2):
                 executor, generation = self._executor, self._generation
                 try:
-                    future = executor.submit(fn, *args)
+                    future = executor.submit(_run_in_process, ref, task)
                 except (BrokenProcessPool, RuntimeError):
                     # Broken before this task was sent (an idle worker died): rebuild and resend once.
                     if attempt == 1:

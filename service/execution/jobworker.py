@@ -69,13 +69,13 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    # The worker processes read the settings again (service.queue.configure): the broker URL goes along.
+    # The worker processes read the settings again (execution.queue.configure): the broker URL goes along.
     os.environ["DOWNWIND_BROKER_URL"] = settings.broker_url or settings.redis_url
 
     from dramatiq import cli  # after the checks: it is a heavier import
 
     dramatiq_argv = [
-        "service.queue:configure",
+        "service.execution.queue:configure",
         "--processes",
         str(args.processes),
         "--threads",

@@ -1,0 +1,129 @@
+"""A planner process: the state it keeps and the functions the pool calls in it.
+
+A planner process attaches each terrain's shared-memory segment once and
+keeps the rebuilt :class:`~core.VoxelTerrain` (and so the kernel's workspace
+cached on it) in an :class:`~service.lru.LRU` by terrain id, so a repeated
+plan sends only its task across the process boundary.  The region, when the
+service has one, is opened once per process.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from multiprocessing import shared_memory
+from typing import Any, overload
+
+import numpy as np
+
+from core import PlanOptions, VoxelParams, VoxelTerrain, WindSeries, kernel, plan, voxelise
+from core.geo import Georeference
+from core.matrix import plan_many
+from core.terrain import voxelise_banded
+from service.execution import runner
+from service.execution.planners import Planner, TerrainPlanner
+from service.execution.runner import PlanOutcome, UnitOutcome
+from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
+from service.lru import LRU
+from service.region import RegionConfig, RegionRuntime
+
+log = logging.getLogger("service.execution.process")
+
+
+@dataclass(frozen=True)
+class TerrainRef:
+    """Where a planner process finds a terrain: a shared-memory segment holding the heights
+    (float64, ``heights_shape``) followed by the free mask (uint8, ``free_shape``)."""
+
+    terrain_id: str
+    shm_name: str
+    heights_shape: tuple[int, int]
+    free_shape: tuple[int, int, int]
+    params: dict[str, Any]
+    georef: dict[str, Any] | None = None  # core.geo.Georeference.to_dict(); None for a plain height field
+
+
+@dataclass
+class _Attached:
+    planner: TerrainPlanner
+    shm: shared_memory.SharedMemory
+
+
+def _detach(_key: object, attached: _Attached) -> None:
+    try:
+        attached.shm.close()
+    except BufferError:  # a view is still alive somewhere; the mapping goes with the process
+        pass
+
+
+_attached: LRU[tuple[str, str], _Attached] = LRU(2, on_evict=_detach)
+#: This process's view of the service's region (its DEM and tile cache), if the service has one.
+_region: RegionRuntime | None = None
+
+
+def init(terrains: int, region: RegionConfig | None = None) -> None:
+    """Process initializer: how many terrains to keep attached, the region, and the compiled kernel.
+
+    The first search in a process JIT-loads numba's cache (0.5-5 s); doing it
+    here keeps that off the first request.
+    """
+    global _attached, _region
+    _attached = LRU(terrains, on_evict=_detach)
+    _region = None if region is None else RegionRuntime(region)
+    warm()
+    if _region is not None:
+        _region.warm()
+
+
+def warm() -> None:
+    """Run tiny plans with each objective, on a dense and on a banded terrain (a region's corridor),
+    so every kernel specialisation is loaded before the first request."""
+    # The search reads the clock (an object-mode block, compiled on its first call) every
+    # CLOCK_EVERY expansions, which no tiny plan reaches: without this the first real plan compiles it.
+    kernel.monotonic_s()
+    params = VoxelParams(z_max_m=40)
+    wind = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
+    for terrain in (voxelise(np.zeros((3, 3)), params), voxelise_banded(np.zeros((3, 3)), params)):
+        for objective in ("weighted", "time", "distance"):
+            plan(terrain, (0, 0, 3), (2, 2, 3), wind, PlanOptions(objective=objective), compare_classic=True)
+        plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], wind, PlanOptions(objective="time"))  # resuming
+
+
+def ping() -> int:
+    """Liveness probe: the process id."""
+    return os.getpid()
+
+
+def _terrain(ref: TerrainRef) -> TerrainPlanner:
+    key = (ref.terrain_id, ref.shm_name)
+    hit = _attached.get(key)
+    if hit is not None:
+        return hit.planner
+    shm = shared_memory.SharedMemory(name=ref.shm_name)
+    n_heights = int(np.prod(ref.heights_shape))
+    heights = np.ndarray(ref.heights_shape, dtype=np.float64, buffer=shm.buf, offset=0)
+    free = np.ndarray(ref.free_shape, dtype=np.uint8, buffer=shm.buf, offset=8 * n_heights)
+    terrain = VoxelTerrain(heights_m=heights, params=VoxelParams(**ref.params), free=free)
+    georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
+    planner = TerrainPlanner(terrain, ref.terrain_id, georef)
+    _attached[key] = _Attached(planner, shm)
+    return planner
+
+
+def _planner(ref: TerrainRef | None) -> Planner:
+    if ref is not None:
+        return _terrain(ref)
+    if _region is None:  # the pool was built without the region: a bug in the caller
+        raise RuntimeError("this planner process has no region")
+    return _region
+
+
+@overload
+def run(ref: TerrainRef | None, task: PlanTask) -> PlanOutcome: ...
+@overload
+def run(ref: TerrainRef | None, task: BatchItemUnit | MatrixRowUnit) -> UnitOutcome: ...
+def run(ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit) -> PlanOutcome | UnitOutcome:
+    """Run a task (:func:`service.execution.runner.run`) on a shared terrain, or on the region
+    (``ref`` None).  Core errors are raised as they are: they pickle back to the API."""
+    return runner.run(task, _planner(ref))
