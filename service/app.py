@@ -99,7 +99,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         region = None if region_config is None else await asyncio.to_thread(region_config.open)
         if pool is None:
             planner = PlannerPool(
-                settings.workers, settings.queue_size, settings.worker_terrains, region=region_config
+                settings.workers, settings.queue_size, settings.worker_terrain_bytes, region=region_config
             )
             await planner.start()
         else:

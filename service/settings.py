@@ -62,7 +62,13 @@ class Settings(BaseSettings):
     )
     local_terrains: int = Field(8, ge=1, description="Terrains this process keeps in memory (LRU).")
     local_plans: int = Field(1000, ge=0, description="Plans this process keeps in memory (LRU).")
-    worker_terrains: int = Field(2, ge=1, description="Terrains each worker keeps attached (LRU).")
+    worker_terrain_bytes: int = Field(
+        2 * 1024**3,
+        ge=0,
+        description="Memory each worker process (a planner process or a job worker) keeps for the "
+        "uploaded terrains it planned on, bytes: their heights and voxels plus the search state the "
+        "kernel keeps per voxel (LRU; a deleted terrain's memory is given back at the worker's next task).",
+    )
     default_deadline_s: float = Field(10.0, gt=0, description="Search deadline when a request gives none.")
     max_deadline_s: float = Field(30.0, gt=0, description="Largest search deadline a request may ask.")
     max_expansions: int = Field(50_000_000, gt=0, description="Largest expansion budget of a search.")

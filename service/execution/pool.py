@@ -65,13 +65,13 @@ class PlannerPool:
         self,
         size: int,
         queue_size: int,
-        worker_terrains: int = 2,
+        terrain_bytes: int = 2 * 1024**3,
         on_depth: Callable[[int], None] = lambda depth: None,
         region: RegionConfig | None = None,
     ) -> None:
         self.size = size
         self.queue_size = queue_size
-        self._worker_terrains = worker_terrains
+        self._terrain_bytes = terrain_bytes
         self.region = region
         self.on_depth = on_depth
         # spawn, not fork: the parent runs an event loop and threads, which fork would copy mid-flight.
@@ -92,7 +92,7 @@ class PlannerPool:
             max_workers=self.size,
             mp_context=self._context,
             initializer=process.init,
-            initargs=(self._worker_terrains, self.region),
+            initargs=(self._terrain_bytes, self.region),
         )
 
     async def start(self) -> None:

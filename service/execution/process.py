@@ -48,6 +48,7 @@ class TerrainRef:
 class _Attached:
     planner: TerrainPlanner
     shm: shared_memory.SharedMemory
+    nbytes: int
 
 
 def _detach(_key: object, attached: _Attached) -> None:
@@ -57,19 +58,30 @@ def _detach(_key: object, attached: _Attached) -> None:
         pass
 
 
-_attached: LRU[tuple[str, str], _Attached] = LRU(2, on_evict=_detach)
+def held_bytes(heights_shape: tuple[int, ...], free_shape: tuple[int, ...]) -> int:
+    """What a terrain costs a worker that plans on it, bytes: its heights (float64) and voxels (uint8),
+    and the search state the kernel keeps for each voxel once it has searched it."""
+    voxels = int(np.prod(free_shape))
+    return 8 * int(np.prod(heights_shape)) + voxels * (1 + WORKSPACE_BYTES_PER_VOXEL)
+
+
+#: The kernel's search state per voxel, bytes (:class:`core.kernel.Workspace`: three float64 labels
+#: and an int32 stamp).
+WORKSPACE_BYTES_PER_VOXEL = 28
+
+_attached: LRU[tuple[str, str], _Attached] = LRU(0, on_evict=_detach)
 #: This process's view of the service's region (its DEM and tile cache), if the service has one.
 _region: RegionRuntime | None = None
 
 
-def init(terrains: int, region: RegionConfig | None = None) -> None:
-    """Process initializer: how many terrains to keep attached, the region, and the compiled kernel.
+def init(terrain_bytes: int, region: RegionConfig | None = None) -> None:
+    """Process initializer: the memory for attached terrains (bytes), the region, and the compiled kernel.
 
     The first search in a process JIT-loads numba's cache (0.5-5 s); doing it
     here keeps that off the first request.
     """
     global _attached, _region
-    _attached = LRU(terrains, on_evict=_detach)
+    _attached = LRU(terrain_bytes, getsizeof=lambda a: a.nbytes, on_evict=_detach)
     _region = None if region is None else RegionRuntime(region)
     warm()
     if _region is not None:
@@ -95,7 +107,21 @@ def ping() -> int:
     return os.getpid()
 
 
+def _release_deleted() -> None:
+    """Detach the terrains whose segment the API has unlinked (deleted or evicted there): their memory
+    goes back to the system now rather than when the LRU would reach them."""
+    if not os.path.isdir(SHM_DIR):
+        return  # not Linux: the LRU alone bounds them
+    for key in [k for k in _attached if not os.path.exists(os.path.join(SHM_DIR, k[1]))]:
+        _detach(key, _attached.pop(key))
+
+
+#: Where POSIX shared memory lives on Linux: a segment's file is there until it is unlinked.
+SHM_DIR = "/dev/shm"
+
+
 def _terrain(ref: TerrainRef) -> TerrainPlanner:
+    _release_deleted()
     key = (ref.terrain_id, ref.shm_name)
     hit = _attached.get(key)
     if hit is not None:
@@ -107,7 +133,7 @@ def _terrain(ref: TerrainRef) -> TerrainPlanner:
     terrain = VoxelTerrain(heights_m=heights, params=VoxelParams(**ref.params), free=free)
     georef = None if ref.georef is None else Georeference.from_dict(ref.georef)
     planner = TerrainPlanner(terrain, ref.terrain_id, georef)
-    _attached[key] = _Attached(planner, shm)
+    _attached[key] = _Attached(planner, shm, held_bytes(ref.heights_shape, ref.free_shape))
     return planner
 
 

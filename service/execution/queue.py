@@ -188,6 +188,10 @@ class TerrainGone(Exception):
     """The job's terrain is not in the store (deleted, or never stored)."""
 
 
+def _held_bytes(planner: TerrainPlanner) -> int:
+    return process.held_bytes(planner.frame.heights_m.shape, planner.frame.free.shape)
+
+
 class JobWorker:
     """What a job worker process keeps: its clients, and an LRU of the terrains it planned on."""
 
@@ -199,7 +203,7 @@ class JobWorker:
             )
         self.jobs = RedisJobStore(settings.broker_url or settings.redis_url, timeout_s=10.0)
         self.store = SyncStore(settings.redis_url)
-        self.terrains: LRU[str, TerrainPlanner] = LRU(settings.worker_terrains)
+        self.terrains: LRU[str, TerrainPlanner] = LRU(settings.worker_terrain_bytes, getsizeof=_held_bytes)
         self.lock = threading.Lock()
         config = RegionConfig.from_settings(settings)
         self.region = None if config is None else RegionRuntime(config)  # the service's region, if any

@@ -1,0 +1,93 @@
+"""The execution layer in one process: typed tasks through the runner, the planner process's terrains
+bounded in bytes and given back when the API unlinks them, units through JSON and back."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from multiprocessing import shared_memory
+
+import numpy as np
+import pytest
+
+from core import VoxelParams, voxelise
+from core.errors import StartBlocked
+from service.execution import process
+from service.execution.tasks import UNIT, BatchItemUnit, MatrixRowUnit, PlanTask
+from service.schemas import IndexPoint, PlanRequest, SearchFields
+
+
+def shared_terrain(name: str, heights: np.ndarray, params: VoxelParams):
+    """A terrain in a shared-memory segment, as the API's TerrainService lays it out."""
+    terrain = voxelise(heights, params)
+    h = np.ascontiguousarray(terrain.heights_m, np.float64)
+    free = np.ascontiguousarray(terrain.free, np.uint8)
+    shm = shared_memory.SharedMemory(create=True, size=h.nbytes + free.nbytes)
+    shm.buf[: h.nbytes] = h.tobytes()
+    shm.buf[h.nbytes : h.nbytes + free.nbytes] = free.tobytes()
+    ref = process.TerrainRef(name, shm.name, tuple(h.shape), tuple(free.shape), asdict(params))
+    return ref, shm
+
+
+@pytest.fixture
+def attached(monkeypatch):
+    """This process as a planner process, with room for about two 12x12x31 terrains."""
+    size = process.held_bytes((12, 12), (12, 12, 31))
+    monkeypatch.setattr(process, "_attached", process.LRU(2 * size + 1, lambda a: a.nbytes, process._detach))
+    segments: list[shared_memory.SharedMemory] = []
+    yield segments
+    process._attached.clear()
+    for shm in segments:
+        shm.close()
+        try:
+            shm.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def plan_task(start: list[int], goal: list[int]) -> PlanTask:
+    return PlanTask(
+        plan_id="p_" + "a" * 24,
+        request=PlanRequest.model_validate({"start": {"index": start}, "goal": {"index": goal}}),
+    )
+
+
+def test_terrains_are_bounded_in_bytes_and_given_back_when_unlinked(attached):
+    params = VoxelParams(z_max_m=30, dz_m=1.0)
+    refs = []
+    for n in range(3):
+        ref, shm = shared_terrain(f"t_{n}", np.full((12, 12), float(n)), params)
+        attached.append(shm)
+        refs.append(ref)
+        outcome = process.run(ref, plan_task([0, 0, 15], [11, 11, 15]))
+        assert outcome.expanded > 0 and b'"plan_id":"p_' in outcome.body
+    # Two fit: the first one attached went when the third came.
+    assert sorted(k[0] for k in process._attached) == ["t_1", "t_2"]
+    assert process._attached.currsize <= process._attached.maxsize
+    attached[1].unlink()  # the API deleted t_1: the next task detaches it
+    process.run(refs[2], plan_task([0, 0, 15], [5, 5, 15]))
+    assert [k[0] for k in process._attached] == ["t_2"]
+
+
+def test_core_errors_cross_as_they_are(attached):
+    ref, shm = shared_terrain("t_x", np.zeros((12, 12)), VoxelParams(z_max_m=30, dz_m=1.0))
+    attached.append(shm)
+    with pytest.raises(StartBlocked):  # level 0 is the ground: blocked
+        process.run(ref, plan_task([0, 0, 0], [11, 11, 5]))
+
+
+def test_units_travel_as_json_unchanged():
+    search = SearchFields.model_validate(
+        {"wind": {"samples": [{"t_s": 0, "speed_mps": 5, "from_deg": 270}]}, "objective": "distance"}
+    )
+    row = MatrixRowUnit(
+        row=3,
+        source=IndexPoint(index=[0, 0, 5]),
+        destinations=[IndexPoint(index=[1, 2, 5])],
+        search=search,
+        method="pairwise",
+    )
+    item = BatchItemUnit(index=0, item_id="a", detail="summary", task=plan_task([0, 0, 5], [3, 3, 5]))
+    failed = BatchItemUnit(index=1, item_id="b", detail="full", problem={"code": "invalid_request"})
+    for unit in (row, item, failed):
+        assert UNIT.validate_json(UNIT.dump_json(unit)) == unit
+    assert row.search.wind is not None and row.search.wind.samples[0].vector_mps == pytest.approx([5, 0, 0])
