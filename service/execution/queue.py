@@ -189,7 +189,7 @@ class TerrainGone(Exception):
 
 
 def _held_bytes(planner: TerrainPlanner) -> int:
-    return process.held_bytes(planner.frame.heights_m.shape, planner.frame.free.shape)
+    return process.held_bytes(planner.frame.heights_m.shape, planner.frame.shape)
 
 
 class JobWorker:
