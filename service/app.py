@@ -34,6 +34,11 @@ from service.terrains import TerrainService
 
 log = logging.getLogger("service")
 
+
+def _log_start_failure(task: asyncio.Task) -> None:
+    if not task.cancelled() and task.exception() is not None:
+        log.error("the planner workers did not start: %s", task.exception())
+
 #: The service's version, from its package metadata (pyproject.toml is the one place it is written).
 __version__ = version("downwind")
 
@@ -101,7 +106,10 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             planner = PlannerPool(
                 settings.workers, settings.queue_size, settings.worker_terrain_bytes, region=region_config
             )
-            await planner.start()
+            # Requests are served while the workers load the kernel (/readyz answers 503 "warming";
+            # a plan waits for its worker): a first install compiles it, tens of seconds.
+            warming = planner.launch()
+            warming.add_done_callback(_log_start_failure)
         else:
             planner = pool
         if region_config is not None and planner.region != region_config:

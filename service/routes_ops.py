@@ -28,7 +28,7 @@ async def readyz(
     store: StoreDep, pool: PoolDep, jobs: JobsDep, plans: PlansDep, terrains: TerrainsDep
 ) -> JSONResponse:
     """200 when the store (and the job broker, if any) answers and the worker pool is alive,
-    503 with the reason otherwise."""
+    503 with the reason otherwise: ``warming`` while the workers load or compile the kernel."""
     try:
         await store.ping()
         store_state = "up"
@@ -36,12 +36,12 @@ async def readyz(
         # What failed, not where: the store's address and the error's text go to the log only.
         log.warning("readiness: the store does not answer: %s", exc)
         store_state = f"down: the {store.name} store does not answer"
-    pool_state = "up" if pool.alive() else "down"
+    pool_state = "warming" if pool.warming else "up" if pool.alive() else "down"
     jobs_state = await jobs.ping()
     warnings = [w for w in [await jobs.durability_warning()] if w]
     ready = store_state == "up" and pool_state == "up" and jobs_state == "up"
     body = {
-        "status": "ready" if ready else "unready",
+        "status": "ready" if ready else "warming" if pool_state == "warming" else "unready",
         "store": store_state,
         "store_kind": store.name,
         "pool": pool_state,

@@ -881,10 +881,10 @@ class Health(_Model):
 class Ready(_Model):
     """Readiness: the store and the worker pool."""
 
-    status: Literal["ready", "unready"]
+    status: Literal["ready", "warming", "unready"]
     store: str = Field(description="`up` or `down: <reason>`.")
     store_kind: str = Field(description="`redis` or `memory`.")
-    pool: str = Field(description="`up` or `down`.")
+    pool: str = Field(description="`up`, `warming` (loading or compiling the kernel) or `down`.")
     workers: int
     jobs: str = Field("up", description="The job broker: `up` or `down: <reason>` (always `up` when local).")
     jobs_kind: str = Field("local", description="`local` (the in-process pool) or `dramatiq` (a broker).")

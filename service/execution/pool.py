@@ -81,6 +81,7 @@ class PlannerPool:
         self._pending = 0
         self._closed = False
         self._rewarm: asyncio.Task | None = None
+        self._warming: asyncio.Task | None = None
 
     @property
     def pending(self) -> int:
@@ -96,8 +97,14 @@ class PlannerPool:
         )
 
     async def start(self) -> None:
-        """Start the workers and wait until each has loaded the kernel, saying what it is doing: the
-        first start of an install compiles the kernel (tens of seconds, once), later ones load it."""
+        """Start the workers and wait until each has loaded the kernel (:meth:`launch`, then wait)."""
+        await self.launch()
+
+    def launch(self) -> asyncio.Task:
+        """Start the workers; returns the task that finishes once each has loaded the kernel, saying
+        what it is doing: the first start of an install compiles the kernel (tens of seconds, once),
+        later ones load it.  Plans may be submitted at once: they wait for the kernel in the workers,
+        and :attr:`warming` says so meanwhile."""
         began = time.perf_counter()
         if kernel_cached():
             log.info("loading the compiled planner kernel into %d workers", self.size)
@@ -108,8 +115,19 @@ class PlannerPool:
                 COMPILE_ESTIMATE_S,
             )
         self._executor = self._new_executor()
-        await self._warm(self._executor)
-        log.info("planner kernel ready in %d workers after %.1f s", self.size, time.perf_counter() - began)
+
+        async def warm(executor: ProcessPoolExecutor) -> None:
+            await self._warm(executor)
+            elapsed_s = time.perf_counter() - began
+            log.info("planner kernel ready in %d workers after %.1f s", self.size, elapsed_s)
+
+        self._warming = asyncio.get_running_loop().create_task(warm(self._executor))
+        return self._warming
+
+    @property
+    def warming(self) -> bool:
+        """Whether the workers are still loading (or compiling) the kernel after :meth:`launch`."""
+        return self._warming is not None and not self._warming.done()
 
     async def _warm(self, executor: ProcessPoolExecutor) -> None:
         loop = asyncio.get_running_loop()

@@ -91,3 +91,24 @@ def test_units_travel_as_json_unchanged():
     for unit in (row, item, failed):
         assert UNIT.validate_json(UNIT.dump_json(unit)) == unit
     assert row.search.wind is not None and row.search.wind.samples[0].vector_mps == pytest.approx([5, 0, 0])
+
+
+async def test_readyz_says_warming_while_the_workers_load_the_kernel_and_plans_wait(make_app, paper_heights):
+    from service.execution.pool import PlannerPool
+
+    pool = PlannerPool(1, 4)
+    warming = pool.launch()  # as the service does at start: requests are taken at once
+    try:
+        app = await make_app("memory", pool=pool)
+        ready = await app.client.get("/readyz")
+        assert ready.status_code == 503 and ready.json()["status"] == "warming"
+        assert ready.json()["pool"] == "warming"
+        tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+        body = {"terrain_id": tid, "start": {"index": [0, 5, 6]}, "goal": {"index": [20, 17, 17]}}
+        plan = await app.client.post("/v1/plans", json=body)  # waits for its worker's kernel
+        assert plan.status_code == 200, plan.text
+        await warming
+        ready = await app.client.get("/readyz")
+        assert ready.status_code == 200 and ready.json()["status"] == "ready"
+    finally:
+        await pool.close()
