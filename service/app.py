@@ -39,6 +39,7 @@ def _log_start_failure(task: asyncio.Task) -> None:
     if not task.cancelled() and task.exception() is not None:
         log.error("the planner workers did not start: %s", task.exception())
 
+
 #: The service's version, from its package metadata (pyproject.toml is the one place it is written).
 __version__ = version("downwind")
 
