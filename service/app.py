@@ -22,6 +22,7 @@ from service import (
     routes_wind,
     uploads,
 )
+from service.auth import KeyTable
 from service.execution.pool import PlannerPool
 from service.jobs import build_jobs, check_settings
 from service.metrics import Metrics
@@ -184,11 +185,13 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             allow_headers=["Content-Type", "Authorization", "X-API-Key", "X-Request-ID"],
             expose_headers=["Location", "Retry-After", "X-Request-ID"],
         )
+    keys = KeyTable.from_settings(settings.api_keys, settings.api_keys_file, settings.admin_keys)
+    app.state.keys = keys
     app.add_middleware(
         ServiceMiddleware,
         metrics=metrics,
         max_body_bytes=settings.max_body_bytes,
         max_upload_bytes=settings.max_upload_bytes,
-        api_keys=settings.api_keys,
+        keys=keys,
     )
     return app

@@ -11,7 +11,7 @@ from typing import Annotated
 from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
-from service.auth import api_key_problem
+from service.auth import ANYONE, Caller, KeyTable, unauthorized
 from service.execution.pool import PlannerPool
 from service.jobs import JobService
 from service.metrics import Metrics
@@ -64,14 +64,23 @@ _bearer = HTTPBearer(auto_error=False, description="`Authorization: Bearer <API 
 
 
 async def require_api_key(
-    settings: SettingsDep,
+    request: Request,
     api_key: Annotated[str | None, Security(_api_key_header)] = None,
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None,
 ) -> None:
-    """401 ``unauthorized`` unless the request carries one of DOWNWIND_API_KEYS (when any are set).
+    """401 ``unauthorized`` unless the request carries one of the service's keys (when it has any).
 
     The middleware has already refused a request without a valid key under ``/v1`` before reading its
     body; this dependency puts the scheme in the OpenAPI document and guards any route alike."""
-    problem = api_key_problem(settings.api_keys, api_key or (bearer.credentials if bearer else None))
-    if problem is not None:
-        raise problem
+    keys: KeyTable = request.app.state.keys
+    given = api_key or (bearer.credentials if bearer else None)
+    if keys.caller(given) is None:
+        raise unauthorized(given)
+
+
+async def _caller(request: Request) -> Caller:
+    # Set by the middleware from the request's key; a service without keys has one caller.
+    return getattr(request.state, "caller", ANYONE)
+
+
+CallerDep = Annotated[Caller, Depends(_caller)]

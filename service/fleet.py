@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
 from pydantic import ValidationError
 
+from service.auth import ANYONE, Caller
 from service.errors import ApiError, too_large, validation_problem
 from service.execution.local import run_units
 from service.execution.runner import assemble
@@ -28,17 +30,18 @@ class FleetService:
         self._plans, self._terrains, self._pool = plans, terrains, pool
         self._jobs, self._settings = jobs, settings
 
-    async def _require_terrain(self, terrain_id: str | None) -> None:
+    async def _require_terrain(self, terrain_id: str | None, caller: Caller) -> None:
         """404 if the terrain is unknown; without one, 422 unless the service has a region."""
         if terrain_id is None:
             self._plans.require_region()
         else:
-            await self._terrains.acquire(terrain_id)
+            await self._terrains.acquire(terrain_id, caller)
 
     async def _run(
-        self, terrain_id: str | None, work: list[BatchItemUnit] | list[MatrixRowUnit]
+        self, terrain_id: str | None, work: list[BatchItemUnit] | list[MatrixRowUnit], caller: Caller
     ) -> list[dict[str, Any]]:
-        rows = await run_units(self._pool, self._terrains, self._plans.keep, terrain_id, work)
+        keep = functools.partial(self._plans.keep, tenant=caller.tenant)
+        rows = await run_units(self._pool, self._terrains, keep, terrain_id, work)
         # Nothing cancels these units, so every slot holds its unit's result.
         done = [r for r in rows if r is not None]
         if len(done) != len(rows):
@@ -83,14 +86,16 @@ class FleetService:
             out.append(unit.model_copy(update={"task": task}))
         return out
 
-    async def batch(self, req: BatchRequest) -> tuple[int, dict[str, Any]]:
+    async def batch(self, req: BatchRequest, caller: Caller = ANYONE) -> tuple[int, dict[str, Any]]:
         """``(200, results)``, or ``(202, job)`` for an async batch."""
-        await self._require_terrain(req.terrain_id)  # 404 for the whole batch if the terrain is unknown
+        await self._require_terrain(
+            req.terrain_id, caller
+        )  # 404 for the whole batch if the terrain is unknown
         work = self.batch_units(req)
-        context: dict[str, Any] = {"terrain_id": req.terrain_id}
+        context: dict[str, Any] = {"terrain_id": req.terrain_id, "tenant": caller.tenant}
         if req.run_async:
             return 202, await self._jobs.submit("batch", context, work)
-        results = await self._run(req.terrain_id, work)
+        results = await self._run(req.terrain_id, work, caller)
         return 200, assemble("batch", context, results)
 
     # ------------------------------------------------------------------------------------ matrix
@@ -138,14 +143,14 @@ class FleetService:
             for row, p in enumerate(sources)
         ]
 
-    async def matrix(self, req: MatrixRequest) -> tuple[int, dict[str, Any]]:
+    async def matrix(self, req: MatrixRequest, caller: Caller = ANYONE) -> tuple[int, dict[str, Any]]:
         """``(200, matrix)``, or ``(202, job)`` for an async matrix."""
-        await self._require_terrain(req.terrain_id)
+        await self._require_terrain(req.terrain_id, caller)
         work = self.matrix_units(req)
-        context: dict[str, Any] = {"terrain_id": req.terrain_id}
+        context: dict[str, Any] = {"terrain_id": req.terrain_id, "tenant": caller.tenant}
         if req.run_async:
             return 202, await self._jobs.submit("matrix", context, work)
         began = time.perf_counter()
-        rows = await self._run(req.terrain_id, work)
+        rows = await self._run(req.terrain_id, work, caller)
         context["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
         return 200, assemble("matrix", context, rows)

@@ -12,6 +12,7 @@ puts them on the queue (:mod:`service.execution.queue`) for
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, Literal, Protocol
@@ -19,6 +20,7 @@ from typing import Any, Literal, Protocol
 from pydantic import BaseModel, Field
 from redis.exceptions import RedisError
 
+from service.auth import ANYONE, PUBLIC, Caller
 from service.errors import ApiError, unavailable
 from service.execution.local import run_units
 from service.execution.pool import PlannerPool
@@ -41,6 +43,11 @@ from service.terrains import TerrainService
 log = logging.getLogger("service.jobs")
 
 Units = Sequence[BatchItemUnit | MatrixRowUnit]
+
+
+def _owner(record: dict[str, Any]) -> str:
+    context = record.get("context")
+    return context.get("tenant", PUBLIC) if isinstance(context, dict) else PUBLIC
 
 
 def not_found(job_id: str, ttl_s: int) -> ApiError:
@@ -112,7 +119,7 @@ class LocalScheduler:
         store: MemoryJobStore,
         pool: PlannerPool,
         terrains: TerrainService,
-        keep_plan: Callable[[str, bytes], Awaitable[None]],
+        keep_plan: Callable[..., Awaitable[None]],
         settings: Settings,
     ) -> None:
         self._store, self._pool, self._terrains, self._keep_plan = store, pool, terrains, keep_plan
@@ -143,7 +150,7 @@ class LocalScheduler:
             await run_units(
                 self._pool,
                 self._terrains,
-                self._keep_plan,
+                functools.partial(self._keep_plan, tenant=context.get("tenant", PUBLIC)),
                 context["terrain_id"],
                 units,
                 on_result=on_result,
@@ -241,7 +248,7 @@ def check_settings(settings: Settings) -> None:
 def local_jobs(
     pool: PlannerPool,
     terrains: TerrainService,
-    keep_plan: Callable[[str, bytes], Awaitable[None]],
+    keep_plan: Callable[..., Awaitable[None]],
     settings: Settings,
 ) -> JobService:
     """Jobs on the in-process pool, records in memory (no broker)."""
@@ -264,7 +271,7 @@ def build_jobs(
     settings: Settings,
     pool: PlannerPool,
     terrains: TerrainService,
-    keep_plan: Callable[[str, bytes], Awaitable[None]],
+    keep_plan: Callable[..., Awaitable[None]],
 ) -> JobService:
     """By the settings: through the broker when one is configured, else on the local pool."""
     if settings.broker_url:
@@ -321,10 +328,11 @@ class JobService:
             "progress": {"done": 0, "total": total},
         }
 
-    async def get(self, job_id: str) -> dict[str, Any]:
-        """The job as ``GET /v1/jobs/{job_id}`` answers (404 ``job_not_found``)."""
+    async def get(self, job_id: str, caller: Caller = ANYONE) -> dict[str, Any]:
+        """The job as ``GET /v1/jobs/{job_id}`` answers (404 ``job_not_found``, also for another
+        tenant's job)."""
         record = await self._call("get", job_id) if JOB_ID.fullmatch(job_id) else None
-        if record is None:
+        if record is None or not caller.owns(_owner(record)):
             raise not_found(job_id, self._settings.job_ttl_s)
         result = None
         if record["state"] == DONE:
@@ -347,14 +355,13 @@ class JobService:
             "error": record["error"],
         }
 
-    async def cancel(self, job_id: str) -> dict[str, Any]:
+    async def cancel(self, job_id: str, caller: Caller = ANYONE) -> dict[str, Any]:
         """Cancel a queued or running job; a finished one is left as it is.  Returns the job."""
-        state = (
-            await self._call("cancel", job_id, self._settings.job_ttl_s) if JOB_ID.fullmatch(job_id) else None
-        )
+        await self.get(job_id, caller)  # 404 unless it is there and the caller's
+        state = await self._call("cancel", job_id, self._settings.job_ttl_s)
         if state is None:
             raise not_found(job_id, self._settings.job_ttl_s)
-        return await self.get(job_id)
+        return await self.get(job_id, caller)
 
     async def close(self) -> None:
         """Stop local jobs and release connections."""

@@ -9,7 +9,7 @@ import re
 import time
 import uuid
 
-from service.auth import api_key_problem, key_of
+from service.auth import KeyTable, key_of, unauthorized
 from service.errors import PROBLEM_JSON, ApiError, too_large
 from service.metrics import Metrics
 from service.uploads import FORM_SLACK_BYTES
@@ -45,11 +45,11 @@ class ServiceMiddleware:
         metrics: Metrics,
         max_body_bytes: int,
         max_upload_bytes: int | None = None,
-        api_keys: list[str] | None = None,
+        keys: KeyTable | None = None,
     ) -> None:
         self.app = app
         self.metrics = metrics
-        self.api_keys = api_keys or []
+        self.keys = keys or KeyTable([])
         self.max_body_bytes = max_body_bytes
         self.max_multipart_bytes = max(max_body_bytes, (max_upload_bytes or 0) + FORM_SLACK_BYTES)
 
@@ -83,7 +83,12 @@ class ServiceMiddleware:
             # The key first: a stranger's request is refused before its body is read or parsed.
             refused = None
             if scope["path"].startswith("/v1/"):
-                refused = api_key_problem(self.api_keys, key_of(headers))
+                given = key_of(headers)
+                caller = self.keys.caller(given)
+                if caller is None:
+                    refused = unauthorized(given)
+                else:  # the routes' CallerDep reads it (request.state.caller)
+                    scope.setdefault("state", {})["caller"] = caller
             limit = self._limit(headers)
             if refused is None:
                 refused = self._too_large(headers, limit)

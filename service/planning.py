@@ -9,12 +9,14 @@ import math
 import secrets
 import time
 from collections import OrderedDict
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from core import PlanningError
 from core.exports import export_plan
 from core.geo import Georeference
 from core.region import RegionDEM
+from service.auth import ANYONE, PUBLIC, Caller
 from service.errors import ApiError, from_core, overloaded, too_large, unavailable
 from service.execution.pool import Overloaded, PlannerPool, WorkerDied
 from service.execution.tasks import PlanTask
@@ -22,7 +24,7 @@ from service.lru import LRU
 from service.metrics import Metrics
 from service.schemas import PlanRequest, SearchFields
 from service.settings import Settings
-from service.store import Store, StoreUnavailable
+from service.store import Store, StoredPlan, StoreUnavailable
 from service.terrains import TerrainService, georeference_of
 
 log = logging.getLogger("service.planning")
@@ -48,6 +50,14 @@ class WaypointGround:
         return self._ground.get((int(key[0]), int(key[1])), math.nan)
 
 
+@dataclass(frozen=True)
+class _Held:
+    """A plan this process holds, until ``expires`` (monotonic clock, s)."""
+
+    plan: StoredPlan
+    expires: float
+
+
 class PlanService:
     """Runs plans in the pool and keeps their bodies for ``GET /v1/plans/{id}``.
 
@@ -67,10 +77,9 @@ class PlanService:
         self._store, self._pool, self._terrains = store, pool, terrains
         self._settings, self._metrics = settings, metrics
         self._region = region  # the service's region (opened for its georeference), or None
-        # (body, expiry on the monotonic clock), by plan id
-        self._local: LRU[str, tuple[bytes, float]] = LRU(max(settings.local_plans, 1))
+        self._local: LRU[str, _Held] = LRU(max(settings.local_plans, 1))
         #: Plans the store did not take (it was down), by id: kept apart from the LRU until stored.
-        self._unstored: OrderedDict[str, tuple[bytes, float]] = OrderedDict()
+        self._unstored: OrderedDict[str, _Held] = OrderedDict()
 
     def with_caps(self, fields: SearchFieldsT) -> SearchFieldsT:
         """The request's fields with the server's caps on every search, whatever the request asks
@@ -92,14 +101,14 @@ class PlanService:
         """The planner's task for a plan request: a new plan id, the request with the server's caps."""
         return PlanTask(plan_id="p_" + secrets.token_hex(12), request=self.with_caps(req))
 
-    async def create(self, req: PlanRequest) -> bytes:
-        """Plan ``req`` and return the response's JSON bytes."""
+    async def create(self, req: PlanRequest, caller: Caller = ANYONE) -> bytes:
+        """Plan ``req`` on the caller's terrain (or the region) and return the response's JSON bytes."""
         task = self.task(req)
         if req.terrain_id is None:
             self.require_region()
             ref = None
         else:
-            ref = (await self._terrains.acquire(req.terrain_id)).ref
+            ref = (await self._terrains.acquire(req.terrain_id, caller)).ref
         try:
             outcome = await self._pool.run(ref, task)
         except Overloaded as exc:
@@ -116,7 +125,7 @@ class PlanService:
         self._metrics.plans.labels("ok").inc()
         self._metrics.search_time.labels(req.objective).observe(outcome.elapsed_ms / 1000.0)
         self._metrics.expansions.observe(outcome.expanded)
-        await self.keep(task.plan_id, outcome.body)
+        await self.keep(task.plan_id, outcome.body, caller.tenant)
         return outcome.body
 
     def require_region(self) -> RegionDEM:
@@ -129,17 +138,18 @@ class PlanService:
             )
         return self._region
 
-    async def keep(self, plan_id: str, body: bytes) -> None:
-        """Keep a finished plan for ``GET /v1/plans/{plan_id}`` (store and local LRU)."""
+    async def keep(self, plan_id: str, body: bytes, tenant: str = PUBLIC) -> None:
+        """Keep a finished plan, ``tenant``'s, for ``GET /v1/plans/{plan_id}`` (store and local LRU)."""
         ttl = self._settings.plan_ttl_s
+        held = _Held(StoredPlan(body, tenant), time.monotonic() + ttl)
         if self._settings.local_plans:
-            self._local[plan_id] = (body, time.monotonic() + ttl)
+            self._local[plan_id] = held
         try:
-            await self._store.put_plan(plan_id, body, ttl)
+            await self._store.put_plan(plan_id, body, ttl, tenant)
         except StoreUnavailable as exc:
             # The plan is still returned and served from here; it goes to the store once it is back.
             self._metrics.store_errors.inc()
-            self._unstored[plan_id] = (body, time.monotonic() + ttl)
+            self._unstored[plan_id] = held
             while len(self._unstored) > MAX_UNSTORED_PLANS:
                 self._unstored.popitem(last=False)
             log.warning("plan %s not stored yet: %s", plan_id, exc)
@@ -155,44 +165,50 @@ class PlanService:
         now = time.monotonic()
         held = dict(self._local) if restarted else {}
         held.update(self._unstored)
-        for plan_id, (body, expires) in held.items():
-            if expires <= now:
+        for plan_id, item in held.items():
+            if item.expires <= now:
                 self._unstored.pop(plan_id, None)
                 continue
-            await self._store.put_plan(plan_id, body, max(1, int(expires - now)))  # StoreUnavailable: later
+            ttl_s = max(1, int(item.expires - now))
+            await self._store.put_plan(
+                plan_id, item.plan.body, ttl_s, item.plan.tenant
+            )  # StoreUnavailable: later
             self._unstored.pop(plan_id, None)
 
-    async def get(self, plan_id: str) -> bytes:
-        """A stored plan's JSON bytes (404 ``plan_not_found`` once its TTL has run out)."""
+    async def get(self, plan_id: str, caller: Caller = ANYONE) -> bytes:
+        """A stored plan's JSON bytes (404 ``plan_not_found`` once its TTL has run out, or for another
+        tenant's plan: the caller learns nothing of it)."""
         item = self._local.get(plan_id) or self._unstored.get(plan_id)
-        if item is not None and time.monotonic() < item[1]:
-            return item[0]
-        try:
-            body = await self._store.get_plan(plan_id)
-        except StoreUnavailable as exc:
-            self._metrics.store_errors.inc()
-            raise unavailable(f"the plan store is down ({exc})", self._settings.retry_after_s) from exc
-        if body is None:
+        plan: StoredPlan | None
+        if item is not None and time.monotonic() < item.expires:
+            plan = item.plan
+        else:
+            try:
+                plan = await self._store.get_plan(plan_id)
+            except StoreUnavailable as exc:
+                self._metrics.store_errors.inc()
+                raise unavailable(f"the plan store is down ({exc})", self._settings.retry_after_s) from exc
+        if plan is None or not caller.owns(plan.tenant):
             raise ApiError(
                 "plan_not_found",
                 f"no plan {plan_id}: it never existed or its time-to-live "
                 f"({self._settings.plan_ttl_s} s) ran out",
                 plan_id=plan_id,
             )
-        return body
+        return plan.body
 
-    async def export(self, plan_id: str, fmt: str) -> tuple[bytes, str, str]:
+    async def export(self, plan_id: str, fmt: str, caller: Caller = ANYONE) -> tuple[bytes, str, str]:
         """A stored plan as ``(body, content_type, filename)`` in ``fmt`` (:func:`core.exports.export_plan`).
 
         The georeference and heights come from the plan's terrain (404
         ``terrain_not_found`` if it has been deleted since).
         """
-        plan = json.loads(await self.get(plan_id))
+        plan = json.loads(await self.get(plan_id, caller))
         if plan.get("terrain_id") is None:  # a region plan: its waypoints carry their ground heights
             georef: Georeference | None = self.require_region().georeference
             heights: Any = WaypointGround(plan["waypoints"])
         else:
-            local = await self._terrains.acquire(plan["terrain_id"])
+            local = await self._terrains.acquire(plan["terrain_id"], caller)
             georef = georeference_of(local.meta)
             heights = local.heights()
         properties = {

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Response
 
-from service.deps import require_api_key
+from service.deps import CallerDep, require_api_key
 from service.fleet import FleetService
 from service.jobs import JobAccepted
 from service.responses import json_response, problems
@@ -46,12 +46,12 @@ def _answer(status: int, body: dict[str, Any]) -> Response:
     response_model=BatchOut,
     responses={**_ACCEPTED, **problems(404, 413, 422, 503)},
 )
-async def plan_batch(fleet: FleetDep, body: BatchRequest) -> Response:
+async def plan_batch(fleet: FleetDep, caller: CallerDep, body: BatchRequest) -> Response:
     """Plan many transits on one terrain; one bad item fails only itself."""
-    return _answer(*await fleet.batch(body))
+    return _answer(*await fleet.batch(body, caller))
 
 
 @router.post("/v1/matrix", response_model=MatrixOut, responses={**_ACCEPTED, **problems(404, 413, 422, 503)})
-async def transit_matrix(fleet: FleetDep, body: MatrixRequest) -> Response:
+async def transit_matrix(fleet: FleetDep, caller: CallerDep, body: MatrixRequest) -> Response:
     """Flight time, distance energy and track length between every source and destination."""
-    return _answer(*await fleet.matrix(body))
+    return _answer(*await fleet.matrix(body, caller))

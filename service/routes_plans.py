@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Response
 
-from service.deps import PlansDep, require_api_key
+from service.deps import CallerDep, PlansDep, require_api_key
 from service.responses import problems
 from service.schemas import PAPER_FIXED, PAPER_VARIABLE, PlanOut, PlanRequest
 
@@ -30,19 +30,21 @@ _EXAMPLES = {
 
 @router.post("", response_model=PlanOut, responses=problems(404, 413, 422, 503))
 async def create_plan(
-    plans: PlansDep, body: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)]
+    plans: PlansDep, caller: CallerDep, body: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)]
 ) -> Response:
     """Plan a wind-aware transit on a cached terrain."""
     # The worker already serialised the body; re-validating it here would only cost event-loop time.
-    return Response(await plans.create(body), media_type="application/json")
+    return Response(await plans.create(body, caller), media_type="application/json")
 
 
 @router.get("/{plan_id}", response_model=PlanOut, responses=problems(404, 503))
 async def get_plan(
-    plans: PlansDep, plan_id: str = Path(min_length=1, max_length=100, description="A plan id.")
+    plans: PlansDep,
+    caller: CallerDep,
+    plan_id: str = Path(min_length=1, max_length=100, description="A plan id."),
 ) -> Response:
     """A stored plan, until its time-to-live runs out."""
-    return Response(await plans.get(plan_id), media_type="application/json")
+    return Response(await plans.get(plan_id, caller), media_type="application/json")
 
 
 _EXPORT_CONTENT = {
@@ -67,13 +69,14 @@ _EXPORT_CONTENT = {
 )
 async def export_plan(
     plans: PlansDep,
+    caller: CallerDep,
     plan_id: str = Path(min_length=1, max_length=100, description="A plan id."),
     format: Literal["geojson", "qgc-plan", "wpl", "kml"] = Query(
         "geojson", description="GeoJSON works on every terrain; the others need a georeferenced one."
     ),
 ) -> Response:
     """A stored plan in another tool's format (422 `not_georeferenced` where it needs lon/lat)."""
-    body, content_type, filename = await plans.export(plan_id, format)
+    body, content_type, filename = await plans.export(plan_id, format, caller)
     return Response(
         body, media_type=content_type, headers={"Content-Disposition": f'attachment; filename="{filename}"'}
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
@@ -41,7 +42,17 @@ class Settings(BaseSettings):
         "was down, and everything held here when it came back empty.",
     )
     api_keys: Annotated[list[str], NoDecode] = Field(
-        default_factory=list, description="Comma-separated API keys; empty means no authentication."
+        default_factory=list,
+        description="Comma-separated `tenant:key` pairs (a key alone belongs to the tenant `default`); "
+        "a tenant sees only its own terrains, plans and jobs. Empty (and no key file) means no "
+        "authentication.",
+    )
+    api_keys_file: Path | None = Field(
+        None,
+        description="A file of `tenant:key` lines (`#` comments), read at start-up, as DOWNWIND_API_KEYS.",
+    )
+    admin_keys: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="Comma-separated keys that see and delete every tenant's resources."
     )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated allowed CORS origins; empty means CORS closed."
@@ -154,7 +165,7 @@ class Settings(BaseSettings):
             rows.append(f"| `DOWNWIND_{name.upper()}` | {default} | {info.description} |")
         return "\n".join(rows)
 
-    @field_validator("api_keys", "cors_origins", mode="before")
+    @field_validator("api_keys", "admin_keys", "cors_origins", mode="before")
     @classmethod
     def _csv(cls, value: object) -> object:
         return _split_csv(value)

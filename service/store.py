@@ -23,6 +23,7 @@ import redis.asyncio as aioredis
 from redis.exceptions import RedisError, ResponseError
 
 from service import codec
+from service.auth import PUBLIC
 from service.keys import plan_key, terrain_key, tombstone_key
 from service.lru import LRU
 
@@ -68,23 +69,36 @@ def encode_terrain(terrain: StoredTerrain) -> bytes:
     )
 
 
-def encode_plan(plan_id: str, body: bytes) -> bytes:
-    """A plan's store value: its JSON body, framed with its id."""
-    return codec.encode(codec.KIND_PLAN, {"plan_id": plan_id}, [np.frombuffer(body, np.uint8)])
+@dataclass(frozen=True)
+class StoredPlan:
+    """A plan as kept in the store: its JSON body and the tenant it belongs to."""
+
+    body: bytes
+    tenant: str = PUBLIC
 
 
-def decode_plan(plan_id: str, data: bytes) -> bytes:
-    """A plan's JSON body from its store value; :class:`codec.CorruptValue` unless it is whole and
-    this plan's: the frame's id and the body's own must both be ``plan_id`` (a value that passes the
-    CRC but holds another plan, or no JSON at all, is not what was asked for)."""
+def encode_plan(plan_id: str, plan: StoredPlan) -> bytes:
+    """A plan's store value: its JSON body, framed with its id and tenant."""
+    meta = {"plan_id": plan_id, "tenant": plan.tenant}
+    return codec.encode(codec.KIND_PLAN, meta, [np.frombuffer(plan.body, np.uint8)])
+
+
+def decode_plan(plan_id: str, data: bytes) -> StoredPlan:
+    """A plan from its store value; :class:`codec.CorruptValue` unless it is whole and this plan's:
+    the frame's id and the body's own must both be ``plan_id`` (a value that passes the CRC but
+    holds another plan, or no JSON at all, is not what was asked for).  A value without a tenant
+    was stored before tenants were: :data:`~service.auth.PUBLIC`'s."""
     try:
         meta, (body,) = codec.decode(data, codec.KIND_PLAN)
         raw = body.tobytes()
         if meta.get("plan_id") != plan_id or _plan_id_of(raw) != plan_id:
             raise codec.CorruptValue("plan value does not match its key")
+        tenant = meta.get("tenant", PUBLIC)
+        if not isinstance(tenant, str):
+            raise codec.CorruptValue("the plan's tenant is not a name")
     except ValueError as exc:  # CorruptValue is one
         raise codec.CorruptValue(str(exc)) from exc
-    return raw
+    return StoredPlan(raw, tenant)
 
 
 class Store(abc.ABC):
@@ -144,24 +158,24 @@ class Store(abc.ABC):
         """Store a terrain under its id."""
         await self.set(terrain_key(terrain.meta["terrain_id"]), encode_terrain(terrain), ttl_s)
 
-    async def get_plan(self, plan_id: str) -> bytes | None:
-        """The JSON body of a stored plan, or None on a miss."""
+    async def get_plan(self, plan_id: str) -> StoredPlan | None:
+        """A stored plan, or None on a miss."""
         data = await self.get(plan_key(plan_id))
         if data is None:
             self.on_lookup("plan", "miss")
             return None
         try:
-            body = decode_plan(plan_id, data)
+            plan = decode_plan(plan_id, data)
         except codec.CorruptValue as exc:
             log.warning("corrupt plan value for %s: %s (treated as a miss)", plan_id, exc)
             self.on_lookup("plan", "corrupt")
             return None
         self.on_lookup("plan", "hit")
-        return body
+        return plan
 
-    async def put_plan(self, plan_id: str, body: bytes, ttl_s: int) -> None:
-        """Store a plan's JSON body for ``ttl_s`` seconds."""
-        await self.set(plan_key(plan_id), encode_plan(plan_id, body), ttl_s)
+    async def put_plan(self, plan_id: str, body: bytes, ttl_s: int, tenant: str = PUBLIC) -> None:
+        """Store a plan's JSON body, ``tenant``'s, for ``ttl_s`` seconds."""
+        await self.set(plan_key(plan_id), encode_plan(plan_id, StoredPlan(body, tenant)), ttl_s)
 
 
 def _plan_id_of(body: bytes) -> object:
@@ -295,9 +309,9 @@ class SyncStore:
         """Whether the terrain has been deleted (its tombstone is there)."""
         return bool(self.client.exists(tombstone_key(terrain_id)))
 
-    def put_plan(self, plan_id: str, body: bytes, ttl_s: int) -> None:
-        """Store a plan's JSON body for ``ttl_s`` seconds."""
-        self.client.set(plan_key(plan_id), encode_plan(plan_id, body), ex=ttl_s)
+    def put_plan(self, plan_id: str, body: bytes, ttl_s: int, tenant: str = PUBLIC) -> None:
+        """Store a plan's JSON body, ``tenant``'s, for ``ttl_s`` seconds."""
+        self.client.set(plan_key(plan_id), encode_plan(plan_id, StoredPlan(body, tenant)), ex=ttl_s)
 
     def close(self) -> None:
         self.client.close()

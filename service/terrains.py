@@ -24,6 +24,7 @@ from core.geo import Georeference, TooLarge, read_dem
 from core.nofly import canonical_volumes, nofly_mask
 from core.terrain import as_height_field
 from service import formatter
+from service.auth import ANYONE, PUBLIC, Caller
 from service.errors import ApiError, too_large, unavailable
 from service.execution.planners import TerrainPlanner
 from service.execution.process import TerrainRef
@@ -46,12 +47,14 @@ def terrain_id_for(
     params: VoxelParams,
     georef: Georeference | None = None,
     volumes: list[dict] | None = None,
+    tenant: str = PUBLIC,
 ) -> str:
     """Content id: ``t_`` + 24 hex digits of SHA-256 over the heights' bytes, the parameters,
-    and, when there are any, the georeference and the no-fly volumes.
+    and, when there are any, the georeference, the no-fly volumes and the tenant.
 
     A plain height field without volumes keeps the id it had before either existed; the
-    same heights in two CRSs, or with different volumes, are different terrains.
+    same heights in two CRSs, or with different volumes, are different terrains, and so are
+    two tenants' uploads of one DEM: neither can delete what the other uploaded.
     """
     h = np.ascontiguousarray(heights_m, dtype="<f8").copy()
     h[np.isnan(h)] = np.nan  # one NaN bit pattern, whatever the source
@@ -65,11 +68,13 @@ def terrain_id_for(
     if nofly:
         digest.update(b"\0")
         digest.update(nofly)
+    if tenant != PUBLIC:
+        digest.update(b"\0tenant-v1\0" + tenant.encode())
     return "t_" + digest.hexdigest()[:24]
 
 
 #: Stored-metadata keys that are for the service's processes, not for the response.
-_INTERNAL_META = ("georeference",)
+_INTERNAL_META = ("georeference", "tenant")
 
 
 def public_meta(meta: dict) -> dict:
@@ -221,8 +226,9 @@ class TerrainService:
         georef: Georeference | None = None,
         geo_meta: dict | None = None,
         volumes: list[dict] | None = None,
+        caller: Caller = ANYONE,
     ) -> tuple[dict, bool]:
-        """Voxelise and store a terrain, once per content.
+        """Voxelise and store a terrain, once per content and tenant (the caller's).
 
         ``heights_m`` is a ``(ny, nx)`` grid in metres (NaN = nodata).
         ``georef`` and ``geo_meta`` (:meth:`core.geo.GeoGrid.metadata`) come
@@ -233,7 +239,7 @@ class TerrainService:
         params.validate()
         h = await asyncio.to_thread(as_height_field, heights_m)
         self.check_limits(h.shape[0], h.shape[1], params)
-        terrain_id = await asyncio.to_thread(terrain_id_for, h, params, georef, volumes)
+        terrain_id = await asyncio.to_thread(terrain_id_for, h, params, georef, volumes, caller.tenant)
         if terrain_id in self._local:
             await self.ensure_stored(self._local[terrain_id])
             return public_meta(self._local[terrain_id].meta), False
@@ -243,7 +249,9 @@ class TerrainService:
         future = asyncio.get_running_loop().create_future()
         self._inflight[terrain_id] = future
         try:
-            meta, created = await self._create(terrain_id, h, params, georef, geo_meta, volumes)
+            meta, created = await self._create(
+                terrain_id, h, params, georef, geo_meta, volumes, caller.tenant
+            )
             future.set_result(meta)
             return public_meta(meta), created
         except BaseException as exc:
@@ -261,6 +269,7 @@ class TerrainService:
         georef: Georeference | None,
         geo_meta: dict | None,
         volumes: list[dict] | None,
+        tenant: str,
     ) -> tuple[dict, bool]:
         try:
             stored = (
@@ -276,6 +285,7 @@ class TerrainService:
             meta = formatter.terrain_meta(terrain_id, terrain, geo=geo_meta, nofly_volumes=len(volumes or ()))
             if georef is not None:
                 meta["georeference"] = georef.to_dict()  # for the workers and the other processes
+            meta["tenant"] = tenant
             stored = StoredTerrain(meta=meta, heights_m=h, free=terrain.free)
             await self._store.put_terrain(stored, self._settings.terrain_ttl_s)
             await self._store.delete(tombstone_key(terrain_id))
@@ -285,7 +295,7 @@ class TerrainService:
         self._keep(self._share(stored))
         return stored.meta, True
 
-    async def create_from_json(self, body: TerrainCreate) -> tuple[dict, bool]:
+    async def create_from_json(self, body: TerrainCreate, caller: Caller = ANYONE) -> tuple[dict, bool]:
         """Create the terrain of a JSON request: heights (null = nodata), voxel parameters, volumes."""
         params = VoxelParams(
             cell_m=body.cell_m,
@@ -297,9 +307,11 @@ class TerrainService:
         )
         heights = [[float("nan") if h is None else h for h in row] for row in body.heights_m]
         volumes = None if body.nofly is None else [v.model_dump() for v in body.nofly]
-        return await self.create(heights, params, volumes=volumes)
+        return await self.create(heights, params, volumes=volumes, caller=caller)
 
-    async def create_from_dem(self, data: bytes, form: TerrainUploadForm) -> tuple[dict, bool]:
+    async def create_from_dem(
+        self, data: bytes, form: TerrainUploadForm, caller: Caller = ANYONE
+    ) -> tuple[dict, bool]:
         """Read an uploaded GeoTIFF or ESRI ASCII grid (:func:`core.geo.read_dem`) and create its terrain.
 
         The cell and voxel limits apply to the raster's declared size, before
@@ -359,7 +371,7 @@ class TerrainService:
             # field does not, so it is that terrain, with the same id as its JSON twin.
             georef = None
         return await self.create(
-            grid.heights_m, params, georef=georef, geo_meta=grid.metadata(), volumes=volumes
+            grid.heights_m, params, georef=georef, geo_meta=grid.metadata(), volumes=volumes, caller=caller
         )
 
     @staticmethod
@@ -404,12 +416,19 @@ class TerrainService:
             self._metrics.store_errors.inc()  # we still hold it; the resync tries again
             self._unstored.add(terrain_id)
 
-    async def acquire(self, terrain_id: str) -> LocalTerrain:
+    async def acquire(self, terrain_id: str, caller: Caller = ANYONE) -> LocalTerrain:
         """The terrain held locally, loading it from the store if needed.
 
-        Raises 404 ``terrain_not_found``, or 503 ``unavailable`` when it is not
-        held here and the store is down.
+        Raises 404 ``terrain_not_found`` (also for another tenant's terrain: the
+        caller learns nothing of it), or 503 ``unavailable`` when it is not held
+        here and the store is down.
         """
+        local = await self._acquire(terrain_id)
+        if not caller.owns(local.meta.get("tenant")):
+            raise self._not_found(terrain_id)
+        return local
+
+    async def _acquire(self, terrain_id: str) -> LocalTerrain:
         held = self._local.get(terrain_id)
         if held is not None:
             try:
@@ -457,16 +476,18 @@ class TerrainService:
             terrain_id=terrain_id,
         )
 
-    async def get(self, terrain_id: str) -> dict:
-        """A terrain's public metadata (404 if unknown)."""
-        return public_meta((await self.acquire(terrain_id)).meta)
+    async def get(self, terrain_id: str, caller: Caller = ANYONE) -> dict:
+        """A terrain's public metadata (404 if unknown, or another tenant's)."""
+        return public_meta((await self.acquire(terrain_id, caller)).meta)
 
-    async def heights(self, terrain_id: str) -> np.ndarray:
-        """A terrain's ``(ny, nx)`` heights in metres, NaN for nodata (404 if unknown)."""
-        return (await self.acquire(terrain_id)).heights()
+    async def heights(self, terrain_id: str, caller: Caller = ANYONE) -> np.ndarray:
+        """A terrain's ``(ny, nx)`` heights, metres, NaN for nodata (404 if unknown, or another tenant's)."""
+        return (await self.acquire(terrain_id, caller)).heights()
 
-    async def delete(self, terrain_id: str) -> None:
-        """Remove a terrain here and from the store (404 if unknown anywhere)."""
+    async def delete(self, terrain_id: str, caller: Caller = ANYONE) -> None:
+        """Remove a terrain here and from the store (404 if unknown anywhere, or another tenant's)."""
+        if not caller.admin:  # whose it is: 404 unless it is there and the caller's
+            await self.acquire(terrain_id, caller)
         held = terrain_id in self._local
         self._drop(terrain_id)
         try:

@@ -32,6 +32,7 @@ from dramatiq.middleware import Middleware
 from pydantic import ValidationError
 from redis.exceptions import RedisError
 
+from service.auth import PUBLIC
 from service.errors import ApiError
 from service.execution import process, runner
 from service.execution.planners import Planner, TerrainPlanner
@@ -288,7 +289,7 @@ def run_job_unit(job_id: str, index: int) -> None:
         w.jobs.fail(job_id, error.body(), ttl)
         return
     for plan_id, body in outcome.plans.items():
-        w.store.put_plan(plan_id, body, w.settings.plan_ttl_s)
+        w.store.put_plan(plan_id, body, w.settings.plan_ttl_s, record["context"].get("tenant", PUBLIC))
     w.jobs.record(job_id, index, outcome.result, unit_weight(unit), ttl)
 
 
