@@ -19,6 +19,7 @@ from service import (
     routes_plans,
     routes_region,
     routes_terrains,
+    routes_view,
     routes_wind,
     uploads,
 )
@@ -165,6 +166,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         routes_ops,
     ):
         app.include_router(module.router)
+    routes_view.install(app)
     routes_docs.install(app)
     uploads.install_openapi(app)
     if settings.cors_origins:
