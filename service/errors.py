@@ -319,3 +319,92 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(ce.PlanningError, on_core_error)
     app.add_exception_handler(RequestValidationError, on_validation)
     app.add_exception_handler(StarletteHTTPException, on_http)
+
+
+# ------------------------------------------------------------------------------------ OpenAPI examples
+
+#: For each code of :data:`CODES`, a detail and the fields such a problem carries, as the service
+#: sends them (api.md "Errors"); the OpenAPI document shows them as the problem responses' examples.
+_EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
+    "invalid_request": (
+        "body.aircraft.airspeed_mps: Input should be greater than or equal to 1",
+        {
+            "errors": [
+                {
+                    "loc": ["body", "aircraft", "airspeed_mps"],
+                    "msg": "Input should be greater than or equal to 1",
+                }
+            ]
+        },
+    ),
+    "out_of_bounds": (
+        "index [25, 3, 4] is outside the voxel grid of shape [21, 21, 21]",
+        {"figures": {"index": [25, 3, 4], "shape": [21, 21, 21]}},
+    ),
+    "below_ground": (
+        "the point's altitude 12.0 m is below the ground (35.2 m) of its column",
+        {"figures": {"alt_amsl_m": 12.0, "ground_m": 35.2}},
+    ),
+    "nodata_point": ("the point lies over a nodata column [3, 7]", {"figures": {"column": [3, 7]}}),
+    "not_georeferenced": (
+        "lon/lat needs a terrain with an Earth CRS; this one is a plain height field",
+        {"figures": {}},
+    ),
+    "invalid_raster": (
+        "not a GeoTIFF or ESRI ASCII grid Downwind can read",
+        {"errors": [{"loc": ["body", "file"], "msg": "not a GeoTIFF or ESRI ASCII grid Downwind can read"}]},
+    ),
+    "invalid_crs": (
+        "crs 'EPSG:99999' cannot be parsed",
+        {"errors": [{"loc": ["body", "crs"], "msg": "crs 'EPSG:99999' cannot be parsed"}]},
+    ),
+    "start_blocked": (
+        "voxel [4, 4, 0] at 0 m lies within the 10 m clearance of the terrain "
+        "(ground 14.5 m, side rule paper)",
+        {"figures": {"index": [4, 4, 0]}},
+    ),
+    "goal_blocked": (
+        "voxel [19, 19, 1] at 10 m lies within the 10 m clearance of the terrain "
+        "(ground 21.3 m, side rule paper)",
+        {"figures": {"index": [19, 19, 1]}},
+    ),
+    "no_path": (
+        "no feasible path: the wind (12.0 m/s) is stronger than the airspeed (6.0 m/s) on every way out",
+        {"figures": {"reason": "wind", "expanded": 1, "infeasible_steps": 17}},
+    ),
+    "search_limit": (
+        "the search used up its budget of 1000 expansions",
+        {"figures": {"limit": "expansions", "max_expansions": 1000, "expanded": 1000, "elapsed_ms": 2.1}},
+    ),
+    "terrain_not_found": (
+        "no terrain t_000000000000000000000000",
+        {"terrain_id": "t_000000000000000000000000"},
+    ),
+    "plan_not_found": (
+        "no plan p_000000000000000000000000: it never existed or its time-to-live (86400 s) ran out",
+        {"plan_id": "p_000000000000000000000000"},
+    ),
+    "job_not_found": ("no job j_000000000000000000000000", {"job_id": "j_000000000000000000000000"}),
+    "region_not_configured": ("this service has no region (DOWNWIND_DEM is not set)", {}),
+    "not_found": ("Not Found", {}),
+    "method_not_allowed": ("Method Not Allowed", {}),
+    "too_large": (
+        "DOWNWIND_MAX_TERRAIN_VOXELS = 20000000; this voxel grid (413 x 301 x 400) needs 49,703,360 voxels",
+        {"limit": 20000000, "value": 49703360, "setting": "DOWNWIND_MAX_TERRAIN_VOXELS"},
+    ),
+    "unsupported_media_type": (
+        "send a height field as application/json, or a DEM as multipart/form-data (field `file`)",
+        {},
+    ),
+    "unauthorized": ("a valid API key is required (X-API-Key or Authorization: Bearer)", {}),
+    "rate_limited": ("too many requests; retry after Retry-After", {}),
+    "overloaded": ("all planner workers are busy and the queue is full; retry shortly", {}),
+    "unavailable": ("the plan store is down; retry the request", {}),
+}
+
+
+def example_problem(code: str) -> dict[str, Any]:
+    """The problem object the service sends for ``code``, with a typical detail and figures."""
+    detail, extra = _EXAMPLES[code]
+    extra = dict(extra)
+    return ApiError(code, detail, errors=extra.pop("errors", None), **extra).body()

@@ -7,7 +7,7 @@ from typing import Any
 
 from fastapi import Response
 
-from service.errors import CODES
+from service.errors import CODES, example_problem
 from service.schemas import Problem
 
 
@@ -16,16 +16,25 @@ def _description(status: int) -> str:
     return "; ".join(f"`{code}`: {c.meaning}" for code, c in CODES.items() if c.status == status)
 
 
+def problem_examples(status: int) -> dict[str, dict[str, Any]]:
+    """One OpenAPI example per problem code of ``status``, each the body the service sends."""
+    return {
+        code: {"summary": f"{code}: {c.title}", "value": example_problem(code)}
+        for code, c in CODES.items()
+        if c.status == status
+    }
+
+
+def problem_content(status: int) -> dict[str, Any]:
+    """The ``content`` of a problem response of ``status``: the schema and an example per code."""
+    ref = {"$ref": "#/components/schemas/Problem"}
+    return {"application/problem+json": {"schema": ref, "examples": problem_examples(status)}}
+
+
 def problems(*statuses: int) -> dict[int | str, dict[str, Any]]:
     """``responses=`` entries for these statuses, as ``application/problem+json``."""
-    ref = {"$ref": "#/components/schemas/Problem"}
     return {
-        s: {
-            "model": Problem,
-            "description": _description(s),
-            "content": {"application/problem+json": {"schema": ref}},
-        }
-        for s in statuses
+        s: {"model": Problem, "description": _description(s), "content": problem_content(s)} for s in statuses
     }
 
 

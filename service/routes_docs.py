@@ -17,6 +17,8 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html, get_swagge
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
+from service import openapi_samples
+
 STATIC_DIR = Path(fastapi_standalone_docs.__file__).resolve().parent / "static"
 SWAGGER_DIR = STATIC_DIR / "swagger"
 REDOC_DIR = STATIC_DIR / "redoc"
@@ -31,7 +33,8 @@ def _openapi_url(app: FastAPI) -> str:
 
 
 def install(app: FastAPI) -> None:
-    """Mount the assets and add /docs and /redoc."""
+    """Mount the assets, add /docs and /redoc, and put the real response samples in the schema."""
+    openapi_samples.install(app)
     router = APIRouter(include_in_schema=False)
     app.mount("/docs/assets", StaticFiles(directory=STATIC_DIR), name="docs-assets")
 

@@ -148,22 +148,43 @@ def _schema(model: type[BaseModel]) -> dict[str, Any]:
 
 
 def terrain_request_body() -> dict[str, Any]:
-    """``openapi_extra`` for ``POST /v1/terrains`` (schemas that :func:`install_openapi` puts in
-    the document's components).
+    """``openapi_extra`` for ``POST /v1/terrains``: the two bodies it takes, a height field as JSON
+    (``TerrainCreate``) and a DEM as ``multipart/form-data`` (``TerrainUpload``), whose schemas
+    :func:`install_openapi` puts in the document's components.
 
-    Only the JSON body is listed as content: openapi-python-client 0.29 generates broken code
-    for a request body with two media types (an unimported ``Unset`` and a fixed multipart
-    boundary), and generated clients are part of the contract.  The multipart form is the
-    ``TerrainUpload`` component, named in the description.
+    It also declares the optional ``X-Request-ID`` header that every route takes (api.md
+    "Conventions"): a code generator needs one optional parameter here to import its "unset" type,
+    which openapi-python-client 0.29 uses in the signature of a two-media-type body without
+    importing it otherwise (tests/clients/test_client_contract.py generates and uses that client).
     """
     return {
+        "parameters": [
+            {
+                "name": "X-Request-ID",
+                "in": "header",
+                "required": False,
+                "description": "An id for this request (1-128 of `A-Z a-z 0-9 . _ : -`), echoed in the "
+                "response and the logs; one is made when absent.",
+                "schema": {
+                    "type": "string",
+                    "minLength": 1,
+                    "maxLength": 128,
+                    "pattern": "^[A-Za-z0-9._:-]+$",
+                },
+            }
+        ],
         "requestBody": {
             "required": True,
-            "description": "A height field as JSON (`TerrainCreate`), or a DEM as `multipart/form-data` "
-            "with the fields of the `TerrainUpload` schema: the raster in `file`, the parameters as "
-            "form fields.",
-            "content": {"application/json": {"schema": {"$ref": "#/components/schemas/TerrainCreate"}}},
-        }
+            "description": "A height field as JSON, or a DEM (GeoTIFF or ESRI ASCII grid) as "
+            "`multipart/form-data`: the raster in `file`, the parameters as form fields.",
+            "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/TerrainCreate"}},
+                "multipart/form-data": {
+                    "schema": {"$ref": "#/components/schemas/TerrainUpload"},
+                    "encoding": {"file": {"contentType": "application/octet-stream"}},
+                },
+            },
+        },
     }
 
 

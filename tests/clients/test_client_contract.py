@@ -245,3 +245,40 @@ def test_generated_client_plans(generated: types.ModuleType, service_url: str) -
         client=client, body=models.PlanRequest.from_dict({**request, "start": {"index": [4, 4, 0]}})
     )
     assert problem.status_code == 422 and json.loads(problem.content)["code"] == "start_blocked"
+
+
+def test_generated_client_uploads_a_dem_as_multipart(generated: types.ModuleType, service_url: str) -> None:
+    """The multipart DEM upload is the second media type of POST /v1/terrains, and the generated
+    client sends it: an ESRI ASCII grid (rows north first) comes back as the height field it holds."""
+    import io
+
+    api = importlib.import_module("generated_downwind.api")
+    models = importlib.import_module("generated_downwind.models")
+    gtypes = importlib.import_module("generated_downwind.types")
+    (name,) = [p.stem for p in (Path(api.__file__).parent / "terrains").glob("create_terrain*.py")]
+    create = importlib.import_module(f"generated_downwind.api.terrains.{name}")
+
+    north_first = [[30, 30, 30, 30, 30], [0, 0, 0, 0, 0], [0, 10, 20, 10, 0], [0, 0, 0, 0, 0]]
+    grid = "ncols 5\nnrows 4\nxllcenter 0\nyllcenter 0\ncellsize 10\nnodata_value -9999\n" + "\n".join(
+        " ".join(str(v) for v in row) for row in north_first
+    )
+    upload = models.TerrainUpload(
+        file=gtypes.File(payload=io.BytesIO(grid.encode()), file_name="dem.asc", mime_type="text/plain"),
+        max_agl_m=60.0,
+    )
+    client = generated.Client(base_url=service_url, raise_on_unexpected_status=True)
+    terrain = create.sync(client=client, body=upload)
+    assert isinstance(terrain, models.TerrainOut), terrain
+    assert (terrain.shape.nx, terrain.shape.ny) == (5, 4) and terrain.height_range_m == [0.0, 30.0]
+    with dw.Client(service_url) as ours:
+        assert ours.get_terrain_heights(terrain.terrain_id) == [
+            list(map(float, r)) for r in north_first[::-1]
+        ]
+
+    plans = Path(api.__file__).parent / "plans"
+    (plan_name,) = [p.stem for p in plans.glob("create_plan*.py")]
+    create_plan = importlib.import_module(f"generated_downwind.api.plans.{plan_name}")
+    request = {"terrain_id": terrain.terrain_id, "start": {"index": [0, 1, 3]}, "goal": {"index": [4, 1, 3]}}
+    plan = create_plan.sync(client=client, body=models.PlanRequest.from_dict(request))
+    assert isinstance(plan, models.PlanOut), plan
+    assert plan.waypoints[0].index == [0, 1, 3] and plan.waypoints[-1].index == [4, 1, 3]

@@ -248,6 +248,10 @@ def _raise_unless_asc_fallback(path: str | os.PathLike[str], exc: DownwindError)
         raise exc
 
 
+def _view_compare(compare_classic: bool) -> dict[str, str]:
+    return {"compare": "classic"} if compare_classic else {}
+
+
 class _BaseClient:
     """Configuration shared by :class:`Client` and :class:`AsyncClient`."""
 
@@ -620,6 +624,15 @@ class Client(_BaseClient):
         result = self._request("GET", f"/v1/plans/{plan_id}/export", params={"format": format})
         return result if isinstance(result, str) else jsonlib.dumps(result, indent=2)
 
+    def view(self, plan_id: str, *, compare_classic: bool = False, standalone: bool = True) -> str:
+        """The plan viewer's HTML page (``GET /v1/plans/{id}/view``).
+
+        ``compare_classic`` draws the classic A*'s path beside the plan's; ``standalone`` (the
+        default) inlines the page's scripts (about 5 MB), so the page opens as a file, offline.
+        """
+        params = {"standalone": "true" if standalone else "false", **_view_compare(compare_classic)}
+        return str(self._request("GET", f"/v1/plans/{plan_id}/view", params=params))
+
     # -- many transits (docs/fleet.md) ------------------------------------------------------------
     def plan_batch(
         self,
@@ -950,6 +963,11 @@ class AsyncClient(_BaseClient):
         """See :meth:`Client.export_plan`."""
         result = await self._request("GET", f"/v1/plans/{plan_id}/export", params={"format": format})
         return result if isinstance(result, str) else jsonlib.dumps(result, indent=2)
+
+    async def view(self, plan_id: str, *, compare_classic: bool = False, standalone: bool = True) -> str:
+        """See :meth:`Client.view`."""
+        params = {"standalone": "true" if standalone else "false", **_view_compare(compare_classic)}
+        return str(await self._request("GET", f"/v1/plans/{plan_id}/view", params=params))
 
     async def plan_batch(
         self,

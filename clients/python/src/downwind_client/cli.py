@@ -276,6 +276,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("-o", "--out", type=Path, help="file to write (default: standard output)")
 
+    vw = sub.add_parser(
+        "view",
+        help="open a plan in the browser (GET /v1/plans/{id}/view): terrain, track, wind, profile, figures",
+    )
+    vw.add_argument("plan_id", help="plan id (p_...) from `downwind plan`")
+    vw.add_argument(
+        "--compare-classic", action="store_true", help="draw the paper's classic A* path beside it"
+    )
+    vw.add_argument(
+        "-o", "--out", type=Path, help="HTML file to write (default: PLAN_ID.html); it opens offline"
+    )
+    vw.add_argument("--no-open", action="store_true", help="only write the file, do not open a browser")
+
     pt = sub.add_parser(
         "plot", help="draw a plan: hillshaded map coloured by ground speed, and altitude profile"
     )
@@ -292,6 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--clearance-m",
         type=float,
         help="clearance line height above terrain, metres (default: terrain's, else 10)",
+    )
+    pt.add_argument(
+        "--no-classic",
+        action="store_true",
+        help="for a plan made with --compare-classic, do not re-plan and draw the classic A* path",
     )
     pt.add_argument("-o", "--output", type=Path, default=Path("plan.png"), help="PNG file to write")
     pt.add_argument("--width-px", type=int, default=1400, help="image width, pixels (default 1400)")
@@ -510,6 +528,19 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    with _client(args) as dw:
+        page = dw.view(args.plan_id, compare_classic=args.compare_classic, standalone=True)
+    out = args.out or Path(f"{args.plan_id}.html")
+    out.write_text(page, encoding="utf-8")
+    print(f"wrote {out}", file=sys.stderr)
+    if not args.no_open:
+        import webbrowser
+
+        webbrowser.open(out.resolve().as_uri())
+    return 0
+
+
 def _cmd_plan_batch(args: argparse.Namespace) -> int:
     lines = [ln for ln in args.batch.read_text().splitlines() if ln.strip()]
     defaults = {
@@ -716,6 +747,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
                     ) from exc
     if args.heights is not None:
         heights = plot.load_heights(args.heights)
+    classic = None
+    if plan.get("classic") is not None and not args.no_classic:
+        # The plan holds the classic A*'s figures, not its path: plan that path again to draw it.
+        with _client(args) as dw:
+            classic = dict(dw.plan_request(plot.classic_request(plan)))
     cell_m = args.cell_m or meta.get("cell_m") or 10.0
     clearance_m = args.clearance_m if args.clearance_m is not None else meta.get("clearance_m", 10.0)
     plot.plot_plan(
@@ -726,6 +762,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         out=args.output,
         width_px=args.width_px,
         height_px=args.height_px,
+        classic=classic,
     )
     print(f"wrote {args.output}", file=sys.stderr)
     return 0
@@ -744,6 +781,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "matrix": _cmd_matrix,
         "plot": _cmd_plot,
         "export": _cmd_export,
+        "view": _cmd_view,
     }
     try:
         return handlers[args.command](args)

@@ -70,6 +70,59 @@ def terrain_under(heights: np.ndarray, cell_m: float, xy_m: np.ndarray) -> np.nd
     return out
 
 
+def classic_request(plan: dict[str, Any]) -> dict[str, Any]:
+    """A ``POST /v1/plans`` body for the paper's classic A* (weighted, λ = (1, 0)) between ``plan``'s
+    voxels, on its terrain and neighbourhood, in the wind its waypoints met (each waypoint's wind from
+    its arrival time on: a stored plan keeps no request). The classic A* weighs no wind, so this
+    re-plans the path that ``compare_classic`` compared against."""
+    samples: list[dict[str, Any]] = []
+    for wp in plan["waypoints"]:
+        vector = [float(v) for v in wp["wind_mps"]]
+        if samples and samples[-1]["vector_mps"] == vector:
+            continue
+        t = 0.0 if not samples else float(wp["t_s"])
+        if samples and t <= samples[-1]["t_s"]:
+            samples[-1]["vector_mps"] = vector
+            continue
+        samples.append({"t_s": t, "vector_mps": vector})
+    neighborhood = (plan.get("search") or {}).get("neighborhood", "forward17")
+    return {
+        **({} if plan.get("terrain_id") is None else {"terrain_id": plan["terrain_id"]}),
+        "start": {"index": plan["start"]["index"]},
+        "goal": {"index": plan["goal"]["index"]},
+        "wind": {"interpolation": "step", "samples": samples[:1000]},
+        "objective": "weighted",
+        "weights": {"lambda1": 1.0, "lambda2": 0.0},
+        "neighborhood": "forward17" if neighborhood == "full26" else neighborhood,
+    }
+
+
+def speed_range(speeds: np.ndarray) -> tuple[float, float]:
+    """The colour range of the ground speed, m/s: whole m/s around the speeds flown, at least 1 m/s
+    wide, so that a spread of a few tenths does not look like a range from slow to fast."""
+    known = speeds[np.isfinite(speeds)]
+    if known.size == 0:
+        return 0.0, 1.0
+    lo, hi = float(np.floor(known.min())), float(np.ceil(known.max()))
+    return lo, max(hi, lo + 1.0)
+
+
+def lonlat_fit(plan: dict[str, Any]) -> np.ndarray | None:
+    """``[[a, b, c], [d, e, f]]`` with lon = a + b·x + c·y and lat = d + e·x + f·y (degrees, x and
+    y in metres), fitted to the waypoints that carry ``lonlat``; None without three of them off one
+    line. Over a field or a farm the terrain's projection is that close to affine."""
+    wps = [w for w in plan.get("waypoints") or [] if w.get("lonlat")]
+    if len(wps) < 3:
+        return None
+    xy1 = np.array([[1.0, w["position_m"][0], w["position_m"][1]] for w in wps])
+    if np.linalg.matrix_rank(xy1) < 3:
+        return None
+    ll = np.array([w["lonlat"] for w in wps], dtype=float)
+    coef, *_ = np.linalg.lstsq(xy1, ll, rcond=None)
+    fit: np.ndarray = coef.T
+    return fit
+
+
 def plot_plan(
     plan: dict[str, Any],
     heights: Any,
@@ -80,12 +133,18 @@ def plot_plan(
     width_px: int = 1400,
     height_px: int = 600,
     dpi: int = 100,
+    classic: dict[str, Any] | None = None,
 ) -> Path:
     """Draw ``plan`` (the API's plan JSON) over ``heights`` (metres, ``[j][i]``)
     and write a PNG of exactly ``width_px`` x ``height_px`` pixels.
 
-    ``cell_m`` is the terrain's horizontal cell (m); ``clearance_m`` (m) draws
-    the clearance line above the terrain in the profile.  Returns the path.
+    The map shows the hillshaded terrain with contours, the track coloured by ground speed and
+    the wind (arrows where the air goes) at the waypoints; its axes are longitude and latitude
+    when the waypoints carry ``lonlat``, else metres east and north of the first cell's centre.
+    Beside it: the altitude profile over the ground and its clearance, and the wind and ground
+    speed along the timeline. ``classic`` (a plan JSON of the classic A* between the same points)
+    is drawn dashed on the map and the profile. ``cell_m`` is the terrain's horizontal cell (m);
+    ``clearance_m`` (m) the clearance line above the terrain. Returns the path written.
     """
     import matplotlib
 
@@ -93,16 +152,20 @@ def plot_plan(
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LightSource, Normalize
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
     h = np.asarray(heights, dtype=float)
     if h.ndim != 2:
         raise ValueError(f"heights must be 2-D, got shape {h.shape}")
     ny, nx = h.shape
     pos, speed = _track(plan)
+    wps = plan["waypoints"]
 
-    fig, (ax_map, ax_prof) = plt.subplots(
-        1, 2, figsize=(width_px / dpi, height_px / dpi), dpi=dpi, gridspec_kw={"width_ratios": [1, 1.5]}
-    )
+    fig = plt.figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
+    grid = fig.add_gridspec(2, 2, width_ratios=[1, 1.3], height_ratios=[1.5, 1])
+    ax_map = fig.add_subplot(grid[:, 0])
+    ax_prof = fig.add_subplot(grid[0, 1])
+    ax_wind = fig.add_subplot(grid[1, 1])
     # Hillshade: light from the north-west, blended with a terrain colour map.
     filled = np.nan_to_num(h, nan=np.nanmin(h) if np.isfinite(h).any() else 0.0)
     ls = LightSource(azdeg=315, altdeg=45)
@@ -113,23 +176,45 @@ def plot_plan(
     rgb = ls.shade(filled, cmap=land, vert_exag=1.0, dx=cell_m, dy=cell_m, blend_mode="soft")
     half = cell_m / 2
     extent = (-half, (nx - 1) * cell_m + half, -half, (ny - 1) * cell_m + half)
-    ax_map.imshow(
-        rgb, origin="lower", extent=extent, interpolation="bilinear"
-    )  # row 0 is south, so origin lower
-    norm = Normalize(vmin=float(np.nanmin(speed)), vmax=float(np.nanmax(speed)) + 1e-9)
+    ax_map.imshow(rgb, origin="lower", extent=extent, interpolation="bilinear")  # row 0 is south
+    lo, hi = speed_range(speed)
+    norm = Normalize(vmin=lo, vmax=hi)
     segments = np.stack([pos[:-1, :2], pos[1:, :2]], axis=1)
-    lc = LineCollection(list(segments), cmap="plasma", norm=norm, linewidths=3)
+    lc = LineCollection(list(segments), cmap="viridis", norm=norm, linewidths=3)
     lc.set_array(speed)
     # A dark casing under the coloured track keeps it legible on light terrain colours.
     ax_map.plot(pos[:, 0], pos[:, 1], color="black", linewidth=5.5, solid_capstyle="round", zorder=2)
     lc.set_zorder(3)
     ax_map.add_collection(lc)
+    classic_pos = None
+    if classic is not None:
+        classic_pos = np.array([w["position_m"] for w in classic["waypoints"]], dtype=float)
+        ax_map.plot(
+            classic_pos[:, 0],
+            classic_pos[:, 1],
+            "--",
+            color="#d35400",
+            linewidth=2.2,
+            zorder=2.5,
+            label="classic A*",
+        )
     ax_map.plot(*pos[0, :2], "o", color="white", markeredgecolor="black", label="start", zorder=4)
     ax_map.plot(
         *pos[-1, :2], "*", color="white", markeredgecolor="black", markersize=12, label="goal", zorder=4
     )
-    ax_map.set_xlabel("x (east), m")
-    ax_map.set_ylabel("y (north), m")
+    # The wind at each waypoint (its arrival time), pointing where the air goes.
+    wind = np.array([w["wind_mps"] for w in wps], dtype=float)
+    if np.hypot(wind[:, 0], wind[:, 1]).max() > 0:
+        ax_map.quiver(
+            pos[:, 0],
+            pos[:, 1],
+            wind[:, 0],
+            wind[:, 1],
+            color="#1565c0",
+            zorder=5,
+            width=0.006,
+            label="wind (where the air goes)",
+        )
     ax_map.set_title("track over hillshaded terrain")
     ax_map.contour(
         np.arange(nx) * cell_m,
@@ -140,34 +225,67 @@ def plot_plan(
         linewidths=0.4,
         alpha=0.5,
     )
+    fit = lonlat_fit(plan)
+    cx, cy = (extent[0] + extent[1]) / 2, (extent[2] + extent[3]) / 2
+    if fit is not None:
+        # Degrees along the map's centre lines, from the waypoints' own lon/lat.
+        ax_map.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{fit[0] @ [1.0, x, cy]:.4f}"))
+        ax_map.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{fit[1] @ [1.0, cx, y]:.4f}"))
+        ax_map.set_xlabel("longitude, degrees")
+        ax_map.set_ylabel("latitude, degrees")
+    else:
+        ax_map.set_xlabel("x (east), m")
+        ax_map.set_ylabel("y (north), m")
+    # Few ticks, so that long labels (a 17.5 km terrain's 17500, or 8.6533) never run together.
+    ax_map.xaxis.set_major_locator(MaxNLocator(nbins=4))
+    ax_map.yaxis.set_major_locator(MaxNLocator(nbins=5))
     ax_map.legend(loc="lower right", fontsize="small")
     fig.colorbar(lc, ax=ax_map, label="ground speed, m/s", shrink=0.85)
 
     # Profile: the track sampled every ~cell_m/4 along its horizontal length.
-    dxy = np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1)
-    s_wp = np.concatenate([[0.0], np.cumsum(dxy)])
-    s = np.linspace(0.0, s_wp[-1], max(2, int(s_wp[-1] / (cell_m / 4)) + 1))
-    xy = np.column_stack([np.interp(s, s_wp, pos[:, 0]), np.interp(s, s_wp, pos[:, 1])])
-    ground = terrain_under(h, cell_m, xy)
-    ax_prof.fill_between(
-        s,
-        0 if np.nanmin(ground) >= 0 else np.nanmin(ground),
-        ground,
-        color="#8c6d46",
-        alpha=0.6,
-        label="terrain",
-    )
+    def along(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        dxy = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
+        s_wp = np.concatenate([[0.0], np.cumsum(dxy)])
+        s = np.linspace(0.0, s_wp[-1], max(2, int(s_wp[-1] / (cell_m / 4)) + 1))
+        xy = np.column_stack([np.interp(s, s_wp, p[:, 0]), np.interp(s, s_wp, p[:, 1])])
+        return s_wp, s, terrain_under(h, cell_m, xy)
+
+    s_wp, s, ground = along(pos)
+    tops = [pos[:, 2].max(), np.nanmax(ground) + clearance_m]
+    bottom = np.nanmin(ground)
+    if classic_pos is not None:
+        c_wp, _, _ = along(classic_pos)
+        ax_prof.plot(c_wp, classic_pos[:, 2], "--", color="#d35400", linewidth=1.8, label="classic A*")
+        tops.append(classic_pos[:, 2].max())
+    # The axis spans what is drawn, ground to the highest line, not the datum up: no empty half.
+    pad = max(5.0, 0.08 * (max(tops) - bottom))
+    ax_prof.fill_between(s, bottom - pad, ground, color="#8c6d46", alpha=0.6, label="terrain")
     ax_prof.plot(s, ground + clearance_m, "--", color="#c0392b", label=f"clearance (+{clearance_m:g} m)")
     ax_prof.plot(s_wp, pos[:, 2], "-o", color="#1f4e9c", markersize=3, label="planned altitude")
+    ax_prof.set_ylim(bottom - pad, max(tops) + pad)
+    ax_prof.set_xlim(0, s_wp[-1])
     ax_prof.set_xlabel("distance along track (horizontal), m")
     ax_prof.set_ylabel("altitude above datum, m")
+    ax_prof.xaxis.set_major_locator(MaxNLocator(nbins=6))
     metrics = plan.get("metrics") or {}
     ax_prof.set_title(
         f"altitude profile: {metrics.get('length_m', float('nan')):.0f} m, "
         f"{metrics.get('flight_time_s', float('nan')):.1f} s"
     )
-    ax_prof.legend(loc="upper left", fontsize="small")
+    ax_prof.legend(loc="upper left", fontsize="x-small", ncols=2)
     ax_prof.grid(alpha=0.3)
+
+    # The wind met at each waypoint over time (a change between two waypoints shows at the later).
+    t = np.array([w["t_s"] for w in wps], dtype=float)
+    ax_wind.step(t, np.hypot(wind[:, 0], wind[:, 1]), where="post", color="#1565c0", label="wind speed")
+    ax_wind.step(t, wind[:, 0], where="post", color="#7cb342", linestyle=":", label="east")
+    ax_wind.step(t, wind[:, 1], where="post", color="#8e24aa", linestyle=":", label="north")
+    ax_wind.step(t[:-1], speed, where="post", color="#21918c", label="ground speed")
+    ax_wind.set_xlabel("time since departure, s")
+    ax_wind.set_ylabel("m/s")
+    ax_wind.set_xlim(0, t[-1])
+    ax_wind.legend(loc="lower left", fontsize="x-small", ncols=4)
+    ax_wind.grid(alpha=0.3)
     fig.tight_layout()
     out = Path(out)
     fig.savefig(out, dpi=dpi, format="png")  # no bbox_inches="tight": keep the exact pixel size

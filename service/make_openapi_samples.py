@@ -1,0 +1,83 @@
+"""Write ``service/openapi_samples.json``: real responses of a fresh in-process service.
+
+``python -m service.make_openapi_samples`` starts the app (memory store, one worker), uploads the
+paper's 21 x 21 terrain, plans the paper's variable-wind transit with the classic comparison,
+estimates a wind from two telemetry samples, and stores each response body under its operation
+(``"POST /v1/plans"``) with its status. :mod:`service.openapi_samples` puts them in /openapi.json.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Any
+
+import httpx
+
+from core.scenarios import hilly_heights
+from service.app import create_app
+from service.openapi_samples import SAMPLES_FILE
+from service.schemas import PAPER_VARIABLE
+from service.settings import Settings
+
+#: Two telemetry samples for POST /v1/wind/estimate (NED velocities, m/s; attitude, rad).
+WIND_TELEMETRY = {
+    "samples": [
+        {
+            "t_s": 0,
+            "gps_velocity_ned_mps": [6.0, 1.0, 0.0],
+            "body_velocity_mps": [6.0, 0.0, 0.0],
+            "attitude_rad": [0.0, 0.0, 0.0],
+        },
+        {
+            "t_s": 5,
+            "gps_velocity_ned_mps": [5.5, 1.5, 0.0],
+            "body_velocity_mps": [6.0, 0.0, 0.0],
+            "attitude_rad": [0.0, 0.0, 0.1],
+        },
+    ],
+    "bin_s": 10,
+}
+
+
+async def _collect() -> dict[str, dict[str, Any]]:
+    app = create_app(Settings(workers=1, redis_url=None))
+    samples: dict[str, dict[str, Any]] = {}
+
+    def keep(operation: str, response: httpx.Response) -> Any:
+        if response.status_code >= 400:
+            raise RuntimeError(f"{operation}: {response.status_code} {response.text}")
+        body = response.json()
+        samples[operation] = {"status": response.status_code, "body": body}
+        return body
+
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://downwind", timeout=120) as c:
+            terrain = keep(
+                "POST /v1/terrains",
+                await c.post("/v1/terrains", json={"heights_m": hilly_heights().tolist()}),
+            )
+            terrain_id = terrain["terrain_id"]
+            keep("GET /v1/terrains/{terrain_id}", await c.get(f"/v1/terrains/{terrain_id}"))
+            plan = keep("POST /v1/plans", await c.post("/v1/plans", json={**PAPER_VARIABLE}))
+            keep("GET /v1/plans/{plan_id}", await c.get(f"/v1/plans/{plan['plan_id']}"))
+            keep("POST /v1/wind/estimate", await c.post("/v1/wind/estimate", json=WIND_TELEMETRY))
+            keep("GET /healthz", await c.get("/healthz"))
+    return samples
+
+
+def generate() -> dict[str, dict[str, Any]]:
+    """Run the sampled requests against a fresh in-process service; ``{operation: {status, body}}``."""
+    return asyncio.run(_collect())
+
+
+def main() -> None:
+    """Write :data:`service.openapi_samples.SAMPLES_FILE`."""
+    samples = generate()
+    SAMPLES_FILE.write_text(json.dumps(samples, indent=1, ensure_ascii=False) + "\n")
+    print(f"wrote {SAMPLES_FILE} ({', '.join(samples)})")
+
+
+if __name__ == "__main__":
+    main()
