@@ -280,7 +280,8 @@ def plot_plan(
     ax_wind.step(t, np.hypot(wind[:, 0], wind[:, 1]), where="post", color="#1565c0", label="wind speed")
     ax_wind.step(t, wind[:, 0], where="post", color="#7cb342", linestyle=":", label="east")
     ax_wind.step(t, wind[:, 1], where="post", color="#8e24aa", linestyle=":", label="north")
-    ax_wind.step(t[:-1], speed, where="post", color="#21918c", label="ground speed")
+    # The last leg's speed holds to the goal (the goal itself has none).
+    ax_wind.step(t, np.append(speed, speed[-1]), where="post", color="#21918c", label="ground speed")
     ax_wind.set_xlabel("time since departure, s")
     ax_wind.set_ylabel("m/s")
     ax_wind.set_xlim(0, t[-1])
