@@ -11,7 +11,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from service import viewer
-from service.deps import PlansDep, SettingsDep, TerrainsDep, require_api_key
+from service.deps import CallerDep, PlansDep, SettingsDep, TerrainsDep, require_api_key
 from service.responses import problems
 from service.schemas import PlanRequest
 
@@ -38,6 +38,7 @@ async def view_plan(
     plans: PlansDep,
     terrains: TerrainsDep,
     settings: SettingsDep,
+    caller: CallerDep,
     plan_id: str = Path(min_length=1, max_length=100, description="A plan id."),
     compare: Literal["classic"] | None = Query(
         None,
@@ -49,15 +50,15 @@ async def view_plan(
     ),
 ) -> HTMLResponse:
     """A stored plan drawn over its terrain, optionally beside the classic A*'s path."""
-    plan = json.loads(await plans.get(plan_id))
+    plan = json.loads(await plans.get(plan_id, caller))
     heights = meta = None
     if plan.get("terrain_id") is not None:  # a plan on the region has no height field to draw
-        meta = await terrains.get(plan["terrain_id"])
-        heights = await terrains.heights(plan["terrain_id"])
+        meta = await terrains.get(plan["terrain_id"], caller)
+        heights = await terrains.heights(plan["terrain_id"], caller)
     classic = note = None
     if compare == "classic":
         request = viewer.classic_request(plan, settings.max_wind_samples)
-        classic = json.loads(await plans.create(PlanRequest.model_validate(request)))
+        classic = json.loads(await plans.create(PlanRequest.model_validate(request), caller))
         note = viewer.classic_note(plan, classic)
     data = await asyncio.to_thread(
         viewer.page_data, plan, heights_m=heights, meta=meta, classic=classic, note=note
