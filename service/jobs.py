@@ -195,8 +195,9 @@ class QueueScheduler:
         terrain_id = context["terrain_id"]
         if self._terrains is not None and terrain_id is not None:
             # The workers read the terrain from the store: put it back if this process holds it and the
-            # store lost it (evicted), so that an accepted job does not fail for that.
-            await self._terrains.ensure_stored(await self._terrains.acquire(terrain_id))
+            # store lost it (evicted) or holds a corrupt value, so that an accepted job does not fail for it.
+            local = await self._terrains.acquire(terrain_id)
+            await self._terrains.ensure_stored(local, verify=True)
 
     async def schedule(self, job_id: str, context: dict[str, Any], units: Units) -> None:
         try:

@@ -394,11 +394,19 @@ class TerrainService:
         for local in list(self._local.values()):
             await self.ensure_stored(local)
 
-    async def ensure_stored(self, local: LocalTerrain) -> None:
-        """Re-store a terrain we hold but the store lost (evicted or flushed); deleted ones stay deleted."""
+    async def ensure_stored(self, local: LocalTerrain, verify: bool = False) -> None:
+        """Re-store a terrain we hold but the store lost (evicted or flushed); deleted ones stay deleted.
+
+        With ``verify`` the stored value is read and decoded too, and one that does not decode
+        (corrupt) is replaced by this process's copy: what other processes (a job's workers) will
+        read is then whole, not only present."""
         terrain_id = local.meta["terrain_id"]
         try:
-            if not await self._store.exists(terrain_key(terrain_id)):
+            if verify:
+                lost = await self._store.get_terrain(terrain_id) is None
+            else:
+                lost = not await self._store.exists(terrain_key(terrain_id))
+            if lost:
                 buf = shm_buffer(local.shm)
                 n_h = int(np.prod(local.ref.heights_shape)) * 8
                 heights = np.frombuffer(buf[:n_h], np.float64).reshape(local.ref.heights_shape).copy()

@@ -112,3 +112,21 @@ async def test_readyz_says_warming_while_the_workers_load_the_kernel_and_plans_w
         assert ready.status_code == 200 and ready.json()["status"] == "ready"
     finally:
         await pool.close()
+
+
+async def test_a_corrupt_stored_terrain_is_mended_from_the_copy_a_process_holds(
+    make_app, flushed_redis, paper_heights
+):
+    """What a job's workers will read is whole: submitting a job checks the stored value, not only
+    that one exists, and replaces a corrupt one with the copy this process plans on."""
+    from service.keys import terrain_key
+
+    app = await make_app("redis")
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    flushed_redis.set(terrain_key(tid), b"DWv1 not a terrain")
+    terrains = app.state.terrains
+    await terrains.ensure_stored(await terrains.acquire(tid))  # present: the cheap check passes it
+    assert await app.state.store.get_terrain(tid) is None
+    await terrains.ensure_stored(await terrains.acquire(tid), verify=True)
+    mended = await app.state.store.get_terrain(tid)
+    assert mended is not None and mended.meta["terrain_id"] == tid
