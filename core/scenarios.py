@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -219,3 +222,158 @@ def dem_terrain(
         "max_height_m": float(h.max()),
     }
     return h, info
+
+
+# ---------------------------------------------------------------- the calibrated ensemble
+
+#: The shortest track (m) the paper reports for each experiment, the length of a path the paper's
+#: terrain allowed: 319.74 m under the fixed wind (Table 2, λ1 = 0.2) and 268.99 m under the variable
+#: wind (Table 4, downwind -> lateral, λ1 = 0.2).  In open air the same endpoints need only 284.67 m
+#: and 234.38 m, so the paper's terrain forced a detour of about 12 % and 15 %.
+PAPER_SHORTEST_TRACK_M = {"fixed": 319.74, "variable": 268.99}
+PAPER_TRANSITS = {
+    "fixed": (PAPER_FIXED_START, PAPER_FIXED_GOAL),
+    "variable": (PAPER_VARIABLE_START, PAPER_VARIABLE_GOAL),
+}
+#: The exponents tried when calibrating: h = peak * base**gamma raises every height as gamma falls,
+#: so the blocked set, and with it the shortest free track, only grows as gamma falls.
+CALIBRATION_GAMMAS = tuple(float(g) for g in np.geomspace(0.15, 3.0, 40))
+#: A calibrated terrain's shortest free track is within this fraction of the paper's.
+CALIBRATION_TOLERANCE = 0.02
+
+
+def _endpoint_cap_m(nx: int, ny: int, slope: float = 2.0) -> np.ndarray:
+    """The highest ground (m) that keeps every paper endpoint free: 25 m below each endpoint's own
+    height within 1.5 cells of it (the 10 m clearance and the side rule's neighbours, with margin),
+    rising ``slope`` levels per cell beyond."""
+    y, x = np.mgrid[0:ny, 0:nx].astype(np.float64)
+    cap = np.full((ny, nx), np.inf)
+    for i, j, k in (PAPER_FIXED_START, PAPER_FIXED_GOAL, PAPER_VARIABLE_START, PAPER_VARIABLE_GOAL):
+        d = np.hypot(x - i, y - j)
+        cap = np.minimum(cap, 10.0 * k - 25.0 + 10.0 * slope * np.maximum(d - 1.5, 0.0))
+    return cap
+
+
+def ensemble_base(seed: int, roughness: float = 1.0, nx: int = 21, ny: int = 21) -> np.ndarray:
+    """The seeded landform of one ensemble terrain, ``(ny, nx)`` in ``[0, 1]``.
+
+    A ridge across the paper's fixed-wind start-goal line (where both transits must pass: the two
+    lines run two cells apart), at a random place between 40 % and 70 % of the way, turned up to
+    about 17 degrees off square and 4-9 cells long, plus four smaller seeded hills for texture.
+    ``roughness`` divides every width and multiplies the number of texture hills by its square:
+    the same relief at a finer grain.
+    """
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:ny, 0:nx].astype(np.float64)
+    sx, sy = (nx - 1) / 20.0, (ny - 1) / 20.0  # grid units per paper cell
+    (x0, y0, _), (x1, y1, _) = PAPER_FIXED_START, PAPER_FIXED_GOAL
+    t = rng.uniform(0.4, 0.7)
+    normal = np.array([-(y1 - y0), x1 - x0], dtype=np.float64) / math.hypot(x1 - x0, y1 - y0)
+    offset = rng.normal(0.0, 1.5)
+    cx = x0 + t * (x1 - x0) + offset * normal[0]
+    cy = y0 + t * (y1 - y0) + offset * normal[1]
+    angle = math.atan2(normal[1], normal[0]) + rng.normal(0.0, 0.3)
+    narrow, length = rng.uniform(1.2, 2.0) / roughness, rng.uniform(4.0, 9.0) / roughness
+    u = (x / sx - cx) * math.cos(angle) + (y / sy - cy) * math.sin(angle)
+    v = -(x / sx - cx) * math.sin(angle) + (y / sy - cy) * math.cos(angle)
+    h = np.exp(-(u**2 / (2 * length**2) + v**2 / (2 * narrow**2)))
+    for _ in range(max(1, round(4 * roughness**2))):
+        hx, hy = rng.uniform(2, 18), rng.uniform(2, 18)
+        width = rng.uniform(1.2, 2.5) / roughness
+        h += rng.uniform(0.25, 0.6) * np.exp(-((x / sx - hx) ** 2 + (y / sy - hy) ** 2) / (2 * width**2))
+    h -= h.min()
+    return np.asarray(h / h.max())
+
+
+def ensemble_heights(
+    seed: int, gamma: float, roughness: float = 1.0, max_height_m: float = 196.5
+) -> np.ndarray:
+    """``(21, 21)`` heights (m) of one ensemble terrain: ``max_height_m * base**gamma``, lowered where
+    it would block one of the paper's endpoints (:func:`ensemble_base`)."""
+    base = ensemble_base(seed, roughness)
+    h = np.minimum(max_height_m * base**gamma, _endpoint_cap_m(*base.shape[::-1]))
+    return np.asarray(np.maximum(h, 0.0))
+
+
+@dataclass(frozen=True)
+class CalibratedTerrain:
+    """One ensemble terrain calibrated to one of the paper's experiments (``"fixed"`` or
+    ``"variable"``): its heights (m), the exponent chosen and the shortest free track (m) between
+    the experiment's endpoints (``objective="distance"``, ``forward17``)."""
+
+    seed: int
+    experiment: str
+    roughness: float
+    gamma: float
+    heights_m: np.ndarray
+    shortest_track_m: float
+
+
+def calibrate_terrain(
+    seed: int,
+    experiment: str,
+    roughness: float = 1.0,
+    tolerance: float = CALIBRATION_TOLERANCE,
+    max_height_m: float = 196.5,
+) -> CalibratedTerrain | None:
+    """Calibrate the ensemble terrain of ``seed`` so that the shortest free track of the paper's
+    ``experiment`` transit is the paper's (:data:`PAPER_SHORTEST_TRACK_M`).
+
+    Tries every exponent of :data:`CALIBRATION_GAMMAS` and keeps the one whose shortest track is
+    nearest the paper's, among those whose peak is ``max_height_m`` (the paper's 196.5 m) and whose
+    four endpoints are free.
+
+    Returns
+    -------
+    CalibratedTerrain or None
+        None when no exponent comes within ``tolerance`` (a fraction) of the paper's track.
+    """
+    # Imported here, not at the top: the planner is a heavier import than the rest of this module
+    # needs, and hilly_heights() users should not pay for it.  (No cycle: the planner never imports
+    # scenarios.)
+    from core.errors import NoPath
+    from core.planner import PlanOptions, plan
+    from core.terrain import VoxelParams, voxelise
+
+    start, goal = PAPER_TRANSITS[experiment]
+    target = PAPER_SHORTEST_TRACK_M[experiment]
+    shortest = PlanOptions(objective="distance")
+    best: CalibratedTerrain | None = None
+    for gamma in CALIBRATION_GAMMAS:
+        h = ensemble_heights(seed, gamma, roughness, max_height_m)
+        if h.max() < max_height_m - 1e-9:
+            continue
+        terrain = voxelise(h, VoxelParams())
+        ends = (PAPER_FIXED_START, PAPER_FIXED_GOAL, PAPER_VARIABLE_START, PAPER_VARIABLE_GOAL)
+        if not all(terrain.is_free(e) for e in ends):
+            continue
+        try:
+            length = plan(terrain, start, goal, None, shortest).metrics.length_m
+        except NoPath:
+            continue
+        if best is None or abs(length - target) < abs(best.shortest_track_m - target):
+            best = CalibratedTerrain(seed, experiment, roughness, gamma, h, length)
+    if best is None or abs(best.shortest_track_m / target - 1.0) > tolerance:
+        return None
+    return best
+
+
+def paper_ensemble(
+    size: int = 16, roughness: float = 1.0, first_seed: int = 0, max_seeds: int = 200
+) -> list[tuple[CalibratedTerrain, CalibratedTerrain]]:
+    """The first ``size`` seeds from ``first_seed`` on whose landform calibrates to both of the
+    paper's experiments: ``[(fixed, variable)]``, one pair of :class:`CalibratedTerrain` per seed,
+    sharing the landform and differing in the exponent.  Deterministic; stops after ``max_seeds``
+    seeds (the list is then shorter)."""
+    out = []
+    for seed in range(first_seed, first_seed + max_seeds):
+        fixed = calibrate_terrain(seed, "fixed", roughness)
+        if fixed is None:
+            continue
+        variable = calibrate_terrain(seed, "variable", roughness)
+        if variable is None:
+            continue
+        out.append((fixed, variable))
+        if len(out) == size:
+            break
+    return out
