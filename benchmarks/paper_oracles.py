@@ -91,7 +91,9 @@ def least_energy_band(terrain, start, goal, wind: WindSeries, aircraft=None, fli
     seg_start, seg_wind = wind.segments()
     units = delta_m / lengths[:, None]
     model = FLIGHT_MODELS[flight_model]
-    speeds = np.array([[ground_speed(*wv, *uv, aircraft.airspeed_mps, model) for wv in seg_wind] for uv in units])
+    speeds = np.array(
+        [[ground_speed(*wv, *uv, aircraft.airspeed_mps, model) for wv in seg_wind] for uv in units]
+    )
 
     def step(t0: float, k: int) -> float:
         return float(travel_time(seg_start, speeds[k], segment_at(seg_start, t0), t0, lengths[k]))
@@ -135,8 +137,8 @@ def exhaustive_weighted(
     moves=FORWARD17_X,
     wind_cost: str = "paper",
 ) -> float:
-    """The least G = λ1·D + λ2·W1 (paper Eqs. 6-8; ``wind_cost`` as in ``PlanOptions``) from ``start`` to ``goal``
-    over the free voxels, exactly, with each move's wind term taken at its start time.
+    """The least G = λ1·D + λ2·W1 (paper Eqs. 6-8; ``wind_cost`` as in ``PlanOptions``) from
+    ``start`` to ``goal`` over the free voxels, exactly, with each move's wind term taken at its start time.
 
     Before the wind's last change a label is a (voxel, arrival time) pair and every one is kept
     (two labels merge only when both agree to 1e-9 s, then the cheaper stays): this is the search
@@ -154,9 +156,7 @@ def exhaustive_weighted(
     units = dm / lengths[:, None]
     energy = aircraft.r1_j_per_m * np.abs(dm[:, :2]).sum(1) + aircraft.r2_j_per_m * np.abs(dm[:, 2])
     model = FLIGHT_MODELS[flight_model]
-    speeds = np.array(
-        [[ground_speed(*w, *u, aircraft.airspeed_mps, model) for w in seg_wind] for u in units]
-    )
+    speeds = np.array([[ground_speed(*w, *u, aircraft.airspeed_mps, model) for w in seg_wind] for u in units])
     wcost = np.array([[wind_cost_term(*w, *u) for w in seg_wind] for u in units])
     if wind_cost == "energy_scaled":  # model.md: each move's wind term times r1 x its length
         wcost = wcost * (aircraft.r1_j_per_m * lengths)[:, None]
