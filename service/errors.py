@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from typing import Any, NamedTuple, TypeVar
 
 from fastapi import FastAPI, Request
@@ -11,7 +12,6 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match
 
 import core.errors as ce
 import core.geo as geo
@@ -34,6 +34,11 @@ class ProblemCode(NamedTuple):
 #: responses (:mod:`service.responses`) and the client's exception classes are checked against it
 #: (tests/clients/test_client_contract.py, tests/test_docs.py).  The codes never change in /v1.
 CODES: dict[str, ProblemCode] = {
+    "malformed_body": ProblemCode(
+        400,
+        "Malformed body",
+        "the body does not parse: not JSON, not UTF-8, nested too deeply, or broken multipart framing",
+    ),
     "invalid_request": ProblemCode(
         422,
         "Invalid request",
@@ -283,13 +288,26 @@ def _handled(exc: Exception, kind: type[_E]) -> _E:
 
 
 def allowed_methods(request: Request) -> list[str]:
-    """The methods some route of the app serves at this request's path (each asked of the router)."""
-    allowed = []
-    for method in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"):
-        scope = {**request.scope, "method": method}
-        if any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes):
-            allowed.append(method)
-    return allowed
+    """The methods the API document gives the request's path, over every path template it matches.
+
+    Where a template names the path itself (``/v1/plans/batch``), only such templates count: the path
+    is that resource, not a value of another template's parameter (``/v1/plans/{plan_id}``)."""
+    templates = getattr(request.app.state, "allow_templates", None)
+    if templates is None:
+        templates = []
+        for path, operations in request.app.openapi().get("paths", {}).items():
+            pattern = re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(path)) + "$")
+            methods = {
+                m.upper() for m in operations if m in ("get", "head", "post", "put", "patch", "delete")
+            }
+            templates.append((pattern, "{" not in path, methods))
+        request.app.state.allow_templates = templates
+    matched = [(fixed, methods) for pattern, fixed, methods in templates if pattern.match(request.url.path)]
+    if any(fixed for fixed, _ in matched):
+        matched = [m for m in matched if m[0]]
+    allowed = set().union(*(methods for _, methods in matched)) if matched else set()
+    order = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
+    return [m for m in order if m in allowed]
 
 
 def install(app: FastAPI) -> None:
@@ -310,6 +328,7 @@ def install(app: FastAPI) -> None:
     async def on_http(request: Request, exc: Exception) -> JSONResponse:
         exc = _handled(exc, StarletteHTTPException)
         code = {
+            400: "malformed_body",
             404: "not_found",
             405: "method_not_allowed",
             413: "too_large",
@@ -335,6 +354,7 @@ def install(app: FastAPI) -> None:
 #: For each code of :data:`CODES`, a detail and the fields such a problem carries, as the service
 #: sends them (api.md "Errors"); the OpenAPI document shows them as the problem responses' examples.
 _EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
+    "malformed_body": ("There was an error parsing the body", {}),
     "invalid_request": (
         "body.aircraft.airspeed_mps: Input should be greater than or equal to 1",
         {

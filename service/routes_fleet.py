@@ -44,14 +44,16 @@ def _answer(status: int, body: dict[str, Any]) -> Response:
 @router.post(
     "/v1/plans/batch",
     response_model=BatchOut,
-    responses={**_ACCEPTED, **problems(404, 413, 422, 503)},
+    responses={**_ACCEPTED, **problems(400, 404, 413, 422, 503)},
 )
 async def plan_batch(fleet: FleetDep, caller: CallerDep, body: BatchRequest) -> Response:
     """Plan many transits on one terrain; one bad item fails only itself."""
     return _answer(*await fleet.batch(body, caller))
 
 
-@router.post("/v1/matrix", response_model=MatrixOut, responses={**_ACCEPTED, **problems(404, 413, 422, 503)})
+@router.post(
+    "/v1/matrix", response_model=MatrixOut, responses={**_ACCEPTED, **problems(400, 404, 413, 422, 503)}
+)
 async def transit_matrix(fleet: FleetDep, caller: CallerDep, body: MatrixRequest) -> Response:
     """Flight time, distance energy and track length between every source and destination."""
     return _answer(*await fleet.matrix(body, caller))

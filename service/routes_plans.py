@@ -28,7 +28,7 @@ _EXAMPLES = {
 }
 
 
-@router.post("", response_model=PlanOut, responses=problems(404, 413, 422, 503))
+@router.post("", response_model=PlanOut, responses=problems(400, 404, 413, 422, 503))
 async def create_plan(
     plans: PlansDep, caller: CallerDep, body: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)]
 ) -> Response:

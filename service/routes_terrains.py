@@ -22,7 +22,7 @@ TerrainId = Path(min_length=1, max_length=100, description="A terrain id from PO
     "",
     status_code=201,
     response_model=TerrainOut,
-    responses=problems(413, 415, 422, 503),
+    responses=problems(400, 413, 415, 422, 503),
     openapi_extra=uploads.terrain_request_body(),
 )
 async def create_terrain(

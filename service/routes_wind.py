@@ -31,7 +31,7 @@ def estimate(body: WindEstimateRequest) -> dict:
     return formatter.wind_estimate(t, ned, planning, series)
 
 
-@router.post("/estimate", response_model=WindEstimateOut, responses=problems(413, 422))
+@router.post("/estimate", response_model=WindEstimateOut, responses=problems(400, 413, 422))
 async def estimate_wind(body: WindEstimateRequest, settings: SettingsDep) -> dict:
     """Estimate the wind from GPS and air-relative velocities and attitude."""
     if len(body.samples) > settings.max_telemetry_samples:

@@ -442,7 +442,7 @@ class SearchFields(_Model):
         None, gt=0, description="Search time budget, seconds (capped by the server)."
     )
     max_expansions: int | None = Field(
-        None, ge=1, le=2**62, description="Expansion budget (capped by the server)."
+        None, ge=1, le=2**53, description="Expansion budget (capped by the server)."
     )
 
 

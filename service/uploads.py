@@ -163,14 +163,9 @@ def terrain_request_body() -> dict[str, Any]:
                 "name": "X-Request-ID",
                 "in": "header",
                 "required": False,
-                "description": "An id for this request (1-128 of `A-Z a-z 0-9 . _ : -`), echoed in the "
-                "response and the logs; one is made when absent.",
-                "schema": {
-                    "type": "string",
-                    "minLength": 1,
-                    "maxLength": 128,
-                    "pattern": "^[A-Za-z0-9._:-]+$",
-                },
+                "description": "An id for this request, echoed in the response and the logs: 1-128 of "
+                "`A-Z a-z 0-9 . _ : -`; any other value, or none, is replaced by one the service makes.",
+                "schema": {"type": "string"},
             }
         ],
         "requestBody": {

@@ -197,6 +197,12 @@ class ServiceUnavailableError(InternalServerError):
 
 
 # One class per stable api.md code.
+class MalformedBodyError(BadRequestError):
+    """400 ``malformed_body``: the request's body does not parse (a bug in the caller, not its data)."""
+
+    code = "malformed_body"
+
+
 class InvalidRequestError(UnprocessableEntityError):
     """422 ``invalid_request``: validation failed; see ``errors``."""
 
@@ -321,6 +327,7 @@ class UnavailableError(ServiceUnavailableError):
 ERROR_CLASSES: dict[str, type[APIStatusError]] = {
     cls.code: cls
     for cls in (
+        MalformedBodyError,
         InvalidRequestError,
         InvalidRasterError,
         InvalidCrsError,
