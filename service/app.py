@@ -27,7 +27,9 @@ from service.jobs import build_jobs, check_settings
 from service.metrics import Metrics
 from service.middleware import ServiceMiddleware
 from service.planning import PlanService
+from service.ratelimit import LimiterSlot, RateLimiter
 from service.region import RegionConfig, describe
+from service.responses import problems
 from service.settings import Settings
 from service.store import StoreUnavailable, build_store
 from service.terrains import TerrainService
@@ -90,6 +92,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
     """
     settings = settings or Settings()
     metrics = Metrics()
+    limiter_slot = LimiterSlot()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -136,11 +139,23 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             "" if region is None else f", region {settings.dem} ({region.nx} x {region.ny} cells)",
         )
         resync = asyncio.create_task(_resync_store(store, app.state.plans, terrains, settings.store_resync_s))
+        # The middleware stack is built before the lifespan runs: it finds the limiter in this slot.
+        limiter = RateLimiter(
+            settings.rate_limit,
+            settings.auth_fail_limit,
+            metrics,
+            settings.redis_url,
+            settings.redis_timeout_s,
+            settings.store_retry_s,
+        )
+        limiter_slot.limiter = limiter
         try:
             yield
         finally:
             # uvicorn has already let in-flight requests finish (SIGTERM); now stop the workers.
             resync.cancel()
+            limiter_slot.limiter = None
+            await limiter.close()
             await jobs.close()
             if pool is None:
                 await planner.close()
@@ -173,7 +188,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         routes_wind,
         routes_ops,
     ):
-        app.include_router(module.router)
+        # Any /v1 request may be refused for its rate (429) or a body that is too slow (408).
+        app.include_router(module.router, responses=None if module is routes_ops else problems(408, 429))
     routes_docs.install(app)
     uploads.install_openapi(app)
     if settings.cors_origins:
@@ -190,5 +206,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         max_body_bytes=settings.max_body_bytes,
         max_upload_bytes=settings.max_upload_bytes,
         api_keys=settings.api_keys,
+        limiter=limiter_slot,
+        body_timeout_s=settings.body_timeout_s,
+        body_deadline_s=settings.body_deadline_s,
     )
     return app

@@ -102,10 +102,17 @@ CODES: dict[str, ProblemCode] = {
         415, "Unsupported media type", "a terrain body that is neither JSON nor multipart/form-data"
     ),
     "unauthorized": ProblemCode(401, "Unauthorized", "a missing or wrong API key"),
+    "request_timeout": ProblemCode(
+        408,
+        "Request body too slow",
+        "the request body did not arrive in time (`DOWNWIND_BODY_TIMEOUT_S` between two of its parts, "
+        "`DOWNWIND_BODY_DEADLINE_S` in all); the connection is closed",
+    ),
     "rate_limited": ProblemCode(
         429,
         "Too many requests",
-        "reserved for a per-client rate limit; the service does not apply one today",
+        "over a rate limit: requests per API key (`DOWNWIND_RATE_LIMIT`) or failed authentications per "
+        "address (`DOWNWIND_AUTH_FAIL_LIMIT`); retry after `Retry-After` (`limit` and `setting` say which)",
     ),
     "overloaded": ProblemCode(
         503,
@@ -209,6 +216,28 @@ def overloaded(why: str, retry_after_s: int) -> ApiError:
 def unavailable(detail: str, retry_after_s: int) -> ApiError:
     """503 ``unavailable`` with ``Retry-After``: a store or a worker failed, not the request."""
     return ApiError("unavailable", detail, headers={"Retry-After": str(retry_after_s)})
+
+
+def rate_limited(what: str, limit: str, setting: str, retry_after_s: int) -> ApiError:
+    """429 ``rate_limited`` with ``Retry-After`` (seconds): ``what`` has used up ``limit``, in the
+    notation of ``setting`` (``"600/minute"``)."""
+    return ApiError(
+        "rate_limited",
+        f"{setting} = {limit}; {what} used it up; retry after {retry_after_s} s",
+        headers={"Retry-After": str(retry_after_s)},
+        limit=limit,
+        setting=setting,
+    )
+
+
+def request_timeout(setting: str, limit_s: float) -> ApiError:
+    """408 ``request_timeout``: the request body did not arrive within ``limit_s`` seconds."""
+    return ApiError(
+        "request_timeout",
+        f"{setting} = {limit_s:g}; the request body did not arrive in time",
+        limit=limit_s,
+        setting=setting,
+    )
 
 
 def _json_safe(value: Any) -> Any:

@@ -10,7 +10,8 @@ format takes new keys instead of misreading old values:
 - ``downwind:v1:tile:...``: a region's voxel tile (:func:`core.region.tile_key`, which the
   tile's own header repeats, so that a value under another tile's key is a miss);
 - ``downwind:v1:job:{job_id}``, ``...:units``, ``...:results``: an async job, on the broker;
-- ``downwind:v1:dramatiq:*``: the job queue's own keys (dramatiq's namespace), on the broker.
+- ``downwind:v1:dramatiq:*``: the job queue's own keys (dramatiq's namespace), on the broker;
+- ``downwind:v1:ratelimit:*``: the rate limits' counters, per client and window, in the store.
 """
 
 from __future__ import annotations
@@ -49,3 +50,7 @@ def units_key(job_id: str) -> str:
 def results_key(job_id: str) -> str:
     """The job's unit results, JSON by index (a hash)."""
     return f"{PREFIX}job:{job_id}:results"
+
+
+#: Prefix of the rate limits' counters (:mod:`service.ratelimit`; the `limits` library names the rest).
+RATE_LIMIT_PREFIX = f"{PREFIX}ratelimit"

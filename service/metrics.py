@@ -54,6 +54,17 @@ class Metrics:
             "downwind_pool_restarts_total", "Pool rebuilds after a worker died", registry=r
         )
         self.store_errors = Counter("downwind_store_errors_total", "Store calls that failed", registry=r)
+        self.rate_limited = Counter(
+            "downwind_rate_limited_total",
+            "Requests refused 429 by a rate limit (requests: per client; failed_auth: per address)",
+            ["limit"],
+            registry=r,
+        )
+        self.rate_limit_errors = Counter(
+            "downwind_rate_limit_store_errors_total",
+            "Rate limit checks that Redis failed (counted in this process instead)",
+            registry=r,
+        )
 
     def lookup(self, kind: str, outcome: str) -> None:
         """Count a store lookup (the store's ``on_lookup`` hook)."""

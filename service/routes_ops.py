@@ -1,20 +1,49 @@
-"""Operations: liveness, readiness and Prometheus metrics (open even with API keys set)."""
+"""Operations: liveness and readiness (open even with API keys set) and Prometheus metrics (behind
+DOWNWIND_METRICS_KEY, or the API keys)."""
 
 from __future__ import annotations
 
 import logging
+from typing import Annotated
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends, Security
 from fastapi.responses import JSONResponse, Response
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from service.deps import JobsDep, MetricsDep, PlansDep, PoolDep, StoreDep, TerrainsDep
+from service.auth import api_key_problem
+from service.deps import JobsDep, MetricsDep, PlansDep, PoolDep, SettingsDep, StoreDep, TerrainsDep
+from service.responses import problems
 from service.schemas import Health, Ready
 from service.store import StoreUnavailable
 
 log = logging.getLogger("service.ops")
 
 router = APIRouter(tags=["operations"])
+
+_metrics_key_header = APIKeyHeader(
+    name="X-API-Key",
+    scheme_name="MetricsKey",
+    auto_error=False,
+    description="DOWNWIND_METRICS_KEY (or, without it, an API key), for `GET /metrics`.",
+)
+_metrics_bearer = HTTPBearer(
+    scheme_name="MetricsBearer", auto_error=False, description="`Authorization: Bearer <metrics key>`."
+)
+
+
+async def require_metrics_key(
+    settings: SettingsDep,
+    api_key: Annotated[str | None, Security(_metrics_key_header)] = None,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_metrics_bearer)] = None,
+) -> None:
+    """401 ``unauthorized`` unless the request carries DOWNWIND_METRICS_KEY, or, when that is unset,
+    one of DOWNWIND_API_KEYS (none set: open).  What the service counts, and how often it fails,
+    is for its operators, not for strangers."""
+    keys = [settings.metrics_key] if settings.metrics_key else settings.api_keys
+    problem = api_key_problem(keys, api_key or (bearer.credentials if bearer else None))
+    if problem is not None:
+        raise problem
 
 
 @router.get("/healthz", response_model=Health)
@@ -61,8 +90,10 @@ async def readyz(
         200: {
             "content": {"text/plain": {"schema": {"type": "string"}}},
             "description": "Prometheus text format.",
-        }
+        },
+        **problems(401, 429),
     },
+    dependencies=[Depends(require_metrics_key)],
 )
 async def metrics(m: MetricsDep) -> Response:
     """Request counts and latencies, plan search time, expansions, cache hits and misses, queue depth."""

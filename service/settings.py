@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from typing import Annotated, Literal
 
+import limits
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
@@ -43,6 +44,42 @@ class Settings(BaseSettings):
     api_keys: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated API keys; empty means no authentication."
     )
+    rate_limit: str = Field(
+        "600/minute",
+        description="Requests per API key (per client address when no keys are set) to `/v1`, in the "
+        "`limits` notation (`600/minute`, `10/second;1000/hour`); over it `429 rate_limited`. Shared by "
+        "every replica through `DOWNWIND_REDIS_URL`. Empty: no limit.",
+    )
+    auth_fail_limit: str = Field(
+        "20/minute",
+        description="Requests with a missing or wrong API key per client address, same notation; over "
+        "it every request from the address that needs a key answers `429 rate_limited`. Empty: no limit.",
+    )
+    forwarded_allow_ips: str = Field(
+        "127.0.0.1",
+        description="Comma-separated addresses (or `*`) of proxies whose `X-Forwarded-For` names the "
+        "client, whose address the rate limits count: the gateway's, behind one.",
+    )
+    metrics_key: str | None = Field(
+        None,
+        description="The key `GET /metrics` needs (`Authorization: Bearer` or `X-API-Key`); unset: one "
+        "of `DOWNWIND_API_KEYS`, or none when those are empty.",
+    )
+    body_timeout_s: float = Field(
+        30.0,
+        gt=0,
+        description="Longest wait for the next part of a request body; then `408 request_timeout`.",
+    )
+    body_deadline_s: float = Field(
+        300.0, gt=0, description="Longest time to receive a whole request body; then `408 request_timeout`."
+    )
+    header_timeout_s: float = Field(
+        10.0,
+        gt=0,
+        description="Longest time from a connection's opening (or its previous response) to the end of "
+        "a request's headers; then the connection is closed.",
+    )
+    keep_alive_s: int = Field(5, ge=1, description="How long an idle keep-alive connection is kept open.")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated allowed CORS origins; empty means CORS closed."
     )
@@ -153,6 +190,15 @@ class Settings(BaseSettings):
                 default = f"`{info.default}`"
             rows.append(f"| `DOWNWIND_{name.upper()}` | {default} | {info.description} |")
         return "\n".join(rows)
+
+    @field_validator("rate_limit", "auth_fail_limit")
+    @classmethod
+    def _limit(cls, value: str) -> str:
+        try:
+            limits.parse_many(value) if value.strip() else None
+        except ValueError as exc:
+            raise ValueError(f"not a rate limit in the `limits` notation (600/minute): {value!r}") from exc
+        return value.strip()
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod

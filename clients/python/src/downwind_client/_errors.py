@@ -300,6 +300,13 @@ class UnauthorizedError(AuthenticationError):
     code = "unauthorized"
 
 
+class RequestTimeoutError(APIStatusError):
+    """408 ``request_timeout``: the request body did not reach the service in time."""
+
+    status = 408
+    code = "request_timeout"
+
+
 class RateLimitedError(RateLimitError):
     """429 ``rate_limited``."""
 
@@ -341,6 +348,7 @@ ERROR_CLASSES: dict[str, type[APIStatusError]] = {
         SearchLimitError,
         TooLargeError,
         UnauthorizedError,
+        RequestTimeoutError,
         RateLimitedError,
         OverloadedError,
         UnavailableError,
@@ -353,6 +361,7 @@ STATUS_CLASSES: dict[int, type[APIStatusError]] = {
     403: ForbiddenError,
     404: NotFoundError,
     405: MethodNotAllowedError,
+    408: RequestTimeoutError,
     413: PayloadTooLargeError,
     415: UnsupportedMediaTypeError,
     422: UnprocessableEntityError,
