@@ -472,8 +472,11 @@ async def test_api_keys(make_app, store_kind):
     assert ok.status_code == 201
     ok = await app.client.get(ok.headers["location"], headers={"Authorization": "Bearer key-one"})
     assert ok.status_code == 200
-    for path in ("/healthz", "/readyz", "/metrics", "/docs", "/openapi.json"):
+    for path in ("/healthz", "/readyz", "/docs", "/openapi.json"):
         assert (await app.client.get(path)).status_code == 200, path
+    # /metrics is for operators (test_ratelimit.py tests its own key).
+    problem(await app.client.get("/metrics"), 401, "unauthorized")
+    assert (await app.client.get("/metrics", headers={"X-API-Key": "key-one"})).status_code == 200
 
 
 async def test_cors_closed_unless_configured(make_app):
