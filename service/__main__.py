@@ -7,7 +7,6 @@ import logging
 import uvicorn
 
 from service.app import create_app
-from service.connections import with_header_timeout
 from service.middleware import RequestIdFilter
 from service.settings import Settings
 
@@ -38,8 +37,8 @@ def main() -> None:
         log_level=settings.log_level,
         access_log=False,
         timeout_graceful_shutdown=60,
-        # Slow clients (api.md "Timeouts"): headers here, the body in the middleware (408).
-        http=with_header_timeout(settings.header_timeout_s),
+        # Slow clients (api.md "Timeouts"): the body is bounded in the middleware (408); uvicorn has no
+        # header timeout, so the gateway's client_header_timeout bounds headers.
         timeout_keep_alive=settings.keep_alive_s,
         # The client address that the per-address rate limits count: a trusted gateway's X-Forwarded-For.
         proxy_headers=True,

@@ -105,12 +105,17 @@ class RateLimiter:
         self.metrics = metrics
         self.retry_s = retry_s
         self._local: Strategy = SlidingWindowCounterRateLimiter(MemoryStorage())
-        self._pool: aioredis.ConnectionPool | None = None
+        self._pool: aioredis.BlockingConnectionPool | None = None
         self._shared: Strategy | None = None
         if redis_url:
             # Our own connection pool, so that closing it is ours too (limits' storage has no close).
-            self._pool = aioredis.ConnectionPool.from_url(
-                redis_url, socket_timeout=timeout_s, socket_connect_timeout=timeout_s
+            # Blocking: a burst waits up to timeout_s for one of its connections instead of failing.
+            self._pool = aioredis.BlockingConnectionPool.from_url(
+                redis_url,
+                max_connections=64,
+                timeout=timeout_s,
+                socket_timeout=timeout_s,
+                socket_connect_timeout=timeout_s,
             )
             storage = RedisStorage(
                 _limits_uri(redis_url),

@@ -73,12 +73,6 @@ class Settings(BaseSettings):
     body_deadline_s: float = Field(
         300.0, gt=0, description="Longest time to receive a whole request body; then `408 request_timeout`."
     )
-    header_timeout_s: float = Field(
-        10.0,
-        gt=0,
-        description="Longest time from a connection's opening (or its previous response) to the end of "
-        "a request's headers; then the connection is closed.",
-    )
     keep_alive_s: int = Field(5, ge=1, description="How long an idle keep-alive connection is kept open.")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated allowed CORS origins; empty means CORS closed."

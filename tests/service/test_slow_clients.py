@@ -1,6 +1,6 @@
 """Slow clients (api.md "Timeouts"), over real sockets against a real ``python -m service``: bodies
-that stop (408, connection closed), headers that never end (connection closed), a body trickled past
-its deadline, all while the service goes on answering everyone else."""
+that stop (408, connection closed) and a body trickled past its deadline, while the service goes on
+answering everyone else.  Headers that never end are the gateway's to bound (client_header_timeout)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ from tests.service.test_faults import ServiceProcess
 
 BODY_TIMEOUT_S = 1.0
 BODY_DEADLINE_S = 3.0
-HEADER_TIMEOUT_S = 1.5
 #: How late a connection may be closed past its timeout on this shared machine, seconds.
 SLACK_S = 2.5
 CONNECTIONS = 200
@@ -30,7 +29,6 @@ def service(tmp_path_factory):
         tmp_path_factory.mktemp("slow-clients"),
         DOWNWIND_BODY_TIMEOUT_S=str(BODY_TIMEOUT_S),
         DOWNWIND_BODY_DEADLINE_S=str(BODY_DEADLINE_S),
-        DOWNWIND_HEADER_TIMEOUT_S=str(HEADER_TIMEOUT_S),
         DOWNWIND_RATE_LIMIT="",  # 200 connections from one address are this test's, not an attack
     )
     yield s
@@ -85,40 +83,6 @@ async def test_bodies_that_stop_half_way_are_answered_408_and_closed(service):
     assert served < min(closed for _, closed in answers), "the others waited for the slow clients"
     for _, writer in opened:
         writer.close()
-
-
-async def test_headers_that_never_end_are_closed(service):
-    opened, opened_at = [], []
-    for _ in range(CONNECTIONS):
-        opened.append(await asyncio.open_connection("127.0.0.1", service.port))
-        opened_at.append(time.monotonic())  # the header timeout runs from the connection's opening
-    for _, writer in opened:
-        writer.write(b"POST /v1/terrains HTTP/1.1\r\nHost: downwind.test\r\nContent-Le")
-    await asyncio.gather(*(writer.drain() for _, writer in opened))
-    served = await others_are_served(service.url)
-    answers = await asyncio.gather(
-        *(read_to_close(reader, HEADER_TIMEOUT_S + SLACK_S) for reader, _ in opened)
-    )
-    for (data, closed), began in zip(answers, opened_at, strict=True):
-        assert data == b""  # nothing to answer: there is no request yet
-        assert HEADER_TIMEOUT_S - 0.1 <= closed - began <= HEADER_TIMEOUT_S + SLACK_S
-    assert served < min(closed for _, closed in answers), "the others waited for the slow clients"
-    for _, writer in opened:
-        writer.close()
-
-
-async def test_the_next_requests_headers_get_the_same_timeout(service):
-    reader, writer = await asyncio.open_connection("127.0.0.1", service.port)
-    writer.write(b"GET /healthz HTTP/1.1\r\nHost: downwind.test\r\n\r\n")
-    await writer.drain()
-    first = await reader.readuntil(b'{"status":"ok"}')
-    assert first.startswith(b"HTTP/1.1 200")
-    writer.write(b"GET /healthz HTTP/1.1\r\nHost: down")  # the keep-alive timer is disarmed by this
-    await writer.drain()
-    sent = time.monotonic()
-    data, closed = await read_to_close(reader, HEADER_TIMEOUT_S + SLACK_S)
-    assert data == b"" and closed - sent <= HEADER_TIMEOUT_S + SLACK_S
-    writer.close()
 
 
 async def test_a_body_trickled_past_its_deadline_is_answered_408(service):
