@@ -37,6 +37,12 @@ def main() -> None:
         log_level=settings.log_level,
         access_log=False,
         timeout_graceful_shutdown=60,
+        # Slow clients (api.md "Timeouts"): the body is bounded in the middleware (408); uvicorn has no
+        # header timeout, so the gateway's client_header_timeout bounds headers.
+        timeout_keep_alive=settings.keep_alive_s,
+        # The client address that the per-address rate limits count: a trusted gateway's X-Forwarded-For.
+        proxy_headers=True,
+        forwarded_allow_ips=settings.forwarded_allow_ips,
     )
 
 
