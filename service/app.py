@@ -192,7 +192,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
     ):
         # Any /v1 request may be refused for its rate (429) or a body that is too slow (408).
         app.include_router(module.router, responses=None if module is routes_ops else problems(408, 429))
-    routes_view.install(app)
+    routes_view.install(app, responses=problems(408, 429))
     routes_docs.install(app)
     uploads.install_openapi(app)
     if settings.cors_origins:

@@ -384,6 +384,10 @@ def install(app: FastAPI) -> None:
 #: sends them (api.md "Errors"); the OpenAPI document shows them as the problem responses' examples.
 _EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
     "malformed_body": ("There was an error parsing the body", {}),
+    "request_timeout": (
+        "DOWNWIND_BODY_TIMEOUT_S = 30; the request body did not arrive in time",
+        {"limit": 30.0, "setting": "DOWNWIND_BODY_TIMEOUT_S"},
+    ),
     "invalid_request": (
         "body.aircraft.airspeed_mps: Input should be greater than or equal to 1",
         {

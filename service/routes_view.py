@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI, Path, Query
 from fastapi.responses import HTMLResponse
@@ -67,7 +67,8 @@ async def view_plan(
     return HTMLResponse(page)
 
 
-def install(app: FastAPI) -> None:
-    """Add the route and serve the page's scripts (open, like /docs/assets: they hold no data)."""
-    app.include_router(router)
+def install(app: FastAPI, responses: dict[int | str, dict[str, Any]] | None = None) -> None:
+    """Add the route (with the app's common ``responses``) and serve the page's scripts (open, like
+    /docs/assets: they hold no data)."""
+    app.include_router(router, responses=responses)
     app.mount(viewer.ASSETS_URL, StaticFiles(directory=viewer.STATIC_DIR), name="viewer-assets")

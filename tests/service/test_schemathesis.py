@@ -31,7 +31,17 @@ KEY = {"X-API-Key": "schema-key"}
 # operation, and an app given a pool neither starts nor stops it (no operation meets a pool warming).
 POOL = PlannerPool(1, 8)
 app = create_app(
-    Settings(workers=1, redis_url=None, max_body_bytes=256 * 1024, api_keys=["public:schema-key"]), pool=POOL
+    Settings(
+        workers=1,
+        redis_url=None,
+        max_body_bytes=256 * 1024,
+        api_keys=["public:schema-key"],
+        # No rate limits: the checks send hundreds of requests and wrong keys on purpose, and a 429 is
+        # not what they check (tests/service/test_ratelimit.py checks the limits).
+        rate_limit="",
+        auth_fail_limit="",
+    ),
+    pool=POOL,
 )
 schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 
