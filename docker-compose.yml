@@ -1,4 +1,5 @@
-# Downwind with Redis, behind one port.
+# Downwind with Redis, behind one port.  Needs Docker Compose v2.23 or later (`configs.content`);
+# Debian's docker-compose 1.29 rejects this file.
 #
 #   docker compose up --build -d                  # one API container, http://127.0.0.1:8000
 #   docker compose up --build -d --scale api=3    # three API containers, still http://127.0.0.1:8000
@@ -6,11 +7,15 @@
 #
 # Scaling: the api containers publish no host port (a fixed host port cannot be shared by several
 # replicas).  The "gateway" nginx publishes the one port (DOWNWIND_PUBLISH_PORT, default 8000) and
-# balances over every api replica: its upstream uses `server api:8000 resolve`, so nginx re-reads
-# Docker's DNS (127.0.0.11), which answers the name "api" with all replicas' addresses, every 10 s;
-# replicas added or removed by a later `--scale` are picked up without restarting the gateway.
+# balances over every api replica: its proxy_pass names the api through a variable, so nginx asks
+# Docker's DNS (127.0.0.11), which answers the name "api" with all replicas' addresses, again every
+# 10 s, and spreads requests over them; replicas added or removed by a later `--scale` are picked up
+# without restarting the gateway (any nginx version; the upstream `resolve` flag needs 1.27.3).
 # All replicas share terrains and plans through Redis, so any replica can answer any request.
 # Each replica runs DOWNWIND_WORKERS planner processes: replicas x workers should not exceed the cores.
+#
+# Without access to an image registry, deploy/check-stack.sh builds every image on a local Debian
+# base and runs this file with deploy/compose.local.yml on top.
 #
 # Settings: every DOWNWIND_* variable of the service (README's table) can be set below or in .env.
 
@@ -31,10 +36,12 @@ services:
     restart: unless-stopped
 
   # The job broker (dramatiq) and the job records: unlike the cache above, nothing may be evicted,
-  # and an accepted job survives a restart of this Redis (append-only file on a volume).
+  # and an accepted job survives a restart of this Redis: every write goes to the append-only file
+  # on the volume, flushed to disk each second (a crash of the machine loses at most the last second).
   queue:
     image: redis:7.4-alpine
-    command: ["redis-server", "--maxmemory-policy", "noeviction", "--appendonly", "yes", "--save", ""]
+    command: ["redis-server", "--maxmemory-policy", "noeviction", "--appendonly", "yes",
+              "--appendfsync", "everysec", "--save", ""]
     volumes:
       - queue-data:/data
     healthcheck:
@@ -54,6 +61,7 @@ services:
       DOWNWIND_REDIS_URL: redis://redis:6379/0
       DOWNWIND_BROKER_URL: redis://queue:6379/0
       DOWNWIND_WORKERS: ${DOWNWIND_WORKERS:-2}
+      DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S: ${DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S:-30}
       DOWNWIND_API_KEYS: ${DOWNWIND_API_KEYS:-}
       DOWNWIND_LOG_LEVEL: ${DOWNWIND_LOG_LEVEL:-info}
     expose:
@@ -69,6 +77,9 @@ services:
 
   # Job workers: the units of async batches and matrices.  `--scale worker=N` for more; each runs
   # DOWNWIND_WORKERS planner processes.  SIGTERM lets the units in hand finish (up to 60 s here).
+  # Supervised: the image's PID 1 (tini) ends the container when downwind-worker dies (SIGKILL, OOM
+  # killer, crash), and `restart: unless-stopped` starts it again; the dead worker's units go to a
+  # live worker once its heartbeat is DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S old.
   worker:
     build: .
     image: downwind:latest
@@ -77,13 +88,14 @@ services:
       DOWNWIND_REDIS_URL: redis://redis:6379/0
       DOWNWIND_BROKER_URL: redis://queue:6379/0
       DOWNWIND_WORKERS: ${WORKER_PROCESSES:-2}
+      DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S: ${DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S:-30}
       DOWNWIND_LOG_LEVEL: ${DOWNWIND_LOG_LEVEL:-info}
     depends_on:
       redis:
         condition: service_healthy
       queue:
         condition: service_healthy
-    # No HTTP port: the image's HEALTHCHECK (GET /healthz) does not apply; the restart policy covers crashes.
+    # No HTTP port: the image's HEALTHCHECK (GET /healthz) does not apply.
     healthcheck:
       disable: true
     restart: unless-stopped
@@ -113,17 +125,22 @@ configs:
   nginx_conf:
     content: |
       resolver 127.0.0.11 valid=10s ipv6=off;
-      upstream downwind_api {
-          zone downwind_api 64k;
-          server api:8000 resolve;
+      # The client's X-Request-ID goes through (the service echoes it), else nginx makes one.
+      map $$http_x_request_id $$downwind_request_id {
+          default $$http_x_request_id;
+          "" $$request_id;
       }
       server {
           listen 8080;
-          client_max_body_size 16m;   # DOWNWIND_MAX_BODY_BYTES' default; the service answers 413 above it
+          # The service takes a DEM upload (multipart) of DOWNWIND_MAX_UPLOAD_BYTES (64 MiB) plus 1 MiB
+          # of form fields, and other bodies up to DOWNWIND_MAX_BODY_BYTES (16 MiB): the gateway lets
+          # the largest through and the service answers 413, as problem JSON, for what exceeds its limit.
+          client_max_body_size 65m;
           location / {
-              proxy_pass http://downwind_api;
+              set $$downwind_api http://api:8000;
+              proxy_pass $$downwind_api;
               proxy_set_header Host $$host;
-              proxy_set_header X-Request-ID $$request_id;
+              proxy_set_header X-Request-ID $$downwind_request_id;
               proxy_set_header X-Forwarded-For $$proxy_add_x_forwarded_for;
               proxy_read_timeout 90s;  # above the service's largest search deadline (30 s)
               proxy_next_upstream error timeout http_502;
