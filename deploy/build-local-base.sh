@@ -31,7 +31,7 @@ else
     }
     echo "local base: bootstrapping Debian $suite ($include) into $tarball"
     # Written beside the target and renamed, so an interrupted run leaves no half tarball to reuse.
-    mmdebstrap --quiet --variant=minbase --include="$include" "$suite" "$tarball.part"
+    mmdebstrap --quiet --format=tar --variant=minbase --include="$include" "$suite" "$tarball.part"
     mv "$tarball.part" "$tarball"
 fi
 

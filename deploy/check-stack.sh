@@ -139,11 +139,12 @@ else
 fi
 COMPOSE_FILES=(-f docker-compose.yml)
 if [[ $BASE != "$PUBLIC_BASE" ]]; then
-    say "building Redis and nginx from Debian's packages on $BASE"
-    build -q --build-arg BASE_IMAGE="$BASE" -t downwind-redis:local deploy/redis >"$WORK/redis-build.log" 2>&1 \
-        || { tail -n 30 "$WORK/redis-build.log" >&2; fail "building deploy/redis failed"; }
-    build -q --build-arg BASE_IMAGE="$BASE" -t downwind-nginx:local deploy/nginx >"$WORK/nginx-build.log" 2>&1 \
-        || { tail -n 30 "$WORK/nginx-build.log" >&2; fail "building deploy/nginx failed"; }
+    say "building Redis and nginx from Debian's packages on $BASE (beside the service's image)"
+    # In the background: their apt downloads overlap the service build's pip downloads.
+    build -q --build-arg BASE_IMAGE="$BASE" -t downwind-redis:local deploy/redis >"$WORK/redis-build.log" 2>&1 &
+    REDIS_BUILD=$!
+    build -q --build-arg BASE_IMAGE="$BASE" -t downwind-nginx:local deploy/nginx >"$WORK/nginx-build.log" 2>&1 &
+    NGINX_BUILD=$!
     COMPOSE_FILES+=(-f deploy/compose.local.yml)
 fi
 
@@ -176,6 +177,11 @@ build --build-arg PYTHON_IMAGE="$BASE" \
     -t "$IMAGE" . >"$WORK/build.log" 2>&1 \
     || { tail -n 40 "$WORK/build.log" >&2; fail "docker build failed"; }
 say "built $IMAGE in $((SECONDS - build_began)) s"
+if [[ -n ${REDIS_BUILD:-} ]]; then
+    wait "$REDIS_BUILD" || { tail -n 30 "$WORK/redis-build.log" >&2; fail "building deploy/redis failed"; }
+    wait "$NGINX_BUILD" || { tail -n 30 "$WORK/nginx-build.log" >&2; fail "building deploy/nginx failed"; }
+    say "built downwind-redis:local and downwind-nginx:local"
+fi
 
 # The build secrets are not in the image: no file of it is the host's CA bundle.
 ca_sum="$(sha256sum "$CA_BUNDLE" | cut -d' ' -f1)"
@@ -284,7 +290,7 @@ import json, sys
 work, terrain = sys.argv[1:]
 body = {
     "terrain_id": terrain,
-    "sources": [{"crs_xy": [666000, 4880000 + 1200 * i], "alt_m": 60} for i in range(12)],
+    "sources": [{"crs_xy": [666000, 4880000 + 900 * i], "alt_m": 60} for i in range(16)],
     "destinations": [{"crs_xy": [684000, 4880500 + 1800 * i], "alt_m": 60} for i in range(8)],
     "objective": "weighted", "method": "pairwise",
     "wind": {"samples": [{"t_s": 0, "vector_mps": [2, 1, 0]}, {"t_s": 900, "vector_mps": [-1, 2, 0]}]},
@@ -305,32 +311,41 @@ until [[ "$(job | json 'd["progress"]["done"]')" -ge 1 ]]; do
 done
 say "job $JOB running: $(progress)"
 
-# Restart one API container mid-job; the other answers meanwhile.
+# Mid-job, at once: SIGKILL the downwind-worker process itself (tini's child, seen from the host) and
+# restart one API container, while the gateway keeps answering for the job through the other.
 api1="$(compose ps -q api | head -n1)"
-docker restart --time 20 "$api1" >/dev/null
-for _ in $(seq 5); do job >/dev/null || fail "the gateway lost job $JOB while an API container restarted"; sleep 0.2; done
-say "restarted API container $(docker inspect -f '{{.Name}}' "$api1") mid-job: $(progress)"
-
-# SIGKILL the downwind-worker process itself (tini's child, seen from the host).
+api1_name="$(docker inspect -f '{{.Name}}' "$api1")"
 worker="$(compose ps -q worker)"
 restarts_before="$(docker inspect -f '{{.RestartCount}}' "$worker")"
 init_pid="$(docker inspect -f '{{.State.Pid}}' "$worker")"
 worker_pid="$(pgrep -P "$init_pid" -f downwind-worker | head -n1)"
 [[ -n $worker_pid ]] || fail "no downwind-worker process under the worker container's init ($init_pid)"
-state="$(job | json 'd["state"]')"
-[[ $state == running || $state == queued ]] || fail "job $JOB was $state before the worker could be killed: make it bigger"
 kill -KILL "$worker_pid"
-say "SIGKILLed downwind-worker (host pid $worker_pid) mid-job: $(progress)"
+docker restart --time 20 "$api1" >"$WORK/restart.log" 2>&1 &
+restart_pid=$!
+at_kill="$(job)"
+[[ "$(json 'd["progress"]["total"] - d["progress"]["done"]' <<<"$at_kill")" -gt 0 ]] \
+    || fail "job $JOB had finished when the worker was killed: make it bigger"
+say "SIGKILLed downwind-worker (host pid $worker_pid) and restarting API container $api1_name, mid-job: $(json '"%s, %d of %d pairs done" % (d["state"], d["progress"]["done"], d["progress"]["total"])' <<<"$at_kill")"
+while kill -0 "$restart_pid" 2>/dev/null; do
+    job >/dev/null || fail "the gateway lost job $JOB while $api1_name restarted"
+    sleep 0.3
+done
+wait "$restart_pid" || fail "docker restart $api1_name failed: $(cat "$WORK/restart.log")"
+say "restarted $api1_name; the gateway answered for the job throughout: $(progress)"
 for _ in $(seq 120); do
     [[ "$(docker inspect -f '{{.RestartCount}}' "$worker")" -gt $restarts_before ]] && break
     sleep 0.5
 done
-[[ "$(docker inspect -f '{{.RestartCount}}' "$worker")" -gt $restarts_before ]] || fail "the worker container was not restarted after its downwind-worker died"
-say "the restart policy restarted the worker container"
+[[ "$(docker inspect -f '{{.RestartCount}}' "$worker")" -gt $restarts_before ]] \
+    || fail "the worker container was not restarted after its downwind-worker died"
+say "the restart policy restarted the worker container: $(progress)"
 
-until [[ "$(job | json 'd["state"]')" == "done" ]]; do
-    state="$(job | json 'd["state"]')"
-    [[ $state == queued || $state == running ]] || fail "job $JOB ended $state: $(job)"
+while :; do
+    job >"$WORK/job-now.json"
+    state="$(json 'd["state"]' <"$WORK/job-now.json")"
+    [[ $state == "done" ]] && break
+    [[ $state == queued || $state == running ]] || fail "job $JOB ended $state: $(cat "$WORK/job-now.json")"
     ((SECONDS - job_began < 420)) || fail "job $JOB not done within 420 s: $(progress)"
     sleep 1
 done
