@@ -24,8 +24,8 @@
 #
 # Environment: DOWNWIND_STACK_CACHE (default /var/cache/downwind-stack), DOWNWIND_CHECK_PORT (the
 # gateway's host port, default a free one), DOWNWIND_STACK_BASE (a base image to use instead of the
-# public one or the local one), DOWNWIND_STACK_COLD=1 (also time a fresh container whose kernel cache
-# is empty, for comparison: adds about a minute).
+# public one or the local one), DOWNWIND_STACK_COLD=N (also time N fresh containers whose kernel cache
+# is empty, alternating with warm ones, for comparison: about a minute each).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -36,6 +36,9 @@ LOCAL_BASE=downwind-local-base:bookworm
 IMAGE=downwind:latest  # the name docker-compose.yml gives the api and worker services
 COMPOSE_MIN=2.23.0
 mkdir -p "$CACHE"
+# One run at a time on a machine: they share the project name, the image tags and maybe the dockerd.
+exec 9>"$CACHE/check-stack.lock"
+flock -w 900 9 || { echo "check-stack: another run has held $CACHE/check-stack.lock for 15 minutes" >&2; exit 1; }
 WORK="$(mktemp -d)"
 
 say() { printf '[check-stack %4ds] %s\n' "$SECONDS" "$*"; }
@@ -231,11 +234,15 @@ fresh_start() { # fresh_start NAME [docker run options...]: prints the seconds t
 fresh_start "$PROJECT-fresh-$$"
 say "fresh container: ready ${READY_S} s after docker run; first plan ${FIRST_MS} ms, second ${SECOND_MS} ms (round trips); log: ${KERNEL_LOG}"
 [[ $KERNEL_LOG == *"loading the compiled planner kernel"* ]] || fail "the fresh container compiled the kernel: the build's warm-up cache was not used"
-if [[ ${DOWNWIND_STACK_COLD:-0} == 1 ]]; then
-    # The same image with an empty kernel cache: numba compiles at start, as a fresh install would.
+# For comparison, DOWNWIND_STACK_COLD=N rounds of the same image with an empty kernel cache (numba
+# compiles at start, as on a fresh install), each followed by a warm one again: alternating, since
+# the machine's speed drifts.
+for round in $(seq "${DOWNWIND_STACK_COLD:-0}"); do
     fresh_start "$PROJECT-cold-$$" --tmpfs /opt/venv/lib/python3.11/site-packages/core/__pycache__:uid=10001,gid=10001
-    say "cold container (empty kernel cache): ready ${READY_S} s after docker run; first plan ${FIRST_MS} ms, second ${SECOND_MS} ms; log: ${KERNEL_LOG}"
-fi
+    say "round $round, empty kernel cache: ready ${READY_S} s after docker run; first plan ${FIRST_MS} ms, second ${SECOND_MS} ms; log: ${KERNEL_LOG}"
+    fresh_start "$PROJECT-fresh-$$"
+    say "round $round, the image's kernel cache: ready ${READY_S} s after docker run; first plan ${FIRST_MS} ms, second ${SECOND_MS} ms"
+done
 
 # -- 5. the compose stack -----------------------------------------------------------------------
 PORT="${DOWNWIND_CHECK_PORT:-$(free_port)}"
