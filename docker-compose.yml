@@ -9,7 +9,8 @@
 # replicas).  The "gateway" nginx publishes the one port (DOWNWIND_PUBLISH_PORT, default 8000) and
 # balances over every api replica: its proxy_pass names the api through a variable, so nginx asks
 # Docker's DNS (127.0.0.11), which answers the name "api" with all replicas' addresses, again every
-# 10 s, and spreads requests over them; replicas added or removed by a later `--scale` are picked up
+# 10 s, and starts each request at a random one of them (trying the next on an error); replicas added
+# or removed by a later `--scale` are picked up
 # without restarting the gateway (any nginx version; the upstream `resolve` flag needs 1.27.3).
 # All replicas share terrains and plans through Redis, so any replica can answer any request.
 # Each replica runs DOWNWIND_WORKERS planner processes: replicas x workers should not exceed the cores.

@@ -196,6 +196,7 @@ fi
 docker history --no-trunc "$IMAGE" | grep -q -- "-----BEGIN" && fail "a certificate is in the image's history"
 
 # -- 4. a fresh container starts warm -------------------------------------------------------------
+json() { python3 -c "import json, sys; d = json.load(sys.stdin); print($1)"; }
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 wait_ready() { # wait_ready URL SECONDS
     local deadline=$((SECONDS + $2))
@@ -204,7 +205,7 @@ wait_ready() { # wait_ready URL SECONDS
         sleep 0.2
     done
 }
-# The request of the figures: the paper's 20 x 20 hilly terrain, one transit across it.
+# The figures' request: a 20 x 20 height field with two hills, one transit across it.
 python3 - "$WORK" <<'EOF'
 import json, math, sys
 n = 20
@@ -256,21 +257,29 @@ say "bringing the stack up on $GW: redis, queue, api x 2, worker, gateway"
 STACK_UP=1
 compose up -d --no-build --scale api=2 >"$WORK/up.log" 2>&1 || { cat "$WORK/up.log" >&2; fail "docker compose up failed"; }
 wait_ready "$GW" 240 || fail "the gateway's /readyz did not answer 200 within 240 s"
-say "stack ready: $(curl -fsS "$GW/readyz")"
+readyz="$(curl -fsS "$GW/readyz")"
+say "stack ready: $readyz"
+# The broker persists (README "With Docker Compose"): Redis says so, and the API, which checks it at
+# start, has no warning about it.
+[[ "$(compose exec -T queue redis-cli CONFIG GET appendonly | tail -n1)" == yes ]] || fail "the broker's Redis runs without appendonly"
+[[ "$(json 'd["warnings"]' <<<"$readyz")" == "[]" ]] || fail "/readyz warns: $readyz"
 
-json() { python3 -c "import json, sys; d = json.load(sys.stdin); print($1)"; }
 post() { curl -fsS -X POST "$GW$1" -H 'content-type: application/json' -d @"$2"; }
 
 # Both replicas answer: requests with known ids (the gateway passes them on, the service echoes them),
-# then each replica's access log.
-for n in $(seq 8); do
+# then each replica's access log.  nginx starts each request at a random address of the name's
+# answer, so 40 requests all reach one of two replicas with a chance of 2^-39.
+for n in $(seq 40); do
     echoed="$(curl -fsS -o /dev/null -D - -H "X-Request-ID: check-balance-$n" "$GW/healthz" | tr -d '\r' | sed -n 's/^x-request-id: //Ip')"
     [[ $echoed == "check-balance-$n" ]] || fail "the request id check-balance-$n came back as '$echoed'"
 done
+counts=()
 for c in $(compose ps -q api); do
-    docker logs "$c" 2>&1 | grep -q "check-balance-" || fail "API container $(docker inspect -f '{{.Name}}' "$c") answered none of 8 requests: the gateway does not balance"
+    count="$(docker logs "$c" 2>&1 | grep -c "check-balance-" || true)"
+    ((count > 0)) || fail "API container $(docker inspect -f '{{.Name}}' "$c") answered none of 40 requests: the gateway does not balance"
+    counts+=("$count")
 done
-say "the gateway spread 8 requests over both API replicas"
+say "the gateway spread 40 requests over both API replicas: ${counts[*]}"
 
 # A real DEM through the gateway, and a plan on it.
 TERRAIN="$(curl -fsS -X POST "$GW/v1/terrains" -F file=@data/whitebox_DEM.tif -F dz_m=25 | json 'd["terrain_id"]')"
