@@ -10,8 +10,8 @@
 # balances over every api replica: its proxy_pass names the api through a variable, so nginx asks
 # Docker's DNS (127.0.0.11), which answers the name "api" with all replicas' addresses, again every
 # 10 s, and starts each request at a random one of them (trying the next on an error); replicas added
-# or removed by a later `--scale` are picked up
-# without restarting the gateway (any nginx version; the upstream `resolve` flag needs 1.27.3).
+# or removed by a later `--scale` are picked up without restarting the gateway.  This works on any
+# nginx (Debian's 1.22 too); an upstream's `server ... resolve` would need 1.27.3.
 # All replicas share terrains and plans through Redis, so any replica can answer any request.
 # Each replica runs DOWNWIND_WORKERS planner processes: replicas x workers should not exceed the cores.
 #
