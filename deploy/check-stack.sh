@@ -365,10 +365,8 @@ while :; do
     ((SECONDS - job_began < 420)) || fail "job $JOB not done within 420 s: $(progress)"
     sleep 1
 done
-job | json 'd["result"]' >/dev/null
-job >"$WORK/job-done.json"
 say "job $JOB done in $((SECONDS - job_began)) s"
-python3 - "$WORK/sync.json" "$WORK/job-done.json" <<'EOF'
+python3 - "$WORK/sync.json" "$WORK/job-now.json" <<'EOF'
 import json, sys
 sync = json.load(open(sys.argv[1]))
 result = json.load(open(sys.argv[2]))["result"]
