@@ -50,16 +50,16 @@ RUN groupadd --system --gid 10001 downwind \
     && useradd --system --uid 10001 --gid downwind --create-home --home-dir /home/downwind downwind
 COPY --from=build /opt/venv /opt/venv
 # numba caches the compiled kernels beside core/'s sources (core/__pycache__), which is where the
-# service looks to say whether it loads or compiles them (service.pool.kernel_cached): that one
+# service looks to say whether it loads or compiles them (service.execution.pool.kernel_cached): that one
 # folder belongs to the runtime user; the rest of the venv stays root's.
 RUN install -d -o 10001 -g 10001 /opt/venv/lib/python3.11/site-packages/core/__pycache__
 
 # Numeric, so that Kubernetes' runAsNonRoot can verify it.
 USER 10001:10001
 WORKDIR /home/downwind
-# Compile every kernel specialisation the service's workers load at start (service.worker.warm), as the
+# Compile every kernel specialisation the service's workers load at start (execution.process.warm), as the
 # runtime user, so a fresh container's first plan loads them from the cache instead of compiling.
-RUN python -c "from service import pool, worker; worker.warm(); assert pool.kernel_cached()"
+RUN python -c "from service.execution import pool, process; process.warm(); assert pool.kernel_cached()"
 
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=5s --start-period=30s --retries=3 \

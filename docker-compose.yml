@@ -64,6 +64,8 @@ services:
       DOWNWIND_WORKERS: ${DOWNWIND_WORKERS:-2}
       DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S: ${DOWNWIND_JOB_HEARTBEAT_TIMEOUT_S:-30}
       DOWNWIND_API_KEYS: ${DOWNWIND_API_KEYS:-}
+      # Only the gateway reaches the API here: its X-Forwarded-For names the client.
+      DOWNWIND_FORWARDED_ALLOW_IPS: "*"
       DOWNWIND_LOG_LEVEL: ${DOWNWIND_LOG_LEVEL:-info}
     expose:
       - "8000"
@@ -137,12 +139,20 @@ configs:
           # of form fields, and other bodies up to DOWNWIND_MAX_BODY_BYTES (16 MiB): the gateway lets
           # the largest through and the service answers 413, as problem JSON, for what exceeds its limit.
           client_max_body_size 65m;
+          # Slow clients are the gateway's to bound before a replica sees them: headers (the service
+          # has no header timeout of its own), then the body, which nginx takes whole first.
+          client_header_timeout 10s;
+          client_body_timeout 30s;  # = DOWNWIND_BODY_TIMEOUT_S
+          send_timeout 30s;
+          keepalive_timeout 5s;  # = DOWNWIND_KEEP_ALIVE_S
+          proxy_request_buffering on;
           location / {
               set $$downwind_api http://api:8000;
               proxy_pass $$downwind_api;
               proxy_set_header Host $$host;
               proxy_set_header X-Request-ID $$downwind_request_id;
-              proxy_set_header X-Forwarded-For $$proxy_add_x_forwarded_for;
+              # One trusted hop: the client's own address, which it cannot forge (the rate limits count it).
+              proxy_set_header X-Forwarded-For $$remote_addr;
               proxy_read_timeout 90s;  # above the service's largest search deadline (30 s)
               proxy_next_upstream error timeout http_502;
           }

@@ -229,7 +229,7 @@ fresh_start() { # fresh_start NAME [docker run options...]: prints the seconds t
     second="$(curl -fsS -o /dev/null -w '%{time_total}' -X POST "http://127.0.0.1:$port/v1/plans" -H 'content-type: application/json' -d "$body")"
     FIRST_MS="$(python3 -c "print(f'{$first * 1000:.0f}')")"
     SECOND_MS="$(python3 -c "print(f'{$second * 1000:.0f}')")"
-    KERNEL_LOG="$(docker logs "$name" 2>&1 | grep -E 'compiling the planner kernel|loading the compiled planner kernel|planner kernel ready' | sed 's/.*service.pool rid=- //' | paste -sd ';' -)"
+    KERNEL_LOG="$(docker logs "$name" 2>&1 | grep -E 'compiling the planner kernel|loading the compiled planner kernel|planner kernel ready' | sed 's/.*service.execution.pool rid=- //' | paste -sd ';' -)"
     docker rm -f "$name" >/dev/null
 }
 fresh_start "$PROJECT-fresh-$$"

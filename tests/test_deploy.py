@@ -100,14 +100,14 @@ def test_multi_stage_slim_non_root() -> None:
     uid = users[-1][1].split(":")[0]
     assert uid not in ("root", "0")
     # The warm-up runs as that user, after USER, so its cache is the runtime user's.
-    warm = [i for i, (word, args) in enumerate(final) if word == "RUN" and "worker.warm()" in args]
+    warm = [i for i, (word, args) in enumerate(final) if word == "RUN" and "process.warm()" in args]
     assert warm and warm[0] > users[-1][0]
 
 
 def test_kernel_cache_is_where_the_service_looks() -> None:
     """The image lets numba cache beside core/'s sources (no NUMBA_CACHE_DIR, which would move it),
     makes that folder the runtime user's, and that folder is where numba caches the search kernel and
-    where service.pool.kernel_cached looks: so the warm-up's cache is found, and the start-up log says
+    where execution.pool.kernel_cached looks: so the warm-up's cache is found, and the start-up log says
     that the kernel is loaded, not compiled."""
     from core import kernel
 
@@ -129,7 +129,7 @@ def test_kernel_cache_is_where_the_service_looks() -> None:
         pytest.skip("NUMBA_CACHE_DIR is set in this environment")
     numba_dir = Path(kernel.search._cache._cache_path)
     assert numba_dir == Path(kernel.__file__).parent / "__pycache__"
-    pool_source = (REPO / "service" / "pool.py").read_text()
+    pool_source = (REPO / "service" / "execution" / "pool.py").read_text()
     assert 'Path(kernel.__file__).parent / "__pycache__"' in pool_source
 
 
@@ -252,7 +252,7 @@ def test_healthcheck_command_against_live_service() -> None:
 
 def test_warm_up_command_runs() -> None:
     """The build's warm-up snippet runs against the current service and leaves the kernel cached."""
-    run = next(args for word, args in _final_stage() if word == "RUN" and "worker.warm()" in args)
+    run = next(args for word, args in _final_stage() if word == "RUN" and "process.warm()" in args)
     snippet = re.search(r'python -c "([^"]+)"', run).group(1)
     exec(compile(snippet, "<Dockerfile warm-up>", "exec"), {})
 
@@ -357,7 +357,7 @@ def test_compose_worker_supervised(compose: dict) -> None:
     worker = compose["services"]["worker"]
     assert worker["restart"] in ("always", "unless-stopped", "on-failure")
     pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
-    assert pyproject["project"]["scripts"][worker["command"][0]] == "service.jobworker:main"
+    assert pyproject["project"]["scripts"][worker["command"][0]] == "service.execution.jobworker:main"
     # The image's entrypoint (tini) stays: the compose file sets the command only.
     assert "entrypoint" not in worker and "init" not in worker
 
