@@ -50,6 +50,49 @@ def ground_speed(
 
 
 @njit(cache=True)
+def limited_speed(
+    wx: float,
+    wy: float,
+    wz: float,
+    ux: float,
+    uy: float,
+    uz: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> float:
+    """Ground speed in m/s along the unit direction ``u``, slowed to the climb and descent limits.
+
+    model.md "Climb and descent limits": where :func:`ground_speed` would climb faster than
+    ``max_climb_mps`` (or sink faster than ``max_descent_mps``; both m/s, ``inf`` for none) the UAV
+    flies slower along the same track, at ``limit / |u_z|``.  Under the wind triangle it can fly
+    slower only down to ``w_par - sqrt(Va^2 - w_perp^2)``, the slowest ground speed an airspeed of
+    at most ``Va`` holds on this track (a tailwind can push it faster): below that the step is
+    infeasible.  Returns 0.0 for an infeasible step.
+    """
+    v = ground_speed(wx, wy, wz, ux, uy, uz, airspeed, model)
+    if v <= 0.0:
+        return 0.0
+    if uz > 0.0:
+        cap = max_climb_mps / uz
+    elif uz < 0.0:
+        cap = max_descent_mps / -uz
+    else:
+        return v
+    if v <= cap:
+        return v
+    if cap <= MIN_GROUND_SPEED_MPS:
+        return 0.0
+    if model == WIND_TRIANGLE:
+        w_par = wx * ux + wy * uy + wz * uz
+        w_perp2 = max(wx * wx + wy * wy + wz * wz - w_par * w_par, 0.0)
+        if cap < w_par - math.sqrt(airspeed * airspeed - w_perp2):
+            return 0.0
+    return cap
+
+
+@njit(cache=True)
 def wind_cost_term(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float) -> float:
     """Eq. 8: ``|cos(Omega) - 1|`` between the wind and the unit step direction ``u``;
     0 in calm air."""
@@ -161,12 +204,20 @@ def zermelo_time(
         s += 1
 
 
-def speed_table(seg_wind: np.ndarray, unit_dirs: np.ndarray, airspeed: float, model: int) -> np.ndarray:
-    """Ground speed (m/s) for every (direction, wind segment): ``(ndirs, nseg)``."""
+def speed_table(
+    seg_wind: np.ndarray,
+    unit_dirs: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float = math.inf,
+    max_descent_mps: float = math.inf,
+) -> np.ndarray:
+    """Ground speed (m/s) for every (direction, wind segment): ``(ndirs, nseg)``, slowed to the
+    climb and descent limits (m/s; :func:`limited_speed`)."""
     out = np.empty((len(unit_dirs), len(seg_wind)))
     for m, (ux, uy, uz) in enumerate(unit_dirs):
         for s, (wx, wy, wz) in enumerate(seg_wind):
-            out[m, s] = ground_speed(wx, wy, wz, ux, uy, uz, airspeed, model)
+            out[m, s] = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
     return out
 
 
@@ -181,11 +232,18 @@ def wind_cost_table(seg_wind: np.ndarray, unit_dirs: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def fly_path(
-    seg_start_s: np.ndarray, seg_wind: np.ndarray, deltas_m: np.ndarray, airspeed: float, model: int
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    deltas_m: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float = math.inf,
+    max_descent_mps: float = math.inf,
 ) -> tuple[np.ndarray, float]:
     """Arrival time (s) at every point of a path of straight steps ``deltas_m``
     (``(n, 3)`` metres), leaving at t = 0, and the path's Eq. 8 wind cost (the
-    wind at each step's start time).  Uses the kernel's own arithmetic."""
+    wind at each step's start time).  Uses the kernel's own arithmetic, with the
+    climb and descent limits (m/s) of :func:`limited_speed`."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     arrival = np.zeros(n + 1)
@@ -198,8 +256,17 @@ def fly_path(
         t0 = arrival[step]
         segment = segment_at(seg_start_s, t0)
         for s in range(segment, nseg):
-            speeds[s] = ground_speed(
-                seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2], ux, uy, uz, airspeed, model
+            speeds[s] = limited_speed(
+                seg_wind[s, 0],
+                seg_wind[s, 1],
+                seg_wind[s, 2],
+                ux,
+                uy,
+                uz,
+                airspeed,
+                model,
+                max_climb_mps,
+                max_descent_mps,
             )
         wind_cost += wind_cost_term(
             seg_wind[segment, 0], seg_wind[segment, 1], seg_wind[segment, 2], ux, uy, uz

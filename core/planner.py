@@ -19,9 +19,11 @@ from typing import Literal
 import numpy as np
 
 from core import kernel
-from core.errors import GoalBlocked, InvalidRequest, NoPath, SearchLimit, StartBlocked
+from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
 from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
+from core.legs import LEG_DISTANCE, LEG_TIME, LEG_WEIGHTED, leg_time, leg_wind_cost, shorten
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
+from core.power import BatteryCheck, PowerCurve, battery_check, path_energy_j
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 
@@ -38,17 +40,51 @@ Index = tuple[int, int, int]
 AIRSPEED_RANGE_MPS = (1.0, 100.0)  # below 1 m/s, steps near MIN_GROUND_SPEED_MPS are infeasible
 MAX_ENERGY_PER_M_J = 1e6
 MAX_POWER_W = 1e6
+MAX_MASS_KG = 1e4
+MAX_VERTICAL_MPS = 100.0
+MAX_BATTERY_WH = 1e7
+#: At most this many airspeeds in one request's choice (each is a plan).
+MAX_AIRSPEED_CHOICES = 32
 
 
 @dataclass(frozen=True)
 class Aircraft:
-    """The UAV.  ``airspeed_mps`` in m/s; Eq. 7's ``r1``/``r2`` in J/m;
-    ``power_w`` (W) turns flight time into energy (Eq. 16), if given."""
+    """The UAV.
+
+    ``airspeed_mps`` in m/s; Eq. 7's ``r1``/``r2`` in J/m; ``power_w`` (W) turns flight time into
+    energy (Eq. 16), if given.  ``mass_kg`` (with payload) and the level-flight ``power`` curve give
+    the energy in Wh (model.md "Energy and battery"); ``max_climb_mps`` and ``max_descent_mps``
+    slow steps that would climb or sink faster (m/s; none: no limit); ``battery_wh`` and
+    ``reserve_pct`` say whether the transit fits.  ``airspeed_choices_mps``, if not empty, are
+    airspeeds to plan at, the best by ``airspeed_select`` returned; ``default_airspeed_mps`` is the
+    speed the autopilot flies unless told (the exports add a speed change where the plan's differs).
+    """
 
     airspeed_mps: float = 6.0
     r1_j_per_m: float = 106.0
     r2_j_per_m: float = 340.0
     power_w: float | None = None
+    mass_kg: float | None = None
+    power: PowerCurve | None = None
+    max_climb_mps: float | None = None
+    max_descent_mps: float | None = None
+    battery_wh: float | None = None
+    reserve_pct: float = 20.0
+    airspeed_choices_mps: tuple[float, ...] = ()
+    airspeed_select: Literal["energy", "time"] = "energy"
+    default_airspeed_mps: float | None = None
+
+    @property
+    def limits_mps(self) -> tuple[float, float]:
+        """``(max climb, max descent)`` in m/s, ``inf`` where there is no limit."""
+        climb = math.inf if self.max_climb_mps is None else self.max_climb_mps
+        descent = math.inf if self.max_descent_mps is None else self.max_descent_mps
+        return climb, descent
+
+    @property
+    def has_energy_model(self) -> bool:
+        """Whether the energy in Wh can be computed: a mass and a power curve are given."""
+        return self.mass_kg is not None and self.power is not None
 
 
 @dataclass(frozen=True)
@@ -102,6 +138,7 @@ class PlanOptions:
                 raise InvalidRequest(f"{name} must be within [0, {MAX_ENERGY_PER_M_J:g}] J/m", field=name)
         if a.power_w is not None and not (math.isfinite(a.power_w) and 0 <= a.power_w <= MAX_POWER_W):
             raise InvalidRequest(f"power_w must be within [0, {MAX_POWER_W:g}] W", field="power_w")
+        _validate_flight_figures(a)
         if self.max_expansions is not None and self.max_expansions < 0:
             raise InvalidRequest("max_expansions must be >= 0", field="max_expansions")
         if self.deadline_s is not None and not (self.deadline_s > 0):
@@ -109,6 +146,48 @@ class PlanOptions:
 
 
 CLASSIC = PlanOptions()
+
+
+def _validate_flight_figures(a: Aircraft) -> None:
+    """Raise :class:`InvalidRequest` for an aircraft's mass, power curve, limits, battery or airspeed
+    choices out of range."""
+    bounds = {
+        "mass_kg": (a.mass_kg, 0.0, MAX_MASS_KG),
+        "max_climb_mps": (a.max_climb_mps, 0.0, MAX_VERTICAL_MPS),
+        "max_descent_mps": (a.max_descent_mps, 0.0, MAX_VERTICAL_MPS),
+        "battery_wh": (a.battery_wh, -1.0, MAX_BATTERY_WH),
+    }
+    for name, (value, low, high) in bounds.items():
+        if value is not None and not (math.isfinite(value) and low < value <= high):
+            raise InvalidRequest(
+                f"{name} must be within ({max(low, 0):g}, {high:g}], got {value!r}", field=name
+            )
+    if not (math.isfinite(a.reserve_pct) and 0.0 <= a.reserve_pct < 100.0):
+        raise InvalidRequest(
+            f"reserve_pct must be within [0, 100), got {a.reserve_pct!r}", field="reserve_pct"
+        )
+    if a.airspeed_select not in ("energy", "time"):
+        raise InvalidRequest("airspeed_select must be energy or time", field="airspeed_select")
+    if len(a.airspeed_choices_mps) > MAX_AIRSPEED_CHOICES:
+        raise InvalidRequest(
+            f"at most {MAX_AIRSPEED_CHOICES} airspeeds to choose from, got {len(a.airspeed_choices_mps)}",
+            field="airspeed_mps",
+        )
+    low, high = AIRSPEED_RANGE_MPS
+    for v in a.airspeed_choices_mps:
+        if not (math.isfinite(v) and low <= v <= high):
+            raise InvalidRequest(
+                f"airspeed_mps must be within [{low:g}, {high:g}] m/s, got {v!r}", field="airspeed_mps"
+            )
+    if a.power is not None:
+        a.power.validate()
+        for v in a.airspeed_choices_mps or (a.airspeed_mps,):
+            if not a.power.covers(v):
+                raise InvalidRequest(
+                    f"the power table covers {a.power.table[0][0]:g}-{a.power.table[-1][0]:g} m/s, "
+                    f"not the airspeed {v:g} m/s",
+                    field="power",
+                )
 
 
 @dataclass(frozen=True)
@@ -122,6 +201,8 @@ class PathMetrics:
     energy_j: float | None
     climb_m: float
     descent_m: float
+    #: P(Va) x time plus m g x climb, Wh (model.md "Energy and battery"); none without a mass and power curve.
+    energy_wh: float | None = None
 
 
 @dataclass(frozen=True)
@@ -135,6 +216,8 @@ class Waypoint:
     t_s: float
     ground_speed_mps: float | None
     wind_mps: tuple[float, float, float]
+    #: Energy used on arrival, Wh (none without an energy model).
+    energy_wh: float | None = None
 
 
 @dataclass(frozen=True)
@@ -171,6 +254,42 @@ class Plan:
     metrics: PathMetrics
     search: SearchStats
     classic: ClassicComparison | None = None
+    #: The straight legs flown instead of the lattice path (model.md "Straight legs").
+    legs: Legs | None = None
+    #: Whether the lattice path fits the battery (with ``aircraft.battery_wh`` and an energy model).
+    battery: BatteryCheck | None = None
+    #: The plans at each airspeed of ``aircraft.airspeed_choices_mps``, this one among them.
+    airspeeds: list[AirspeedRow] | None = None
+
+
+@dataclass(frozen=True)
+class Legs:
+    """A plan's straight legs (model.md "Straight legs").
+
+    ``points`` are the legs' ends (``(m, 3)`` voxel indices, start to goal) and ``arrival_s`` the
+    predicted arrival at each; ``leg_energy_wh`` each leg's energy (none without an energy model).
+    ``metrics`` are measured on the legs; ``lattice_turning_points`` counts the lattice path's
+    waypoints, ``elapsed_ms`` the time the shortening took.
+    """
+
+    points: np.ndarray
+    arrival_s: np.ndarray
+    waypoints: list[Waypoint]
+    metrics: PathMetrics
+    leg_energy_wh: np.ndarray | None
+    battery: BatteryCheck | None
+    lattice_turning_points: int
+    elapsed_ms: float
+
+
+@dataclass(frozen=True)
+class AirspeedRow:
+    """One airspeed of a choice: its plan's metrics (of the legs when there are legs), or the
+    problem code that ruled it out (``no_path``, ``search_limit``)."""
+
+    airspeed_mps: float
+    metrics: PathMetrics | None
+    problem: str | None = None
 
 
 def checked_endpoint(terrain: Terrain, index: Index, what: str) -> Index:
@@ -203,12 +322,14 @@ def measure_path(
     p = params
     seg_start, seg_wind = wind.segments()
     deltas_m = np.diff(voxels, axis=0) * np.array([p.cell_m, p.cell_m, p.dz_m])
+    deltas_m = np.ascontiguousarray(deltas_m, dtype=np.float64)
     arrival, wind_cost = fly_path(
         seg_start,
         seg_wind,
-        np.ascontiguousarray(deltas_m, dtype=np.float64),
+        deltas_m,
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
+        *aircraft.limits_mps,
     )
     length = float(np.sqrt((deltas_m**2).sum(axis=1)).sum())
     horizontal = float(np.abs(deltas_m[:, :2]).sum())
@@ -222,8 +343,42 @@ def measure_path(
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
         climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
         descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,  # + 0.0: no "-0.0"
+        energy_wh=_energy_wh(step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)),
     )
     return metrics, arrival
+
+
+def step_energies_j(
+    deltas_m: np.ndarray, arrival_s: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+) -> np.ndarray | None:
+    """Each straight step's energy in J (model.md "Energy and battery"): the power at the airspeed
+    flown times the step's time, plus ``m g`` times its climb; none without an energy model.
+
+    ``deltas_m`` are the steps (``(n, 3)`` m) and ``arrival_s`` the arrival times at the path's
+    points (s), from :func:`measure_path`.
+    """
+    if aircraft.mass_kg is None or aircraft.power is None:
+        return None
+    seg_start, seg_wind = wind.segments()
+    kind, rotary, table_v, table_w = aircraft.power.arrays()
+    return path_energy_j(
+        seg_start,
+        seg_wind,
+        np.ascontiguousarray(deltas_m, dtype=np.float64),
+        np.ascontiguousarray(arrival_s, dtype=np.float64),
+        aircraft.airspeed_mps,
+        FLIGHT_MODELS[flight_model],
+        *aircraft.limits_mps,
+        kind,
+        rotary,
+        table_v,
+        table_w,
+        aircraft.mass_kg,
+    )
+
+
+def _energy_wh(step_j: np.ndarray | None) -> float | None:
+    return None if step_j is None else float(step_j.sum()) / 3600.0
 
 
 def turning_points(voxels: np.ndarray) -> np.ndarray:
@@ -244,7 +399,10 @@ def _waypoints(
     wind: WindSeries,
     aircraft: Aircraft,
     flight_model: str,
+    energy_used_j: np.ndarray | None = None,
 ) -> list[Waypoint]:
+    """The waypoints at ``voxels[keep]``; ``energy_used_j``, if given, is the energy used on arrival
+    at every voxel (J)."""
     p = params
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
@@ -257,7 +415,11 @@ def _waypoints(
         if n + 1 < len(voxels):
             d = (voxels[n + 1] - voxels[n]) * np.array([p.cell_m, p.cell_m, p.dz_m])
             unit = d / np.linalg.norm(d)
-            speed = float(speed_table(w[None, :], unit[None, :], aircraft.airspeed_mps, model)[0, 0])
+            speed = float(
+                speed_table(w[None, :], unit[None, :], aircraft.airspeed_mps, model, *aircraft.limits_mps)[
+                    0, 0
+                ]
+            )
         out.append(
             Waypoint(
                 index=index,
@@ -265,6 +427,7 @@ def _waypoints(
                 t_s=float(arrival[n]),
                 ground_speed_mps=speed,
                 wind_mps=(float(w[0]), float(w[1]), float(w[2])),
+                energy_wh=None if energy_used_j is None else float(energy_used_j[n]) / 3600.0,
             )
         )
     return out
@@ -373,7 +536,9 @@ def prepare_search(
     p, a = terrain.params, options.aircraft
     moves = build_moves(options.neighborhood, start, goal, p.cell_m, p.dz_m, a.r1_j_per_m, a.r2_j_per_m)
     seg_start, seg_wind = wind.segments()
-    speeds = speed_table(seg_wind, moves.unit, a.airspeed_mps, FLIGHT_MODELS[options.flight_model])
+    speeds = speed_table(
+        seg_wind, moves.unit, a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps
+    )
     wcost = wind_cost_table(seg_wind, moves.unit)
     if options.wind_cost == "energy_scaled":
         wcost = wcost * (a.r1_j_per_m * moves.length_m)[:, None]
@@ -574,15 +739,18 @@ def plan(
     """
     options.validate()
     wind = wind or WindSeries.constant()
+    if options.aircraft.airspeed_choices_mps:
+        return plan_best_airspeed(terrain, start, goal, wind, options, compare_classic, keep_all_voxels)
     start = checked_endpoint(terrain, start, "start")
     goal = checked_endpoint(terrain, goal, "goal")
     voxels, stats = search_path(terrain, start, goal, wind, options)
     classic_voxels = None
     if compare_classic:
         classic_voxels, _ = search_path(terrain, start, goal, wind, classic_of(options))
-    return measured_plan(
+    result = measured_plan(
         terrain.params, start, goal, wind, options, voxels, stats, classic_voxels, keep_all_voxels
     )
+    return replace(result, legs=straight_legs(terrain, result.voxels, wind, options))
 
 
 def classic_of(options: PlanOptions) -> PlanOptions:
@@ -608,7 +776,11 @@ def measured_plan(
     the comparison with it.  Indices and positions are in the frame of ``voxels``."""
     metrics, arrival = measure_path(params, voxels, wind, options.aircraft, options.flight_model)
     keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
-    waypoints = _waypoints(params, voxels, arrival, keep, wind, options.aircraft, options.flight_model)
+    deltas_m = np.diff(voxels, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
+    used_j = _energy_used_j(step_energies_j(deltas_m, arrival, wind, options.aircraft, options.flight_model))
+    waypoints = _waypoints(
+        params, voxels, arrival, keep, wind, options.aircraft, options.flight_model, used_j
+    )
     classic = None
     if classic_voxels is not None:
         classic_metrics, _ = measure_path(
@@ -628,4 +800,199 @@ def measured_plan(
         metrics=metrics,
         search=stats,
         classic=classic,
+        battery=_battery(metrics, options.aircraft),
     )
+
+
+# ------------------------------------------------------------------------------ straight legs and energy
+
+
+def _energy_used_j(step_j: np.ndarray | None) -> np.ndarray | None:
+    """The energy used on arrival at every point of a path (J), from its steps' energies."""
+    return None if step_j is None else np.concatenate([[0.0], np.cumsum(step_j)])
+
+
+def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
+    """Whether a path measured as ``metrics`` fits the aircraft's battery (none without one)."""
+    if aircraft.battery_wh is None or metrics.energy_wh is None or aircraft.power is None:
+        return None
+    return battery_check(
+        metrics.energy_wh, aircraft.battery_wh, aircraft.reserve_pct, aircraft.power.power_w(0.0)
+    )
+
+
+_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE}
+
+
+def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
+    """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
+    the flight time (s), the track (m) or Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
+    as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
+    search measures it; ``inf`` where a leg is infeasible."""
+    a = options.aircraft
+    model = FLIGHT_MODELS[options.flight_model]
+    seg_start, seg_wind = wind.segments()
+    speeds = np.zeros(len(seg_start))
+    steps = np.diff(points, axis=0)
+    scale = np.array([params.cell_m, params.cell_m, params.dz_m])
+    per_metre = a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0
+    t = total = 0.0
+    for di, dj, dk in steps.tolist():
+        dx, dy, dz = di * scale[0], dj * scale[1], dk * scale[2]
+        dt = leg_time(seg_start, seg_wind, speeds, dx, dy, dz, t, a.airspeed_mps, model, *a.limits_mps)
+        if options.objective == "time":
+            total += dt
+        elif options.objective == "distance":
+            total += math.sqrt(dx * dx + dy * dy + dz * dz)
+        else:
+            energy = a.r1_j_per_m * (abs(dx) + abs(dy)) + a.r2_j_per_m * abs(dz)
+            wind_term = leg_wind_cost(
+                seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, t, per_metre
+            )
+            total += options.lambda1 * energy + options.lambda2 * wind_term
+        t += dt
+    return total
+
+
+def measure_legs(
+    params: VoxelParams, points: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None]:
+    """Measure straight legs between the voxel centres ``points`` (``(m, 3)``), as
+    :func:`measure_path` measures a lattice path (model.md "Straight legs").
+
+    Returns the metrics, the arrival time (s) at every point and each leg's energy (J; none without
+    an energy model).  Each leg's time is the wind triangle along it integrated across wind changes;
+    its Eq. 8 wind cost counts ``max(|di|, |dj|, |dk|)`` steps, each with the wind at its start.
+    """
+    metrics, arrival = measure_path(params, points, wind, aircraft, flight_model)
+    seg_start, seg_wind = wind.segments()
+    model = FLIGHT_MODELS[flight_model]
+    speeds = np.zeros(len(seg_start))
+    wind_cost = 0.0
+    for n, (di, dj, dk) in enumerate(np.diff(points, axis=0).tolist()):
+        dx, dy, dz = di * params.cell_m, dj * params.cell_m, dk * params.dz_m
+        leg_time(
+            seg_start,
+            seg_wind,
+            speeds,
+            dx,
+            dy,
+            dz,
+            arrival[n],
+            aircraft.airspeed_mps,
+            model,
+            *aircraft.limits_mps,
+        )
+        wind_cost += leg_wind_cost(
+            seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, arrival[n], 0.0
+        )
+    deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
+    leg_j = step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)
+    return replace(metrics, wind_cost=wind_cost), arrival, leg_j
+
+
+def straight_legs(terrain: Terrain, voxels: np.ndarray, wind: WindSeries, options: PlanOptions) -> Legs:
+    """The straight legs that replace a lattice path of ``terrain`` (model.md "Straight legs").
+
+    Parameters
+    ----------
+    terrain:
+        The terrain searched; the legs stay in its free voxels.
+    voxels:
+        The lattice path, ``(n, 3)`` voxel indices, start to goal.
+    wind, options:
+        As planned: the legs' times, energies and objective use the same wind, aircraft and
+        flight model.
+
+    Returns
+    -------
+    Legs
+        Legs between some of the path's turning points, each in free space (an exact traversal),
+        chosen so that the objective is least among such legs and never above the lattice path's.
+    """
+    began = time.perf_counter()
+    p, a = terrain.params, options.aircraft
+    turns = voxels[turning_points(voxels)]
+    base, lo, count = terrain.stored_columns()
+    seg_start, seg_wind = wind.segments()
+    keep = shorten(
+        np.ascontiguousarray(turns, dtype=np.int64),
+        base,
+        lo,
+        count,
+        terrain.stored_free(),
+        terrain.shape[1],
+        p.cell_m,
+        p.dz_m,
+        seg_start,
+        seg_wind,
+        a.airspeed_mps,
+        FLIGHT_MODELS[options.flight_model],
+        *a.limits_mps,
+        _LEG_OBJECTIVES[options.objective],
+        options.lambda1,
+        options.lambda2,
+        a.r1_j_per_m,
+        a.r2_j_per_m,
+        a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+    )
+    points = turns[keep]
+    # The bound, whatever the floats and the objective's FIFO status: no worse than the lattice.
+    if legs_objective(p, points, wind, options) > legs_objective(p, voxels, wind, options):
+        points = turns
+    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model)
+    waypoints = _waypoints(
+        p, points, arrival, np.arange(len(points)), wind, a, options.flight_model, _energy_used_j(leg_j)
+    )
+    return Legs(
+        points=points,
+        arrival_s=arrival,
+        waypoints=waypoints,
+        metrics=metrics,
+        leg_energy_wh=None if leg_j is None else leg_j / 3600.0,
+        battery=_battery(metrics, a),
+        lattice_turning_points=len(turns),
+        elapsed_ms=(time.perf_counter() - began) * 1000.0,
+    )
+
+
+def plan_best_airspeed(
+    terrain: Terrain,
+    start: Index,
+    goal: Index,
+    wind: WindSeries,
+    options: PlanOptions,
+    compare_classic: bool = False,
+    keep_all_voxels: bool = False,
+) -> Plan:
+    """Plan at each airspeed of ``options.aircraft.airspeed_choices_mps`` and return the best
+    (model.md "The best airspeed"), with the table of all of them in ``Plan.airspeeds``.
+
+    Each airspeed is one :func:`plan` (the same search a single airspeed gets).  The best has the
+    least energy in Wh (``airspeed_select: energy``, with an energy model) or the least flight
+    time, measured on the legs; ties go to the lower airspeed.  An airspeed at which no path is
+    found is listed with its problem; if none finds one, the first airspeed's error is raised.
+    """
+    a = options.aircraft
+    rows: list[AirspeedRow] = []
+    best: Plan | None = None
+    best_key = (math.inf, math.inf)
+    first_error: PlanningError | None = None
+    by_energy = a.airspeed_select == "energy" and a.has_energy_model
+    for v in sorted(set(a.airspeed_choices_mps)):
+        single = replace(options, aircraft=replace(a, airspeed_mps=v, airspeed_choices_mps=()))
+        try:
+            result = plan(terrain, start, goal, wind, single, compare_classic, keep_all_voxels)
+        except (NoPath, SearchLimit) as exc:
+            first_error = first_error or exc
+            rows.append(AirspeedRow(airspeed_mps=v, metrics=None, problem=exc.code))
+            continue
+        flown = result.legs.metrics if result.legs is not None else result.metrics
+        rows.append(AirspeedRow(airspeed_mps=v, metrics=flown))
+        key = (flown.energy_wh if by_energy and flown.energy_wh is not None else flown.flight_time_s, v)
+        if key < best_key:
+            best, best_key = result, key
+    if best is None:
+        assert first_error is not None
+        raise first_error
+    return replace(best, airspeeds=rows)

@@ -1,0 +1,347 @@
+"""Straight legs from a lattice path (model.md "Straight legs").
+
+The search returns a path of voxel steps; an autopilot flies straight legs
+between waypoints.  :func:`shorten` replaces runs of the lattice path by
+straight legs between its turning points where a leg stays in free space and
+the plan's objective does not get worse.
+
+- **Exact traversal.**  :func:`segment_clear` visits every voxel whose closed
+  box the segment touches, corners and edges included (a conservative
+  supercover in the manner of Amanatides and Woo's traversal), and decides each
+  touch in integer arithmetic: voxel centres are integers in index units and
+  box faces half-integers, so every crossing parameter is a ratio of integers
+  and no rounding can let a graze through.
+- **The objective.**  A shortest-path pass over the turning points in path
+  order (a DAG), with each leg's cost from the time the UAV reaches its first
+  point: the wind triangle along the leg, integrated across wind changes.
+  The lattice path is one of the DAG's paths, so the result is never worse.
+
+The functions are numba-compiled and use :mod:`core.flight`'s arithmetic, so a
+leg's predicted time here equals its measured time to the bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from core.flight import limited_speed, segment_at, travel_time, wind_cost_term
+
+#: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
+LEG_WEIGHTED = 0
+LEG_TIME = 1
+LEG_DISTANCE = 2
+
+
+@njit(cache=True)
+def _slab(a: int, d: int, c: int) -> tuple[int, int, int, int]:
+    """The parameters ``t`` where ``|a + t*d - c| <= 1/2`` on one axis, as the fractions
+    ``(lo_num, lo_den, hi_num, hi_den)`` with positive denominators: ``[0, 1]`` or empty when
+    ``d == 0``.  In half units ``2a + 2td`` meets the face ``2c -/+ 1`` at ``t = (2(c-a) -/+ 1) / 2d``."""
+    if d == 0:
+        if a == c:
+            return 0, 1, 1, 1
+        return 1, 1, 0, 1
+    n1 = 2 * (c - a) - 1
+    n2 = 2 * (c - a) + 1
+    den = 2 * d
+    if den < 0:
+        return -n2, -den, -n1, -den
+    return n1, den, n2, den
+
+
+@njit(cache=True)
+def _later(n1: int, d1: int, n2: int, d2: int) -> bool:
+    """``n1/d1 > n2/d2`` for positive denominators, exactly."""
+    return n1 * d2 > n2 * d1
+
+
+@njit(cache=True)
+def _meet(
+    lo_n: int, lo_d: int, hi_n: int, hi_d: int, a: int, d: int, c: int
+) -> tuple[int, int, int, int, bool]:
+    """The interval ``[lo, hi]`` cut by axis ``(a, d)``'s slab of cell ``c``, and whether it is not
+    empty (a single point counts: a touch at a corner or an edge is a touch)."""
+    sl_n, sl_d, sh_n, sh_d = _slab(a, d, c)
+    if _later(sl_n, sl_d, lo_n, lo_d):
+        lo_n, lo_d = sl_n, sl_d
+    if _later(hi_n, hi_d, sh_n, sh_d):
+        hi_n, hi_d = sh_n, sh_d
+    return lo_n, lo_d, hi_n, hi_d, not _later(lo_n, lo_d, hi_n, hi_d)
+
+
+@njit(cache=True)
+def _cells(a: int, d: int, lo_n: int, lo_d: int, hi_n: int, hi_d: int) -> tuple[int, int]:
+    """A range of cells along one axis that holds every cell the segment can touch for ``t`` in
+    ``[lo, hi]``: floats widened by one cell, clipped to the segment's span (the exact test follows)."""
+    y0 = a + d * (lo_n / lo_d)
+    y1 = a + d * (hi_n / hi_d)
+    first = int(math.floor(min(y0, y1) + 0.5)) - 1
+    last = int(math.floor(max(y0, y1) + 0.5)) + 1
+    return max(first, min(a, a + d)), min(last, max(a, a + d))
+
+
+@njit(cache=True)
+def _free(
+    base: np.ndarray, lo: np.ndarray, count: np.ndarray, free: np.ndarray, ny: int, i: int, j: int, k: int
+) -> bool:
+    """Whether voxel ``(i, j, k)`` is free in a terrain's stored columns (``Terrain.stored_columns``)."""
+    c = i * ny + j
+    level = k - lo[c]
+    if level < 0 or level >= count[c]:
+        return False
+    return free[base[c] + level] != 0
+
+
+@njit(cache=True)
+def _walk(
+    a: np.ndarray,
+    b: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    collect: bool,
+) -> tuple[bool, np.ndarray]:
+    """Every voxel the segment from centre ``a`` to centre ``b`` touches: with ``collect``, their
+    indices in traversal order; without, whether all are free (stopping at the first that is not)."""
+    dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    out = np.empty((16 if collect else 0, 3), dtype=np.int64)
+    n = 0
+    step = 1 if dx >= 0 else -1
+    for cx in range(a[0], b[0] + step, step):
+        xl_n, xl_d, xh_n, xh_d, ok = _meet(0, 1, 1, 1, a[0], dx, cx)
+        if not ok:
+            continue
+        y_first, y_last = _cells(a[1], dy, xl_n, xl_d, xh_n, xh_d)
+        for cy in range(y_first, y_last + 1):
+            yl_n, yl_d, yh_n, yh_d, ok = _meet(xl_n, xl_d, xh_n, xh_d, a[1], dy, cy)
+            if not ok:
+                continue
+            z_first, z_last = _cells(a[2], dz, yl_n, yl_d, yh_n, yh_d)
+            for cz in range(z_first, z_last + 1):
+                _, _, _, _, ok = _meet(yl_n, yl_d, yh_n, yh_d, a[2], dz, cz)
+                if not ok:
+                    continue
+                if collect:
+                    if n == out.shape[0]:
+                        grown = np.empty((2 * n, 3), dtype=np.int64)
+                        grown[:n] = out
+                        out = grown
+                    out[n, 0], out[n, 1], out[n, 2] = cx, cy, cz
+                    n += 1
+                elif not _free(base, lo, count, free, ny, cx, cy, cz):
+                    return False, out
+    return True, out[:n]
+
+
+def segment_voxels(a: tuple[int, int, int], b: tuple[int, int, int]) -> np.ndarray:
+    """Every voxel whose closed box the segment between the centres of voxels ``a`` and ``b`` touches.
+
+    Parameters
+    ----------
+    a, b:
+        Voxel indices ``[i, j, k]``; the segment joins their centres, the aircraft a point on it.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3)`` int64 voxel indices, each once, ``a`` first and ``b`` last; a voxel touched only
+        at a corner or along an edge is included.
+    """
+    empty = np.zeros(1, dtype=np.int64)
+    _, voxels = _walk(
+        np.asarray(a, dtype=np.int64),
+        np.asarray(b, dtype=np.int64),
+        empty,
+        empty.astype(np.int32),
+        empty.astype(np.int32),
+        np.zeros(1, dtype=np.uint8),
+        1,
+        True,
+    )
+    return voxels
+
+
+@njit(cache=True)
+def segment_clear(
+    a: np.ndarray,
+    b: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+) -> bool:
+    """Whether every voxel the segment between the centres of voxels ``a`` and ``b`` touches
+    (:func:`segment_voxels`) is free in the stored columns ``(base, lo, count)`` and ``free``
+    mask of a terrain (``Terrain.stored_columns``, ``Terrain.stored_free``)."""
+    clear, _ = _walk(a, b, base, lo, count, free, ny, False)
+    return clear
+
+
+@njit(cache=True)
+def leg_time(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    speeds: np.ndarray,
+    dx: float,
+    dy: float,
+    dz: float,
+    t0_s: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> float:
+    """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
+    along it integrated across wind changes (:func:`core.flight.travel_time`, the arithmetic of
+    :func:`core.flight.fly_path`); ``inf`` where it is infeasible.  ``speeds`` is scratch space of
+    one float per wind segment; it is left holding the leg's ground speed per segment."""
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = dx / length, dy / length, dz / length
+    segment = segment_at(seg_start_s, t0_s)
+    for s in range(segment, seg_start_s.shape[0]):
+        speeds[s] = limited_speed(
+            seg_wind[s, 0],
+            seg_wind[s, 1],
+            seg_wind[s, 2],
+            ux,
+            uy,
+            uz,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+        )
+    return travel_time(seg_start_s, speeds, segment, t0_s, length)
+
+
+@njit(cache=True)
+def leg_wind_cost(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    speeds: np.ndarray,
+    di: int,
+    dj: int,
+    dk: int,
+    cell_m: float,
+    dz_m: float,
+    t0_s: float,
+    per_metre_j: float,
+) -> float:
+    """Eq. 8's wind cost of a leg of ``(di, dj, dk)`` voxels leaving at ``t0_s`` (model.md
+    "Straight legs"): the leg counts as ``max(|di|, |dj|, |dk|)`` equal steps, as many as the
+    lattice moves it stands for, each with the wind at its start time.  ``speeds`` holds the leg's
+    ground speeds (:func:`leg_time`); ``per_metre_j`` > 0 scales each term by that many J per metre
+    of step (the ``energy_scaled`` wind cost, r1), 0 keeps it as printed."""
+    steps = max(abs(di), abs(dj), abs(dk))
+    dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = dx / length, dy / length, dz / length
+    segment = segment_at(seg_start_s, t0_s)
+    total = 0.0
+    for q in range(steps):
+        t = t0_s if q == 0 else t0_s + travel_time(seg_start_s, speeds, segment, t0_s, q * length / steps)
+        s = segment_at(seg_start_s, t)
+        term = wind_cost_term(seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2], ux, uy, uz)
+        total += term * per_metre_j * length / steps if per_metre_j > 0.0 else term
+    return total
+
+
+@njit(cache=True)
+def shorten(
+    points: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    cell_m: float,
+    dz_m: float,
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    objective: int,
+    lambda1: float,
+    lambda2: float,
+    r1_j_per_m: float,
+    r2_j_per_m: float,
+    wind_per_metre_j: float,
+) -> np.ndarray:
+    """The points of ``points`` (``(n, 3)`` voxel indices: a lattice path's turning points, the
+    legs between neighbours being its runs of identical moves) that the best straight legs join.
+
+    Labels are set in path order: each point keeps its least cost (``objective``: ``LEG_TIME``
+    the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D + l2 W1``) and
+    the arrival time it came with, and offers a leg to every later point it sees (a clear
+    :func:`segment_clear`), stopping at the first it does not.  Between neighbours the leg is the
+    lattice's own run, always allowed.  Under the time objective, where every leg is FIFO, the
+    result is the earliest arrival over all these legs; for any objective it is never worse than
+    the lattice path, which is among them (its cost ties go to the earlier arrival).
+
+    Returns
+    -------
+    numpy.ndarray
+        Indices into ``points``, first 0 and last ``n - 1``.
+    """
+    n = points.shape[0]
+    cost = np.full(n, np.inf)
+    arrival = np.full(n, np.inf)
+    pred = np.full(n, -1, dtype=np.int64)
+    speeds = np.zeros(seg_start_s.shape[0])
+    cost[0] = 0.0
+    arrival[0] = 0.0
+    for i in range(n - 1):
+        if cost[i] == np.inf:
+            continue
+        for j in range(i + 1, n):
+            if j > i + 1 and not segment_clear(points[i], points[j], base, lo, count, free, ny):
+                break
+            di = points[j, 0] - points[i, 0]
+            dj = points[j, 1] - points[i, 1]
+            dk = points[j, 2] - points[i, 2]
+            dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
+            dt = leg_time(
+                seg_start_s,
+                seg_wind,
+                speeds,
+                dx,
+                dy,
+                dz,
+                arrival[i],
+                airspeed,
+                model,
+                max_climb_mps,
+                max_descent_mps,
+            )
+            if dt == np.inf:
+                continue
+            if objective == LEG_TIME:
+                step_cost = dt
+            elif objective == LEG_DISTANCE:
+                step_cost = math.sqrt(dx * dx + dy * dy + dz * dz)
+            else:
+                energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
+                wind = leg_wind_cost(
+                    seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival[i], wind_per_metre_j
+                )
+                step_cost = lambda1 * energy + lambda2 * wind
+            c = cost[i] + step_cost
+            t = arrival[i] + dt
+            if c < cost[j] or (c == cost[j] and t < arrival[j]):
+                cost[j] = c
+                arrival[j] = t
+                pred[j] = i
+    if cost[n - 1] == np.inf:  # no leg is feasible: keep every point (the caller measures the lattice)
+        return np.arange(n)
+    chain = [n - 1]
+    while chain[-1] != 0:
+        chain.append(pred[chain[-1]])
+    return np.array(chain[::-1], dtype=np.int64)
