@@ -8,6 +8,8 @@ import numpy as np
 
 from core import PathMetrics, Plan, VoxelTerrain, WindSeries
 from core.geo import Georeference
+from core.planner import Aircraft
+from core.power import BatteryCheck
 from core.terrain import Terrain
 
 #: The DEM metadata (core.geo.GeoGrid.metadata) that a terrain's response carries.
@@ -75,7 +77,57 @@ def metrics(m: PathMetrics) -> dict[str, Any]:
         "energy_j": None if m.energy_j is None else _f(m.energy_j),
         "climb_m": _f(m.climb_m),
         "descent_m": _f(m.descent_m),
+        "energy_wh": _opt(m.energy_wh),
     }
+
+
+def _opt(x: float | None) -> float | None:
+    return None if x is None else _f(x)
+
+
+def battery(check: BatteryCheck | None, aircraft: Aircraft) -> dict[str, Any] | None:
+    """Whether the transit fits the battery (api.md "Plans"), or None without a battery."""
+    if check is None or aircraft.battery_wh is None:
+        return None
+    return {
+        "battery_wh": _f(aircraft.battery_wh),
+        "reserve_pct": _f(aircraft.reserve_pct),
+        "usable_wh": _f(check.usable_wh),
+        "feasible": bool(check.feasible),
+        "margin_wh": _f(check.margin_wh),
+        "margin_hover_min": _opt(check.margin_hover_min),
+    }
+
+
+def airspeed_table(result: Plan) -> list[dict[str, Any]] | None:
+    """The table of a choice of airspeeds: each row's time and energy and what the chosen one saves
+    against it, ``100 x (row - chosen) / row`` of the quantity chosen by (energy or time)."""
+    if result.airspeeds is None:
+        return None
+    a = result.options.aircraft
+    flown = result.legs.metrics if result.legs is not None else result.metrics
+    by_energy = a.airspeed_select == "energy" and flown.energy_wh is not None
+
+    def key(m: PathMetrics) -> float | None:
+        return m.energy_wh if by_energy else m.flight_time_s
+
+    best = key(flown)
+    rows = []
+    for row in result.airspeeds:
+        value = None if row.metrics is None else key(row.metrics)
+        rows.append(
+            {
+                "airspeed_mps": _f(row.airspeed_mps),
+                "flight_time_s": None if row.metrics is None else _f(row.metrics.flight_time_s),
+                "energy_wh": None if row.metrics is None else _opt(row.metrics.energy_wh),
+                "chosen": row.airspeed_mps == a.airspeed_mps,
+                "saving_pct": None
+                if value is None or best is None or value == 0
+                else _f(100.0 * (value - best) / value),
+                "problem": row.problem,
+            }
+        )
+    return rows
 
 
 def geo_fields(
@@ -151,7 +203,10 @@ def plan(
     and waypoint also carries ``lonlat``.  A plan on the region has no ``terrain_id`` but the
     ``region_id``, and its ``search.corridor`` says what it searched."""
     s = result.search
-    geo = geo_fields(terrain, georef, [w.index for w in result.waypoints])
+    legs = result.legs if path == "legs" else None  # a region plan has none: its turning points stand in
+    waypoints = result.waypoints if legs is None else legs.waypoints
+    flown = result.metrics if legs is None else legs.metrics
+    geo = geo_fields(terrain, georef, [w.index for w in waypoints])
     out: dict[str, Any] = {
         "plan_id": plan_id,
         "terrain_id": terrain_id,
@@ -160,7 +215,7 @@ def plan(
         "path": path,
         "start": point(terrain, result.start, requested_start_m, georef),
         "goal": point(terrain, result.goal, requested_goal_m, georef),
-        "metrics": metrics(result.metrics),
+        "metrics": metrics(flown),
         "waypoints": [
             {
                 "index": [int(v) for v in w.index],
@@ -169,8 +224,9 @@ def plan(
                 "ground_speed_mps": None if w.ground_speed_mps is None else _f(w.ground_speed_mps),
                 "wind_mps": _vec(w.wind_mps),
                 **g,
+                "energy_wh": _opt(w.energy_wh),
             }
-            for w, g in zip(result.waypoints, geo, strict=True)
+            for w, g in zip(waypoints, geo, strict=True)
         ],
         "search": {
             "neighborhood": s.neighborhood,
@@ -179,15 +235,42 @@ def plan(
             "elapsed_ms": _f(s.elapsed_ms),
             "heap_peak": int(s.heap_peak),
             **({} if corridor is None else {"corridor": corridor}),
+            "legs_ms": None if result.legs is None else _f(result.legs.elapsed_ms),
         },
         "classic": None,
+        "legs": None,
+        "lattice": None,
+        "battery": battery(result.battery if legs is None else legs.battery, result.options.aircraft),
+        "airspeeds": airspeed_table(result),
+        "aircraft": {
+            "airspeed_mps": _f(result.options.aircraft.airspeed_mps),
+            "default_airspeed_mps": _opt(result.options.aircraft.default_airspeed_mps),
+        },
     }
+    if legs is not None:
+        lengths = np.sqrt(((np.diff(legs.points, axis=0) * _scale(terrain)) ** 2).sum(axis=1))
+        times = np.diff(legs.arrival_s)
+        energies = legs.leg_energy_wh
+        out["legs"] = [
+            {
+                "length_m": _f(lengths[n]),
+                "flight_time_s": _f(times[n]),
+                "energy_wh": None if energies is None else _f(energies[n]),
+            }
+            for n in range(len(lengths))
+        ]
+        out["lattice"] = {"waypoints": int(legs.lattice_turning_points), "metrics": metrics(result.metrics)}
     if result.classic is not None:
         out["classic"] = {
             "metrics": metrics(result.classic.metrics),
             "savings_pct": {k: None if v is None else _f(v) for k, v in result.classic.savings_pct.items()},
         }
     return out
+
+
+def _scale(terrain: Terrain) -> np.ndarray:
+    p = terrain.params
+    return np.array([p.cell_m, p.cell_m, p.dz_m])
 
 
 def wind_estimate(

@@ -13,7 +13,15 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic.config import JsonDict
 
 from core.geo import ResamplingMethod
-from core.planner import AIRSPEED_RANGE_MPS, MAX_ENERGY_PER_M_J, MAX_POWER_W
+from core.planner import (
+    AIRSPEED_RANGE_MPS,
+    MAX_AIRSPEED_CHOICES,
+    MAX_BATTERY_WH,
+    MAX_ENERGY_PER_M_J,
+    MAX_MASS_KG,
+    MAX_POWER_W,
+    MAX_VERTICAL_MPS,
+)
 from core.wind import wind_vector_from
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -397,11 +405,63 @@ class Weights(_Model):
     lambda2: Finite = Field(0.0, ge=0, le=1, description="Weight of Eq. 8's wind cost.")
 
 
-class AircraftIn(_Model):
-    """The UAV."""
+class RotaryWingIn(_Model):
+    """The rotary-wing power model's parameters (Zeng, Xu and Zhang 2019; model.md "Energy and battery")."""
 
-    airspeed_mps: Finite = Field(
-        6.0, ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1], description="Airspeed, m/s."
+    blade_profile_w: Finite = Field(
+        ge=0, le=MAX_POWER_W, description="P0, the blade profile power in hover, W."
+    )
+    induced_w: Finite = Field(ge=0, le=MAX_POWER_W, description="Pi, the induced power in hover, W.")
+    tip_speed_mps: Finite = Field(gt=0, le=1000, description="U_tip, the rotor blade's tip speed, m/s.")
+    induced_velocity_mps: Finite = Field(
+        gt=0, le=1000, description="v0, the mean rotor induced velocity in hover, m/s."
+    )
+    fuselage_drag_ratio: Finite = Field(gt=0, le=1000, description="d0, the fuselage drag ratio.")
+    rotor_solidity: Finite = Field(gt=0, le=1, description="s, the rotor solidity.")
+    air_density_kg_m3: Finite = Field(1.225, gt=0, le=10, description="rho, the air density, kg/m^3.")
+    rotor_area_m2: Finite = Field(gt=0, le=1000, description="A, the rotors' disc area together, m^2.")
+
+
+class AirspeedRangeIn(_Model):
+    """Airspeeds from `min_mps` to `max_mps` every `step_mps` (both ends included when the step fits)."""
+
+    min_mps: Finite = Field(ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1])
+    max_mps: Finite = Field(ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1])
+    step_mps: Finite = Field(1.0, gt=0, le=AIRSPEED_RANGE_MPS[1])
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AirspeedRangeIn:
+        if self.max_mps < self.min_mps:
+            raise ValueError("max_mps must be >= min_mps")
+        if (self.max_mps - self.min_mps) / self.step_mps + 1 > MAX_AIRSPEED_CHOICES + 1e-9:
+            raise ValueError(f"a range of at most {MAX_AIRSPEED_CHOICES} airspeeds")
+        return self
+
+
+Airspeed = Annotated[Finite, Field(ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1])]
+
+
+class AircraftIn(_Model):
+    """The UAV: a named `profile` fills every field not given (docs/model.md "Energy and battery")."""
+
+    profile: Literal["zeng2019_quad", "spraying_hex_40kg"] | None = Field(
+        None,
+        description="A named aircraft (mass, power curve, cruise airspeed, climb and descent limits); "
+        "fields given here override it.",
+    )
+    airspeed_mps: (
+        Airspeed
+        | Annotated[list[Airspeed], Field(min_length=1, max_length=MAX_AIRSPEED_CHOICES)]
+        | (AirspeedRangeIn)
+        | None
+    ) = Field(
+        None,
+        description="Airspeed, m/s (default: the profile's cruise, else 6); a list or a range plans at "
+        "each and returns the best by `airspeed_select`, with the table of the others.",
+    )
+    airspeed_select: Literal["energy", "time"] = Field(
+        "energy",
+        description="Of several airspeeds keep the least `energy_wh` (time without energy model), or time.",
     )
     r1_j_per_m: Finite = Field(
         106.0, ge=0, le=MAX_ENERGY_PER_M_J, description="Energy per metre of horizontal motion, J/m (Eq. 7)."
@@ -410,8 +470,41 @@ class AircraftIn(_Model):
         340.0, ge=0, le=MAX_ENERGY_PER_M_J, description="Energy per metre of vertical motion, J/m (Eq. 7)."
     )
     power_w: Finite | None = Field(
-        None, ge=0, le=MAX_POWER_W, description="Power, W; gives `energy_j` = power x time."
+        None, ge=0, le=MAX_POWER_W, description="Power, W; gives `energy_j` = power x time (Eq. 16)."
     )
+    mass_kg: Finite | None = Field(None, gt=0, le=MAX_MASS_KG, description="Take-off mass with payload, kg.")
+    rotor: RotaryWingIn | None = Field(None, description="The rotary-wing power model's parameters.")
+    power_curve: (
+        Annotated[
+            list[Annotated[list[Finite], Field(min_length=2, max_length=2)]],
+            Field(min_length=2, max_length=200),
+        ]
+        | None
+    ) = Field(
+        None,
+        description="A measured level-flight power curve: [airspeed_mps, power_w] rows, airspeeds rising.",
+    )
+    max_climb_mps: Finite | None = Field(
+        None, gt=0, le=MAX_VERTICAL_MPS, description="Fastest climb, m/s (default: the profile's, else none)."
+    )
+    max_descent_mps: Finite | None = Field(
+        None,
+        gt=0,
+        le=MAX_VERTICAL_MPS,
+        description="Fastest descent, m/s (default: the profile's, else none).",
+    )
+    battery_wh: Finite | None = Field(
+        None, ge=0, le=MAX_BATTERY_WH, description="Energy left in the battery at departure, Wh."
+    )
+    reserve_pct: Finite = Field(
+        20.0, ge=0, lt=100, description="Share of `battery_wh` to keep on arrival, %."
+    )
+
+    @model_validator(mode="after")
+    def _one_power_curve(self) -> AircraftIn:
+        if self.rotor is not None and self.power_curve is not None:
+            raise ValueError("give the rotary-wing model (rotor) or a measured power_curve, not both")
+        return self
 
 
 class SearchFields(_Model):
@@ -450,8 +543,10 @@ class PlanFields(SearchFields):
     """Every field of a plan request but the terrain and the two points: a batch's `defaults`."""
 
     compare_classic: bool = Field(False, description="Also plan with the classic A* and report savings.")
-    path: Literal["waypoints", "voxels"] = Field(
-        "waypoints", description="Turning points only, or every voxel."
+    path: Literal["legs", "waypoints", "voxels"] = Field(
+        "legs",
+        description="Straight legs between free points (the lattice path shortened), the lattice path's "
+        "turning points, or every voxel.",
     )
 
 
@@ -510,6 +605,9 @@ class MetricsOut(_Model):
     energy_j: float | None = Field(description="power_w x flight_time_s, joules; null without power_w.")
     climb_m: float = Field(description="Total ascent, metres.")
     descent_m: float = Field(description="Total descent, metres.")
+    energy_wh: float | None = Field(
+        None, description="P(airspeed) x time + m g x climb, Wh; null without a mass and power curve."
+    )
 
 
 class WaypointOut(_Model):
@@ -530,6 +628,57 @@ class WaypointOut(_Model):
     alt_amsl_m: float | None = Field(None, description="Voxel centre's altitude above the datum, metres.")
     alt_agl_m: float | None = Field(
         None, description="Voxel centre's altitude above the ground of its column, metres."
+    )
+    energy_wh: float | None = Field(
+        None, description="Energy used on arrival, Wh (null without an energy model)."
+    )
+
+
+class LegOut(_Model):
+    """A straight leg, from waypoint n to waypoint n + 1."""
+
+    length_m: float
+    flight_time_s: float = Field(description="Its time under the wind, across wind changes, seconds.")
+    energy_wh: float | None = Field(description="Its energy, Wh (null without an energy model).")
+
+
+class LatticeOut(_Model):
+    """The lattice path the legs shorten."""
+
+    waypoints: int = Field(description="Its turning points, start and goal included.")
+    metrics: MetricsOut
+
+
+class BatteryOut(_Model):
+    """Whether the transit fits the battery."""
+
+    battery_wh: float
+    reserve_pct: float
+    usable_wh: float = Field(description="battery_wh less the reserve, Wh.")
+    feasible: bool = Field(description="The transit's energy_wh is at most usable_wh.")
+    margin_wh: float = Field(description="usable_wh - energy_wh, Wh (negative: it does not fit).")
+    margin_hover_min: float | None = Field(description="The margin in minutes of hover at P(0).")
+
+
+class AirspeedRowOut(_Model):
+    """One airspeed of a choice."""
+
+    airspeed_mps: float
+    flight_time_s: float | None
+    energy_wh: float | None
+    chosen: bool
+    saving_pct: float | None = Field(
+        description="100 x (this - chosen) / this, of energy_wh (or time): what the chosen airspeed saves."
+    )
+    problem: str | None = Field(description="The problem code where no plan was found at this airspeed.")
+
+
+class AircraftOut(_Model):
+    """The airspeed planned and the aircraft's own."""
+
+    airspeed_mps: float
+    default_airspeed_mps: float | None = Field(
+        description="The autopilot's cruise (the profile's, else 6 m/s)."
     )
 
 
@@ -596,6 +745,9 @@ class SearchOut(_Model):
     elapsed_ms: float = Field(description="Search time in the worker, milliseconds.")
     heap_peak: int = Field(description="Largest open list.")
     corridor: CorridorOut | None = Field(None, description="Region plans only: the corridor searched.")
+    legs_ms: float | None = Field(
+        None, description="Time the shortening into straight legs took, milliseconds."
+    )
 
 
 class SavingsOut(_Model):
@@ -620,13 +772,18 @@ class PlanOut(_Model):
     terrain_id: str | None = Field(description="The terrain planned on; null for a plan on the region.")
     region_id: str | None = Field(None, description="The region's content id, for a plan on the region.")
     objective: Literal["weighted", "time", "distance"]
-    path: Literal["waypoints", "voxels"]
+    path: Literal["legs", "waypoints", "voxels"]
     start: PointOut
     goal: PointOut
     metrics: MetricsOut
     waypoints: list[WaypointOut]
     search: SearchOut
     classic: ClassicOut | None = None
+    legs: list[LegOut] | None = Field(None, description="With `path: legs`: each leg's figures.")
+    lattice: LatticeOut | None = Field(None, description="With `path: legs`: the lattice path shortened.")
+    battery: BatteryOut | None = Field(None, description="With `battery_wh` and an energy model.")
+    airspeeds: list[AirspeedRowOut] | None = Field(None, description="With several airspeeds: the table.")
+    aircraft: AircraftOut | None = None
 
 
 # ------------------------------------------------------------------------------------------------ fleet
@@ -747,6 +904,12 @@ class MatrixRequest(SearchFields):
     run_async: bool = Field(
         False, alias="async", description="Answer 202 with a job at once instead of waiting for the matrix."
     )
+
+    @model_validator(mode="after")
+    def _one_airspeed(self) -> MatrixRequest:
+        if isinstance(self.aircraft.airspeed_mps, list | AirspeedRangeIn):
+            raise ValueError("a matrix plans at one airspeed: give aircraft.airspeed_mps as a number")
+        return self
 
 
 class UnreachableOut(_Model):
