@@ -149,8 +149,8 @@ def segment_voxels(a: tuple[int, int, int], b: tuple[int, int, int]) -> np.ndarr
     Returns
     -------
     numpy.ndarray
-        ``(n, 3)`` int64 voxel indices, each once, ``a`` first and ``b`` last; a voxel touched only
-        at a corner or along an edge is included.
+        ``(n, 3)`` int64 voxel indices, each once, slab by slab from ``a``'s x to ``b``'s; a voxel
+        touched only at a corner or along an edge is included.
     """
     empty = np.zeros(1, dtype=np.int64)
     _, voxels = _walk(

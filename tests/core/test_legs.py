@@ -1,0 +1,229 @@
+"""Straight legs: the exact traversal against a rational brute force, adversarial grazes, and the
+shortened plans against the lattice's objective and free space on random terrains (model.md
+"Straight legs")."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from core import Aircraft, NoPath, PlanOptions, VoxelParams, WindSeries, plan, voxelise
+from core.legs import segment_clear, segment_voxels
+from core.nofly import nofly_mask
+from core.planner import legs_objective
+from core.scenarios import PAPER_VARIABLE_GOAL, PAPER_VARIABLE_START, hilly_heights, paper_terrain
+from tests.core.oracle import step_time
+
+
+def touched_by_brute_force(a, b) -> set[tuple[int, int, int]]:
+    """Every voxel whose closed box [c - 1/2, c + 1/2]^3 meets the segment a -> b, decided with
+    fractions over a box around the segment: the definition, with no traversal."""
+    out = set()
+    ranges = [range(min(a[k], b[k]) - 1, max(a[k], b[k]) + 2) for k in range(3)]
+    for c in itertools.product(*ranges):
+        lo, hi, inside = Fraction(0), Fraction(1), True
+        for k in range(3):
+            d = b[k] - a[k]
+            if d == 0:
+                inside &= 2 * abs(a[k] - c[k]) <= 1
+                continue
+            t1, t2 = Fraction(2 * (c[k] - a[k]) - 1, 2 * d), Fraction(2 * (c[k] - a[k]) + 1, 2 * d)
+            lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+        if inside and lo <= hi:
+            out.add(c)
+    return out
+
+
+def mask_columns(free: np.ndarray):
+    nx, ny, nz = free.shape
+    base = np.arange(nx * ny, dtype=np.int64) * nz
+    return (
+        base,
+        np.zeros(nx * ny, np.int32),
+        np.full(nx * ny, nz, np.int32),
+        free.reshape(-1).astype(np.uint8),
+    )
+
+
+def clear(free: np.ndarray, a, b) -> bool:
+    base, lo, count, flat = mask_columns(free)
+    return bool(segment_clear(np.array(a), np.array(b), base, lo, count, flat, free.shape[1]))
+
+
+point = st.tuples(st.integers(0, 7), st.integers(0, 7), st.integers(0, 5))
+
+
+@settings(max_examples=300, deadline=None)
+@given(point, point)
+def test_traversal_is_every_touched_voxel(a, b):
+    got = segment_voxels(a, b)
+    assert len({tuple(v) for v in got.tolist()}) == len(got)  # each voxel once
+    assert {tuple(v) for v in got.tolist()} == touched_by_brute_force(a, b)
+    assert a in touched_by_brute_force(a, b) and b in touched_by_brute_force(a, b)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point, point, st.integers(0, 2**32 - 1))
+def test_clear_iff_no_touched_voxel_is_blocked(a, b, seed):
+    free = np.random.default_rng(seed).random((8, 8, 6)) > 0.15
+    free[a] = free[b] = True
+    expected = all(free[c] for c in touched_by_brute_force(a, b))
+    assert clear(free, a, b) == expected
+
+
+@pytest.mark.parametrize(
+    "blocked, a, b",
+    [
+        ((1, 0, 0), (0, 0, 0), (2, 2, 0)),  # the diagonal passes the corner (0.5, 0.5) of voxel (1, 0)
+        ((0, 1, 0), (0, 0, 0), (2, 2, 0)),  # ... and of voxel (0, 1)
+        ((1, 1, 0), (0, 0, 0), (2, 2, 2)),  # a body diagonal meets (1, 1, 0) at its corner (0.5, 0.5, 0.5)
+        ((1, 0, 1), (0, 0, 0), (2, 2, 2)),
+        ((1, 1, 0), (0, 0, 0), (3, 1, 0)),  # slope 1/3 touches (1, 1) only at its corner (1.5, 0.5)
+        ((1, 1, 1), (0, 0, 0), (3, 1, 2)),  # the same corner, on an edge of a rising leg
+    ],
+    ids=["corner-x", "corner-y", "corner-3d-a", "corner-3d-b", "third-slope", "third-slope-rising"],
+)
+def test_grazing_a_blocked_voxel_is_not_clear(blocked, a, b):
+    touched = touched_by_brute_force(a, b)
+    assert blocked in touched
+    free = np.ones((5, 5, 4), dtype=bool)
+    free[blocked] = False
+    assert not clear(free, a, b)
+    free[blocked] = True
+    assert clear(free, a, b)
+
+
+def test_a_thin_ridge_between_two_free_voxels_blocks_the_leg():
+    free = np.ones((7, 3, 3), dtype=bool)
+    free[3, :, :] = False  # a ridge one voxel thick between x = 2 and x = 4
+    assert not clear(free, (2, 1, 1), (4, 1, 1))
+    assert not clear(free, (0, 0, 1), (6, 2, 1))
+    free[3, 1, 1] = True  # a hole on the axis-aligned line: it touches only its own row of voxels
+    assert clear(free, (0, 1, 1), (6, 1, 1))
+    assert not clear(free, (0, 0, 1), (6, 1, 1))  # y = x/6 crosses y = 0.5 inside the ridge
+
+
+def test_legs_never_cross_a_no_fly_volume_corner():
+    # A volume over the cells 4-5 x 4-5 (local metres, 10 m cells), up to the top: the straight
+    # diagonal from (0, 0) to (11, 11) would cross it, a leg cutting its corner would touch it.
+    heights = np.zeros((12, 12))
+    params = VoxelParams(z_max_m=60)
+    volume = {
+        "geometry": {
+            "type": "Polygon",
+            "coordinates": [[[40, 40], [50, 40], [50, 50], [40, 50], [40, 40]]],
+        },
+        "crs": "local",
+        "floor_m": 0,
+        "ref": "amsl",
+    }
+    terrain = voxelise(heights, params, extra_blocked=nofly_mask(heights, params, [volume]))
+    assert not terrain.is_free((5, 5, 3))
+    result = plan(
+        terrain, (0, 0, 3), (11, 11, 3), None, PlanOptions(objective="distance", neighborhood="full26")
+    )
+    assert_legs_free(terrain, result)
+    assert len(result.legs.points) >= 3  # not the straight diagonal through the volume
+    assert result.legs.metrics.length_m < result.metrics.length_m
+
+
+def assert_legs_free(terrain, result) -> None:
+    """Every voxel a shortcut touches is free (by the brute force); a leg that is one of the
+    lattice's own runs is what the search flies and is kept as it is."""
+    for a, b in itertools.pairwise(result.legs.points.tolist()):
+        if _lattice_run(result, a, b):
+            continue
+        for c in touched_by_brute_force(tuple(a), tuple(b)):
+            assert terrain.is_free(c), (a, b, c)
+
+
+def _lattice_run(result, a, b) -> bool:
+    voxels = result.voxels.tolist()
+    i, j = voxels.index(a), voxels.index(b)
+    steps = np.diff(result.voxels[i : j + 1], axis=0)
+    return j > i and bool(np.all(steps == steps[0]))
+
+
+winds = st.lists(
+    st.tuples(st.floats(0, 40), st.tuples(*[st.floats(-4, 4)] * 2), st.floats(-1, 1)), min_size=1, max_size=3
+)
+
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10_000),
+    samples=winds,
+    objective=st.sampled_from(["time", "distance", "weighted"]),
+    neighborhood=st.sampled_from(["forward17", "full26"]),
+    limits=st.sampled_from([(None, None), (2.5, 1.5)]),
+)
+def test_legs_are_free_and_never_worse_than_the_lattice(seed, samples, objective, neighborhood, limits):
+    rng = np.random.default_rng(seed)
+    heights = hilly_heights(10, 10, float(rng.uniform(20, 60)), hills=3, seed=seed)
+    terrain = voxelise(heights, VoxelParams(z_max_m=90))
+    free = np.argwhere(terrain.free)
+    a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+    times = sorted({round(t, 3) for t, _, _ in samples})
+    wind = WindSeries.from_samples(
+        [(t, (w[0], w[1], wz)) for t, (_, w, wz) in zip(times, samples, strict=False)]
+    )
+    options = PlanOptions(
+        objective=objective,
+        lambda1=0.5 if objective == "weighted" else 1.0,
+        lambda2=0.5 if objective == "weighted" else 0.0,
+        heuristic="admissible",
+        neighborhood=neighborhood,
+        aircraft=Aircraft(max_climb_mps=limits[0], max_descent_mps=limits[1]),
+    )
+    try:
+        result = plan(terrain, tuple(a), tuple(b), wind, options)
+    except NoPath:
+        return
+    legs = result.legs
+    assert np.array_equal(legs.points[0], a) and np.array_equal(legs.points[-1], b)
+    assert_legs_free(terrain, result)
+    lattice = legs_objective(terrain.params, result.voxels, wind, options)
+    assert legs_objective(terrain.params, legs.points, wind, options) <= lattice * (1 + 1e-12) + 1e-12
+    if objective == "time":
+        assert legs.metrics.flight_time_s <= result.metrics.flight_time_s * (1 + 1e-12)
+    if objective == "distance":
+        assert legs.metrics.length_m <= result.metrics.length_m * (1 + 1e-12)
+    assert len(legs.points) <= len(result.waypoints)
+
+
+def test_a_leg_time_is_the_wind_triangle_across_wind_changes():
+    terrain = voxelise(paper_terrain(), VoxelParams())
+    samples = [(0.0, (1.0, 1.0, 1.0)), (20.0, (-1.0, 1.0, 0.0))]
+    result = plan(terrain, PAPER_VARIABLE_START, PAPER_VARIABLE_GOAL, WindSeries.from_samples(samples))
+    legs = result.legs
+    t = 0.0
+    for n, (a, b) in enumerate(itertools.pairwise(legs.points.tolist())):
+        delta = [(b[0] - a[0]) * 10.0, (b[1] - a[1]) * 10.0, (b[2] - a[2]) * 10.0]
+        t += step_time(samples, t, delta, 6.0, "wind_triangle")  # the oracle's own integration
+        assert legs.arrival_s[n + 1] == pytest.approx(t, rel=1e-12)
+    assert len(legs.points) < len(result.waypoints)
+    assert legs.metrics.length_m < result.metrics.length_m
+
+
+def test_climb_limits_slow_a_climb_and_forbid_what_cannot_be_flown():
+    terrain = voxelise(np.zeros((6, 6)), VoxelParams(z_max_m=200))
+    options = PlanOptions(objective="time", neighborhood="full26")
+    free_climb = plan(terrain, (0, 0, 2), (0, 0, 12), None, options)
+    assert free_climb.metrics.flight_time_s == pytest.approx(100.0 / 6.0)
+    limited = replace(options, aircraft=Aircraft(max_climb_mps=2.5, max_descent_mps=1.5))
+    assert plan(terrain, (0, 0, 2), (0, 0, 12), None, limited).metrics.flight_time_s == pytest.approx(40.0)
+    assert plan(terrain, (0, 0, 12), (0, 0, 2), None, limited).metrics.flight_time_s == pytest.approx(
+        100 / 1.5
+    )
+    # A 5 m/s downdraught carries the UAV down faster than 1.5 m/s whatever it does (airspeed 3 m/s:
+    # the slowest descent it can hold is 2 m/s): no vertical descent can be flown.
+    down = WindSeries.constant((0.0, 0.0, -5.0))
+    slow = replace(limited, aircraft=Aircraft(airspeed_mps=3.0, max_climb_mps=2.5, max_descent_mps=1.5))
+    with pytest.raises(NoPath):
+        plan(terrain, (0, 0, 12), (0, 0, 2), down, replace(slow, neighborhood="full26"))
