@@ -1,0 +1,74 @@
+"""An independent least-energy planner for the tests (model.md "Energy and battery"): a
+time-dependent Dijkstra over voxels, heapq over dicts, with the rotary-wing power model written
+from Zeng, Xu and Zhang (2019) as printed.  It shares no code with ``core``."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+from tests.core.oracle import ground_speed, moves, wind_at
+
+G = 9.80665
+
+
+def zeng_power_w(v, p0, pi, u_tip, v0, d0, rho, s, area):
+    """Zeng et al.'s P(V), term by term as printed."""
+    return (
+        p0 * (1 + 3 * v**2 / u_tip**2)
+        + pi * math.sqrt(math.sqrt(1 + v**4 / (4 * v0**4)) - v**2 / (2 * v0**2))
+        + 0.5 * d0 * rho * s * area * v**3
+    )
+
+
+def step_energy(samples, t0, delta_m, airspeed, power_w, mass_kg):
+    """(energy J, time s) of a straight step leaving at t0 under a step wind: P(Va) for each piece
+    flown at constant wind, plus m g x climb; (inf, inf) if infeasible."""
+    length = math.sqrt(sum(d * d for d in delta_m))
+    u = [d / length for d in delta_m]
+    changes = sorted(ts for ts, _ in samples if ts > t0)
+    t, remaining, energy = t0, length, mass_kg * G * max(delta_m[2], 0.0)
+    while True:
+        v = ground_speed(wind_at(samples, t), u, airspeed, "wind_triangle")
+        if v == 0.0:
+            return math.inf, math.inf
+        nxt = next((c for c in changes if c > t), None)
+        if nxt is not None and v * (nxt - t) < remaining:
+            energy += power_w * (nxt - t)
+            remaining -= v * (nxt - t)
+            t = nxt
+            continue
+        return energy + power_w * remaining / v, (t - t0) + remaining / v
+
+
+def least_energy(
+    free, start, goal, samples, airspeed, power_w, mass_kg, cell=10.0, dz=10.0, neighborhood="full26"
+):
+    """Least energy (J) from start to goal over free voxels, the step cost P(Va) dt + m g climb
+    with the wind at the step's own times; labels (energy, arrival time), ties to the earlier."""
+    nx, ny, nz = free.shape
+    best = {start: (0.0, 0.0)}
+    heap = [(0.0, 0.0, start)]
+    done = set()
+    steps = moves(neighborhood, start, goal)
+    while heap:
+        e, t, n = heapq.heappop(heap)
+        if n in done:
+            continue
+        done.add(n)
+        if n == goal:
+            return e, t
+        for d in steps:
+            m = (n[0] + d[0], n[1] + d[1], n[2] + d[2])
+            if not (0 <= m[0] < nx and 0 <= m[1] < ny and 0 <= m[2] < nz) or not free[m] or m in done:
+                continue
+            de, dt = step_energy(
+                samples, t, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, power_w, mass_kg
+            )
+            if de == math.inf:
+                continue
+            cand = (e + de, t + dt)
+            if m not in best or cand < best[m]:
+                best[m] = cand
+                heapq.heappush(heap, (cand[0], cand[1], m))
+    return math.inf, math.inf
