@@ -27,7 +27,9 @@ from core.geo import Georeference, NotGeoreferenced
 __all__ = ["EXPORT_FORMATS", "export_plan", "track", "to_geojson", "to_kml", "to_qgc_plan", "to_wpl"]
 
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_CHANGE_SPEED = 178  # param1 speed type (0 airspeed), param2 m/s, param3 throttle (-1: no change)
 MAV_FRAME_GLOBAL = 0  # lat, lon, altitude above mean sea level
+MAV_FRAME_MISSION = 2  # a command with no position
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_QUADROTOR = 2
 QGC_ALTITUDE_MODE_ABSOLUTE = (
@@ -221,6 +223,16 @@ def _cruise_speed(pts: list[dict[str, Any]], given: float | None) -> float:
     return round(float(np.mean(speeds)), 2) if speeds else 5.0
 
 
+def speed_change(airspeed_mps: float | None, default_airspeed_mps: float | None) -> float | None:
+    """The airspeed (m/s) a mission must command with ``MAV_CMD_DO_CHANGE_SPEED``: the plan's, where
+    it differs from the speed the autopilot flies by default; None where no command is needed."""
+    if airspeed_mps is None or (
+        default_airspeed_mps is not None and abs(airspeed_mps - default_airspeed_mps) < 1e-9
+    ):
+        return None
+    return float(airspeed_mps)
+
+
 def to_qgc_plan(
     waypoints: list[Any],
     georef: Georeference | dict | None,
@@ -232,6 +244,8 @@ def to_qgc_plan(
     vehicle_type: int = MAV_TYPE_QUADROTOR,
     acceptance_radius_m: float = 0.0,
     hold_s: float = 0.0,
+    airspeed_mps: float | None = None,
+    default_airspeed_mps: float | None = None,
 ) -> dict[str, Any]:
     """The plan as a QGroundControl ``.plan`` file (a JSON object).
 
@@ -245,6 +259,9 @@ def to_qgc_plan(
         MAVLink ``MAV_AUTOPILOT`` (12 PX4, 3 ArduPilot) and ``MAV_TYPE`` (2 quadrotor).
     acceptance_radius_m, hold_s:
         ``NAV_WAYPOINT`` param2 and param1 (0 = the autopilot's default, no hold).
+    airspeed_mps, default_airspeed_mps:
+        The plan's airspeed and the aircraft's default (m/s): where they differ, a
+        ``DO_CHANGE_SPEED`` to the plan's airspeed follows the first waypoint.
 
     Returns
     -------
@@ -287,6 +304,21 @@ def to_qgc_plan(
                 "AltitudeMode": QGC_ALTITUDE_MODE_ABSOLUTE,
             }
         )
+    change = speed_change(airspeed_mps, default_airspeed_mps)
+    if change is not None and items:
+        items.insert(
+            1,
+            {
+                "type": "SimpleItem",
+                "command": MAV_CMD_DO_CHANGE_SPEED,
+                "frame": MAV_FRAME_MISSION,
+                "params": [0.0, round(change, 3), -1.0, 0.0, 0.0, 0.0, 0.0],
+                "autoContinue": True,
+                "doJumpId": 0,
+            },
+        )
+        for n, item in enumerate(items, start=1):
+            item["doJumpId"] = n
     cruise = _cruise_speed(pts, cruise_speed_mps)
     hlat, hlon, halt = _home(pts)
     return {
@@ -315,6 +347,8 @@ def to_wpl(
     *,
     acceptance_radius_m: float = 0.0,
     hold_s: float = 0.0,
+    airspeed_mps: float | None = None,
+    default_airspeed_mps: float | None = None,
 ) -> str:
     """The plan as ``QGC WPL 110`` text (Mission Planner, ArduPilot, MAVProxy).
 
@@ -324,6 +358,8 @@ def to_wpl(
         As :func:`track`; the georeference must have an Earth CRS.
     acceptance_radius_m, hold_s:
         ``NAV_WAYPOINT`` param2 and param1.
+    airspeed_mps, default_airspeed_mps:
+        As :func:`to_qgc_plan`: a ``DO_CHANGE_SPEED`` after the first waypoint where they differ.
 
     Returns
     -------
@@ -361,8 +397,17 @@ def to_wpl(
         )
 
     lines = ["QGC WPL 110", line(0, 1, 0.0, 0.0, hlat, hlon, halt)]
-    for n, p in enumerate(pts, start=1):
-        lines.append(line(n, 0, hold_s, acceptance_radius_m, p["lonlat"][1], p["lonlat"][0], p["alt_amsl_m"]))
+    change = speed_change(airspeed_mps, default_airspeed_mps)
+    seq = 1
+    for n, p in enumerate(pts):
+        lines.append(
+            line(seq, 0, hold_s, acceptance_radius_m, p["lonlat"][1], p["lonlat"][0], p["alt_amsl_m"])
+        )
+        seq += 1
+        if n == 0 and change is not None:
+            fields = [seq, 0, MAV_FRAME_MISSION, MAV_CMD_DO_CHANGE_SPEED, 0, f"{change:g}", -1, 0, 0, 0, 0, 1]
+            lines.append("\t".join(str(f) for f in fields))
+            seq += 1
     return "\n".join(lines) + "\n"
 
 
@@ -418,6 +463,8 @@ def export_plan(
     *,
     name: str = "plan",
     properties: dict[str, Any] | None = None,
+    airspeed_mps: float | None = None,
+    default_airspeed_mps: float | None = None,
 ) -> tuple[bytes, str, str]:
     """One call for the export route: the body, its content type and a file name.
 
@@ -431,6 +478,9 @@ def export_plan(
         File name stem (the plan id, say).
     properties:
         Extra GeoJSON feature properties.
+    airspeed_mps, default_airspeed_mps:
+        The plan's airspeed and the aircraft's default (the body's ``aircraft``): the mission formats
+        command the plan's where they differ.
 
     Returns
     -------
@@ -452,9 +502,14 @@ def export_plan(
     if fmt == "geojson":
         body = json.dumps(to_geojson(waypoints, georef, heights_m, properties=properties), allow_nan=False)
     elif fmt == "qgc-plan":
-        body = json.dumps(to_qgc_plan(waypoints, georef, heights_m), indent=4, allow_nan=False)
+        plan = to_qgc_plan(
+            waypoints, georef, heights_m, airspeed_mps=airspeed_mps, default_airspeed_mps=default_airspeed_mps
+        )
+        body = json.dumps(plan, indent=4, allow_nan=False)
     elif fmt == "wpl":
-        body = to_wpl(waypoints, georef, heights_m)
+        body = to_wpl(
+            waypoints, georef, heights_m, airspeed_mps=airspeed_mps, default_airspeed_mps=default_airspeed_mps
+        )
     else:
         body = to_kml(waypoints, georef, heights_m, name=name)
     return body.encode("utf-8"), content_type, f"{name}.{ext}"
