@@ -162,7 +162,7 @@ def request_for(tid, sid, **extra):
 
 @pytest.mark.parametrize("sid", list(SCENARIOS))
 async def test_metrics_recomputed_from_waypoints(app, paper_terrain, sid):
-    body = request_for(paper_terrain, sid)
+    body = request_for(paper_terrain, sid, path="waypoints")  # the lattice's turning points
     r = await app.client.post("/v1/plans", json=body)
     assert r.status_code == 200, r.text
     out = r.json()
@@ -232,6 +232,7 @@ async def test_http_equals_core(app, paper_terrain, core_terrain, sid):
         "energy_j": m.energy_j,
         "climb_m": m.climb_m,
         "descent_m": m.descent_m,
+        "energy_wh": m.energy_wh,
     }
     assert out["search"]["expanded"] == expected.search.expanded
     assert out["classic"]["savings_pct"] == expected.classic.savings_pct
@@ -242,5 +243,5 @@ async def test_same_request_same_bytes(app, paper_terrain):
     body = request_for(paper_terrain, "variable-lateral-l0.4")
     a, b = [(await app.client.post("/v1/plans", json=body)).json() for _ in range(2)]
     for out in (a, b):
-        out.pop("plan_id"), out["search"].pop("elapsed_ms")
+        out.pop("plan_id"), out["search"].pop("elapsed_ms"), out["search"].pop("legs_ms")
     assert a == b
