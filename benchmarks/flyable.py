@@ -1,0 +1,137 @@
+"""Flyable plans: straight legs against the lattice path (model.md "Straight legs").
+
+On the paper terrain, the 400x400 benchmark terrain and a window of the real DEM,
+each planned with the time objective in a turning wind with the spraying
+multirotor profile (mass, power curve, climb and descent limits), prints a
+markdown table: waypoints of the lattice path and of the legs, track length
+against the straight line and the lattice, flight time and energy before and
+after, and the time the shortening adds against the search's.  The targets:
+waypoints at most 1/4 of the lattice's turning points, objective never worse,
+shortening at most 20 % of the search time.  A benchmark, not a test: it
+reports PASS/FAIL and never asserts.
+
+    taskset -c 0 python benchmarks/flyable.py              # every terrain
+    taskset -c 0 python benchmarks/flyable.py --repeat 5   # median of 5 runs each
+
+Search and shortening are timed in the same run, one after the other, so their
+ratio holds on a shared machine whose absolute speed moves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+import core
+from benchmarks._terrains import TERRAINS
+from core.planner import straight_legs
+from core.power import PROFILES
+from core.scenarios import PAPER_FIXED_GOAL, PAPER_FIXED_START, paper_terrain, read_dem_south_up
+from core.wind import wind_vector_from
+
+DEM = Path(__file__).resolve().parent.parent / "data" / "whitebox_DEM.tif"
+
+
+def cases() -> list[tuple[str, core.VoxelTerrain, tuple[int, int, int], tuple[int, int, int]]]:
+    """(name, terrain, start, goal) of each benchmark transit."""
+    out = [
+        (
+            "paper 21x21x21",
+            core.voxelise(paper_terrain(), core.VoxelParams()),
+            PAPER_FIXED_START,
+            PAPER_FIXED_GOAL,
+        )
+    ]
+    for name in ("400x400x60 open", "400x400x60 hills"):
+        spec = TERRAINS[name]
+        out.append((name, spec.build(), spec.start, spec.goal))
+    dem, cell_x, _ = read_dem_south_up(str(DEM))
+    window = dem[:100, :100] - np.nanmin(dem[:100, :100])  # 100 x 100 native cells, heights as measured
+    terrain = core.voxelise(
+        window, core.VoxelParams(cell_m=cell_x, dz_m=10.0, z_max_m=float(np.nanmax(window)) + 60)
+    )
+    level = int(np.nanmax(window) * 0.7 / 10.0)  # below the highest ground: hills stand in the way
+    free = [tuple(int(v) for v in c) + (level,) for c in np.argwhere(terrain.free[:, :, level])]
+    start = min(free, key=lambda c: c[0] + c[1])
+    goal = max(free, key=lambda c: c[0] + c[1])
+    out.append(
+        (
+            f"real DEM {terrain.shape[0]}x{terrain.shape[1]}x{terrain.shape[2]} ({cell_x:.0f} m cells)",
+            terrain,
+            start,
+            goal,
+        )
+    )
+    return out
+
+
+def turning_wind(seconds: float) -> core.WindSeries:
+    """4 m/s from the west turning to 6 m/s from the south-west halfway through the transit."""
+    return core.WindSeries.from_samples(
+        [(0.0, wind_vector_from(4.0, 270.0)), (round(seconds / 2, 1), wind_vector_from(6.0, 225.0))]
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs per terrain; medians are printed")
+    args = parser.parse_args()
+    hexa = PROFILES["spraying_hex_40kg"]
+    aircraft = core.Aircraft(
+        airspeed_mps=hexa.airspeed_mps,
+        mass_kg=hexa.mass_kg,
+        power=hexa.power,
+        max_climb_mps=hexa.max_climb_mps,
+        max_descent_mps=hexa.max_descent_mps,
+    )
+    options = core.PlanOptions(objective="time", aircraft=aircraft)
+    print(
+        "| transit | lattice waypoints | legs waypoints | straight m | lattice m | legs m "
+        "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for name, terrain, start, goal in cases():
+        p = terrain.params
+        straight = math.dist(
+            np.multiply(start, (p.cell_m, p.cell_m, p.dz_m)), np.multiply(goal, (p.cell_m, p.cell_m, p.dz_m))
+        )
+        wind = turning_wind(straight / aircraft.airspeed_mps)
+        core.plan(terrain, start, goal, wind, options)  # compiled and cached before timing
+        search_ms, legs_ms = [], []
+        for _ in range(args.repeat):
+            result = core.plan(terrain, start, goal, wind, options)
+            search_ms.append(result.search.elapsed_ms)
+            legs_ms.append(straight_legs(terrain, result.voxels, wind, options).elapsed_ms)
+        legs = result.legs
+        assert legs is not None
+        lattice, flown = result.metrics, legs.metrics
+        ratio = statistics.median(legs_ms) / statistics.median(search_ms)
+        targets = [
+            "waypoints" if len(legs.points) * 4 <= len(result.waypoints) else "",
+            "objective" if flown.flight_time_s <= lattice.flight_time_s else "",
+            "time" if ratio <= 0.20 else "",
+        ]
+        verdict = (
+            "PASS"
+            if all(targets)
+            else "FAIL ("
+            + ", ".join(
+                t for t, ok in zip(("waypoints", "objective", "time"), targets, strict=True) if not ok
+            )
+            + ")"
+        )
+        print(
+            f"| {name} | {len(result.waypoints)} | {len(legs.points)} | {straight:.0f} "
+            f"| {lattice.length_m:.0f} | {flown.length_m:.0f} "
+            f"| {lattice.flight_time_s:.1f} | {flown.flight_time_s:.1f} "
+            f"| {lattice.energy_wh:.1f} | {flown.energy_wh:.1f} | {statistics.median(search_ms):.1f} "
+            f"| {statistics.median(legs_ms):.1f} | {ratio:.2f} | {verdict} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
