@@ -5,7 +5,8 @@ each planned with the time objective in a turning wind with the spraying
 multirotor profile (mass, power curve, climb and descent limits), prints a
 markdown table: waypoints of the lattice path and of the legs, track length
 against the straight line and the lattice, flight time and energy before and
-after, and the time the shortening adds against the search's.  The targets:
+after, and the time the shortening adds against the search's; once with the
+time objective and once with the paper's classic A* (weighted, lambda = (1, 0)).  The targets:
 waypoints at most 1/4 of the lattice's turning points, objective never worse,
 shortening at most 20 % of the search time.  A benchmark, not a test: it
 reports PASS/FAIL and never asserts.
@@ -20,6 +21,7 @@ ratio holds on a shared machine whose absolute speed moves.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import statistics
 from pathlib import Path
@@ -28,7 +30,7 @@ import numpy as np
 
 import core
 from benchmarks._terrains import TERRAINS
-from core.planner import straight_legs
+from core.planner import legs_objective, straight_legs
 from core.power import PROFILES
 from core.scenarios import PAPER_FIXED_GOAL, PAPER_FIXED_START, paper_terrain, read_dem_south_up
 from core.wind import wind_vector_from
@@ -88,13 +90,14 @@ def main() -> None:
         max_climb_mps=hexa.max_climb_mps,
         max_descent_mps=hexa.max_descent_mps,
     )
-    options = core.PlanOptions(objective="time", aircraft=aircraft)
     print(
-        "| transit | lattice waypoints | legs waypoints | straight m | lattice m | legs m "
+        "| transit | objective | lattice waypoints | legs waypoints | straight m | lattice m | legs m "
         "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-    for name, terrain, start, goal in cases():
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for (name, terrain, start, goal), objective in itertools.product(cases(), ("time", "weighted")):
+        # weighted: the paper's classic A* (lambda = (1, 0)), whose Eq. 7 ties make the zig-zags
+        options = core.PlanOptions(objective=objective, aircraft=aircraft)
         p = terrain.params
         straight = math.dist(
             np.multiply(start, (p.cell_m, p.cell_m, p.dz_m)), np.multiply(goal, (p.cell_m, p.cell_m, p.dz_m))
@@ -110,9 +113,13 @@ def main() -> None:
         assert legs is not None
         lattice, flown = result.metrics, legs.metrics
         ratio = statistics.median(legs_ms) / statistics.median(search_ms)
+        # to rounding: the lattice's turning points sum its steps leg by leg, in another order
+        worse = legs_objective(terrain.params, legs.points, wind, options) > legs_objective(
+            terrain.params, result.voxels, wind, options
+        ) * (1 + 1e-12)
         targets = [
             "waypoints" if len(legs.points) * 4 <= len(result.waypoints) else "",
-            "objective" if flown.flight_time_s <= lattice.flight_time_s else "",
+            "" if worse else "objective",
             "time" if ratio <= 0.20 else "",
         ]
         verdict = (
@@ -125,7 +132,7 @@ def main() -> None:
             + ")"
         )
         print(
-            f"| {name} | {len(result.waypoints)} | {len(legs.points)} | {straight:.0f} "
+            f"| {name} | {objective} | {len(result.waypoints)} | {len(legs.points)} | {straight:.0f} "
             f"| {lattice.length_m:.0f} | {flown.length_m:.0f} "
             f"| {lattice.flight_time_s:.1f} | {flown.flight_time_s:.1f} "
             f"| {lattice.energy_wh:.1f} | {flown.energy_wh:.1f} | {statistics.median(search_ms):.1f} "

@@ -35,7 +35,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
@@ -57,6 +57,7 @@ from core.planner import (
     closed_voxels,
     measured_plan,
     search_path,
+    straight_legs,
     workspace,
 )
 from core.terrain import BandedTerrain, VoxelParams, check_index
@@ -515,6 +516,9 @@ def plan_corridor(
             widenings += 1
         (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
         plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
+        origin = (*corridor.origin, 0)
+        legs = straight_legs(corridor.terrain, voxels - np.array(origin), wind, options, origin)
+        plan = replace(plan, legs=legs)
         region.remember_growth(first, tiles)
         return plan, region.stats(tiles, widenings, corridor)
     finally:

@@ -253,6 +253,96 @@ def leg_wind_cost(
 
 
 @njit(cache=True)
+def _leg_cost(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    speeds: np.ndarray,
+    di: int,
+    dj: int,
+    dk: int,
+    cell_m: float,
+    dz_m: float,
+    t0_s: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    objective: int,
+    lambda1: float,
+    lambda2: float,
+    r1_j_per_m: float,
+    r2_j_per_m: float,
+    wind_per_metre_j: float,
+) -> tuple[float, float]:
+    """``(time s, cost)`` of the leg of ``(di, dj, dk)`` voxels leaving at ``t0_s`` under the
+    objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
+    dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
+    dt = leg_time(
+        seg_start_s, seg_wind, speeds, dx, dy, dz, t0_s, airspeed, model, max_climb_mps, max_descent_mps
+    )
+    if dt == np.inf:
+        return np.inf, np.inf
+    if objective == LEG_TIME:
+        return dt, dt
+    if objective == LEG_DISTANCE:
+        return dt, math.sqrt(dx * dx + dy * dy + dz * dz)
+    energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
+    wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
+    return dt, lambda1 * energy + lambda2 * wind
+
+
+@njit(cache=True)
+def path_objective(
+    points: np.ndarray,
+    cell_m: float,
+    dz_m: float,
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    objective: int,
+    lambda1: float,
+    lambda2: float,
+    r1_j_per_m: float,
+    r2_j_per_m: float,
+    wind_per_metre_j: float,
+) -> float:
+    """The objective of straight legs between the voxel centres ``points`` (``(m, 3)``), leaving
+    at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
+    search measures it.  ``inf`` where a leg is infeasible."""
+    speeds = np.zeros(seg_start_s.shape[0])
+    t = 0.0
+    total = 0.0
+    for n in range(points.shape[0] - 1):
+        dt, c = _leg_cost(
+            seg_start_s,
+            seg_wind,
+            speeds,
+            points[n + 1, 0] - points[n, 0],
+            points[n + 1, 1] - points[n, 1],
+            points[n + 1, 2] - points[n, 2],
+            cell_m,
+            dz_m,
+            t,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            objective,
+            lambda1,
+            lambda2,
+            r1_j_per_m,
+            r2_j_per_m,
+            wind_per_metre_j,
+        )
+        t += dt
+        total += c
+    return total
+
+
+@njit(cache=True)
 def shorten(
     points: np.ndarray,
     base: np.ndarray,
@@ -274,6 +364,7 @@ def shorten(
     r1_j_per_m: float,
     r2_j_per_m: float,
     wind_per_metre_j: float,
+    patience: int,
 ) -> np.ndarray:
     """The points of ``points`` (``(n, 3)`` voxel indices: a lattice path's turning points, the
     legs between neighbours being its runs of identical moves) that the best straight legs join.
@@ -301,38 +392,37 @@ def shorten(
     for i in range(n - 1):
         if cost[i] == np.inf:
             continue
+        misses = 0
         for j in range(i + 1, n):
             if j > i + 1 and not segment_clear(points[i], points[j], base, lo, count, free, ny):
-                break
-            di = points[j, 0] - points[i, 0]
-            dj = points[j, 1] - points[i, 1]
-            dk = points[j, 2] - points[i, 2]
-            dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
-            dt = leg_time(
+                misses += 1
+                if misses > patience:
+                    break
+                continue
+            misses = 0
+            dt, step_cost = _leg_cost(
                 seg_start_s,
                 seg_wind,
                 speeds,
-                dx,
-                dy,
-                dz,
+                points[j, 0] - points[i, 0],
+                points[j, 1] - points[i, 1],
+                points[j, 2] - points[i, 2],
+                cell_m,
+                dz_m,
                 arrival[i],
                 airspeed,
                 model,
                 max_climb_mps,
                 max_descent_mps,
+                objective,
+                lambda1,
+                lambda2,
+                r1_j_per_m,
+                r2_j_per_m,
+                wind_per_metre_j,
             )
             if dt == np.inf:
                 continue
-            if objective == LEG_TIME:
-                step_cost = dt
-            elif objective == LEG_DISTANCE:
-                step_cost = math.sqrt(dx * dx + dy * dy + dz * dz)
-            else:
-                energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
-                wind = leg_wind_cost(
-                    seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival[i], wind_per_metre_j
-                )
-                step_cost = lambda1 * energy + lambda2 * wind
             c = cost[i] + step_cost
             t = arrival[i] + dt
             if c < cost[j] or (c == cost[j] and t < arrival[j]):

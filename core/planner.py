@@ -21,7 +21,15 @@ import numpy as np
 from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
 from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
-from core.legs import LEG_DISTANCE, LEG_TIME, LEG_WEIGHTED, leg_time, leg_wind_cost, shorten
+from core.legs import (
+    LEG_DISTANCE,
+    LEG_TIME,
+    LEG_WEIGHTED,
+    leg_time,
+    leg_wind_cost,
+    path_objective,
+    shorten,
+)
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import BatteryCheck, PowerCurve, battery_check, path_energy_j
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
@@ -822,6 +830,8 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
 
 
 _LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE}
+#: How many hidden turning points in a row a point looks past for one it sees again.
+LEG_PATIENCE = 1_000_000
 
 
 def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
@@ -830,28 +840,25 @@ def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, op
     as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
     search measures it; ``inf`` where a leg is infeasible."""
     a = options.aircraft
-    model = FLIGHT_MODELS[options.flight_model]
     seg_start, seg_wind = wind.segments()
-    speeds = np.zeros(len(seg_start))
-    steps = np.diff(points, axis=0)
-    scale = np.array([params.cell_m, params.cell_m, params.dz_m])
-    per_metre = a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0
-    t = total = 0.0
-    for di, dj, dk in steps.tolist():
-        dx, dy, dz = di * scale[0], dj * scale[1], dk * scale[2]
-        dt = leg_time(seg_start, seg_wind, speeds, dx, dy, dz, t, a.airspeed_mps, model, *a.limits_mps)
-        if options.objective == "time":
-            total += dt
-        elif options.objective == "distance":
-            total += math.sqrt(dx * dx + dy * dy + dz * dz)
-        else:
-            energy = a.r1_j_per_m * (abs(dx) + abs(dy)) + a.r2_j_per_m * abs(dz)
-            wind_term = leg_wind_cost(
-                seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, t, per_metre
-            )
-            total += options.lambda1 * energy + options.lambda2 * wind_term
-        t += dt
-    return total
+    return float(
+        path_objective(
+            np.ascontiguousarray(points, dtype=np.int64),
+            params.cell_m,
+            params.dz_m,
+            seg_start,
+            seg_wind,
+            a.airspeed_mps,
+            FLIGHT_MODELS[options.flight_model],
+            *a.limits_mps,
+            _LEG_OBJECTIVES[options.objective],
+            options.lambda1,
+            options.lambda2,
+            a.r1_j_per_m,
+            a.r2_j_per_m,
+            a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        )
+    )
 
 
 def measure_legs(
@@ -891,7 +898,13 @@ def measure_legs(
     return replace(metrics, wind_cost=wind_cost), arrival, leg_j
 
 
-def straight_legs(terrain: Terrain, voxels: np.ndarray, wind: WindSeries, options: PlanOptions) -> Legs:
+def straight_legs(
+    terrain: Terrain,
+    voxels: np.ndarray,
+    wind: WindSeries,
+    options: PlanOptions,
+    origin: tuple[int, int, int] = (0, 0, 0),
+) -> Legs:
     """The straight legs that replace a lattice path of ``terrain`` (model.md "Straight legs").
 
     Parameters
@@ -903,6 +916,9 @@ def straight_legs(terrain: Terrain, voxels: np.ndarray, wind: WindSeries, option
     wind, options:
         As planned: the legs' times, energies and objective use the same wind, aircraft and
         flight model.
+    origin:
+        Where ``terrain``'s voxel (0, 0, 0) lies in the frame the legs are reported in (a
+        region's corridor: its first voxel in the region's grid).
 
     Returns
     -------
@@ -935,11 +951,13 @@ def straight_legs(terrain: Terrain, voxels: np.ndarray, wind: WindSeries, option
         a.r1_j_per_m,
         a.r2_j_per_m,
         a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        LEG_PATIENCE,
     )
     points = turns[keep]
     # The bound, whatever the floats and the objective's FIFO status: no worse than the lattice.
     if legs_objective(p, points, wind, options) > legs_objective(p, voxels, wind, options):
         points = turns
+    points = points + np.asarray(origin, dtype=np.int64)
     metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model)
     waypoints = _waypoints(
         p, points, arrival, np.arange(len(points)), wind, a, options.flight_model, _energy_used_j(leg_j)

@@ -438,3 +438,38 @@ def battery_check(energy_wh: float, battery_wh: float, reserve_pct: float, hover
     margin = usable - energy_wh
     minutes = None if hover_w <= 0 else margin * 60.0 / hover_w
     return BatteryCheck(feasible=margin >= 0.0, usable_wh=usable, margin_wh=margin, margin_hover_min=minutes)
+
+
+def power_table(
+    seg_wind: np.ndarray,
+    unit_dirs: np.ndarray,
+    speeds_mps: np.ndarray,
+    airspeed: float,
+    model: int,
+    power: PowerCurve,
+) -> np.ndarray:
+    """Power (W) for every (direction, wind segment), ``(ndirs, nseg)``, beside the search's speed
+    table ``speeds_mps`` (:func:`core.flight.speed_table`, climb limits included): the power at
+    the airspeed flown, 0 where the step is infeasible.  With it, the energy objective's step cost
+    is ``step_energy_j(seg_start, speeds[m], powers[m], segment, t0, length[m], climb[m], mass)``.
+    """
+    kind, rotary, table_v, table_w = power.arrays()
+    out = np.zeros((len(unit_dirs), len(seg_wind)))
+    for m, (ux, uy, uz) in enumerate(unit_dirs):
+        for s, (wx, wy, wz) in enumerate(seg_wind):
+            v = speeds_mps[m, s]
+            if v > 0.0:
+                flown = flown_airspeed(wx, wy, wz, ux, uy, uz, v, airspeed, model)
+                out[m, s] = level_power_w(kind, rotary, table_v, table_w, flown)
+    return out
+
+
+def least_power_w(power: PowerCurve, airspeed_mps: float) -> float:
+    """The least level-flight power (W) at any airspeed from 0 to ``airspeed_mps`` (m/s): a UAV
+    that never flies faster than that never draws less, so ``least_power_w * zermelo_time`` plus
+    ``m g`` times the climb left bounds the energy to go from below (the energy objective's
+    heuristic).  Sampled every 1 cm/s and at the table's rows."""
+    grid = np.linspace(0.0, airspeed_mps, max(2, int(airspeed_mps * 100) + 1))
+    if power.table:
+        grid = np.concatenate([grid, [v for v, _ in power.table if v <= airspeed_mps]])
+    return min(power.power_w(float(v)) for v in grid)

@@ -188,3 +188,47 @@ def test_the_airspeed_chosen_is_the_best_of_the_single_plans(select):
     for row in chosen.airspeeds:
         value = row.metrics.energy_wh if select == "energy" else row.metrics.flight_time_s
         assert value == singles[row.airspeed_mps]
+
+
+@settings(max_examples=60, deadline=None)
+@given(first=st.tuples(*[st.floats(-4, 4)] * 3), later=winds, t0=st.floats(0, 30))
+def test_the_kernel_s_step_energy_from_the_tables_is_the_path_energy(first, later, t0):
+    from core.flight import speed_table
+    from core.neighborhoods import build_moves
+    from core.power import power_table, step_energy_j
+
+    samples = [(0.0, first)] + sorted({round(t, 3): w for t, w in later}.items())
+    seg_start, seg_wind = WindSeries.from_samples(samples).segments()
+    moves = build_moves("full26", (0, 0, 0), (5, 5, 5), 10.0, 10.0, 106.0, 340.0)
+    speeds = speed_table(seg_wind, moves.unit, 6.0, WIND_TRIANGLE, 2.5, 1.5)
+    powers = power_table(seg_wind, moves.unit, speeds, 6.0, WIND_TRIANGLE, ZENG.power)
+    kind, rotary, tv, tw = ZENG.power.arrays()
+    segment = segment_at(seg_start, t0)
+    for m in range(len(moves.delta)):
+        climb = float(moves.delta[m, 2] * 10.0)
+        got = step_energy_j(seg_start, speeds[m], powers[m], segment, t0, moves.length_m[m], climb, 2.0)
+        step = (moves.delta[m] * 10.0).astype(float)[None, :]
+        expected = path_energy_j(
+            seg_start,
+            seg_wind,
+            step,
+            np.array([t0, 0.0]),
+            6.0,
+            WIND_TRIANGLE,
+            2.5,
+            1.5,
+            kind,
+            rotary,
+            tv,
+            tw,
+            2.0,
+        )[0]
+        assert got == expected  # the same arithmetic, to the bit
+
+
+def test_least_power_bounds_the_curve_from_below():
+    from core.power import least_power_w
+
+    floor = least_power_w(ZENG.power, 12.0)
+    assert all(ZENG.power.power_w(v) >= floor for v in np.linspace(0, 12, 241))
+    assert floor == pytest.approx(min(ZENG.power.power_w(v) for v in np.linspace(0, 12, 12001)), rel=1e-6)

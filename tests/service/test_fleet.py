@@ -145,7 +145,9 @@ async def test_matrix_equals_single_plans(app, paper_terrain, fields):
     unreachable = {(u["source"], u["destination"]): u["code"] for u in m["unreachable"]}
     for i, a in enumerate(specs):
         for j, b in enumerate(specs):
-            status, single = await _single(app, paper_terrain, start=a, goal=b, wind=WIND, **fields)
+            status, single = await _single(
+                app, paper_terrain, start=a, goal=b, wind=WIND, path="waypoints", **fields
+            )
             if status == 200:
                 for key in ("flight_time_s", "distance_energy_j", "length_m"):
                     assert m[key][i][j] == single["metrics"][key], (i, j, key)

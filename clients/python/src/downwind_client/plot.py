@@ -168,6 +168,12 @@ def plot_plan(
     )
     ax_prof.legend(loc="upper left", fontsize="small")
     ax_prof.grid(alpha=0.3)
+    energy = [wp.get("energy_wh") for wp in plan.get("waypoints") or []]
+    if energy and all(e is not None for e in energy):  # the energy used along the track (an energy model)
+        ax_energy = ax_prof.twinx()
+        ax_energy.plot(s_wp, energy, "-", color="#27ae60", linewidth=1.5, label="energy used")
+        ax_energy.set_ylabel("energy used, Wh", color="#27ae60")
+        ax_energy.legend(loc="lower right", fontsize="small")
     fig.tight_layout()
     out = Path(out)
     fig.savefig(out, dpi=dpi, format="png")  # no bbox_inches="tight": keep the exact pixel size
