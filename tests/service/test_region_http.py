@@ -223,7 +223,9 @@ async def test_batch_and_matrix_on_the_region_equal_single_plans(region_app, reg
     singles = {}
     for a, src in enumerate(points):
         for b, dst in enumerate(points):
-            r = await app.client.post("/v1/plans", json={"start": src, "goal": dst, "wind": WIND})
+            r = await app.client.post(  # a matrix cell is the lattice path's (model.md "Straight legs")
+                "/v1/plans", json={"start": src, "goal": dst, "wind": WIND, "path": "waypoints"}
+            )
             singles[a, b] = r.json()["metrics"]["flight_time_s"] if r.status_code == 200 else None
     matrix = await app.client.post("/v1/matrix", json={"points": points, "wind": WIND})
     assert matrix.status_code == 200, matrix.text
@@ -233,7 +235,10 @@ async def test_batch_and_matrix_on_the_region_equal_single_plans(region_app, reg
         assert m["flight_time_s"][a][b] == t, (a, b)
     batch = await app.client.post(
         "/v1/plans/batch",
-        json={"defaults": {"wind": WIND}, "items": [{"id": "x", "start": points[0], "goal": points[1]}]},
+        json={
+            "defaults": {"wind": WIND, "path": "waypoints"},
+            "items": [{"id": "x", "start": points[0], "goal": points[1]}],
+        },
     )
     assert batch.status_code == 200, batch.text
     assert batch.json()["results"][0]["ok"], batch.json()
