@@ -13,12 +13,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core import Aircraft, NoPath, PlanOptions, VoxelParams, WindSeries, plan, voxelise
+from core import Aircraft, NoPath, PlanningError, PlanOptions, VoxelParams, WindSeries, plan, voxelise
 from core.legs import segment_clear, segment_voxels
 from core.nofly import nofly_mask
 from core.planner import legs_objective
 from core.scenarios import PAPER_VARIABLE_GOAL, PAPER_VARIABLE_START, hilly_heights, paper_terrain
 from tests.core.oracle import step_time
+from tests.core.test_corridor import regions
 
 
 def touched_by_brute_force(a, b) -> set[tuple[int, int, int]]:
@@ -227,3 +228,23 @@ def test_climb_limits_slow_a_climb_and_forbid_what_cannot_be_flown():
     slow = replace(limited, aircraft=Aircraft(airspeed_mps=3.0, max_climb_mps=2.5, max_descent_mps=1.5))
     with pytest.raises(NoPath):
         plan(terrain, (0, 0, 12), (0, 0, 2), down, replace(slow, neighborhood="full26"))
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=regions(), objective=st.sampled_from(["time", "distance"]))
+def test_a_region_plan_s_legs_are_free_in_the_region_and_never_worse(case, objective):
+    region, start, goal = case
+    wind = WindSeries.constant((2.0, -1.0, 0.0))
+    options = PlanOptions(objective=objective, neighborhood="full26")
+    try:
+        got, _ = region.plan(start, goal, wind, options)
+    except PlanningError:
+        return
+    whole = voxelise(region.heights, region.params)
+    assert np.array_equal(got.legs.points[0], start) and np.array_equal(got.legs.points[-1], goal)
+    assert_legs_free(whole, got)
+    lattice = legs_objective(whole.params, got.voxels, wind, options)
+    assert legs_objective(whole.params, got.legs.points, wind, options) <= lattice * (1 + 1e-12)
+    assert [w.index for w in got.legs.waypoints] == [tuple(p) for p in got.legs.points.tolist()]
