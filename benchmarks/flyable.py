@@ -1,6 +1,7 @@
 """Flyable plans: straight legs against the lattice path (model.md "Straight legs").
 
-On the paper terrain, the 400x400 benchmark terrain and a window of the real DEM,
+On the paper terrain, a 200x200 hilly terrain (a 2.4 km transit), the 400x400
+benchmark terrain and a window of the real DEM,
 each planned with the time objective in a turning wind with the spraying
 multirotor profile (mass, power curve, climb and descent limits), prints a
 markdown table: waypoints of the lattice path and of the legs, track length
@@ -32,7 +33,13 @@ import core
 from benchmarks._terrains import TERRAINS
 from core.planner import legs_objective, straight_legs
 from core.power import PROFILES
-from core.scenarios import PAPER_FIXED_GOAL, PAPER_FIXED_START, paper_terrain, read_dem_south_up
+from core.scenarios import (
+    PAPER_FIXED_GOAL,
+    PAPER_FIXED_START,
+    hilly_heights,
+    paper_terrain,
+    read_dem_south_up,
+)
 from core.wind import wind_vector_from
 
 DEM = Path(__file__).resolve().parent.parent / "data" / "whitebox_DEM.tif"
@@ -48,6 +55,10 @@ def cases() -> list[tuple[str, core.VoxelTerrain, tuple[int, int, int], tuple[in
             PAPER_FIXED_GOAL,
         )
     ]
+    # A 2.4 km transit across a 200 x 200 hilly terrain, at a level where hills stand in the way.
+    hilly = core.voxelise(hilly_heights(200, 200, 300.0, hills=20, seed=11), core.VoxelParams(z_max_m=390.0))
+    start, goal = _free_near(hilly, (3, 3, 15)), _free_near(hilly, (170, 170, 15))
+    out.append(("200x200x40 hilly, 2.4 km", hilly, start, goal))
     for name in ("400x400x60 open", "400x400x60 hills"):
         spec = TERRAINS[name]
         out.append((name, spec.build(), spec.start, spec.goal))
@@ -69,6 +80,14 @@ def cases() -> list[tuple[str, core.VoxelTerrain, tuple[int, int, int], tuple[in
         )
     )
     return out
+
+
+def _free_near(terrain: core.VoxelTerrain, index: tuple[int, int, int]) -> tuple[int, int, int]:
+    """The free voxel of ``index``'s level nearest to it."""
+    i, j, k = index
+    free = np.argwhere(terrain.free[:, :, k])
+    n = int(np.argmin(((free - (i, j)) ** 2).sum(axis=1)))
+    return int(free[n, 0]), int(free[n, 1]), k
 
 
 def turning_wind(seconds: float) -> core.WindSeries:

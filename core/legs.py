@@ -34,6 +34,9 @@ LEG_WEIGHTED = 0
 LEG_TIME = 1
 LEG_DISTANCE = 2
 
+#: Two costs within this relative distance count as equal (the kernel's rule, model.md "Ties").
+COST_TIE_RTOL = 1e-12
+
 
 @njit(cache=True)
 def _slab(a: int, d: int, c: int) -> tuple[int, int, int, int]:
@@ -425,7 +428,10 @@ def shorten(
                 continue
             c = cost[i] + step_cost
             t = arrival[i] + dt
-            if c < cost[j] or (c == cost[j] and t < arrival[j]):
+            # Costs within COST_TIE_RTOL are equal (sums of one path's steps in another order):
+            # the earlier arrival, and so the shorter leg, wins the tie.
+            tie = COST_TIE_RTOL * max(1.0, abs(cost[j])) if cost[j] != np.inf else 0.0
+            if c < cost[j] - tie or (abs(c - cost[j]) <= tie and t < arrival[j]):
                 cost[j] = c
                 arrival[j] = t
                 pred[j] = i

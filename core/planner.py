@@ -22,6 +22,7 @@ from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
 from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
 from core.legs import (
+    COST_TIE_RTOL,
     LEG_DISTANCE,
     LEG_TIME,
     LEG_WEIGHTED,
@@ -954,8 +955,9 @@ def straight_legs(
         LEG_PATIENCE,
     )
     points = turns[keep]
-    # The bound, whatever the floats and the objective's FIFO status: no worse than the lattice.
-    if legs_objective(p, points, wind, options) > legs_objective(p, voxels, wind, options):
+    # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
+    lattice = legs_objective(p, voxels, wind, options)
+    if legs_objective(p, points, wind, options) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
         points = turns
     points = points + np.asarray(origin, dtype=np.int64)
     metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model)
