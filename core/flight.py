@@ -93,6 +93,17 @@ def limited_speed(
 
 
 @njit(cache=True)
+def vertical_time_bound(dz_m: float, max_climb_mps: float, max_descent_mps: float) -> float:
+    """A lower bound in seconds on the time to change height by ``dz_m`` (m, up positive) under
+    the climb and descent limits (m/s, ``inf`` for none): no step of :func:`limited_speed` climbs
+    or sinks faster.  Consistent, so the time objective's heuristic may take the larger of it and
+    the Zermelo bound (model.md "Climb and descent limits")."""
+    if dz_m > 0.0:
+        return dz_m / max_climb_mps
+    return -dz_m / max_descent_mps
+
+
+@njit(cache=True)
 def wind_cost_term(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float) -> float:
     """Eq. 8: ``|cos(Omega) - 1|`` between the wind and the unit step direction ``u``;
     0 in calm air."""

@@ -248,3 +248,21 @@ def test_a_region_plan_s_legs_are_free_in_the_region_and_never_worse(case, objec
     lattice = legs_objective(whole.params, got.voxels, wind, options)
     assert legs_objective(whole.params, got.legs.points, wind, options) <= lattice * (1 + 1e-12)
     assert [w.index for w in got.legs.waypoints] == [tuple(p) for p in got.legs.points.tolist()]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    delta=st.tuples(st.integers(-2, 2), st.integers(-2, 2), st.integers(-3, 3)).filter(any),
+    wind=st.tuples(*[st.floats(-5, 5)] * 3),
+    airspeed=st.floats(3, 15),
+)
+def test_no_limited_step_beats_the_vertical_time_bound(delta, wind, airspeed):
+    from core.flight import WIND_TRIANGLE, limited_speed, vertical_time_bound
+
+    d = np.array(delta, dtype=float) * (10.0, 10.0, 10.0)
+    length = float(np.linalg.norm(d))
+    u = d / length
+    v = limited_speed(*wind, *u, airspeed, WIND_TRIANGLE, 2.5, 1.5)
+    if v > 0:
+        assert length / v >= vertical_time_bound(d[2], 2.5, 1.5) * (1 - 1e-12)
+        assert abs(v * u[2]) <= (2.5 if u[2] > 0 else 1.5) * (1 + 1e-12) or u[2] == 0
