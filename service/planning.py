@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 import logging
 import math
@@ -217,6 +218,17 @@ class PlanService:
             "objective": plan.get("objective"),
             "metrics": plan.get("metrics"),
         }
+        aircraft = plan.get("aircraft") or {}  # the speed change where the plan flies another airspeed
         return await asyncio.to_thread(
-            export_plan, fmt, plan["waypoints"], georef, heights, name=plan_id, properties=properties
+            functools.partial(
+                export_plan,
+                fmt,
+                plan["waypoints"],
+                georef,
+                heights,
+                name=plan_id,
+                properties=properties,
+                airspeed_mps=aircraft.get("airspeed_mps"),
+                default_airspeed_mps=aircraft.get("default_airspeed_mps"),
+            )
         )

@@ -274,6 +274,12 @@ def plot_plan(
     )
     ax_prof.legend(loc="upper left", fontsize="x-small", ncols=2)
     ax_prof.grid(alpha=0.3)
+    energy = [wp.get("energy_wh") for wp in wps]
+    if energy and all(e is not None for e in energy):  # the energy used along the track (an energy model)
+        ax_energy = ax_prof.twinx()
+        ax_energy.plot(s_wp, energy, "-", color="#27ae60", linewidth=1.5, label="energy used")
+        ax_energy.set_ylabel("energy used, Wh", color="#27ae60")
+        ax_energy.legend(loc="lower right", fontsize="small")
 
     # The wind met at each waypoint over time (a change between two waypoints shows at the later).
     t = np.array([w["t_s"] for w in wps], dtype=float)
