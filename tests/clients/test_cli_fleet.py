@@ -468,8 +468,13 @@ def test_live_matrix_csv_equals_single_plans(live, tmp_path: Path) -> None:
         if "X" in (row["source"], row["destination"]):
             assert row["length_m"] == "" and row["code"] in ("start_blocked", "goal_blocked"), row
             continue
-        single = c.plan(
-            tid, points[row["source"]], points[row["destination"]], wind="0:1,1,1;20:-1,1,0", objective="time"
+        single = c.plan(  # a matrix cell is the lattice path's figures (docs/fleet.md)
+            tid,
+            points[row["source"]],
+            points[row["destination"]],
+            wind="0:1,1,1;20:-1,1,0",
+            objective="time",
+            path="waypoints",
         )["metrics"]
         for key in ("flight_time_s", "distance_energy_j", "length_m"):
             assert float(row[key]) == pytest.approx(single[key], rel=1e-9, abs=1e-9), (row, key)
@@ -492,5 +497,7 @@ def test_live_matrix_csv_equals_single_plans(live, tmp_path: Path) -> None:
     assert len(body["flight_time_s"]) == 4 and len(body["flight_time_s"][0]) == 2
     by_pair = {(r["source"], r["destination"]): r for r in rows}
     assert body["flight_time_s"][0][0] == pytest.approx(float(by_pair[("A", "B")]["flight_time_s"]), rel=1e-9)
-    single = c.plan(tid, (0, 5, 6), (19, 19, 14), wind="0:1,1,1;20:-1,1,0", objective="time")
+    single = c.plan(
+        tid, (0, 5, 6), (19, 19, 14), wind="0:1,1,1;20:-1,1,0", objective="time", path="waypoints"
+    )
     assert body["flight_time_s"][0][1] == pytest.approx(single["metrics"]["flight_time_s"], rel=1e-9)

@@ -404,7 +404,7 @@ def test_live_matrix_cells_equal_single_plans(live) -> None:
             if 3 in (s, d):
                 assert m["flight_time_s"][s][d] is None
                 continue
-            single = c.plan(tid, src, dst, **fields)["metrics"]
+            single = c.plan(tid, src, dst, path="waypoints", **fields)["metrics"]  # the lattice's figures
             for key in ("flight_time_s", "distance_energy_j", "length_m"):
                 assert m[key][s][d] == pytest.approx(single[key], rel=1e-9, abs=1e-9), (s, d, key)
     codes = {(u["source"], u["destination"]): u["code"] for u in m["unreachable"]}
