@@ -172,7 +172,8 @@ def classic_request(plan: dict[str, Any], max_wind_samples: int) -> dict[str, An
         "wind_cost": "paper",
         # A shared column makes forward17 search full26 by itself (model.md "Search").
         "neighborhood": "forward17" if neighborhood == "full26" else neighborhood,
-        "path": plan["path"],
+        # The classic comparison is the classic A*'s lattice path, not shortened into legs.
+        "path": "voxels" if plan["path"] == "voxels" else "waypoints",
     }
 
 

@@ -226,6 +226,7 @@ def test_curl_scripts(service_url: str) -> None:
                         "goal": b,
                         "wind": matrix_body["wind"],
                         "objective": "time",
+                        "path": "waypoints",  # a matrix cell is the lattice path's (docs/fleet.md)
                     },
                 ).json()
                 assert m["flight_time_s"][i][j] == single["metrics"]["flight_time_s"], (i, j)

@@ -108,6 +108,17 @@ def test_plan_body_fields_exist(service_openapi: dict) -> None:
         r1_j_per_m=1,
         r2_j_per_m=2,
         power_w=3,
+        aircraft={
+            "profile": "zeng2019_quad",
+            "airspeed_select": "time",
+            "mass_kg": 4.0,
+            "rotor": {"blade_profile_power_w": 80.0},
+            "power_curve": [[5, 300], [10, 350]],
+            "max_climb_mps": 2.5,
+            "max_descent_mps": 1.5,
+            "battery_wh": 100.0,
+            "reserve_pct": 20.0,
+        },
         compare_classic=True,
         path="voxels",
     )

@@ -138,13 +138,16 @@ def plan_fields(
     r1_j_per_m: float | None = None,
     r2_j_per_m: float | None = None,
     power_w: float | None = None,
+    aircraft: Mapping[str, Any] | None = None,
     compare_classic: bool | None = None,
     path: str | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The plan fields of a ``POST /v1/plans`` body (all but ``terrain_id``, ``start`` and
     ``goal``), from :meth:`Client.plan`'s keyword arguments.  ``None`` ones are omitted, so
-    the service's defaults (the paper's) apply.  ``lambdas`` is (λ1, λ2)."""
+    the service's defaults (the paper's) apply.  ``lambdas`` is (λ1, λ2).  ``aircraft`` adds
+    aircraft fields as the API names them (``profile``, ``mass_kg``, ``battery_wh``,
+    ``reserve_pct``, ``max_climb_mps``, ...; docs/api.md), beside the ones given as arguments."""
     body: dict[str, Any] = {}
     w = wind_body(wind, interpolation)
     if w is not None:
@@ -163,7 +166,7 @@ def plan_fields(
     ):
         if value is not None:
             body[name] = value
-    aircraft = {
+    plane = {
         k: v
         for k, v in (
             ("airspeed_mps", airspeed_mps),
@@ -173,8 +176,12 @@ def plan_fields(
         )
         if v is not None
     }
-    if aircraft:
-        body["aircraft"] = aircraft
+    twice = sorted(set(plane) & set(aircraft or {}))
+    if twice:
+        raise ValueError(f"{', '.join(twice)} given twice (as an argument and in aircraft)")
+    plane.update(aircraft or {})
+    if plane:
+        body["aircraft"] = plane
     if extra:
         body.update(extra)
     return body
@@ -195,6 +202,7 @@ PLAN_KWARGS = frozenset(
         "r1_j_per_m",
         "r2_j_per_m",
         "power_w",
+        "aircraft",
         "compare_classic",
         "path",
         "extra",
@@ -233,6 +241,7 @@ def plan_body(
     r1_j_per_m: float | None = None,
     r2_j_per_m: float | None = None,
     power_w: float | None = None,
+    aircraft: Mapping[str, Any] | None = None,
     compare_classic: bool | None = None,
     path: str | None = None,
     extra: Mapping[str, Any] | None = None,
@@ -256,6 +265,7 @@ def plan_body(
             r1_j_per_m=r1_j_per_m,
             r2_j_per_m=r2_j_per_m,
             power_w=power_w,
+            aircraft=aircraft,
             compare_classic=compare_classic,
             path=path,
             extra=extra,

@@ -572,6 +572,7 @@ class Client(_BaseClient):
         r1_j_per_m: float | None = None,
         r2_j_per_m: float | None = None,
         power_w: float | None = None,
+        aircraft: Mapping[str, Any] | None = None,
         compare_classic: bool | None = None,
         path: str | None = None,
         extra: Mapping[str, Any] | None = None,
@@ -584,7 +585,8 @@ class Client(_BaseClient):
         list of ``(t_s, (wx, wy, wz))`` (seconds, m/s), a wind object, or the
         CLI string ``"0:1,1,1;20:-1,1,0"``; ``interpolation`` ``step`` or
         ``linear``.  ``lambdas`` = (λ1, λ2), summing to 1.  ``airspeed_mps``
-        in m/s, ``r1_j_per_m``/``r2_j_per_m`` in J/m, ``power_w`` in W.
+        in m/s, ``r1_j_per_m``/``r2_j_per_m`` in J/m, ``power_w`` in W; ``aircraft`` the other
+        aircraft fields as the API names them (``profile``, ``battery_wh``, ...).
         Options left ``None`` take the service's (the paper's) defaults;
         ``extra`` adds fields this client has no argument for.
         """
@@ -604,6 +606,7 @@ class Client(_BaseClient):
             r1_j_per_m=r1_j_per_m,
             r2_j_per_m=r2_j_per_m,
             power_w=power_w,
+            aircraft=aircraft,
             compare_classic=compare_classic,
             path=path,
             extra=extra,
@@ -924,6 +927,7 @@ class AsyncClient(_BaseClient):
         r1_j_per_m: float | None = None,
         r2_j_per_m: float | None = None,
         power_w: float | None = None,
+        aircraft: Mapping[str, Any] | None = None,
         compare_classic: bool | None = None,
         path: str | None = None,
         extra: Mapping[str, Any] | None = None,
@@ -945,6 +949,7 @@ class AsyncClient(_BaseClient):
             r1_j_per_m=r1_j_per_m,
             r2_j_per_m=r2_j_per_m,
             power_w=power_w,
+            aircraft=aircraft,
             compare_classic=compare_classic,
             path=path,
             extra=extra,

@@ -7,7 +7,7 @@ contract tests compare these keys with the service's ``/openapi.json``.
 
 from __future__ import annotations
 
-from typing import Literal, TypedDict
+from typing import Any, Literal, TypedDict
 
 Vector3 = tuple[float, float, float]
 Index3 = tuple[int, int, int]
@@ -172,6 +172,11 @@ class Plan(TypedDict, total=False):
     waypoints: list[Waypoint]
     search: SearchInfo
     classic: Classic | None
+    legs: list[dict[str, Any]]
+    lattice: dict[str, Any]
+    battery: dict[str, Any] | None
+    airspeeds: list[dict[str, Any]] | None
+    aircraft: dict[str, Any]
 
 
 class TelemetrySample(TypedDict):

@@ -94,6 +94,7 @@ def classic_request(plan: dict[str, Any]) -> dict[str, Any]:
         "objective": "weighted",
         "weights": {"lambda1": 1.0, "lambda2": 0.0},
         "neighborhood": "forward17" if neighborhood == "full26" else neighborhood,
+        "path": "waypoints",  # the classic A*'s lattice path, as the comparison measured it
     }
 
 
