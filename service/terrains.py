@@ -31,6 +31,7 @@ from service.keys import terrain_key, tombstone_key
 from service.lru import LRU
 from service.metrics import Metrics
 from service.schemas import TerrainCreate, TerrainUploadForm
+from service.segments import SegmentOwner
 from service.settings import Settings
 from service.store import Store, StoredTerrain, StoreUnavailable
 
@@ -144,13 +145,16 @@ class TerrainService:
         self._local: LRU[str, LocalTerrain] = LRU(settings.local_terrains, on_evict=self._evicted)
         self._inflight: dict[str, asyncio.Future] = {}
         self._unstored: set[str] = set()  # held here, not yet in the store (it was down)
+        # Segments are named for this owner, so that a restart after a crash finds what it left.
+        self._segments = SegmentOwner()
+        self._segments.sweep()
 
     # -------------------------------------------------------------------------------- local copies
 
     def _share(self, stored: StoredTerrain) -> LocalTerrain:
         heights = np.ascontiguousarray(stored.heights_m, dtype=np.float64)
         free = np.ascontiguousarray(stored.free, dtype=np.uint8)
-        shm = shared_memory.SharedMemory(create=True, size=heights.nbytes + free.nbytes)
+        shm = self._segments.create(heights.nbytes + free.nbytes)
         # Slice assignment copies without leaving a numpy view on the buffer, so close() never fails.
         buf = shm_buffer(shm)
         buf[: heights.nbytes] = heights.tobytes()
@@ -479,5 +483,6 @@ class TerrainService:
             raise self._not_found(terrain_id)
 
     def close(self) -> None:
-        """Release every shared-memory segment."""
+        """Release every shared-memory segment, then the name they were made under."""
         self._local.clear()  # each one evicted, so released
+        self._segments.close()

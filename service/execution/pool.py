@@ -1,9 +1,15 @@
 """The planner's process pool: A* never runs on the event loop.
 
+The pool is ``size`` planner processes, each in a one-process executor of its
+own, and the dispatch is ours: a task is sent only to an idle process, and
+waits in the pool's queue (in the API, not in any executor) until one is idle.
+So a process that dies (OOM killer, SIGKILL) was running exactly one task: that
+task gets :class:`WorkerDied`, the others finish, and only that process is
+replaced.  One shared ``ProcessPoolExecutor`` would instead fail every task in
+flight with ``BrokenProcessPool`` and respawn all of its workers.
+
 A bounded number of plans may be in flight (workers + queue_size); past that
-the caller gets :class:`Overloaded` at once instead of piling up work.  A
-worker that dies (OOM killer, SIGKILL) breaks the executor: the plans in
-flight get :class:`WorkerDied`, and the pool is rebuilt for the next request.
+the caller gets :class:`Overloaded` at once instead of piling up work.
 """
 
 from __future__ import annotations
@@ -12,8 +18,9 @@ import asyncio
 import logging
 import multiprocessing
 import time
+from collections import deque
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import overload
@@ -28,9 +35,9 @@ from service.region import RegionConfig
 log = logging.getLogger("service.execution.pool")
 
 
-def _log_warm_failure(task: asyncio.Task) -> None:
-    if not task.cancelled() and task.exception() is not None:
-        log.error("warming the rebuilt pool failed: %s", task.exception())
+def _log_warm_failure(ready: Future) -> None:
+    if not ready.cancelled() and ready.exception() is not None:
+        log.error("warming a replacement planner process failed: %s", ready.exception())
 
 
 #: What a first compile of every kernel specialisation took on this project's 2-core machines (s).
@@ -55,11 +62,32 @@ class Overloaded(Exception):
 
 
 class WorkerDied(Exception):
-    """The worker running this task died; the pool has been rebuilt."""
+    """The worker running this task died; it has been replaced."""
+
+
+class _Slot:
+    """One planner process in an executor of its own; ``busy`` while a task of the pool holds it."""
+
+    def __init__(self, executor: ProcessPoolExecutor) -> None:
+        self.executor = executor
+        # The first submit spawns the process, which runs process.init before this probe.
+        self.ready: Future[int] = executor.submit(process.ping)
+        self.busy = False
+
+    def dead(self) -> bool:
+        """Whether the process has died (the executor is broken, or its process has exited)."""
+        if getattr(self.executor, "_broken", False):
+            return True
+        procs = getattr(self.executor, "_processes", None) or {}
+        return any(not p.is_alive() for p in procs.values())
+
+    def pid(self) -> int | None:
+        procs = getattr(self.executor, "_processes", None) or {}
+        return next((p.pid for p in procs.values() if p.pid), None)
 
 
 class PlannerPool:
-    """A process pool of ``size`` workers with a bounded queue of ``queue_size`` tasks."""
+    """``size`` planner processes with a bounded queue of ``queue_size`` tasks."""
 
     def __init__(
         self,
@@ -76,11 +104,11 @@ class PlannerPool:
         self.on_depth = on_depth
         # spawn, not fork: the parent runs an event loop and threads, which fork would copy mid-flight.
         self._context = multiprocessing.get_context("spawn")
-        self._executor: ProcessPoolExecutor | None = None
-        self._generation = 0
+        self._slots: list[_Slot] = []
+        # Tasks waiting for an idle process, first come first served; each gets the slot it is handed.
+        self._waiters: deque[asyncio.Future[_Slot]] = deque()
         self._pending = 0
         self._closed = False
-        self._rewarm: asyncio.Task | None = None
         self._warming: asyncio.Task | None = None
 
     @property
@@ -88,13 +116,16 @@ class PlannerPool:
         """Tasks submitted and not yet finished (running plus queued)."""
         return self._pending
 
-    def _new_executor(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            max_workers=self.size,
+    def _new_slot(self) -> _Slot:
+        # Spawned from the event loop's thread, which lives as long as the service: the kernel's
+        # parent-death signal (process.init) follows the thread that spawned a process, not its process.
+        executor = ProcessPoolExecutor(
+            max_workers=1,
             mp_context=self._context,
             initializer=process.init,
             initargs=(self._terrain_bytes, self.region),
         )
+        return _Slot(executor)
 
     async def start(self) -> None:
         """Start the workers and wait until each has loaded the kernel (:meth:`launch`, then wait)."""
@@ -114,14 +145,14 @@ class PlannerPool:
                 "code is cached beside the sources; later starts load it in about a second)",
                 COMPILE_ESTIMATE_S,
             )
-        self._executor = self._new_executor()
+        self._slots = [self._new_slot() for _ in range(self.size)]
 
-        async def warm(executor: ProcessPoolExecutor) -> None:
-            await self._warm(executor)
+        async def warm(slots: list[_Slot]) -> None:
+            await asyncio.gather(*(asyncio.wrap_future(slot.ready) for slot in slots))
             elapsed_s = time.perf_counter() - began
             log.info("planner kernel ready in %d workers after %.1f s", self.size, elapsed_s)
 
-        self._warming = asyncio.get_running_loop().create_task(warm(self._executor))
+        self._warming = asyncio.get_running_loop().create_task(warm(list(self._slots)))
         return self._warming
 
     @property
@@ -129,36 +160,108 @@ class PlannerPool:
         """Whether the workers are still loading (or compiling) the kernel after :meth:`launch`."""
         return self._warming is not None and not self._warming.done()
 
-    async def _warm(self, executor: ProcessPoolExecutor) -> None:
-        loop = asyncio.get_running_loop()
-        # With spawn, the first submit launches every worker, and each runs init() before any task.
-        await asyncio.gather(*(loop.run_in_executor(executor, process.ping) for _ in range(self.size)))
+    def _replace(self, slot: _Slot) -> None:
+        """Put a new process in the slot of one that died; the others go on as they are."""
+        old = slot.executor
+        log.error("a planner worker died; replacing it (the other %d go on)", self.size - 1)
+        replacement = self._new_slot()
+        slot.executor, slot.ready = replacement.executor, replacement.ready
+        slot.ready.add_done_callback(_log_warm_failure)
+        old.shutdown(wait=False, cancel_futures=True)
 
-    def _rebuild(self, generation: int) -> None:
-        if generation != self._generation or self._closed:
-            return  # someone else already rebuilt it
-        log.error("a planner worker died; rebuilding the pool of %d", self.size)
-        old = self._executor
-        self._generation += 1
-        self._executor = self._new_executor()
-        if old is not None:
-            old.shutdown(wait=False, cancel_futures=True)
-        # Start the new workers now, so that the next request does not also wait for the spawn.
-        self._rewarm = asyncio.get_running_loop().create_task(self._warm(self._executor))
-        self._rewarm.add_done_callback(_log_warm_failure)
+    def _replace_dead_idle(self) -> None:
+        """Replace each idle process found dead: it died between tasks, so no task is lost with it."""
+        if self._closed:
+            return
+        for slot in self._slots:
+            if not slot.busy and slot.dead():
+                self._replace(slot)
 
     def alive(self) -> bool:
-        """Whether the pool can take work (started, not closed, no dead worker)."""
-        ex = self._executor
-        if ex is None or self._closed or getattr(ex, "_broken", False):
+        """Whether the pool can take work: started, not closed, each process alive or being replaced.
+
+        A process found dead while idle is replaced here (it loses no task), so that a pool whose
+        readiness is polled heals without waiting for a request."""
+        if self._closed or not self._slots:
             return False
-        procs = getattr(ex, "_processes", None) or {}
-        return all(p.is_alive() for p in procs.values())
+        self._replace_dead_idle()
+        return not any(slot.dead() for slot in self._slots)
 
     def worker_pids(self) -> list[int]:
         """Process ids of the current workers (for tests and diagnostics)."""
-        ex = self._executor
-        return [p.pid for p in (getattr(ex, "_processes", None) or {}).values() if p.pid] if ex else []
+        return [pid for pid in (slot.pid() for slot in self._slots) if pid]
+
+    async def _acquire(self) -> _Slot:
+        """An idle slot, marked busy; waits in turn when every process is busy."""
+        if not any(not waiter.done() for waiter in self._waiters):  # nobody is before this task
+            for slot in self._slots:
+                if not slot.busy:
+                    slot.busy = True
+                    return slot
+        waiter: asyncio.Future[_Slot] = asyncio.get_running_loop().create_future()
+        self._waiters.append(waiter)
+        try:
+            return await waiter
+        except asyncio.CancelledError:
+            if waiter.done() and not waiter.cancelled():
+                self._release(waiter.result())  # handed a slot just as it was cancelled: pass it on
+            raise
+        finally:
+            if waiter in self._waiters:
+                self._waiters.remove(waiter)
+
+    def _release(self, slot: _Slot) -> None:
+        """Hand the slot to the first task waiting, or mark it idle."""
+        while self._waiters:
+            waiter = self._waiters.popleft()
+            if not waiter.done():
+                waiter.set_result(slot)
+                return
+        slot.busy = False
+
+    def _release_when_done(self, slot: _Slot, future: Future) -> None:
+        """Release the slot once its process has finished the task of a caller that stopped waiting, so
+        that no second task is queued behind it in that process."""
+        loop = asyncio.get_running_loop()
+
+        def done(_: Future) -> None:
+            try:
+                loop.call_soon_threadsafe(self._release, slot)
+            except RuntimeError:  # that event loop is closed, and with it every task waiting on it
+                slot.busy = False
+
+        future.add_done_callback(done)
+
+    async def _run_on(
+        self, slot: _Slot, ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
+    ) -> PlanOutcome | UnitOutcome:
+        """Run the task in the slot's process, then release the slot."""
+        released_later = False
+        try:
+            if slot.dead():  # died while idle: no task was lost with it, and this one goes to its successor
+                self._replace(slot)
+            try:
+                future = slot.executor.submit(_run_in_process, ref, task)
+            except (BrokenProcessPool, RuntimeError):
+                # Died between the look above and the submit: still before this task was sent.
+                self._replace(slot)
+                try:
+                    future = slot.executor.submit(_run_in_process, ref, task)
+                except (BrokenProcessPool, RuntimeError):
+                    raise WorkerDied("the planner process could not be restarted") from None
+            try:
+                return await asyncio.wrap_future(future)
+            except BrokenProcessPool:
+                self._replace(slot)
+                raise WorkerDied("the planner worker died during this request") from None
+            except asyncio.CancelledError:
+                if not future.done():  # the process goes on with it: the slot is not idle yet
+                    self._release_when_done(slot, future)
+                    released_later = True
+                raise
+        finally:
+            if not released_later:
+                self._release(slot)
 
     @overload
     async def run(self, ref: TerrainRef | None, task: PlanTask) -> PlanOutcome: ...
@@ -173,36 +276,23 @@ class PlannerPool:
         Raises :class:`Overloaded` when ``size + queue_size`` tasks are already
         pending, :class:`WorkerDied` when the worker died under this task.
         """
-        if self._closed or self._executor is None:
+        if self._closed or not self._slots:
             raise WorkerDied("the planner pool is not running")
         if self._pending >= self.size + self.queue_size:
             raise Overloaded(f"{self._pending} plans pending (workers {self.size}, queue {self.queue_size})")
         self._pending += 1
         self.on_depth(self._pending)
         try:
-            for attempt in range(2):
-                executor, generation = self._executor, self._generation
-                try:
-                    future = executor.submit(_run_in_process, ref, task)
-                except (BrokenProcessPool, RuntimeError):
-                    # Broken before this task was sent (an idle worker died): rebuild and resend once.
-                    if attempt == 1:
-                        raise WorkerDied("the planner pool could not be restarted") from None
-                    self._rebuild(generation)
-                    continue
-                try:
-                    return await asyncio.wrap_future(future)
-                except BrokenProcessPool:
-                    self._rebuild(generation)
-                    raise WorkerDied("the planner worker died during this request") from None
-            raise AssertionError("unreachable")
+            self._replace_dead_idle()
+            return await self._run_on(await self._acquire(), ref, task)
         finally:
             self._pending -= 1
             self.on_depth(self._pending)
 
     async def close(self) -> None:
-        """Let running tasks finish, then stop the workers (no orphans)."""
+        """Let running and queued tasks finish, then stop the workers (no orphans)."""
         self._closed = True
-        executor, self._executor = self._executor, None
-        if executor is not None:
-            await asyncio.to_thread(executor.shutdown, wait=True)
+        while self._pending:  # the tasks already taken run; new ones are refused
+            await asyncio.sleep(0.02)
+        slots, self._slots = self._slots, []
+        await asyncio.gather(*(asyncio.to_thread(slot.executor.shutdown, wait=True) for slot in slots))

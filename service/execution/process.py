@@ -9,8 +9,12 @@ service has one, is opened once per process.
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import multiprocessing
 import os
+import signal
+import sys
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 from typing import Any, overload
@@ -74,13 +78,40 @@ _attached: LRU[tuple[str, str], _Attached] = LRU(0, on_evict=_detach)
 _region: RegionRuntime | None = None
 
 
+#: prctl(2) option: the signal the kernel sends this process when its parent dies (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """Have the kernel SIGKILL this process when the API process that spawned it dies, by SIGKILL too.
+
+    On Linux only (prctl ``PR_SET_PDEATHSIG``); elsewhere a planner process
+    outlives a killed API until its next read of the task queue fails.  The
+    kernel delivers the signal even while the search runs in compiled code
+    holding the GIL, which a watcher thread in this process could not.  The
+    signal follows the death of the parent's spawning thread, so the pool
+    spawns from the event loop's thread (:mod:`service.execution.pool`).
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+        errno = ctypes.get_errno()
+        raise OSError(errno, f"prctl(PR_SET_PDEATHSIG) failed: {os.strerror(errno)}")
+    parent = multiprocessing.parent_process()
+    if parent is not None and os.getppid() != parent.pid:
+        os._exit(1)  # the parent died before the signal was armed: nobody is left to serve
+
+
 def init(terrain_bytes: int, region: RegionConfig | None = None) -> None:
-    """Process initializer: the memory for attached terrains (bytes), the region, and the compiled kernel.
+    """Process initializer: die with the API, the memory for attached terrains (bytes), the region,
+    and the compiled kernel.
 
     The first search in a process JIT-loads numba's cache (0.5-5 s); doing it
     here keeps that off the first request.
     """
     global _attached, _region
+    die_with_parent()
     _attached = LRU(terrain_bytes, getsizeof=lambda a: a.nbytes, on_evict=_detach)
     _region = None if region is None else RegionRuntime(region)
     warm()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -103,12 +104,76 @@ async def test_worker_sigkilled_during_plan(make_app, own_pool, paper_heights):
     assert "downwind_pool_restarts_total 1.0" in (await app.client.get("/metrics")).text
 
 
+@pytest.fixture
+def two_pool():
+    """A two-worker pool of this test's own, with room for two plans to wait."""
+    pool = PlannerPool(size=2, queue_size=2)
+    asyncio.run(pool.start())
+    yield pool
+    asyncio.run(pool.close())
+
+
+@pytest.mark.slow
+async def test_a_worker_death_fails_only_its_own_plan(make_app, two_pool, paper_heights):
+    app = await make_app("memory", pool=two_pool)
+    slow = (await app.client.post("/v1/terrains", json=SLOW_TERRAIN)).json()["terrain_id"]
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    before = set(two_pool.worker_pids())
+    plans = [
+        asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": slow, **SLOW_PLAN}))
+        for _ in range(4)
+    ]
+    await wait_until(lambda: two_pool.pending == 4)  # two running, two waiting for a process
+    await asyncio.sleep(0.1)
+    victim = two_pool.worker_pids()[0]
+    os.kill(victim, signal.SIGKILL)
+    answers = await asyncio.gather(*plans)
+    failed = [r for r in answers if r.status_code != 200]
+    assert len(failed) == 1, [r.text for r in answers]
+    assert failed[0].status_code == 503 and failed[0].json()["code"] == "unavailable"
+    assert "retry-after" in failed[0].headers
+    ok = [r.json() for r in answers if r.status_code == 200]
+    assert all(body["metrics"] == ok[0]["metrics"] for body in ok)  # the same plan, on either process
+    # Whole again: the dead process alone was replaced, and both processes take plans.
+    after = set(two_pool.worker_pids())
+    assert len(after) == 2 and victim not in after and len(after & before) == 1
+    assert two_pool.alive()
+    again = await asyncio.gather(
+        *(app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}) for _ in range(2))
+    )
+    assert [r.status_code for r in again] == [200, 200]
+    assert (await app.client.get("/readyz")).status_code == 200
+    assert "downwind_pool_restarts_total 1.0" in (await app.client.get("/metrics")).text
+
+
+async def test_a_cancelled_plan_keeps_its_process_until_it_ends(make_app, own_pool, paper_heights):
+    """A caller that stops waiting does not make its process idle: a task queued behind it in that
+    process would die with it."""
+    app = await make_app("memory", pool=own_pool)
+    slow = (await app.client.post("/v1/terrains", json=SLOW_TERRAIN)).json()["terrain_id"]
+    tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+    abandoned = asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": slow, **SLOW_PLAN}))
+    await wait_until(lambda: own_pool.pending == 1)
+    await asyncio.sleep(0.02)  # in its process, which searches for 0.5 s or more
+    abandoned.cancel()
+    await asyncio.gather(abandoned, return_exceptions=True)
+    waiting = asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}))
+    await wait_until(lambda: own_pool.pending == 1)
+    (pid,) = own_pool.worker_pids()
+    os.kill(pid, signal.SIGKILL)  # still searching for the abandoned plan
+    r = await waiting
+    assert r.status_code == 200, r.text
+    assert own_pool.worker_pids() != [pid]
+
+
 async def test_idle_worker_killed_is_replaced_silently(make_app, own_pool, paper_heights):
     app = await make_app("memory", pool=own_pool)
     tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
     (pid,) = own_pool.worker_pids()
     os.kill(pid, signal.SIGKILL)
     await asyncio.sleep(0.3)  # the executor notices the death on its own
+    assert own_pool.alive()  # a look at it replaces the dead process, which held no task
+    assert own_pool.worker_pids() and own_pool.worker_pids() != [pid]
     r = await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED})
     assert r.status_code == 200, r.text
 
@@ -279,6 +344,64 @@ def test_sigterm_finishes_in_flight_plan_and_leaves_no_orphans(services):
         time.sleep(0.1)
     assert not [pid for pid in kids if alive(pid)], "worker processes outlived the service"
     assert "downwind stopped" in s.log.read_text()
+
+
+def segments_of(pid: int) -> set[str]:
+    """The shared-memory segments a service process named for itself (service/segments.py)."""
+    return {name for name in os.listdir("/dev/shm") if re.match(rf"dw{pid}_[0-9a-f]{{6}}_", name)}
+
+
+def semaphores_of(pids: set[int]) -> set[str]:
+    """The named semaphores (multiprocessing's) that these processes have mapped."""
+    names = set()
+    for pid in pids:
+        try:
+            maps = Path(f"/proc/{pid}/maps").read_text()
+        except OSError:
+            continue
+        names.update(re.findall(r"/dev/shm/(sem\.\S+)", maps))
+    return names
+
+
+def wait_for(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+@pytest.mark.slow
+def test_sigkilled_api_leaves_no_process_and_a_restart_no_segment(services, paper_heights):
+    with httpx.Client(timeout=60) as c:
+        s = services(DOWNWIND_WORKERS="2")
+        tid = c.post(s.url + "/v1/terrains", json={"heights_m": paper_heights}).json()["terrain_id"]
+        assert c.post(s.url + "/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}).status_code == 200
+        started, segments = descendants(s.proc.pid), segments_of(s.proc.pid)
+        assert len(started) >= 2 and segments, "two planner processes, and the terrain in a segment"
+        s.proc.kill()  # the API alone: its children are left to fend for themselves
+        s.proc.wait(timeout=10)
+        assert wait_for(lambda: not any(alive(pid) for pid in started), 5), [
+            pid for pid in started if alive(pid)
+        ]
+        restarted = services()
+        assert not segments & set(os.listdir("/dev/shm"))
+
+        # Killed with everything it started (a container's or a unit's SIGKILL), nothing is left to
+        # unlink its segments but the next start.
+        tid = c.post(restarted.url + "/v1/terrains", json={"heights_m": paper_heights}).json()["terrain_id"]
+        assert c.get(restarted.url + f"/v1/terrains/{tid}").status_code == 200
+        segments = segments_of(restarted.proc.pid)
+        semaphores = semaphores_of({restarted.proc.pid, *descendants(restarted.proc.pid)})
+        restarted.kill()
+        try:
+            assert segments and segments <= set(os.listdir("/dev/shm"))
+            services()
+            assert not segments & set(os.listdir("/dev/shm"))
+        finally:
+            for name in semaphores:  # multiprocessing's, which nothing can attribute after the kill
+                Path("/dev/shm", name).unlink(missing_ok=True)
 
 
 async def test_less_said_to_strangers(make_app, redis_process):
