@@ -11,7 +11,10 @@ behaviour, this counts it.
    one process SIGKILLed mid-plan.  Counts the plans that fail.
 2. API death: a terrain uploaded and planned on, then the API process (not its children)
    SIGKILLed.  Counts, after 5 s, the processes it had started that are still alive, and the
-   segments of its own left in /dev/shm; then starts a new service and counts those segments again.
+   segments and named semaphores of its own left in /dev/shm (those its processes mapped); then
+   starts a new service and counts those segments again.
+3. The same with the API's whole group SIGKILLed (multiprocessing's resource tracker too, as a
+   container's or a systemd unit's kill does).
 """
 
 from __future__ import annotations
@@ -170,15 +173,19 @@ def worker_death_round() -> tuple[int, int]:
         s.stop()
 
 
-def api_death_round() -> tuple[int, int, int, int]:
-    """(processes alive 5 s after the API's SIGKILL, of those it started; its segments left in /dev/shm
-    then; the same segments after a new service started; named semaphores it left)."""
+def api_death_round(whole_group: bool) -> tuple[int, int, int, int]:
+    """SIGKILL of the API process alone, or of it and everything it started (``whole_group``: a
+    container's or a unit's kill).  Returns the processes it started still alive 5 s later, its
+    segments left in /dev/shm then, those still there once a new service has started, and the named
+    semaphores it left."""
     s = Service(workers=2)
     with httpx.Client(timeout=60) as c:
         tid = c.post(s.url + "/v1/terrains", json=SLOW_TERRAIN).json()["terrain_id"]
         c.post(s.url + "/v1/plans", json={"terrain_id": tid, **SLOW_PLAN})
     started = descendants(s.proc.pid)
     created = mapped_shm({s.proc.pid, *started})
+    for pid in started if whole_group else ():
+        os.kill(pid, signal.SIGKILL)
     s.proc.kill()
     s.proc.wait()
     time.sleep(5)
@@ -206,12 +213,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
-    print("| round | plans failed of 4 | ok | orphans at 5 s | segments left | after restart | sem. left |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("Per round: a worker's death (plans failed, ok of 4); the API's SIGKILL, alone and with its group")
+    print("(processes alive at 5 s, segments left, segments left after a restart, semaphores left).\n")
+    print("| round | failed | ok | API: alive | segments | restarted | sem. | group: segments | restarted |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in range(args.rounds):
         failed, ok = worker_death_round()
-        orphans, segments, after_restart, semaphores = api_death_round()
-        row = [n + 1, failed, ok, orphans, segments, after_restart, semaphores]
+        orphans, segments, after_restart, semaphores = api_death_round(whole_group=False)
+        _, group_segments, group_after_restart, _ = api_death_round(whole_group=True)
+        row = [
+            n + 1,
+            failed,
+            ok,
+            orphans,
+            segments,
+            after_restart,
+            semaphores,
+            group_segments,
+            group_after_restart,
+        ]
         print("| " + " | ".join(map(str, row)) + " |", flush=True)
 
 

@@ -68,11 +68,16 @@ class WorkerDied(Exception):
 class _Slot:
     """One planner process in an executor of its own; ``busy`` while a task of the pool holds it."""
 
-    def __init__(self, executor: ProcessPoolExecutor) -> None:
-        self.executor = executor
-        # The first submit spawns the process, which runs process.init before this probe.
-        self.ready: Future[int] = executor.submit(process.ping)
+    def __init__(self, new_executor: Callable[[], ProcessPoolExecutor]) -> None:
+        self._new_executor = new_executor
         self.busy = False
+        self.start()
+
+    def start(self) -> None:
+        """Put a new process in the slot; :attr:`ready` is done once it has loaded the kernel."""
+        self.executor = self._new_executor()
+        # The first submit spawns the process, which runs process.init before this probe.
+        self.ready: Future[int] = self.executor.submit(process.ping)
 
     def dead(self) -> bool:
         """Whether the process has died (the executor is broken, or its process has exited)."""
@@ -116,16 +121,15 @@ class PlannerPool:
         """Tasks submitted and not yet finished (running plus queued)."""
         return self._pending
 
-    def _new_slot(self) -> _Slot:
-        # Spawned from the event loop's thread, which lives as long as the service: the kernel's
-        # parent-death signal (process.init) follows the thread that spawned a process, not its process.
-        executor = ProcessPoolExecutor(
+    def _new_executor(self) -> ProcessPoolExecutor:
+        # Its process is spawned by the first submit, from the event loop's thread, which lives as long
+        # as the service: the parent-death signal (process.init) follows the spawning thread's end.
+        return ProcessPoolExecutor(
             max_workers=1,
             mp_context=self._context,
             initializer=process.init,
             initargs=(self._terrain_bytes, self.region),
         )
-        return _Slot(executor)
 
     async def start(self) -> None:
         """Start the workers and wait until each has loaded the kernel (:meth:`launch`, then wait)."""
@@ -145,7 +149,7 @@ class PlannerPool:
                 "code is cached beside the sources; later starts load it in about a second)",
                 COMPILE_ESTIMATE_S,
             )
-        self._slots = [self._new_slot() for _ in range(self.size)]
+        self._slots = [_Slot(self._new_executor) for _ in range(self.size)]
 
         async def warm(slots: list[_Slot]) -> None:
             await asyncio.gather(*(asyncio.wrap_future(slot.ready) for slot in slots))
@@ -164,8 +168,7 @@ class PlannerPool:
         """Put a new process in the slot of one that died; the others go on as they are."""
         old = slot.executor
         log.error("a planner worker died; replacing it (the other %d go on)", self.size - 1)
-        replacement = self._new_slot()
-        slot.executor, slot.ready = replacement.executor, replacement.ready
+        slot.start()
         slot.ready.add_done_callback(_log_warm_failure)
         old.shutdown(wait=False, cancel_futures=True)
 

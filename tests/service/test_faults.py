@@ -166,6 +166,31 @@ async def test_a_cancelled_plan_keeps_its_process_until_it_ends(make_app, own_po
     assert own_pool.worker_pids() != [pid]
 
 
+async def test_a_plan_that_stops_waiting_gives_its_turn_away(make_app, paper_heights):
+    """A plan cancelled while it waits for a process holds none: the next plans get theirs, in turn."""
+    pool = PlannerPool(size=1, queue_size=3)
+    await pool.start()
+    try:
+        app = await make_app("memory", pool=pool)
+        slow = (await app.client.post("/v1/terrains", json=SLOW_TERRAIN)).json()["terrain_id"]
+        tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
+        running = asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": slow, **SLOW_PLAN}))
+        await wait_until(lambda: pool.pending == 1)
+        given_up = asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}))
+        await wait_until(lambda: pool.pending == 2)
+        after = asyncio.create_task(app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}))
+        await wait_until(lambda: pool.pending == 3)
+        given_up.cancel()
+        await asyncio.gather(given_up, return_exceptions=True)
+        assert (await running).status_code == 200
+        assert (await after).status_code == 200
+        assert pool.pending == 0
+        r = await app.client.post("/v1/plans", json={"terrain_id": tid, **PAPER_FIXED})
+        assert r.status_code == 200, r.text
+    finally:
+        await pool.close()
+
+
 async def test_idle_worker_killed_is_replaced_silently(make_app, own_pool, paper_heights):
     app = await make_app("memory", pool=own_pool)
     tid = (await app.client.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
@@ -379,12 +404,13 @@ def test_sigkilled_api_leaves_no_process_and_a_restart_no_segment(services, pape
         tid = c.post(s.url + "/v1/terrains", json={"heights_m": paper_heights}).json()["terrain_id"]
         assert c.post(s.url + "/v1/plans", json={"terrain_id": tid, **PAPER_FIXED}).status_code == 200
         started, segments = descendants(s.proc.pid), segments_of(s.proc.pid)
-        assert len(started) >= 2 and segments, "two planner processes, and the terrain in a segment"
+        assert len(started) >= 2, "two planner processes at least"
         s.proc.kill()  # the API alone: its children are left to fend for themselves
         s.proc.wait(timeout=10)
         assert wait_for(lambda: not any(alive(pid) for pid in started), 5), [
             pid for pid in started if alive(pid)
         ]
+        assert segments, "the terrain's segment is named for the API process"
         restarted = services()
         assert not segments & set(os.listdir("/dev/shm"))
 
