@@ -215,8 +215,9 @@ def main() -> None:
     args = parser.parse_args()
     print("Per round: a worker's death (plans failed, ok of 4); the API's SIGKILL, alone and with its group")
     print("(processes alive at 5 s, segments left, segments left after a restart, semaphores left).\n")
-    print("| round | failed | ok | API: alive | segments | restarted | sem. | group: segments | restarted |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    header = "round | failed | ok | API: alive | segments | restarted | sem. | group: segm. | restart | sem."
+    print(f"| {header} |")
+    print("| --- " * len(header.split("|")) + "|")
     for n in range(args.rounds):
         failed, ok = worker_death_round()
         orphans, segments, after_restart, semaphores = api_death_round(whole_group=False)
