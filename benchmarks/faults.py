@@ -221,18 +221,9 @@ def main() -> None:
     for n in range(args.rounds):
         failed, ok = worker_death_round()
         orphans, segments, after_restart, semaphores = api_death_round(whole_group=False)
-        _, group_segments, group_after_restart, _ = api_death_round(whole_group=True)
-        row = [
-            n + 1,
-            failed,
-            ok,
-            orphans,
-            segments,
-            after_restart,
-            semaphores,
-            group_segments,
-            group_after_restart,
-        ]
+        _, group_segments, group_after_restart, group_semaphores = api_death_round(whole_group=True)
+        row = [n + 1, failed, ok, orphans, segments, after_restart, semaphores]
+        row += [group_segments, group_after_restart, group_semaphores]
         print("| " + " | ".join(map(str, row)) + " |", flush=True)
 
 
