@@ -25,7 +25,7 @@ def test_the_two_setup_commands_are_the_ci_command():
     ci = (ROOT / ".ci" / "run").read_text()
     assert 'pip install -e ".[test]" -e ./clients/python && python -m pytest -q' in README
     assert 'pip install -q -e ".[test]" -e ./clients/python && python -m pytest -q' in ci
-    assert "pip install -e . && python -m service" in README
+    assert 'pip install -e . -e "./clients/python[plot]" && python -m service' in README
 
 
 def test_readme_links_exist():

@@ -33,8 +33,9 @@ def _log_warm_failure(task: asyncio.Task) -> None:
         log.error("warming the rebuilt pool failed: %s", task.exception())
 
 
-#: What a first compile of every kernel specialisation took on this project's 2-core machines (s).
-COMPILE_ESTIMATE_S = 15
+#: What a first compile of every kernel specialisation took on this project's shared 2-core machine, from
+#: a fresh clone (s; README "Set up", measured with benchmarks/startup.py).
+COMPILE_ESTIMATE_S = 35
 
 
 def kernel_cached() -> bool:

@@ -250,9 +250,7 @@ def test_usage_errors_exit_2(
     assert cli.main(["matrix", str(pts), "--terrain", tid]) == 2
     assert "no column 'k'" in capsys.readouterr().err
     assert fleet_cli.requests == []
-    assert (
-        cli.main(["batch", str(tmp_path / "missing.csv"), "--terrain", tid]) == 1
-    )  # an OSError, as elsewhere
+    assert cli.main(["batch", str(tmp_path / "missing.csv"), "--terrain", tid]) == 2  # as the help says
 
 
 def test_failed_job_and_unknown_terrain_exit_1(

@@ -7,12 +7,14 @@ Every flag's help names its unit.  The server comes from ``--url`` or
 from __future__ import annotations
 
 import argparse
+import csv
+import importlib
 import json
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from downwind_client import _bodies, _tables
 from downwind_client._client import DEFAULT_BASE_URL, Client
@@ -21,6 +23,8 @@ from downwind_client._errors import DownwindError, NotFoundError
 EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+
+_T = TypeVar("_T")
 
 
 def _triple(text: str) -> list[int]:
@@ -605,6 +609,33 @@ class _Usage(Exception):
     """A bad command line or input file: exit 2, nothing sent."""
 
 
+def _read_input(read: Callable[..., _T], path: Path, *extra: Any) -> _T:
+    """``read(path, *extra)``, with a file that is missing, unreadable or not UTF-8 text as a usage
+    error: exit 2, as the batch and matrix help promise for a bad file, and nothing sent."""
+    try:
+        return read(path, *extra)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise _Usage(f"cannot read {path}: {reason}") from exc
+
+
+def _plot_extra_missing() -> str | None:
+    """Why ``downwind plot`` cannot draw here (numpy or matplotlib absent), or None when it can."""
+    missing = []
+    for name in ("numpy", "matplotlib"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            missing.append(name)
+    if not missing:
+        return None
+    return (
+        f"downwind plot needs {' and '.join(missing)}, which the client installs only with its plot "
+        "extra: pip install 'downwind-client[plot]' "
+        "(from a checkout: pip install -e './clients/python[plot]')"
+    )
+
+
 def _wait(dw: Client, job: Mapping[str, Any], args: argparse.Namespace, label: str) -> Any:
     """Poll an async job to its end, with a progress bar fed by ``wait_for_job``; Ctrl-C cancels it."""
     if "job_id" not in job:  # a service that answered at once
@@ -673,7 +704,7 @@ def _rows_table(title: str, columns: Sequence[str], rows: list[dict[str, Any]]) 
 def _cmd_batch(args: argparse.Namespace) -> int:
     _out_kind(args)
     defaults = _fleet_fields(args)
-    items = _tables.read_transits(args.file, defaults)
+    items = _read_input(_tables.read_transits, args.file, defaults)
     with _client(args) as dw:
         if args.sync:
             result: Any = dw.plan_batch(args.terrain, items, defaults=defaults, detail=args.detail)
@@ -697,9 +728,9 @@ def _cmd_batch(args: argparse.Namespace) -> int:
 def _cmd_matrix(args: argparse.Namespace) -> int:
     _out_kind(args)
     fields = _fleet_fields(args)
-    source_ids, sources = _tables.read_points(args.file)
+    source_ids, sources = _read_input(_tables.read_points, args.file)
     if args.destinations is not None:
-        destination_ids, destinations = _tables.read_points(args.destinations)
+        destination_ids, destinations = _read_input(_tables.read_points, args.destinations)
         where: dict[str, Any] = {"sources": sources, "destinations": destinations}
     else:
         destination_ids = source_ids
@@ -723,6 +754,10 @@ def _cmd_matrix(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    missing = _plot_extra_missing()
+    if missing is not None:
+        print(f"downwind: {missing}", file=sys.stderr)
+        return EXIT_ERROR
     from downwind_client import plot
 
     plan = json.loads(args.plan_file.read_text())
