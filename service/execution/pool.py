@@ -40,8 +40,9 @@ def _log_warm_failure(ready: Future) -> None:
         log.error("warming a replacement planner process failed: %s", ready.exception())
 
 
-#: What a first compile of every kernel specialisation took on this project's 2-core machines (s).
-COMPILE_ESTIMATE_S = 15
+#: What a first compile of every kernel specialisation took on this project's shared 2-core machine, from
+#: a fresh clone (s; README "Set up", measured with benchmarks/startup.py).
+COMPILE_ESTIMATE_S = 35
 
 
 def kernel_cached() -> bool:
