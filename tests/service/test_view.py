@@ -79,8 +79,13 @@ async def test_classic_path_is_the_classic_plan_in_the_real_wind(app, paper_terr
     assert r.status_code == 200, r.text
     data = embedded(r.text)
     # Oracle: the classic A* asked for directly, in the wind the plan was really made in.
-    direct = await planned(
-        app, paper_terrain, objective="weighted", weights={"lambda1": 1, "lambda2": 0}, compare_classic=False
+    direct = await planned(  # the classic comparison is its lattice path
+        app,
+        paper_terrain,
+        objective="weighted",
+        weights={"lambda1": 1, "lambda2": 0},
+        compare_classic=False,
+        path="waypoints",
     )
     drawn = [w["position_m"] for w in data["classic"]["waypoints"]]
     assert drawn == [w["position_m"] for w in direct["waypoints"]]

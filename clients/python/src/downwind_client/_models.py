@@ -17,7 +17,7 @@ Neighborhood = Literal["forward17", "full26"]
 Heuristic = Literal["paper", "admissible"]
 WindCost = Literal["paper", "energy_scaled"]
 FlightModel = Literal["wind_triangle", "paper"]
-PathMode = Literal["waypoints", "voxels"]
+PathMode = Literal["legs", "waypoints", "voxels"]
 Interpolation = Literal["step", "linear"]
 
 
@@ -105,6 +105,7 @@ class Metrics(TypedDict, total=False):
     energy_j: float | None
     climb_m: float
     descent_m: float
+    energy_wh: float | None
 
 
 class Waypoint(TypedDict, total=False):

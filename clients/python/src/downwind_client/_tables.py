@@ -47,7 +47,7 @@ _CHOICES = {
     "wind_cost": ("paper", "energy_scaled"),
     "neighborhood": ("forward17", "full26"),
     "flight_model": ("wind_triangle", "paper"),
-    "path": ("waypoints", "voxels"),
+    "path": ("legs", "waypoints", "voxels"),
     "interpolation": ("step", "linear"),
 }
 _AIRCRAFT = ("airspeed_mps", "r1_j_per_m", "r2_j_per_m", "power_w")

@@ -112,7 +112,11 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
     p.add_argument("--power-w", type=float, help="UAV power draw, W; gives energy_j = power * time")
     if not transit:
         return
-    p.add_argument("--path", choices=["waypoints", "voxels"], help="turning points only, or every voxel")
+    p.add_argument(
+        "--path",
+        choices=["legs", "waypoints", "voxels"],
+        help="straight legs (the default), the lattice path's turning points, or every voxel",
+    )
     p.add_argument(
         "--compare-classic",
         action="store_true",
