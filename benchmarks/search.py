@@ -12,6 +12,8 @@ each method's peak RSS is its own and numba's cache can be cold or warm.
     python benchmarks/search.py            # everything (several minutes)
     python benchmarks/search.py --quick    # the two small terrains only
     python benchmarks/search.py --repeat 3 --level400 30
+    taskset -c 0 python benchmarks/search.py --vs-reference   # against the C++ reference kernel
+    taskset -c 0 python benchmarks/search.py --scale          # growth with the grid and the transit
 """
 
 from __future__ import annotations
@@ -411,10 +413,28 @@ def main() -> None:
     parser.add_argument(
         "--time-limit-s", type=float, default=300.0, help="skip a library estimated to take longer than this"
     )
+    parser.add_argument(
+        "--vs-reference",
+        action="store_true",
+        help="only the C++ reference kernel against ours, alternating on one CPU (benchmarks/_reference.py)",
+    )
+    parser.add_argument("--rounds", type=int, default=5, help="--vs-reference: rounds (default 5)")
+    parser.add_argument("--reference-build", help="--vs-reference: folder to build the reference in")
+    parser.add_argument("--reference-source", help="--vs-reference: the reference's kernel.cpp")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--terrain", help=argparse.SUPPRESS)
     parser.add_argument("--level", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker == "reference-ours":
+        import _reference
+
+        _reference.worker()
+        return
+    if args.vs_reference:
+        import _reference
+
+        _reference.main(args.rounds, args.repeat or 3, args.reference_build, args.reference_source)
+        return
     if args.worker:
         args.repeat = args.repeat or 5
         worker(args)

@@ -31,6 +31,8 @@ HEURISTICS = ("paper", "admissible")
 WIND_COSTS = ("paper", "energy_scaled")
 
 Index = tuple[int, int, int]
+#: The heuristic family of the time and distance objectives (:func:`prepare_search`).
+Bound = Literal["lattice", "free_space"]
 
 
 #: Physical bounds of an aircraft's figures.  Far beyond any spraying UAV, and small enough that no
@@ -367,9 +369,21 @@ class PreparedSearch:
 
 
 def prepare_search(
-    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions
+    terrain: Terrain,
+    start: Index,
+    goal: Index,
+    wind: WindSeries,
+    options: PlanOptions,
+    *,
+    bound: Bound = "lattice",
 ) -> PreparedSearch:
-    """The kernel's tables for a search from ``start`` toward ``goal`` (Eqs. 7-8, 11-15 tabulated)."""
+    """The kernel's tables for a search from ``start`` toward ``goal`` (Eqs. 7-8, 11-15 tabulated).
+
+    ``bound`` chooses the time and distance objectives' heuristic (model.md "The heuristic decides
+    the speed"): ``lattice``, the least cost of a lattice path in free space, or ``free_space``, the
+    straight line and the Zermelo bound, which ignore the lattice.  Both are admissible and consistent
+    and give the same paths; the lattice bound expands fewer voxels.
+    """
     p, a = terrain.params, options.aircraft
     moves = build_moves(options.neighborhood, start, goal, p.cell_m, p.dz_m, a.r1_j_per_m, a.r2_j_per_m)
     seg_start, seg_wind = wind.segments()
@@ -470,6 +484,8 @@ def search_path(
     wind: WindSeries,
     options: PlanOptions,
     deadline_at: float | None = None,
+    *,
+    bound: Bound = "lattice",
 ) -> tuple[np.ndarray, SearchStats]:
     """Run the kernel and return the voxel path ``(n, 3)`` and search statistics.
 
@@ -478,7 +494,7 @@ def search_path(
     Raises :class:`NoPath` or :class:`SearchLimit`; the endpoints must already
     be checked.
     """
-    prep = prepare_search(terrain, start, goal, wind, options)
+    prep = prepare_search(terrain, start, goal, wind, options, bound=bound)
     with searching(terrain) as ws:
         flat_goal = prep.flat(goal)
         began = time.perf_counter()
