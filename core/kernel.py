@@ -6,8 +6,9 @@ distance searches share a column, see :meth:`Workspace.labels`) and one int32
 that packs a generation stamp with the move that reached the voxel: 28 bytes.
 The stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
-is a binary heap of (f, second key, node[, stored index]) rows with lazy
-deletion, kept between searches and grown only when needed.
+is a binary heap of (f, second key, track, node, stored index) entries in
+parallel arrays (:class:`Heap`) with lazy deletion, kept between searches and
+grown only when needed.
 
 Voxels are stored by column bands (:class:`Grid`): column ``c = i*ny + j``
 keeps the levels ``[lo, hi)`` of its band at consecutive stored indices, and a
@@ -40,6 +41,8 @@ H_WEIGHTED = 0  # (scaled) Eq. 9
 H_EUCLIDEAN_TIME = 1  # distance / fastest conceivable ground speed
 H_ZERMELO = 2  # model.md's free-space earliest arrival
 H_EUCLIDEAN = 3  # straight-line metres
+H_LATTICE = 4  # model.md's lattice distance: the shortest lattice path in free space (metres)
+H_LATTICE_TIME = 5  # model.md's lattice time bound: the least time of a lattice path in free space
 
 FOUND = 0
 EXHAUSTED = 1
@@ -103,13 +106,16 @@ class WindTables(NamedTuple):
 
 class Cost(NamedTuple):
     """What the search minimises and how it estimates the rest: ``OBJ_*``, ``H_*``, whether some wind
-    is as fast as the aircraft (the Zermelo bound then needs the straight-line floor), and the floats
-    named ``P_*``."""
+    is as fast as the aircraft (the Zermelo bound then needs the straight-line floor), the floats
+    named ``P_*``, and for ``H_LATTICE_TIME`` its free-space floor (``H_ZERMELO`` or
+    ``H_EUCLIDEAN_TIME``) and tables (:class:`LatticeBound`)."""
 
     objective: int
     heuristic: int
     strong_wind: bool
     params: np.ndarray
+    free_kind: int
+    lattice: LatticeBound
 
 
 class Labels(NamedTuple):
@@ -206,97 +212,170 @@ def _snap(x, grid):
     return np.floor(x * (1.0 / grid) + 0.5) * grid  # np.floor: stays a float (and inf stays inf)
 
 
-#: Heap rows: (f, second key, flat node, stored index).  In a dense grid the
-#: node is its own stored index and the row ends with it: three columns, which
-#: is a few per cent faster to sift than four.
-HEAP_COLUMNS_DENSE = 3
-HEAP_COLUMNS_BANDED = 4
+class Heap(NamedTuple):
+    """The open list: a binary min-heap kept as parallel arrays (struct of arrays), one entry per
+    push, ordered by (f, second key, track, node) (:func:`_before`).  ``track`` is the voxel's track
+    when it was pushed, and ``stored`` its stored index (the node itself in a dense grid, where the
+    column is not written).  Keys never change while an entry is in the heap; an entry whose voxel
+    was closed through a better one is skipped when it comes out (lazy deletion)."""
+
+    f: np.ndarray
+    second: np.ndarray
+    track: np.ndarray
+    node: np.ndarray
+    stored: np.ndarray
+
+
+def new_heap(capacity: int) -> Heap:
+    """An empty open list with room for ``capacity`` entries."""
+    return Heap(
+        np.empty(capacity, dtype=np.float64),
+        np.empty(capacity, dtype=np.float64),
+        np.empty(capacity, dtype=np.float64),
+        np.empty(capacity, dtype=np.int64),
+        np.empty(capacity, dtype=np.int64),
+    )
+
+
+#: Bytes per open-list entry (:class:`Heap`).
+HEAP_ENTRY_BYTES = 40
 
 
 @njit(cache=True, inline="always")
-def _entry_less(heap, a, b, label, col_l) -> bool | np.bool_:
+def _before(f1, s1, t1, n1, f2, s2, t2, n2) -> bool | np.bool_:
     # (np.bool_: numpy scalars compare to one when the function runs uncompiled.)
-    # Rows are (f, second key, node[, stored index]), compared lexicographically
-    # on the first three; f and the second key were rounded to the search's
-    # grid when pushed (KEY_GRID_BITS).  Between otherwise equal entries the
-    # voxel's track decides (read from its label at the stored index, the
-    # row's last column: such ties are frequent, and a look-up of the band
-    # here would double the search's time), so a voxel
-    # always comes after every predecessor that ties with it on (f, second
-    # key): its parent among equal-cost paths is then chosen from all of them,
-    # whatever order the search ran in (model.md "Ties"; this is what lets
-    # one-to-many searches give each goal the single plan's path).  The node
-    # index last keeps every search deterministic.
-    if heap[a, 0] != heap[b, 0]:
-        return heap[a, 0] < heap[b, 0]
-    if heap[a, 1] != heap[b, 1]:
-        return heap[a, 1] < heap[b, 1]
-    na = np.int64(heap[a, 2])
-    nb = np.int64(heap[b, 2])
-    if heap.shape[1] == HEAP_COLUMNS_DENSE:
-        la = label[na, col_l]
-        lb = label[nb, col_l]
-    else:
-        la = label[np.int64(heap[a, 3]), col_l]
-        lb = label[np.int64(heap[b, 3]), col_l]
-    if la != lb:
-        return la < lb
-    return na < nb
+    # f and the second key were rounded to the search's grid when pushed (KEY_GRID_BITS).  Between
+    # otherwise equal entries the track decides, so a voxel always comes after every predecessor that
+    # ties with it on (f, second key): its parent among equal-cost paths is then chosen from all of
+    # them, whatever order the search ran in (model.md "Ties"; this is what lets one-to-many searches
+    # give each goal the single plan's path).  The node index last keeps every search deterministic.
+    if f1 != f2:
+        return f1 < f2
+    if s1 != s2:
+        return s1 < s2
+    if t1 != t2:
+        return t1 < t2
+    return n1 < n2
+
+
+# The heap's helpers take its arrays one by one and are inlined into the search: a call with the
+# arrays in a tuple costs reference-count updates of each array, and those dominated the search.
+@njit(cache=True, inline="always")
+def _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded):
+    hf[i] = f
+    hs[i] = second
+    ht[i] = track
+    hn[i] = node
+    if banded:
+        hat[i] = at
 
 
 @njit(cache=True, inline="always")
-def _swap(heap, a, b):
-    for c in range(HEAP_COLUMNS_DENSE):
-        heap[a, c], heap[b, c] = heap[b, c], heap[a, c]
-    if heap.shape[1] != HEAP_COLUMNS_DENSE:
-        heap[a, 3], heap[b, 3] = heap[b, 3], heap[a, 3]
+def _heap_move(hf, hs, ht, hn, hat, to, fro, banded):
+    hf[to] = hf[fro]
+    hs[to] = hs[fro]
+    ht[to] = ht[fro]
+    hn[to] = hn[fro]
+    if banded:
+        hat[to] = hat[fro]
 
 
-@njit(cache=True)
-def _heap_push(heap, size, f, second, node, at, label, col_l):
+@njit(cache=True, inline="always")
+def _push(hf, hs, ht, hn, hat, size, f, second, track, node, at, banded):
     i = size
-    heap[i, 0] = f
-    heap[i, 1] = second
-    heap[i, 2] = node
-    if heap.shape[1] != HEAP_COLUMNS_DENSE:
-        heap[i, 3] = at
-    while i > 0:
+    while i > 0:  # move parents down into the hole until the entry fits
         parent = (i - 1) >> 1
-        if not _entry_less(heap, i, parent, label, col_l):
+        if not _before(f, second, track, node, hf[parent], hs[parent], ht[parent], hn[parent]):
             break
-        _swap(heap, i, parent)
+        _heap_move(hf, hs, ht, hn, hat, i, parent, banded)
         i = parent
+    _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded)
     return size + 1
 
 
-@njit(cache=True)
-def _sift_down(heap, size, i, label, col_l):
+@njit(cache=True, inline="always")
+def _sift(hf, hs, ht, hn, hat, size, i, banded):
+    f, second, track, node = hf[i], hs[i], ht[i], hn[i]
+    at = hat[i] if banded else node
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and _entry_less(heap, child + 1, child, label, col_l):
-            child += 1
-        if not _entry_less(heap, child, i, label, col_l):
+        right = child + 1
+        if right < size and _before(
+            hf[right], hs[right], ht[right], hn[right], hf[child], hs[child], ht[child], hn[child]
+        ):
+            child = right
+        if not _before(hf[child], hs[child], ht[child], hn[child], f, second, track, node):
             break
-        _swap(heap, i, child)
+        _heap_move(hf, hs, ht, hn, hat, i, child, banded)
         i = child
+    _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded)
 
 
-@njit(cache=True)
-def _heap_pop(heap, size, label, col_l):
-    """Remove the root; return the new size.  The caller reads heap[0] first."""
+@njit(cache=True, inline="always")
+def _pop(hf, hs, ht, hn, hat, size, banded):
     size -= 1
-    for c in range(HEAP_COLUMNS_DENSE):
-        heap[0, c] = heap[size, c]
-    if heap.shape[1] != HEAP_COLUMNS_DENSE:
-        heap[0, 3] = heap[size, 3]
-    _sift_down(heap, size, 0, label, col_l)
+    if size > 0:
+        _heap_move(hf, hs, ht, hn, hat, 0, size, banded)
+        _sift(hf, hs, ht, hn, hat, size, 0, banded)
     return size
 
 
+@njit(cache=True)
+def _heap_push(heap, size, f, second, track, node, at, banded):
+    """Add an entry; return the new size (the arrays must have room)."""
+    hf, hs, ht, hn, hat = heap
+    return _push(hf, hs, ht, hn, hat, size, f, second, track, node, at, banded)
+
+
+@njit(cache=True)
+def _sift_down(heap, size, i, banded):
+    """Move entry ``i`` down to where it belongs among the first ``size``."""
+    hf, hs, ht, hn, hat = heap
+    _sift(hf, hs, ht, hn, hat, size, i, banded)
+
+
+@njit(cache=True)
+def _heap_pop(heap, size, banded):
+    """Remove the root; return the new size.  The caller reads entry 0 first."""
+    hf, hs, ht, hn, hat = heap
+    return _pop(hf, hs, ht, hn, hat, size, banded)
+
+
+@njit(cache=True)
+def _grown(heap, size):
+    """The heap with twice the room, its first ``size`` entries kept."""
+    bigger = Heap(
+        np.empty(2 * size, dtype=np.float64),
+        np.empty(2 * size, dtype=np.float64),
+        np.empty(2 * size, dtype=np.float64),
+        np.empty(2 * size, dtype=np.int64),
+        np.empty(2 * size, dtype=np.int64),
+    )
+    bigger.f[:size] = heap.f[:size]
+    bigger.second[:size] = heap.second[:size]
+    bigger.track[:size] = heap.track[:size]
+    bigger.node[:size] = heap.node[:size]
+    bigger.stored[:size] = heap.stored[:size]
+    return bigger
+
+
 # Slots of the kernel's float parameter vector.
-P_CELL, P_DZ, P_LAMBDA1, P_LAMBDA2, P_H_WEIGHT, P_R1, P_R2, P_H_SPEED, P_ZERMELO_VA = range(9)
+(
+    P_CELL,
+    P_DZ,
+    P_LAMBDA1,
+    P_LAMBDA2,
+    P_H_WEIGHT,
+    P_R1,
+    P_R2,
+    P_H_SPEED,
+    P_ZERMELO_VA,
+    P_LEN_XY,
+    P_LEN_XZ,
+    P_LEN_XYZ,
+) = range(12)
 
 
 def pack_params(
@@ -311,28 +390,116 @@ def pack_params(
     h_speed_mps: float,
     zermelo_airspeed_mps: float,
 ) -> np.ndarray:
-    """The kernel's float parameters, in the order of the ``P_*`` slots."""
+    """The kernel's float parameters, in the order of the ``P_*`` slots (the lattice's diagonal
+    step lengths, m, are derived from the cell and level sizes)."""
     return np.array(
-        [cell_m, dz_m, lambda1, lambda2, h_weight, r1_j_per_m, r2_j_per_m, h_speed_mps, zermelo_airspeed_mps],
+        [
+            cell_m,
+            dz_m,
+            lambda1,
+            lambda2,
+            h_weight,
+            r1_j_per_m,
+            r2_j_per_m,
+            h_speed_mps,
+            zermelo_airspeed_mps,
+            math.sqrt(2.0 * cell_m * cell_m),
+            math.sqrt(cell_m * cell_m + dz_m * dz_m),
+            math.sqrt(2.0 * cell_m * cell_m + dz_m * dz_m),
+        ],
         dtype=np.float64,
     )
 
 
+class LatticeBound(NamedTuple):
+    """The lattice time bound's tables (model.md "The lattice time bound"), from
+    :func:`core.planner.lattice_time_tables`: ``duals`` ``(V, 3)`` s/m, the vertices of the dual of
+    the last wind segment's move-count LP; ``rate`` ``(V, nseg)``, the most any move gains per second
+    along a dual in each segment; ``ahead`` ``(V, nseg + 1)``, the gain of flying every earlier
+    segment from its start to the last one's (``ahead[v, s]`` from segment ``s`` on)."""
+
+    duals: np.ndarray
+    rate: np.ndarray
+    ahead: np.ndarray
+
+
+#: No lattice time bound (every other heuristic).
+NO_LATTICE = LatticeBound(np.zeros((0, 3)), np.zeros((0, 1)), np.zeros((0, 2)))
+
+
 @njit(cache=True, inline="always")
-def _heuristic(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
-    """Cost-to-go estimate from the offset ``(rx, ry, rz)`` (m) to the goal at time ``t`` (s)."""
-    if kind == H_WEIGHTED:
-        # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
-        return params[P_H_WEIGHT] * (params[P_R1] * (abs(rx) + abs(ry)) + params[P_R2] * abs(rz))
+def _lattice_distance(a, b, c, params):
+    """The shortest lattice path in free space (m) over ``a``, ``b`` cells and ``c`` levels (each
+    >= 0): the chain decomposition, which is the least for a submodular step length (model.md
+    "The lattice distance")."""
+    cell, dz = params[P_CELL], params[P_DZ]
+    p = max(a, b)
+    q = min(a, b)
+    if c <= q:
+        return c * params[P_LEN_XYZ] + (q - c) * params[P_LEN_XY] + (p - q) * cell
+    if c <= p:
+        return q * params[P_LEN_XYZ] + (c - q) * params[P_LEN_XZ] + (p - c) * cell
+    return q * params[P_LEN_XYZ] + (p - q) * params[P_LEN_XZ] + (c - p) * dz
+
+
+@njit(cache=True, inline="always")
+def _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
+    """The free-space time bound (s) from the offset ``(rx, ry, rz)`` (m) at time ``t``: Zermelo's
+    (with the straight-line floor under a strong wind) or the straight line at the fastest speed."""
     if kind == H_ZERMELO:
         bound = zermelo_time(rx, ry, rz, t, seg_start, seg_wind, params[P_ZERMELO_VA])
         if not strong_wind:
             return bound  # the exact free-space time is never below the straight-line bound
         return max(bound, math.sqrt(rx * rx + ry * ry + rz * rz) / params[P_H_SPEED])
-    dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+    return math.sqrt(rx * rx + ry * ry + rz * rz) / params[P_H_SPEED]
+
+
+@njit(cache=True, inline="always")
+def _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
+    """The lattice time bound (s), model.md "The lattice time bound"."""
+    duals, rate, ahead = lattice
+    last = seg_start.shape[0] - 1
+    t_last = seg_start[last]
+    if t >= t_last:  # the last wind holds from here on: the move-count LP, max over its dual's vertices
+        best = 0.0
+        for v in range(duals.shape[0]):
+            x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
+            if x > best:
+                best = x
+        return best
+    free = _free_space_time(free_kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
+    if t + free < t_last:
+        return free  # the goal may be reached before the last wind: only the free-space bound holds
+    # Every path flies each earlier segment to its end: at most rate[v, s] per second gained along
+    # dual v there, at most 1 per second in the last.
+    s = segment_at(seg_start, t)
+    first = seg_start[s + 1] - t
+    best = 0.0
+    for v in range(duals.shape[0]):
+        x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
+        x -= first * rate[v, s] + ahead[v, s + 1]
+        if x > best:
+            best = x
+    return max(free, (t_last - t) + best)
+
+
+@njit(cache=True, inline="always")
+def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
+    """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s)."""
+    cell, dz = params[P_CELL], params[P_DZ]
+    if kind == H_WEIGHTED:
+        # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
+        return params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
+    if kind == H_LATTICE:
+        return _lattice_distance(abs(ei), abs(ej), abs(ek), params)
+    rx = ei * cell
+    ry = ej * cell
+    rz = ek * dz
+    if kind == H_LATTICE_TIME:
+        return _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
     if kind == H_EUCLIDEAN:
-        return dist
-    return dist / params[P_H_SPEED]
+        return math.sqrt(rx * rx + ry * ry + rz * rz)
+    return _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
 
 
 def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, deadline_s):
@@ -344,21 +511,6 @@ def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, de
         grid, start, goal, moves, wind, cost, labels, heap, NEW_SEARCH, max_expansions, deadline_s
     )
     return status, expanded, infeasible, heap, peak
-
-
-@njit(cache=True)
-def _key(cost, seg_start, seg_wind, label, columns, node, stored, goal_ijk, ny, nz):
-    """The open list's (f, second key) of flat ``node`` (stored at ``stored``) from its labels, for
-    the goal ``goal_ijk``."""
-    objective, heuristic, strong_wind, params = cost
-    gi, gj, gk = goal_ijk
-    cell, dz = params[P_CELL], params[P_DZ]
-    col_g, col_t, col_l = columns
-    rx = (gi - node // (ny * nz)) * cell
-    ry = (gj - (node // nz) % ny) * cell
-    rz = (gk - node % nz) * dz
-    h = _heuristic(heuristic, rx, ry, rz, label[stored, col_t], params, seg_start, seg_wind, strong_wind)
-    return label[stored, col_g] + h, _second_key(objective, label[stored, col_l], rx, ry, rz)
 
 
 @njit(cache=True, inline="always")
@@ -393,7 +545,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     objectives whose cost is the time or the track share one column (see
     :meth:`Workspace.labels`); ``meta`` the stamp and parent move, or
     ``BLOCKED`` (see :class:`Workspace`); ``generation`` must be new for every
-    search.
+    search; ``heap`` a :class:`Heap`.
 
     The open list is ordered by (f, second key, track, node), f and the second
     key rounded to a grid when pushed.  The second key is the track plus the
@@ -403,7 +555,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     "Ties"), and among the many nodes of equal f it expands those on the
     straight line first instead of sweeping the whole plateau.  The rounding
     makes keys that are equal but for rounding equal, and the track then puts
-    every tied predecessor of a voxel before it (see ``_entry_less``), so that
+    every tied predecessor of a voxel before it (see :func:`_before`), so that
     among paths equal in (g, track) the parent with the lower index wins
     whatever the search order.
 
@@ -413,23 +565,26 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     """
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
+    banded = not dense
     move_di, move_dj, move_dk, move_len, move_energy = moves
     seg_start, seg_wind, speed_tab, wcost_tab = wind
-    objective, heuristic, strong_wind, params = cost
+    objective, kind, strong_wind, params, free_kind, lattice = cost
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
-    cell, dz = params[P_CELL], params[P_DZ]
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
     nyz = ny * nz
     nmoves = move_di.shape[0]
     nseg = seg_start.shape[0]
-    # Step time per (move, segment) for a step that stays in one segment: a
-    # division-free lookup in the inner loop.  inf = infeasible.
-    step_tab = np.empty_like(speed_tab)
+    # Per (segment, move), each segment's row contiguous: the step time of a step that stays in one
+    # segment (a division-free lookup in the inner loop; inf = infeasible) and, for the weighted
+    # objective, the step's cost G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start).
+    step_tab = np.empty((nseg, nmoves))
+    step_cost = np.empty((nseg, nmoves))
     for m in range(nmoves):
         for s in range(nseg):
             v = speed_tab[m, s]
-            step_tab[m, s] = move_len[m] / v if v > 0.0 else math.inf
+            step_tab[s, m] = move_len[m] / v if v > 0.0 else math.inf
+            step_cost[s, m] = lambda1 * move_energy[m] + lambda2 * wcost_tab[m, s]
     seen = np.int32(2 * generation)
     closed = np.int32(2 * generation + 1)
     offsets = np.empty(nmoves, dtype=np.int64)  # flat index steps
@@ -440,11 +595,16 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     gi = goal // nyz
     gj = (goal // nz) % ny
     gk = goal % nz
+    cell, dz = params[P_CELL], params[P_DZ]
 
     col_g, col_t, col_l = columns
+    hf, hs, ht, hn, hat = heap
     # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
-    rx0, ry0, rz0 = (gi - start // nyz) * cell, (gj - (start // nz) % ny) * cell, (gk - start % nz) * dz
-    h0 = _heuristic(heuristic, rx0, ry0, rz0, 0.0, params, seg_start, seg_wind, strong_wind)
+    si, sj, sk = start // nyz, (start // nz) % ny, start % nz
+    h0 = _heuristic(
+        kind, gi - si, gj - sj, gk - sk, 0.0, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+    )
+    rx0, ry0, rz0 = (gi - si) * cell, (gj - sj) * cell, (gk - sk) * dz
     f_grid = _grid(h0 if h0 < math.inf else 1.0)
     s_grid = _grid(math.sqrt(rx0 * rx0 + ry0 * ry0 + rz0 * rz0))
     if not resume:
@@ -453,27 +613,49 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         label[at, col_t] = 0.0
         label[at, col_l] = 0.0
         meta[at] = (seen << MOVE_BITS) | NO_MOVE
-        size = _heap_push(heap, 0, h0, 0.0, start, at, label, col_l)  # the start's keys are never compared
+        size = _push(
+            hf, hs, ht, hn, hat, 0, h0, 0.0, 0.0, start, at, banded
+        )  # the start's keys are never compared
     else:
         if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
-            return FOUND, expanded, infeasible, heap, size, size, carry  # settled for an earlier goal
+            return (
+                FOUND,
+                expanded,
+                infeasible,
+                Heap(hf, hs, ht, hn, hat),
+                size,
+                size,
+                carry,
+            )  # settled for an earlier goal
         # Re-key the open list for the new goal; entries of closed voxels go.
         kept = 0
         for e in range(size):
-            node = np.int64(heap[e, 2])
-            at = _stored(band, nz, node)
+            node = hn[e]
+            at = node if dense else hat[e]
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
-            f, second = _key(cost, seg_start, seg_wind, label, columns, node, at, (gi, gj, gk), ny, nz)
-            heap[kept, 0] = _snap(f, f_grid)
-            heap[kept, 1] = _snap(second, s_grid)
-            heap[kept, 2] = node
-            if heap.shape[1] != HEAP_COLUMNS_DENSE:
-                heap[kept, 3] = at
+            ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
+            h = _heuristic(
+                kind,
+                gi - ni,
+                gj - nj,
+                gk - nk,
+                label[at, col_t],
+                params,
+                seg_start,
+                seg_wind,
+                strong_wind,
+                free_kind,
+                lattice,
+            )
+            track = label[at, col_l]
+            second = _second_key(objective, track, (gi - ni) * cell, (gj - nj) * cell, (gk - nk) * dz)
+            f = _snap(label[at, col_g] + h, f_grid)
+            _heap_put(hf, hs, ht, hn, hat, kept, f, _snap(second, s_grid), track, node, at, banded)
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift_down(heap, size, e, label, col_l)
+            _sift(hf, hs, ht, hn, hat, size, e, banded)
     peak = size
 
     while size > 0 or carry >= 0:
@@ -482,20 +664,20 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             carry = -1
             at = _stored(band, nz, node)
         else:
-            node = np.int64(heap[0, 2])
-            at = node if dense else np.int64(heap[0, 3])
-            size = _heap_pop(heap, size, label, col_l)
+            node = hn[0]
+            at = node if dense else hat[0]
+            size = _pop(hf, hs, ht, hn, hat, size, banded)
             node_meta = meta[at]
             if (node_meta >> MOVE_BITS) == closed:
                 continue  # a stale entry: the node was closed from a better one
             meta[at] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
             if node == goal:
-                return FOUND, expanded, infeasible, heap, size, peak, node
+                return FOUND, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, node
         if expanded >= max_expansions:
-            return EXPANSION_LIMIT, expanded, infeasible, heap, size, peak, -1
+            return EXPANSION_LIMIT, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
         expanded += 1
         if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
-            return DEADLINE, expanded, infeasible, heap, size, peak, -1
+            return DEADLINE, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
 
         column = node // nz
         k = node - column * nz
@@ -511,15 +693,20 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         # Time left in this wind segment: a step that ends before the next
         # change needs no integration across segments.
         window = math.inf if segment == nseg - 1 else seg_start[segment + 1] - t0
+        ei0 = gi - i
+        ej0 = gj - j
+        ek0 = gk - k
         for m in range(nmoves):
-            ni = i + move_di[m]
-            nj = j + move_dj[m]
-            nk = k + move_dk[m]
-            if not interior and (ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz):
-                continue
+            if not interior:
+                ni = i + move_di[m]
+                nj = j + move_dj[m]
+                nk = k + move_dk[m]
+                if ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz:
+                    continue
             if dense:
                 nb_at = node + offsets[m]  # the stored index is the flat index
             else:
+                nk = k + move_dk[m]
                 nc = column + column_steps[m]
                 levels = band[nc, 1]
                 if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
@@ -529,7 +716,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
-            dt = step_tab[m, segment]  # the step's time if the wind holds throughout
+            dt = step_tab[segment, m]  # the step's time if the wind holds throughout
             if dt > window:
                 dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
             if dt == math.inf:
@@ -539,7 +726,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             l1 = l0 + move_len[m]
             if objective == OBJ_WEIGHTED:
                 # G = lambda1*D + lambda2*W1 (Eqs. 5-8), wind at the step's start time.
-                g1 = g0 + lambda1 * move_energy[m] + lambda2 * wcost_tab[m, segment]
+                g1 = g0 + step_cost[segment, m]
             elif objective == OBJ_TIME:
                 g1 = t1
             else:
@@ -561,20 +748,19 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             label[nb_at, col_g] = g1  # where columns are shared the values are equal
             label[nb_at, col_t] = t1
             label[nb_at, col_l] = l1
-            rx = (gi - ni) * cell
-            ry = (gj - nj) * cell
-            rz = (gk - nk) * dz
-            h = _heuristic(heuristic, rx, ry, rz, t1, params, seg_start, seg_wind, strong_wind)
-            if size == heap.shape[0]:
-                grown = np.empty((2 * size, heap.shape[1]), dtype=heap.dtype)
-                grown[:size] = heap[:size]
-                heap = grown
+            ei = ei0 - move_di[m]
+            ej = ej0 - move_dj[m]
+            ek = ek0 - move_dk[m]
+            h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
+            if size == hf.shape[0]:
+                heap = _grown(Heap(hf, hs, ht, hn, hat), size)
+                hf, hs, ht, hn, hat = heap
             f1 = _snap(g1 + h, f_grid)
-            second = _snap(_second_key(objective, l1, rx, ry, rz), s_grid)
-            size = _heap_push(heap, size, f1, second, nb, nb_at, label, col_l)
+            second = _snap(_second_key(objective, l1, ei * cell, ej * cell, ek * dz), s_grid)
+            size = _push(hf, hs, ht, hn, hat, size, f1, second, l1, nb, nb_at, banded)
             if size > peak:
                 peak = size
-    return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
+    return EXHAUSTED, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
 
 
 @njit(cache=True)
@@ -623,8 +809,8 @@ class Workspace:
     the low ``MOVE_BITS``, or ``BLOCKED`` for a voxel the UAV may not enter,
     which spares the kernel a separate load of the free mask.  28 bytes per
     stored voxel, plus, for a banded grid, its band table (16 bytes per
-    column).  The heap's rows carry the stored index only where it is not the
-    node itself (:data:`HEAP_COLUMNS_BANDED`).
+    column).  The open list (:class:`Heap`) writes the stored index only where it is
+    not the node itself.
 
     Nothing is reset between searches: each search takes a new generation, and
     stamps of older generations read as "unseen".  Only when the generations
@@ -640,8 +826,7 @@ class Workspace:
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
         self.generation = 0
-        width = HEAP_COLUMNS_DENSE if grid.band.shape[0] == 0 else HEAP_COLUMNS_BANDED
-        self.heap = np.empty((self.INITIAL_HEAP, width), dtype=np.float64)
+        self.heap = new_heap(self.INITIAL_HEAP)
 
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.
@@ -674,9 +859,9 @@ class Workspace:
     @property
     def heap_bytes(self) -> int:
         """Bytes held by the open list."""
-        return self.heap.nbytes
+        return sum(column.nbytes for column in self.heap)
 
     @property
     def nbytes(self) -> int:
         """Bytes of the whole workspace: per-voxel state, band table and open list."""
-        return self._labels.nbytes + self.meta.nbytes + self.grid.band.nbytes + self.heap.nbytes
+        return self._labels.nbytes + self.meta.nbytes + self.grid.band.nbytes + self.heap_bytes

@@ -8,6 +8,8 @@ from the search's own sums.
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 import threading
 import time
@@ -272,23 +274,114 @@ def _waypoints(
     return out
 
 
-def _heuristic_setup(options: PlanOptions, seg_wind: np.ndarray) -> tuple[int, float, float, float, bool]:
-    """(kind, weighted scale, straight-line speed, Zermelo airspeed, strong wind) for the kernel."""
+def _heuristic_setup(
+    options: PlanOptions, seg_wind: np.ndarray, bound: Bound
+) -> tuple[int, int, float, float, float, bool]:
+    """(kind, free-space floor, weighted scale, straight-line speed, Zermelo airspeed, strong wind)
+    for the kernel; a lattice time bound still needs its tables (:func:`lattice_time_tables`)."""
     va = options.aircraft.airspeed_mps
     max_wind = float(np.max(np.linalg.norm(seg_wind, axis=1)))
     straight_speed = va + max_wind  # no step is ever faster (either flight model)
     if options.objective == "weighted":
         scale = 1.0 if options.heuristic == "paper" else options.lambda1
-        return kernel.H_WEIGHTED, scale, straight_speed, va, False
+        return kernel.H_WEIGHTED, kernel.H_WEIGHTED, scale, straight_speed, va, False
     if options.objective == "distance":
-        return kernel.H_EUCLIDEAN, 1.0, straight_speed, va, False
+        kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
+        return kind, kind, 1.0, straight_speed, va, False
+    lattice = kernel.H_LATTICE_TIME if bound == "lattice" else None
     if options.flight_model != "wind_triangle":
-        return kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
+        return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
     # model.md: where some |W| >= Va the UAV cannot hold station and t + h may
     # fall as t grows; a slightly faster notional aircraft restores consistency.
     strong = max_wind >= va
     zermelo_va = 1.000001 * max_wind if strong else va
-    return kernel.H_ZERMELO, 1.0, straight_speed, zermelo_va, strong
+    return lattice or kernel.H_ZERMELO, kernel.H_ZERMELO, 1.0, straight_speed, zermelo_va, strong
+
+
+def lattice_duals(delta_m: np.ndarray, step_s: np.ndarray) -> np.ndarray:
+    """The vertices of the dual of the move-count LP in one constant wind (model.md "The lattice
+    time bound").
+
+    The least time of a lattice path in free space over an offset ``R`` (m), with ``n_q >= 0`` moves
+    of each kind, is ``min sum n_q step_s[q]`` subject to ``sum n_q delta_m[q] = R``; by LP duality it
+    is ``max y.R`` over the ``y`` with ``y.delta_m[q] <= step_s[q]`` for every move, attained at a
+    vertex of that polyhedron.  Each vertex solves three of the constraints with equality; all triples
+    are tried and the feasible solutions kept.
+
+    Parameters
+    ----------
+    delta_m:
+        ``(nmoves, 3)`` the moves' offsets in metres.
+    step_s:
+        ``(nmoves,)`` each move's step time in seconds (``inf``: infeasible, left out).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(V, 3)`` vertices in s/m, each scaled, where rounding put it outside, back onto the
+        polyhedron (so that ``y.delta_m[q] <= step_s[q]`` holds in floating point too); ``(0, 3)``
+        when the feasible moves do not span space.
+    """
+    feasible = np.isfinite(step_s)
+    d = np.asarray(delta_m, dtype=np.float64)[feasible]
+    tau = np.asarray(step_s, dtype=np.float64)[feasible]
+    if len(d) < 3 or np.linalg.matrix_rank(d) < 3:
+        return np.zeros((0, 3))
+    triples = np.array(list(itertools.combinations(range(len(d)), 3)))
+    a = d[triples]
+    det = np.linalg.det(a)
+    regular = np.abs(det) > 1e-9 * np.abs(a).max() ** 3
+    y = np.linalg.solve(a[regular], tau[triples[regular]][..., None])[..., 0]
+    ratio = (y @ d.T) / tau  # per vertex and move: the share of the move's time its gain takes
+    worst = ratio.max(axis=1)
+    y = y[worst <= 1.0 + 1e-9]
+    if len(y) == 0:
+        return np.zeros((0, 3))
+    worst = ((y @ d.T) / tau).max(axis=1)
+    y = y / np.maximum(worst, 1.0)[:, None]
+    while True:  # a division can round up: shrink by an ulp until every constraint holds exactly
+        over = ((y @ d.T) > tau).any(axis=1)
+        if not over.any():
+            break
+        y[over] = np.nextafter(y[over], 0.0)
+    _, first = np.unique(np.round(y / np.abs(y).max(), 9), axis=0, return_index=True)
+    return np.ascontiguousarray(y[np.sort(first)])
+
+
+def lattice_time_tables(
+    delta_m: np.ndarray, length_m: np.ndarray, seg_start: np.ndarray, speeds: np.ndarray
+) -> kernel.LatticeBound | None:
+    """The kernel's tables of the lattice time bound (model.md "The lattice time bound"), or None
+    where it does not apply: the last segment's feasible moves do not span space, or some earlier
+    segment has no feasible move.
+
+    ``delta_m`` ``(nmoves, 3)`` m and ``length_m`` are the moves, ``seg_start`` the wind segments'
+    start times (s) and ``speeds`` ``(nmoves, nseg)`` the ground speeds (m/s, 0 = infeasible).
+    """
+    with np.errstate(divide="ignore"):
+        step_s = np.where(speeds > 0.0, length_m[:, None] / np.where(speeds > 0.0, speeds, 1.0), np.inf)
+    duals = _cached_duals(np.ascontiguousarray(delta_m).tobytes(), step_s[:, -1].tobytes())
+    if len(duals) == 0:
+        return None
+    nseg = len(seg_start)
+    gain = duals @ np.asarray(delta_m, dtype=np.float64).T  # (V, nmoves) m gained along each dual
+    rate = np.zeros((len(duals), nseg))
+    for s in range(nseg - 1):
+        fly = speeds[:, s] > 0.0
+        if not fly.any():
+            return None
+        rate[:, s] = (gain[:, fly] / step_s[fly, s]).max(axis=1)  # per second of flight
+    ahead = np.zeros((len(duals), nseg + 1))
+    for s in range(nseg - 2, -1, -1):
+        ahead[:, s] = ahead[:, s + 1] + (seg_start[s + 1] - seg_start[s]) * rate[:, s]
+    return kernel.LatticeBound(duals, rate, ahead)
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_duals(delta_bytes: bytes, step_bytes: bytes) -> np.ndarray:
+    """:func:`lattice_duals`, remembered: a fleet's searches share their moves and wind."""
+    delta = np.frombuffer(delta_bytes, dtype=np.float64).reshape(-1, 3)
+    return lattice_duals(delta, np.frombuffer(step_bytes, dtype=np.float64))
 
 
 @dataclass(frozen=True)
@@ -391,7 +484,15 @@ def prepare_search(
     wcost = wind_cost_table(seg_wind, moves.unit)
     if options.wind_cost == "energy_scaled":
         wcost = wcost * (a.r1_j_per_m * moves.length_m)[:, None]
-    h_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(options, seg_wind)
+    h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(options, seg_wind, bound)
+    lattice = kernel.NO_LATTICE
+    if h_kind == kernel.H_LATTICE_TIME:
+        delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
+        tables = lattice_time_tables(delta_m, moves.length_m, seg_start, speeds)
+        if tables is None:
+            h_kind = free_kind
+        else:
+            lattice = tables
     objective = {"weighted": kernel.OBJ_WEIGHTED, "time": kernel.OBJ_TIME, "distance": kernel.OBJ_DISTANCE}[
         options.objective
     ]
@@ -419,7 +520,7 @@ def prepare_search(
         moves=moves,
         kernel_moves=kernel_moves,
         wind_tables=kernel.WindTables(seg_start, seg_wind, speeds, wcost),
-        cost=kernel.Cost(objective, h_kind, strong_wind, params),
+        cost=kernel.Cost(objective, h_kind, strong_wind, params, free_kind, lattice),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
     )
 

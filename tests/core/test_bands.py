@@ -250,7 +250,7 @@ def test_the_workspace_holds_band_voxels_only():
 def test_a_dense_terrain_needs_no_band_table():
     dense = voxelise(hilly_heights(), VoxelParams())
     ws = workspace(dense)
-    assert ws.grid.band.size == 0 and ws.heap.shape[1] == kernel.HEAP_COLUMNS_DENSE
+    assert ws.grid.band.size == 0
     assert ws.nbytes == 28 * dense.free.size + ws.heap_bytes
 
 
@@ -391,24 +391,38 @@ def test_closed_voxels_are_those_the_search_settled(hills):
 # --------------------------------------------------------------------------- the heap
 
 
-@pytest.mark.parametrize("width", [kernel.HEAP_COLUMNS_DENSE, kernel.HEAP_COLUMNS_BANDED])
-def test_the_heap_pops_in_key_order(width):
-    """Rows (f, second, node[, stored index]) come out in the order of (f, second, track, node), the
-    track read from the label at the stored index (the last column)."""
+@pytest.mark.parametrize("banded", [False, True], ids=["dense", "banded"])
+def test_the_heap_pops_in_key_order(banded):
+    """Entries (f, second, track, node, stored index) come out in the order of (f, second, track,
+    node), each with its own stored index where the grid is banded; many keys tie."""
     rng = np.random.default_rng(0)
     n = 500
     nodes = rng.permutation(10_000)[:n].astype(np.int64)
-    stored = nodes if width == kernel.HEAP_COLUMNS_DENSE else rng.permutation(n).astype(np.int64)
-    label = np.zeros((10_000, 2))
-    label[stored, 1] = rng.integers(0, 3, n)
+    stored = rng.permutation(n).astype(np.int64) if banded else nodes
     f, second = rng.integers(0, 4, n).astype(float), rng.integers(0, 3, n).astype(float)
-    heap = np.empty((n, width))
+    track = rng.integers(0, 3, n).astype(float)
+    heap = kernel.new_heap(n)
     size = 0
     for e in range(n):
-        size = kernel._heap_push(heap, size, f[e], second[e], nodes[e], stored[e], label, 1)
+        size = kernel._heap_push(heap, size, f[e], second[e], track[e], nodes[e], stored[e], banded)
     popped = []
     while size:
-        popped.append(int(heap[0, 2]))
-        size = kernel._heap_pop(heap, size, label, 1)
-    expected = sorted(range(n), key=lambda e: (f[e], second[e], label[stored[e], 1], nodes[e]))
-    assert popped == [int(nodes[e]) for e in expected]
+        popped.append((int(heap.node[0]), int(heap.stored[0]) if banded else int(heap.node[0])))
+        size = kernel._heap_pop(heap, size, banded)
+    expected = sorted(range(n), key=lambda e: (f[e], second[e], track[e], nodes[e]))
+    assert popped == [(int(nodes[e]), int(stored[e])) for e in expected]
+
+
+def test_the_heap_grows_keeping_its_entries():
+    heap = kernel.new_heap(4)
+    size = 0
+    for e in range(4):
+        size = kernel._heap_push(heap, size, float(4 - e), 0.0, 0.0, e, e, True)
+    bigger = kernel._grown(heap, size)
+    assert bigger.f.size == 8
+    size = kernel._heap_push(bigger, size, 0.5, 0.0, 0.0, 9, 9, True)
+    popped = []
+    while size:
+        popped.append(int(bigger.node[0]))
+        size = kernel._heap_pop(bigger, size, True)
+    assert popped == [9, 3, 2, 1, 0]

@@ -1,0 +1,240 @@
+"""The lattice bounds (model.md "The lattice distance", "The lattice time bound"): admissible against
+the independent oracle (plain Dijkstra in oracle.py) and consistent step by step, on random terrains
+and winds; each check is shown to catch a bound 5 % too high."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from core import PlanOptions, VoxelParams, WindSeries, kernel, voxelise
+from core.flight import zermelo_time
+from core.planner import lattice_duals, prepare_search
+from tests.core import oracle
+from tests.core.test_optimality import terrains, vectors, winds
+
+CELL, DZ = 10.0, 10.0
+AIRSPEED = 6.0
+#: Relative slack for rounding: a bound is sums of products of the step times, a path sums them.
+RTOL = 1e-9
+
+
+def _bound(terrain, start, goal, samples, options):
+    """The kernel's heuristic of a plan from ``start`` to ``goal``, as ``h(node, t)``, and its prep."""
+    prep = prepare_search(terrain, start, goal, WindSeries.from_samples(samples), options)
+    cost, wind = prep.cost, prep.wind_tables
+
+    def h(node, t):
+        e = np.subtract(goal, node)
+        return kernel._heuristic(
+            cost.heuristic,
+            int(e[0]),
+            int(e[1]),
+            int(e[2]),
+            float(t),
+            cost.params,
+            wind.seg_start_s,
+            wind.seg_wind,
+            cost.strong_wind,
+            cost.free_kind,
+            cost.lattice,
+        )
+
+    return h, prep
+
+
+def _shifted(samples, t):
+    """The wind seen by a flight leaving at ``t``, as samples from 0."""
+    out = [(0.0, oracle.wind_at(samples, t))]
+    out += [(ts - t, w) for ts, w in samples if ts > t]
+    return out
+
+
+def _times(samples):
+    """Departure times around each wind change."""
+    times = {0.0}
+    for ts, _ in samples[1:]:
+        times.update({max(ts - 3.0, 0.0), max(ts - 0.01, 0.0), ts, ts + 2.0})
+    return sorted(times)
+
+
+def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
+    """Steps ``n -> n'`` between free voxels, leaving at the times of :func:`_times`, where
+    ``scale*h(n, t) > step time + scale*h(n', t')`` beyond rounding."""
+    h, prep = _bound(terrain, start, goal, samples, options)
+    free = terrain.free.astype(bool)
+    nx, ny, nz = free.shape
+    bad = 0
+    for node in map(tuple, np.argwhere(free)):
+        for t in _times(samples):
+            here = scale * h(node, t)
+            for d in map(tuple, prep.moves.delta):
+                nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
+                if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
+                    continue
+                delta_m = (d[0] * CELL, d[1] * CELL, d[2] * DZ)
+                if options.objective == "distance":
+                    step, arrive = math.sqrt(sum(v * v for v in delta_m)), t
+                else:
+                    step = oracle.step_time(samples, t, delta_m, AIRSPEED, options.flight_model)
+                    arrive = t + step
+                if math.isinf(step):
+                    continue
+                there = step + scale * h(nb, arrive)
+                if here > there + RTOL * max(1.0, there):
+                    bad += 1
+    return bad
+
+
+def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=12):
+    """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` exceeds the oracle's
+    least cost from ``n`` leaving at ``t`` (full26, whose moves do not depend on the start); about
+    ``sample`` voxels, evenly spread."""
+    h, _ = _bound(terrain, goal, goal, samples, options)
+    free = terrain.free.astype(bool)
+    nodes = np.argwhere(free)
+    bad = 0
+    for node in map(tuple, nodes[:: max(1, len(nodes) // sample)]):
+        for t in _times(samples) if options.objective == "time" else [0.0]:
+            wind = _shifted(samples, t) if options.objective == "time" else [(0.0, (0.0, 0.0, 0.0))]
+            best = oracle.dijkstra(
+                free,
+                node,
+                goal,
+                objective="time",
+                samples=wind,
+                neighborhood="full26",
+                model=options.flight_model,
+            )
+            if best is None:
+                continue
+            if options.objective == "distance":
+                best *= AIRSPEED  # calm air: track = time x airspeed
+            if scale * h(node, t) > best * (1.0 + RTOL) + 1e-12:
+                bad += 1
+    return bad
+
+
+slow = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+
+
+@slow
+@given(
+    case=terrains(),
+    samples=winds(),
+    neighborhood=st.sampled_from(["forward17", "full26"]),
+    model=st.sampled_from(["wind_triangle", "paper"]),
+)
+def test_the_lattice_time_bound_is_consistent(case, samples, neighborhood, model):
+    terrain, start, goal = case
+    options = PlanOptions(objective="time", neighborhood=neighborhood, flight_model=model)
+    assert consistency_violations(terrain, start, goal, samples, options) == 0
+
+
+@slow
+@given(case=terrains(), samples=winds(), model=st.sampled_from(["wind_triangle", "paper"]))
+def test_the_lattice_time_bound_is_admissible(case, samples, model):
+    terrain, _, goal = case
+    options = PlanOptions(objective="time", neighborhood="full26", flight_model=model)
+    assert admissibility_violations(terrain, goal, samples, options) == 0
+
+
+@slow
+@given(case=terrains(), neighborhood=st.sampled_from(["forward17", "full26"]))
+def test_the_lattice_distance_is_consistent_and_admissible(case, neighborhood):
+    terrain, start, goal = case
+    options = PlanOptions(objective="distance", neighborhood=neighborhood)
+    calm = [(0.0, (0.0, 0.0, 0.0))]
+    assert consistency_violations(terrain, start, goal, calm, options) == 0
+    assert admissibility_violations(terrain, goal, calm, PlanOptions(objective="distance")) == 0
+
+
+def _open_box(nx=6, ny=5, nz=4, dz=DZ):
+    params = VoxelParams(cell_m=CELL, dz_m=dz, z_max_m=(nz - 1) * dz, clearance_m=0.0)
+    return voxelise(np.full((ny, nx), -50.0), params)
+
+
+TURNING = [(0.0, (2.0, 1.0, 0.5)), (4.0, (-1.5, 2.0, 0.0))]
+
+
+@pytest.mark.parametrize(
+    "objective, samples",
+    [("distance", [(0.0, (0.0, 0.0, 0.0))]), ("time", [(0.0, (2.0, -1.0, 0.3))]), ("time", TURNING)],
+    ids=["distance", "time, constant wind", "time, turning wind"],
+)
+def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
+    """Mutation check: the lattice bounds are tight in open air, so scaled by 1.05 they overestimate
+    and step over a step's cost, and both checks above must say so."""
+    terrain = _open_box()
+    start, goal = (0, 0, 0), (5, 4, 3)
+    options = PlanOptions(objective=objective, neighborhood="full26")
+    assert consistency_violations(terrain, start, goal, samples, options) == 0
+    assert admissibility_violations(terrain, goal, samples, options, sample=200) == 0
+    assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
+    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=200) > 0
+
+
+@pytest.mark.parametrize("dz", [10.0, 4.0, 25.0], ids=["cubic", "flat levels", "tall levels"])
+def test_the_lattice_distance_is_the_free_space_shortest_track(dz):
+    """In open air the lattice distance is exact: the oracle's shortest track from every voxel."""
+    terrain = _open_box(dz=dz)
+    goal = (5, 4, 3)
+    h, _ = _bound(terrain, (0, 0, 0), goal, [(0.0, (0.0, 0.0, 0.0))], PlanOptions(objective="distance"))
+    free = terrain.free.astype(bool)
+    for node in map(tuple, np.argwhere(free)):
+        best = oracle.dijkstra(
+            free,
+            node,
+            goal,
+            objective="time",
+            samples=[(0.0, (0.0, 0.0, 0.0))],
+            neighborhood="full26",
+            dz=dz,
+        )
+        assert h(node, 0.0) == pytest.approx(best * AIRSPEED, rel=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(wind=vectors)
+def test_the_duals_are_feasible_and_tighter_than_zermelo(wind):
+    """Every dual vertex keeps each move within its step time (so the bound never overestimates a
+    step, in floating point), and the bound is never below the free-space Zermelo bound."""
+    terrain = _open_box()
+    goal = (5, 4, 3)
+    samples = [(0.0, wind)]
+    h, prep = _bound(terrain, (0, 0, 0), goal, samples, PlanOptions(objective="time", neighborhood="full26"))
+    delta_m = prep.moves.delta * np.array([CELL, CELL, DZ])
+    speeds = prep.wind_tables.speed[:, 0]
+    step = np.where(speeds > 0, prep.moves.length_m / np.where(speeds > 0, speeds, 1.0), np.inf)
+    duals = lattice_duals(delta_m, step)
+    assume(len(duals) > 0)
+    assert np.all(duals @ delta_m[np.isfinite(step)].T <= step[np.isfinite(step)])
+    if math.sqrt(sum(w * w for w in wind)) < AIRSPEED:
+        for node in [(0, 0, 0), (2, 3, 1), (5, 0, 3), (0, 4, 2)]:
+            e = np.subtract(goal, node) * np.array([CELL, CELL, DZ])
+            free_space = zermelo_time(
+                *e, 0.0, prep.wind_tables.seg_start_s, prep.wind_tables.seg_wind, AIRSPEED
+            )
+            assert h(node, 0.0) >= free_space * (1.0 - 1e-12)
+
+
+def test_the_lattice_bound_expands_fewer_voxels_for_the_same_plan():
+    """Same path as the free-space bounds, with fewer expansions, on a hilly terrain."""
+    from core.planner import search_path
+    from core.scenarios import hilly_heights
+
+    terrain = voxelise(hilly_heights(40, 30, 150.0, hills=6, seed=1), VoxelParams(z_max_m=200.0))
+    start, goal = (1, 1, 8), (38, 27, 10)
+    wind = WindSeries.from_samples(TURNING)
+    for objective in ("time", "distance"):
+        options = PlanOptions(objective=objective, neighborhood="full26")
+        lattice, lattice_stats = search_path(terrain, start, goal, wind, options, bound="lattice")
+        free, free_stats = search_path(terrain, start, goal, wind, options, bound="free_space")
+        assert np.array_equal(lattice, free)
+        assert lattice_stats.expanded < free_stats.expanded
