@@ -418,6 +418,11 @@ def main() -> None:
         action="store_true",
         help="only the C++ reference kernel against ours, alternating on one CPU (benchmarks/_reference.py)",
     )
+    parser.add_argument(
+        "--scale",
+        action="store_true",
+        help="only how time and memory grow with the grid (benchmarks/_scale.py)",
+    )
     parser.add_argument("--rounds", type=int, default=5, help="--vs-reference: rounds (default 5)")
     parser.add_argument("--reference-build", help="--vs-reference: folder to build the reference in")
     parser.add_argument("--reference-source", help="--vs-reference: the reference's kernel.cpp")
@@ -429,6 +434,16 @@ def main() -> None:
         import _reference
 
         _reference.worker()
+        return
+    if args.worker == "scale":
+        import _scale
+
+        _scale.worker(args.level, args.repeat or 3)
+        return
+    if args.scale:
+        import _scale
+
+        _scale.main(args.repeat or 3)
         return
     if args.vs_reference:
         import _reference

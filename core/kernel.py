@@ -6,9 +6,8 @@ distance searches share a column, see :meth:`Workspace.labels`) and one int32
 that packs a generation stamp with the move that reached the voxel: 28 bytes.
 The stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
-is a binary heap of (f, second key, track, node, stored index) entries in
-parallel arrays (:class:`Heap`) with lazy deletion, kept between searches and
-grown only when needed.
+is a binary heap of (f, second key, track, node[, stored index]) rows with
+lazy deletion, kept between searches and grown only when needed.
 
 Voxels are stored by column bands (:class:`Grid`): column ``c = i*ny + j``
 keeps the levels ``[lo, hi)`` of its band at consecutive stored indices, and a
@@ -212,152 +211,122 @@ def _snap(x, grid):
     return np.floor(x * (1.0 / grid) + 0.5) * grid  # np.floor: stays a float (and inf stays inf)
 
 
-class Heap(NamedTuple):
-    """The open list: a binary min-heap kept as parallel arrays (struct of arrays), one entry per
-    push, ordered by (f, second key, track, node) (:func:`_before`).  ``track`` is the voxel's track
-    when it was pushed, and ``stored`` its stored index (the node itself in a dense grid, where the
-    column is not written).  Keys never change while an entry is in the heap; an entry whose voxel
-    was closed through a better one is skipped when it comes out (lazy deletion)."""
-
-    f: np.ndarray
-    second: np.ndarray
-    track: np.ndarray
-    node: np.ndarray
-    stored: np.ndarray
+#: Open-list rows: (f, second key, track, node[, stored index]).  In a dense grid the node is its own
+#: stored index and the row ends with it.  One row per entry keeps an entry in one or two cache
+#: lines: the same entries as parallel arrays (one per column) touched four or five lines per move
+#: of the heap and searched 20-40 % slower.
+HEAP_COLUMNS_DENSE = 4
+HEAP_COLUMNS_BANDED = 5
 
 
-def new_heap(capacity: int) -> Heap:
-    """An empty open list with room for ``capacity`` entries."""
-    return Heap(
-        np.empty(capacity, dtype=np.float64),
-        np.empty(capacity, dtype=np.float64),
-        np.empty(capacity, dtype=np.float64),
-        np.empty(capacity, dtype=np.int64),
-        np.empty(capacity, dtype=np.int64),
-    )
-
-
-#: Bytes per open-list entry (:class:`Heap`).
-HEAP_ENTRY_BYTES = 40
+def new_heap(capacity: int, banded: bool) -> np.ndarray:
+    """An empty open list with room for ``capacity`` entries: rows of :data:`HEAP_COLUMNS_DENSE` or,
+    for a banded grid, :data:`HEAP_COLUMNS_BANDED` float64 (node indices are exact in a float64)."""
+    return np.empty((capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE), dtype=np.float64)
 
 
 @njit(cache=True, inline="always")
-def _before(f1, s1, t1, n1, f2, s2, t2, n2) -> bool | np.bool_:
+def _before(heap, a, f, second, track, node) -> bool | np.bool_:
     # (np.bool_: numpy scalars compare to one when the function runs uncompiled.)
-    # f and the second key were rounded to the search's grid when pushed (KEY_GRID_BITS).  Between
-    # otherwise equal entries the track decides, so a voxel always comes after every predecessor that
-    # ties with it on (f, second key): its parent among equal-cost paths is then chosen from all of
-    # them, whatever order the search ran in (model.md "Ties"; this is what lets one-to-many searches
-    # give each goal the single plan's path).  The node index last keeps every search deterministic.
-    if f1 != f2:
-        return f1 < f2
-    if s1 != s2:
-        return s1 < s2
-    if t1 != t2:
-        return t1 < t2
-    return n1 < n2
-
-
-# The heap's helpers take its arrays one by one and are inlined into the search: a call with the
-# arrays in a tuple costs reference-count updates of each array, and those dominated the search.
-@njit(cache=True, inline="always")
-def _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded):
-    hf[i] = f
-    hs[i] = second
-    ht[i] = track
-    hn[i] = node
-    if banded:
-        hat[i] = at
+    # Whether row a comes before the entry (f, second, track, node).  Keys never change while an
+    # entry is in the heap: f and the second key were rounded to the search's grid when pushed
+    # (KEY_GRID_BITS), the track is the voxel's when pushed.  Between otherwise equal entries the
+    # track decides, so a voxel always comes after every predecessor that ties with it on (f, second
+    # key): its parent among equal-cost paths is then chosen from all of them, whatever order the
+    # search ran in (model.md "Ties"; this is what lets one-to-many searches give each goal the
+    # single plan's path).  The node index last keeps every search deterministic.
+    if heap[a, 0] != f:
+        return heap[a, 0] < f
+    if heap[a, 1] != second:
+        return heap[a, 1] < second
+    if heap[a, 2] != track:
+        return heap[a, 2] < track
+    return heap[a, 3] < node
 
 
 @njit(cache=True, inline="always")
-def _heap_move(hf, hs, ht, hn, hat, to, fro, banded):
-    hf[to] = hf[fro]
-    hs[to] = hs[fro]
-    ht[to] = ht[fro]
-    hn[to] = hn[fro]
-    if banded:
-        hat[to] = hat[fro]
+def _heap_put(heap, i, f, second, track, node, at):
+    heap[i, 0] = f
+    heap[i, 1] = second
+    heap[i, 2] = track
+    heap[i, 3] = node
+    if heap.shape[1] != HEAP_COLUMNS_DENSE:
+        heap[i, 4] = at
 
 
 @njit(cache=True, inline="always")
-def _push(hf, hs, ht, hn, hat, size, f, second, track, node, at, banded):
+def _heap_move(heap, to, fro):
+    for c in range(HEAP_COLUMNS_DENSE):
+        heap[to, c] = heap[fro, c]
+    if heap.shape[1] != HEAP_COLUMNS_DENSE:
+        heap[to, 4] = heap[fro, 4]
+
+
+@njit(cache=True, inline="always")
+def _push(heap, size, f, second, track, node, at):
     i = size
     while i > 0:  # move parents down into the hole until the entry fits
         parent = (i - 1) >> 1
-        if not _before(f, second, track, node, hf[parent], hs[parent], ht[parent], hn[parent]):
+        if _before(heap, parent, f, second, track, node):
             break
-        _heap_move(hf, hs, ht, hn, hat, i, parent, banded)
+        _heap_move(heap, i, parent)
         i = parent
-    _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded)
+    _heap_put(heap, i, f, second, track, node, at)
     return size + 1
 
 
 @njit(cache=True, inline="always")
-def _sift(hf, hs, ht, hn, hat, size, i, banded):
-    f, second, track, node = hf[i], hs[i], ht[i], hn[i]
-    at = hat[i] if banded else node
+def _sift(heap, size, i):
+    f, second, track, node = heap[i, 0], heap[i, 1], heap[i, 2], heap[i, 3]
+    at = heap[i, 4] if heap.shape[1] != HEAP_COLUMNS_DENSE else node
     while True:
         child = 2 * i + 1
         if child >= size:
             break
         right = child + 1
         if right < size and _before(
-            hf[right], hs[right], ht[right], hn[right], hf[child], hs[child], ht[child], hn[child]
+            heap, right, heap[child, 0], heap[child, 1], heap[child, 2], heap[child, 3]
         ):
             child = right
-        if not _before(hf[child], hs[child], ht[child], hn[child], f, second, track, node):
+        if not _before(heap, child, f, second, track, node):
             break
-        _heap_move(hf, hs, ht, hn, hat, i, child, banded)
+        _heap_move(heap, i, child)
         i = child
-    _heap_put(hf, hs, ht, hn, hat, i, f, second, track, node, at, banded)
+    _heap_put(heap, i, f, second, track, node, at)
 
 
 @njit(cache=True, inline="always")
-def _pop(hf, hs, ht, hn, hat, size, banded):
+def _pop(heap, size):
     size -= 1
     if size > 0:
-        _heap_move(hf, hs, ht, hn, hat, 0, size, banded)
-        _sift(hf, hs, ht, hn, hat, size, 0, banded)
+        _heap_move(heap, 0, size)
+        _sift(heap, size, 0)
     return size
 
 
 @njit(cache=True)
-def _heap_push(heap, size, f, second, track, node, at, banded):
-    """Add an entry; return the new size (the arrays must have room)."""
-    hf, hs, ht, hn, hat = heap
-    return _push(hf, hs, ht, hn, hat, size, f, second, track, node, at, banded)
+def _heap_push(heap, size, f, second, track, node, at):
+    """Add an entry; return the new size (the heap must have room)."""
+    return _push(heap, size, f, second, track, node, at)
 
 
 @njit(cache=True)
-def _sift_down(heap, size, i, banded):
-    """Move entry ``i`` down to where it belongs among the first ``size``."""
-    hf, hs, ht, hn, hat = heap
-    _sift(hf, hs, ht, hn, hat, size, i, banded)
+def _sift_down(heap, size, i):
+    """Move row ``i`` down to where it belongs among the first ``size``."""
+    _sift(heap, size, i)
 
 
 @njit(cache=True)
-def _heap_pop(heap, size, banded):
-    """Remove the root; return the new size.  The caller reads entry 0 first."""
-    hf, hs, ht, hn, hat = heap
-    return _pop(hf, hs, ht, hn, hat, size, banded)
+def _heap_pop(heap, size):
+    """Remove the root; return the new size.  The caller reads row 0 first."""
+    return _pop(heap, size)
 
 
 @njit(cache=True)
 def _grown(heap, size):
-    """The heap with twice the room, its first ``size`` entries kept."""
-    bigger = Heap(
-        np.empty(2 * size, dtype=np.float64),
-        np.empty(2 * size, dtype=np.float64),
-        np.empty(2 * size, dtype=np.float64),
-        np.empty(2 * size, dtype=np.int64),
-        np.empty(2 * size, dtype=np.int64),
-    )
-    bigger.f[:size] = heap.f[:size]
-    bigger.second[:size] = heap.second[:size]
-    bigger.track[:size] = heap.track[:size]
-    bigger.node[:size] = heap.node[:size]
-    bigger.stored[:size] = heap.stored[:size]
+    """The heap with twice the room, its first ``size`` rows kept."""
+    bigger = np.empty((2 * size, heap.shape[1]), dtype=heap.dtype)
+    bigger[:size] = heap[:size]
     return bigger
 
 
@@ -545,7 +514,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     objectives whose cost is the time or the track share one column (see
     :meth:`Workspace.labels`); ``meta`` the stamp and parent move, or
     ``BLOCKED`` (see :class:`Workspace`); ``generation`` must be new for every
-    search; ``heap`` a :class:`Heap`.
+    search; ``heap`` the open list's rows (:func:`new_heap`).
 
     The open list is ordered by (f, second key, track, node), f and the second
     key rounded to a grid when pushed.  The second key is the track plus the
@@ -565,7 +534,6 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     """
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
-    banded = not dense
     move_di, move_dj, move_dk, move_len, move_energy = moves
     seg_start, seg_wind, speed_tab, wcost_tab = wind
     objective, kind, strong_wind, params, free_kind, lattice = cost
@@ -598,7 +566,6 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     cell, dz = params[P_CELL], params[P_DZ]
 
     col_g, col_t, col_l = columns
-    hf, hs, ht, hn, hat = heap
     # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
     si, sj, sk = start // nyz, (start // nz) % ny, start % nz
     h0 = _heuristic(
@@ -613,16 +580,14 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         label[at, col_t] = 0.0
         label[at, col_l] = 0.0
         meta[at] = (seen << MOVE_BITS) | NO_MOVE
-        size = _push(
-            hf, hs, ht, hn, hat, 0, h0, 0.0, 0.0, start, at, banded
-        )  # the start's keys are never compared
+        size = _push(heap, 0, h0, 0.0, 0.0, start, at)  # the start's keys are never compared
     else:
         if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
             return (
                 FOUND,
                 expanded,
                 infeasible,
-                Heap(hf, hs, ht, hn, hat),
+                heap,
                 size,
                 size,
                 carry,
@@ -630,8 +595,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         # Re-key the open list for the new goal; entries of closed voxels go.
         kept = 0
         for e in range(size):
-            node = hn[e]
-            at = node if dense else hat[e]
+            node = np.int64(heap[e, 3])
+            at = node if dense else np.int64(heap[e, 4])
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
             ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
@@ -651,11 +616,11 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             track = label[at, col_l]
             second = _second_key(objective, track, (gi - ni) * cell, (gj - nj) * cell, (gk - nk) * dz)
             f = _snap(label[at, col_g] + h, f_grid)
-            _heap_put(hf, hs, ht, hn, hat, kept, f, _snap(second, s_grid), track, node, at, banded)
+            _heap_put(heap, kept, f, _snap(second, s_grid), track, node, at)
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift(hf, hs, ht, hn, hat, size, e, banded)
+            _sift(heap, size, e)
     peak = size
 
     while size > 0 or carry >= 0:
@@ -664,20 +629,20 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             carry = -1
             at = _stored(band, nz, node)
         else:
-            node = hn[0]
-            at = node if dense else hat[0]
-            size = _pop(hf, hs, ht, hn, hat, size, banded)
+            node = np.int64(heap[0, 3])
+            at = node if dense else np.int64(heap[0, 4])
+            size = _pop(heap, size)
             node_meta = meta[at]
             if (node_meta >> MOVE_BITS) == closed:
                 continue  # a stale entry: the node was closed from a better one
             meta[at] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
             if node == goal:
-                return FOUND, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, node
+                return FOUND, expanded, infeasible, heap, size, peak, node
         if expanded >= max_expansions:
-            return EXPANSION_LIMIT, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
+            return EXPANSION_LIMIT, expanded, infeasible, heap, size, peak, -1
         expanded += 1
         if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
-            return DEADLINE, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
+            return DEADLINE, expanded, infeasible, heap, size, peak, -1
 
         column = node // nz
         k = node - column * nz
@@ -752,15 +717,14 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ej = ej0 - move_dj[m]
             ek = ek0 - move_dk[m]
             h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
-            if size == hf.shape[0]:
-                heap = _grown(Heap(hf, hs, ht, hn, hat), size)
-                hf, hs, ht, hn, hat = heap
+            if size == heap.shape[0]:
+                heap = _grown(heap, size)
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, ei * cell, ej * cell, ek * dz), s_grid)
-            size = _push(hf, hs, ht, hn, hat, size, f1, second, l1, nb, nb_at, banded)
+            size = _push(heap, size, f1, second, l1, nb, nb_at)
             if size > peak:
                 peak = size
-    return EXHAUSTED, expanded, infeasible, Heap(hf, hs, ht, hn, hat), size, peak, -1
+    return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
 
 
 @njit(cache=True)
@@ -809,8 +773,8 @@ class Workspace:
     the low ``MOVE_BITS``, or ``BLOCKED`` for a voxel the UAV may not enter,
     which spares the kernel a separate load of the free mask.  28 bytes per
     stored voxel, plus, for a banded grid, its band table (16 bytes per
-    column).  The open list (:class:`Heap`) writes the stored index only where it is
-    not the node itself.
+    column).  The open list's rows carry the stored index only where it is not
+    the node itself (:data:`HEAP_COLUMNS_BANDED`).
 
     Nothing is reset between searches: each search takes a new generation, and
     stamps of older generations read as "unseen".  Only when the generations
@@ -826,7 +790,7 @@ class Workspace:
         self._labels = np.empty(3 * self.voxels, dtype=np.float64)
         self.meta = np.where(free.reshape(-1) != 0, 0, BLOCKED).astype(np.int32)
         self.generation = 0
-        self.heap = new_heap(self.INITIAL_HEAP)
+        self.heap = new_heap(self.INITIAL_HEAP, banded=grid.band.shape[0] != 0)
 
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.
@@ -859,7 +823,7 @@ class Workspace:
     @property
     def heap_bytes(self) -> int:
         """Bytes held by the open list."""
-        return sum(column.nbytes for column in self.heap)
+        return self.heap.nbytes
 
     @property
     def nbytes(self) -> int:

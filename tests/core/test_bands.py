@@ -250,7 +250,7 @@ def test_the_workspace_holds_band_voxels_only():
 def test_a_dense_terrain_needs_no_band_table():
     dense = voxelise(hilly_heights(), VoxelParams())
     ws = workspace(dense)
-    assert ws.grid.band.size == 0
+    assert ws.grid.band.size == 0 and ws.heap.shape[1] == kernel.HEAP_COLUMNS_DENSE
     assert ws.nbytes == 28 * dense.free.size + ws.heap_bytes
 
 
@@ -393,7 +393,7 @@ def test_closed_voxels_are_those_the_search_settled(hills):
 
 @pytest.mark.parametrize("banded", [False, True], ids=["dense", "banded"])
 def test_the_heap_pops_in_key_order(banded):
-    """Entries (f, second, track, node, stored index) come out in the order of (f, second, track,
+    """Rows (f, second, track, node[, stored index]) come out in the order of (f, second, track,
     node), each with its own stored index where the grid is banded; many keys tie."""
     rng = np.random.default_rng(0)
     n = 500
@@ -401,28 +401,29 @@ def test_the_heap_pops_in_key_order(banded):
     stored = rng.permutation(n).astype(np.int64) if banded else nodes
     f, second = rng.integers(0, 4, n).astype(float), rng.integers(0, 3, n).astype(float)
     track = rng.integers(0, 3, n).astype(float)
-    heap = kernel.new_heap(n)
+    heap = kernel.new_heap(n, banded)
+    assert heap.shape[1] == (kernel.HEAP_COLUMNS_BANDED if banded else kernel.HEAP_COLUMNS_DENSE)
     size = 0
     for e in range(n):
-        size = kernel._heap_push(heap, size, f[e], second[e], track[e], nodes[e], stored[e], banded)
+        size = kernel._heap_push(heap, size, f[e], second[e], track[e], nodes[e], stored[e])
     popped = []
     while size:
-        popped.append((int(heap.node[0]), int(heap.stored[0]) if banded else int(heap.node[0])))
-        size = kernel._heap_pop(heap, size, banded)
+        popped.append((int(heap[0, 3]), int(heap[0, 4]) if banded else int(heap[0, 3])))
+        size = kernel._heap_pop(heap, size)
     expected = sorted(range(n), key=lambda e: (f[e], second[e], track[e], nodes[e]))
     assert popped == [(int(nodes[e]), int(stored[e])) for e in expected]
 
 
 def test_the_heap_grows_keeping_its_entries():
-    heap = kernel.new_heap(4)
+    heap = kernel.new_heap(4, True)
     size = 0
     for e in range(4):
-        size = kernel._heap_push(heap, size, float(4 - e), 0.0, 0.0, e, e, True)
+        size = kernel._heap_push(heap, size, float(4 - e), 0.0, 0.0, e, e)
     bigger = kernel._grown(heap, size)
-    assert bigger.f.size == 8
-    size = kernel._heap_push(bigger, size, 0.5, 0.0, 0.0, 9, 9, True)
+    assert bigger.shape == (8, kernel.HEAP_COLUMNS_BANDED)
+    size = kernel._heap_push(bigger, size, 0.5, 0.0, 0.0, 9, 9)
     popped = []
     while size:
-        popped.append(int(bigger.node[0]))
-        size = kernel._heap_pop(bigger, size, True)
+        popped.append(int(bigger[0, 3]))
+        size = kernel._heap_pop(bigger, size)
     assert popped == [9, 3, 2, 1, 0]

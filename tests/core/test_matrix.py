@@ -230,7 +230,7 @@ def test_an_exhausted_budget_leaves_the_rest_to_single_searches(paper_terrain):
     """With a budget too small for the farthest goals, the row still equals the single plans under the
     same budget: what one search could not settle is searched again pair by pair."""
     points = _free_points(paper_terrain, 8, seed=11)
-    options = PlanOptions(objective="time", neighborhood="full26", max_expansions=400)
+    options = PlanOptions(objective="time", neighborhood="full26", max_expansions=40)
     row = plan_many(paper_terrain, points[0], points, CHANGING, options)
     _assert_row_equals_single_plans(paper_terrain, points[0], points, CHANGING, options, row)
     assert any(isinstance(e, SearchLimit) for e in row.errors), "the budget should stop some pairs"
