@@ -429,14 +429,18 @@ def _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_
     duals, rate, ahead = lattice
     last = seg_start.shape[0] - 1
     t_last = seg_start[last]
+    # The free-space bound is taken with the lattice's everywhere: where the LP has no solution (a
+    # voxel behind the goal on forward17's main axis, a direction the wind rules out) its dual's
+    # vertices give less than the free-space bound, and a switch from one to the other along a step
+    # would not be consistent.
+    free = _free_space_time(free_kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
     if t >= t_last:  # the last wind holds from here on: the move-count LP, max over its dual's vertices
-        best = 0.0
+        best = free
         for v in range(duals.shape[0]):
             x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
             if x > best:
                 best = x
         return best
-    free = _free_space_time(free_kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
     if t + free < t_last:
         return free  # the goal may be reached before the last wind: only the free-space bound holds
     # Every path flies each earlier segment to its end: at most rate[v, s] per second gained along

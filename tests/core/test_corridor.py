@@ -290,8 +290,8 @@ def test_the_corridor_workspace_is_sized_by_its_bands():
     assert_same_plan(expected, got)
     assert stats.band_voxels * 4 < stats.box_voxels  # the box from the lowest to the highest free level
     # 28 bytes of labels and meta per band voxel, 16 per column of the rectangle, and the open list
-    # (65,536 rows of 32 bytes to start with): not the 28 bytes per box voxel a dense grid would take.
-    assert stats.workspace_bytes <= 28 * stats.band_voxels + 16 * 96 * 64 + 32 * 65536
+    # (65,536 rows of 40 bytes to start with): not the 28 bytes per box voxel a dense grid would take.
+    assert stats.workspace_bytes <= 28 * stats.band_voxels + 16 * 96 * 64 + 40 * 65536
 
 
 def test_endpoint_errors_are_plan_s_with_region_indices():

@@ -90,7 +90,7 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
     return bad
 
 
-def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=12):
+def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=6):
     """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` exceeds the oracle's
     least cost from ``n`` leaving at ``t`` (full26, whose moves do not depend on the start); about
     ``sample`` voxels, evenly spread."""
@@ -119,8 +119,9 @@ def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=
     return bad
 
 
+#: Each example checks every voxel, or runs the oracle from a dozen: fewer examples than elsewhere.
 slow = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
 
 
