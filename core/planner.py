@@ -339,11 +339,17 @@ def lattice_duals(delta_m: np.ndarray, step_s: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3))
     worst = ((y @ d.T) / tau).max(axis=1)
     y = y / np.maximum(worst, 1.0)[:, None]
-    while True:  # a division can round up: shrink by an ulp until every constraint holds exactly
+    # Rounding may leave a constraint over by a few ulps: scaling y down lowers every positive
+    # y.d (the only ones that can exceed a step time).  A vertex still over after that is dropped:
+    # fewer vertices give a lower bound, never a wrong one.
+    for _ in range(8):
         over = ((y @ d.T) > tau).any(axis=1)
         if not over.any():
             break
-        y[over] = np.nextafter(y[over], 0.0)
+        y[over] *= 1.0 - 1e-15
+    y = y[~((y @ d.T) > tau).any(axis=1)]
+    if len(y) == 0:
+        return np.zeros((0, 3))
     _, first = np.unique(np.round(y / np.abs(y).max(), 9), axis=0, return_index=True)
     return np.ascontiguousarray(y[np.sort(first)])
 
