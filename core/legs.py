@@ -23,6 +23,7 @@ leg's predicted time here equals its measured time to the bit.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -255,30 +256,49 @@ def leg_wind_cost(
     return total
 
 
+class LegModel(NamedTuple):
+    """What a leg's time and cost depend on, for the compiled functions here: the grid's spacing
+    (m), the wind's segments (:meth:`core.wind.WindSeries.segments`), the airspeed (m/s), the
+    flight model's code, the climb and descent limits (m/s, ``inf`` for none), the objective's
+    code and its weights (Eq. 6's λ1, λ2; Eq. 7's r1, r2 in J/m; the wind cost's J per metre for
+    ``energy_scaled``, else 0).  Built by :func:`core.planner.leg_model`."""
+
+    cell_m: float
+    dz_m: float
+    seg_start_s: np.ndarray
+    seg_wind: np.ndarray
+    airspeed: float
+    model: int
+    max_climb_mps: float
+    max_descent_mps: float
+    objective: int
+    lambda1: float
+    lambda2: float
+    r1_j_per_m: float
+    r2_j_per_m: float
+    wind_per_metre_j: float
+
+
 @njit(cache=True)
-def _leg_cost(
-    seg_start_s: np.ndarray,
-    seg_wind: np.ndarray,
-    speeds: np.ndarray,
-    di: int,
-    dj: int,
-    dk: int,
-    cell_m: float,
-    dz_m: float,
-    t0_s: float,
-    airspeed: float,
-    model: int,
-    max_climb_mps: float,
-    max_descent_mps: float,
-    objective: int,
-    lambda1: float,
-    lambda2: float,
-    r1_j_per_m: float,
-    r2_j_per_m: float,
-    wind_per_metre_j: float,
-) -> tuple[float, float]:
+def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: float) -> tuple[float, float]:
     """``(time s, cost)`` of the leg of ``(di, dj, dk)`` voxels leaving at ``t0_s`` under the
     objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
+    (
+        cell_m,
+        dz_m,
+        seg_start_s,
+        seg_wind,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        objective,
+        lambda1,
+        lambda2,
+        r1_j_per_m,
+        r2_j_per_m,
+        wind_per_metre_j,
+    ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     dt = leg_time(
         seg_start_s, seg_wind, speeds, dx, dy, dz, t0_s, airspeed, model, max_climb_mps, max_descent_mps
@@ -295,50 +315,21 @@ def _leg_cost(
 
 
 @njit(cache=True)
-def path_objective(
-    points: np.ndarray,
-    cell_m: float,
-    dz_m: float,
-    seg_start_s: np.ndarray,
-    seg_wind: np.ndarray,
-    airspeed: float,
-    model: int,
-    max_climb_mps: float,
-    max_descent_mps: float,
-    objective: int,
-    lambda1: float,
-    lambda2: float,
-    r1_j_per_m: float,
-    r2_j_per_m: float,
-    wind_per_metre_j: float,
-) -> float:
+def path_objective(points: np.ndarray, m: LegModel) -> float:
     """The objective of straight legs between the voxel centres ``points`` (``(m, 3)``), leaving
     at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
     search measures it.  ``inf`` where a leg is infeasible."""
-    speeds = np.zeros(seg_start_s.shape[0])
+    speeds = np.zeros(m.seg_start_s.shape[0])
     t = 0.0
     total = 0.0
     for n in range(points.shape[0] - 1):
         dt, c = _leg_cost(
-            seg_start_s,
-            seg_wind,
+            m,
             speeds,
             points[n + 1, 0] - points[n, 0],
             points[n + 1, 1] - points[n, 1],
             points[n + 1, 2] - points[n, 2],
-            cell_m,
-            dz_m,
             t,
-            airspeed,
-            model,
-            max_climb_mps,
-            max_descent_mps,
-            objective,
-            lambda1,
-            lambda2,
-            r1_j_per_m,
-            r2_j_per_m,
-            wind_per_metre_j,
         )
         t += dt
         total += c
@@ -353,20 +344,7 @@ def shorten(
     count: np.ndarray,
     free: np.ndarray,
     ny: int,
-    cell_m: float,
-    dz_m: float,
-    seg_start_s: np.ndarray,
-    seg_wind: np.ndarray,
-    airspeed: float,
-    model: int,
-    max_climb_mps: float,
-    max_descent_mps: float,
-    objective: int,
-    lambda1: float,
-    lambda2: float,
-    r1_j_per_m: float,
-    r2_j_per_m: float,
-    wind_per_metre_j: float,
+    m: LegModel,
     patience: int,
 ) -> np.ndarray:
     """The points of ``points`` (``(n, 3)`` voxel indices: a lattice path's turning points, the
@@ -389,7 +367,7 @@ def shorten(
     cost = np.full(n, np.inf)
     arrival = np.full(n, np.inf)
     pred = np.full(n, -1, dtype=np.int64)
-    speeds = np.zeros(seg_start_s.shape[0])
+    speeds = np.zeros(m.seg_start_s.shape[0])
     cost[0] = 0.0
     arrival[0] = 0.0
     for i in range(n - 1):
@@ -404,25 +382,12 @@ def shorten(
                 continue
             misses = 0
             dt, step_cost = _leg_cost(
-                seg_start_s,
-                seg_wind,
+                m,
                 speeds,
                 points[j, 0] - points[i, 0],
                 points[j, 1] - points[i, 1],
                 points[j, 2] - points[i, 2],
-                cell_m,
-                dz_m,
                 arrival[i],
-                airspeed,
-                model,
-                max_climb_mps,
-                max_descent_mps,
-                objective,
-                lambda1,
-                lambda2,
-                r1_j_per_m,
-                r2_j_per_m,
-                wind_per_metre_j,
             )
             if dt == np.inf:
                 continue

@@ -28,6 +28,7 @@ from core.legs import (
     LEG_DISTANCE,
     LEG_TIME,
     LEG_WEIGHTED,
+    LegModel,
     leg_time,
     leg_wind_cost,
     path_objective,
@@ -958,30 +959,34 @@ _LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_D
 LEG_PATIENCE = 1_000_000
 
 
+def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> LegModel:
+    """What a leg's time and cost depend on under ``options`` (:class:`core.legs.LegModel`)."""
+    a = options.aircraft
+    seg_start, seg_wind = wind.segments()
+    return LegModel(
+        params.cell_m,
+        params.dz_m,
+        seg_start,
+        seg_wind,
+        a.airspeed_mps,
+        FLIGHT_MODELS[options.flight_model],
+        *a.limits_mps,
+        _LEG_OBJECTIVES[options.objective],
+        options.lambda1,
+        options.lambda2,
+        a.r1_j_per_m,
+        a.r2_j_per_m,
+        a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+    )
+
+
 def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
     """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
     the flight time (s), the track (m) or Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
     as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
     search measures it; ``inf`` where a leg is infeasible."""
-    a = options.aircraft
-    seg_start, seg_wind = wind.segments()
     return float(
-        path_objective(
-            np.ascontiguousarray(points, dtype=np.int64),
-            params.cell_m,
-            params.dz_m,
-            seg_start,
-            seg_wind,
-            a.airspeed_mps,
-            FLIGHT_MODELS[options.flight_model],
-            *a.limits_mps,
-            _LEG_OBJECTIVES[options.objective],
-            options.lambda1,
-            options.lambda2,
-            a.r1_j_per_m,
-            a.r2_j_per_m,
-            a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
-        )
+        path_objective(np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options))
     )
 
 
@@ -1062,19 +1067,7 @@ def straight_legs(
         count,
         terrain.stored_free(),
         terrain.shape[1],
-        p.cell_m,
-        p.dz_m,
-        seg_start,
-        seg_wind,
-        a.airspeed_mps,
-        FLIGHT_MODELS[options.flight_model],
-        *a.limits_mps,
-        _LEG_OBJECTIVES[options.objective],
-        options.lambda1,
-        options.lambda2,
-        a.r1_j_per_m,
-        a.r2_j_per_m,
-        a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        leg_model(p, wind, options),
         LEG_PATIENCE,
     )
     points = turns[keep]

@@ -17,27 +17,8 @@ import httpx
 from core.scenarios import hilly_heights
 from service.app import create_app
 from service.openapi_samples import SAMPLES_FILE
-from service.schemas import PAPER_VARIABLE
+from service.schemas import PAPER_VARIABLE, WIND_ESTIMATE_EXAMPLE
 from service.settings import Settings
-
-#: Two telemetry samples for POST /v1/wind/estimate (NED velocities, m/s; attitude, rad).
-WIND_TELEMETRY = {
-    "samples": [
-        {
-            "t_s": 0,
-            "gps_velocity_ned_mps": [6.0, 1.0, 0.0],
-            "body_velocity_mps": [6.0, 0.0, 0.0],
-            "attitude_rad": [0.0, 0.0, 0.0],
-        },
-        {
-            "t_s": 5,
-            "gps_velocity_ned_mps": [5.5, 1.5, 0.0],
-            "body_velocity_mps": [6.0, 0.0, 0.0],
-            "attitude_rad": [0.0, 0.0, 0.1],
-        },
-    ],
-    "bin_s": 10,
-}
 
 
 async def _collect() -> dict[str, dict[str, Any]]:
@@ -62,7 +43,7 @@ async def _collect() -> dict[str, dict[str, Any]]:
             keep("GET /v1/terrains/{terrain_id}", await c.get(f"/v1/terrains/{terrain_id}"))
             plan = keep("POST /v1/plans", await c.post("/v1/plans", json={**PAPER_VARIABLE}))
             keep("GET /v1/plans/{plan_id}", await c.get(f"/v1/plans/{plan['plan_id']}"))
-            keep("POST /v1/wind/estimate", await c.post("/v1/wind/estimate", json=WIND_TELEMETRY))
+            keep("POST /v1/wind/estimate", await c.post("/v1/wind/estimate", json=WIND_ESTIMATE_EXAMPLE))
             keep("GET /healthz", await c.get("/healthz"))
     return samples
 

@@ -955,6 +955,26 @@ class TelemetrySample(_Model):
     attitude_rad: Vec3 = Field(description="[roll, pitch, yaw], radians (Z-Y-X).")
 
 
+#: Two telemetry samples for ``POST /v1/wind/estimate`` (NED velocities, m/s; attitude, rad).
+WIND_ESTIMATE_EXAMPLE: JsonDict = {
+    "samples": [
+        {
+            "t_s": 0,
+            "gps_velocity_ned_mps": [6.0, 1.0, 0.0],
+            "body_velocity_mps": [6.0, 0.0, 0.0],
+            "attitude_rad": [0.0, 0.0, 0.0],
+        },
+        {
+            "t_s": 5,
+            "gps_velocity_ned_mps": [5.0, 2.0, 0.0],
+            "body_velocity_mps": [6.0, 0.0, 0.0],
+            "attitude_rad": [0.0, 0.0, 0.1],
+        },
+    ],
+    "bin_s": 10,
+}
+
+
 class WindEstimateRequest(_Model):
     """Telemetry to estimate the wind from (paper Eqs. 3-4)."""
 
@@ -962,27 +982,7 @@ class WindEstimateRequest(_Model):
         strict=True,
         extra="forbid",
         allow_inf_nan=False,
-        json_schema_extra={
-            "examples": [
-                {
-                    "samples": [
-                        {
-                            "t_s": 0,
-                            "gps_velocity_ned_mps": [6.0, 1.0, 0.0],
-                            "body_velocity_mps": [6.0, 0.0, 0.0],
-                            "attitude_rad": [0.0, 0.0, 0.0],
-                        },
-                        {
-                            "t_s": 5,
-                            "gps_velocity_ned_mps": [5.0, 2.0, 0.0],
-                            "body_velocity_mps": [6.0, 0.0, 0.0],
-                            "attitude_rad": [0.0, 0.0, 0.1],
-                        },
-                    ],
-                    "bin_s": 10,
-                }
-            ]
-        },
+        json_schema_extra={"examples": [WIND_ESTIMATE_EXAMPLE]},
     )
 
     samples: list[TelemetrySample] = Field(min_length=1)
