@@ -14,7 +14,7 @@ from service import openapi_samples
 from service.errors import CODES
 
 #: Fields of a sample that differ from one run to the next.
-VOLATILE = {"plan_id", "elapsed_ms"}
+VOLATILE = {"plan_id", "elapsed_ms", "legs_ms"}  # ids and timings
 
 
 @pytest.fixture

@@ -119,6 +119,7 @@ class Waypoint(TypedDict, total=False):
     lonlat: list[float] | None
     alt_amsl_m: float | None
     alt_agl_m: float | None
+    energy_wh: float | None
 
 
 class Corridor(TypedDict, total=False):
@@ -142,6 +143,7 @@ class SearchInfo(TypedDict, total=False):
     elapsed_ms: float
     heap_peak: int
     corridor: Corridor
+    legs_ms: float
 
 
 class SavingsPct(TypedDict, total=False):
