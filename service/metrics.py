@@ -51,7 +51,7 @@ class Metrics:
         self.queue_depth = Gauge("downwind_pool_queue_depth", "Plans waiting for a worker", registry=r)
         self.pending = Gauge("downwind_pool_pending", "Plans running or waiting", registry=r)
         self.pool_restarts = Counter(
-            "downwind_pool_restarts_total", "Pool rebuilds after a worker died", registry=r
+            "downwind_pool_restarts_total", "Planner processes replaced after one died", registry=r
         )
         self.store_errors = Counter("downwind_store_errors_total", "Store calls that failed", registry=r)
         self.rate_limited = Counter(
