@@ -257,14 +257,27 @@ def test_retry_wait_is_capped_and_other_errors_not_retried(fake: FakeAPI) -> Non
         with pytest.raises(dw.UnavailableError):
             c.health()
     assert sleeps == [0.25, 0.25]  # capped; without Retry-After the back-off (1 s) is capped too
-    fake.queue += [problem(429, "rate_limited", "slow down"), problem(422, "no_path", "wind too strong")]
+    auth_limit = problem(429, "rate_limited", "slow down", setting="DOWNWIND_AUTH_FAIL_LIMIT")
+    fake.queue += [auth_limit, problem(422, "no_path", "wind too strong")]
     with make_client(fake, max_retries=5) as c:
         c._sleep = sleeps.append  # type: ignore[method-assign]
-        with pytest.raises(dw.RateLimitedError):
+        with pytest.raises(dw.RateLimitedError):  # failed authentication: waiting does not help
             c.health()
         with pytest.raises(dw.NoPathError, match="wind too strong"):
             c.health()
     assert sleeps == [0.25, 0.25]
+
+
+def test_retry_the_per_client_rate_limit_after_its_retry_after(fake: FakeAPI) -> None:
+    limited = problem(
+        429, "rate_limited", "used up", headers={"retry-after": "3"}, setting="DOWNWIND_RATE_LIMIT"
+    )
+    fake.queue += [limited]
+    sleeps: list[float] = []
+    with make_client(fake, max_retries=2) as c:
+        c._sleep = sleeps.append  # type: ignore[method-assign]
+        assert c.health() == {"status": "ok"}
+    assert sleeps == [3.0] and len(fake.requests) == 2
 
 
 def test_retry_never_when_max_retries_zero(fake: FakeAPI) -> None:

@@ -1,7 +1,8 @@
 """The sync :class:`Client` and the :class:`AsyncClient`.
 
 Both send every request through one choke point, ``_request``, which adds the
-headers, retries a 503 after its ``Retry-After``, and turns each transport or
+headers, retries a 503 (and a 429 of the per-client rate limit) after its
+``Retry-After``, and turns each transport or
 status failure into this package's exceptions (``_errors``).
 """
 
@@ -103,6 +104,17 @@ class _JobWatch:
                 "it goes on running on the service (cancel_job stops it)"
             )
         return False, min(self.poll_s, remaining)
+
+
+def _rate_limited(response: httpx.Response) -> bool:
+    """Whether ``response`` is the per-client rate limit's 429 (docs/api.md "Rate limits")."""
+    if response.status_code != 429:
+        return False
+    try:
+        body = response.json()
+    except ValueError:
+        return False
+    return isinstance(body, dict) and body.get("setting") == "DOWNWIND_RATE_LIMIT"
 
 
 def _retry_after_s(response: httpx.Response) -> float | None:
@@ -290,8 +302,12 @@ class _BaseClient:
         return h
 
     def _retry_wait_s(self, response: httpx.Response, attempt: int) -> float | None:
-        """Seconds to wait before retrying ``response``, or None to give up."""
-        if response.status_code != 503 or attempt >= self.max_retries:
+        """Seconds to wait before retrying ``response``, or None to give up: a 503, or a 429 of the
+        per-client limit (``DOWNWIND_RATE_LIMIT``; one for failed authentication is not worth waiting
+        out, the key is wrong)."""
+        if attempt >= self.max_retries:
+            return None
+        if response.status_code != 503 and not _rate_limited(response):
             return None
         wait = _retry_after_s(response)
         if wait is None:
