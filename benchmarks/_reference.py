@@ -1,7 +1,8 @@
 """Downwind's kernel against the C++ reference kernel, side by side on one CPU.
 
-The reference (``../shared/bench/refkernel/kernel.cpp``, outside the repository) is a plain C++17 A*
-of the same planning model.  This module builds it with the flags its README gives, writes the
+The reference is a plain C++17 A* of the same planning model, kept outside this repository: give
+its ``kernel.cpp`` with ``--reference-source PATH`` or the environment variable
+``DOWNWIND_REFERENCE_KERNEL``.  This module builds it with the flags its README gives, writes the
 benchmark grid as the raw voxel mask it reads, and times both kernels on the same searches:
 per round and case one reference process (its state reused, one untimed warm-up search, then
 ``repeat`` timed ones) and ``repeat`` searches of one long-lived Downwind process, in alternating
@@ -10,7 +11,8 @@ pinned to.  Times are search times as each kernel reports them: Downwind's ``sea
 (the kernel call: labels, open list, path trace not included), the reference's ``median_search_s``
 (search and path, state reset included).
 
-    taskset -c 0 python benchmarks/search.py --vs-reference [--rounds 5 --repeat 3]
+    taskset -c 0 python benchmarks/search.py --vs-reference --reference-source PATH/kernel.cpp \
+        [--rounds 5 --repeat 3]
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-#: The reference kernel's source, beside the repository.
-REFERENCE_SOURCE = ROOT.parent / "shared" / "bench" / "refkernel" / "kernel.cpp"
+#: Where the reference kernel's source is named when --reference-source is not given.
+REFERENCE_ENV = "DOWNWIND_REFERENCE_KERNEL"
 COMPILE = ["g++", "-O2", "-march=native", "-ffp-contract=off", "-std=c++17"]
 
 #: The reference's benchmark case: a 400 x 400 hilly terrain of 10 m cells, 61 levels of 10 m (up to
@@ -193,7 +195,13 @@ def main(rounds: int, repeat: int, build_dir: str | None, source: str | None) ->
         os.sched_setaffinity(0, {cpus[0]})
     build = Path(build_dir) if build_dir else Path(tempfile.mkdtemp(prefix="downwind-refkernel-"))
     began = time.perf_counter()
-    exe = build_reference(build, Path(source) if source else REFERENCE_SOURCE)
+    source = source or os.environ.get(REFERENCE_ENV)
+    if not source:
+        sys.exit(
+            "the reference kernel is not part of this repository: give its kernel.cpp with "
+            f"--reference-source PATH or {REFERENCE_ENV}=PATH"
+        )
+    exe = build_reference(build, Path(source))
     print(f"... reference built in {time.perf_counter() - began:.1f} s: {exe}", file=sys.stderr)
 
     sys.path[:0] = [str(ROOT), str(HERE)]

@@ -12,7 +12,7 @@ each method's peak RSS is its own and numba's cache can be cold or warm.
     python benchmarks/search.py            # everything (several minutes)
     python benchmarks/search.py --quick    # the two small terrains only
     python benchmarks/search.py --repeat 3 --level400 30
-    taskset -c 0 python benchmarks/search.py --vs-reference   # against the C++ reference kernel
+    taskset -c 0 python benchmarks/search.py --vs-reference --reference-source PATH/kernel.cpp  # vs C++
     taskset -c 0 python benchmarks/search.py --scale          # growth with the grid and the transit
 """
 
