@@ -242,6 +242,43 @@ def wind_cost_table(seg_wind: np.ndarray, unit_dirs: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def leg_time(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    speeds: np.ndarray,
+    dx: float,
+    dy: float,
+    dz: float,
+    t0_s: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> float:
+    """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
+    along it integrated across wind changes (:func:`travel_time`, the arithmetic of
+    :func:`fly_path`); ``inf`` where it is infeasible.  ``speeds`` is scratch space of
+    one float per wind segment; it is left holding the leg's ground speed per segment."""
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = dx / length, dy / length, dz / length
+    segment = segment_at(seg_start_s, t0_s)
+    for s in range(segment, seg_start_s.shape[0]):
+        speeds[s] = limited_speed(
+            seg_wind[s, 0],
+            seg_wind[s, 1],
+            seg_wind[s, 2],
+            ux,
+            uy,
+            uz,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+        )
+    return travel_time(seg_start_s, speeds, segment, t0_s, length)
+
+
+@njit(cache=True)
 def fly_path(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -262,25 +299,18 @@ def fly_path(
     wind_cost = 0.0
     for step in range(n):
         dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        ux, uy, uz = dx / length, dy / length, dz / length
         t0 = arrival[step]
-        segment = segment_at(seg_start_s, t0)
-        for s in range(segment, nseg):
-            speeds[s] = limited_speed(
-                seg_wind[s, 0],
-                seg_wind[s, 1],
-                seg_wind[s, 2],
-                ux,
-                uy,
-                uz,
-                airspeed,
-                model,
-                max_climb_mps,
-                max_descent_mps,
-            )
-        wind_cost += wind_cost_term(
-            seg_wind[segment, 0], seg_wind[segment, 1], seg_wind[segment, 2], ux, uy, uz
+        arrival[step + 1] = t0 + leg_time(
+            seg_start_s, seg_wind, speeds, dx, dy, dz, t0, airspeed, model, max_climb_mps, max_descent_mps
         )
-        arrival[step + 1] = t0 + travel_time(seg_start_s, speeds, segment, t0, length)
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        segment = segment_at(seg_start_s, t0)
+        wind_cost += wind_cost_term(
+            seg_wind[segment, 0],
+            seg_wind[segment, 1],
+            seg_wind[segment, 2],
+            dx / length,
+            dy / length,
+            dz / length,
+        )
     return arrival, wind_cost

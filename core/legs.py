@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from core.flight import limited_speed, segment_at, travel_time, wind_cost_term
+from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 
 #: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
 LEG_WEIGHTED = 0
@@ -185,43 +185,6 @@ def segment_clear(
     mask of a terrain (``Terrain.stored_columns``, ``Terrain.stored_free``)."""
     clear, _ = _walk(a, b, base, lo, count, free, ny, False)
     return clear
-
-
-@njit(cache=True)
-def leg_time(
-    seg_start_s: np.ndarray,
-    seg_wind: np.ndarray,
-    speeds: np.ndarray,
-    dx: float,
-    dy: float,
-    dz: float,
-    t0_s: float,
-    airspeed: float,
-    model: int,
-    max_climb_mps: float,
-    max_descent_mps: float,
-) -> float:
-    """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
-    along it integrated across wind changes (:func:`core.flight.travel_time`, the arithmetic of
-    :func:`core.flight.fly_path`); ``inf`` where it is infeasible.  ``speeds`` is scratch space of
-    one float per wind segment; it is left holding the leg's ground speed per segment."""
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    ux, uy, uz = dx / length, dy / length, dz / length
-    segment = segment_at(seg_start_s, t0_s)
-    for s in range(segment, seg_start_s.shape[0]):
-        speeds[s] = limited_speed(
-            seg_wind[s, 0],
-            seg_wind[s, 1],
-            seg_wind[s, 2],
-            ux,
-            uy,
-            uz,
-            airspeed,
-            model,
-            max_climb_mps,
-            max_descent_mps,
-        )
-    return travel_time(seg_start_s, speeds, segment, t0_s, length)
 
 
 @njit(cache=True)

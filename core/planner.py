@@ -22,14 +22,13 @@ import numpy as np
 
 from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
-from core.flight import FLIGHT_MODELS, fly_path, segment_at, speed_table, wind_cost_table
+from core.flight import FLIGHT_MODELS, fly_path, leg_time, segment_at, speed_table, wind_cost_table
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
     LEG_TIME,
     LEG_WEIGHTED,
     LegModel,
-    leg_time,
     leg_wind_cost,
     path_objective,
     shorten,
