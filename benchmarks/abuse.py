@@ -15,50 +15,18 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import os
-import socket
 import statistics
-import subprocess
-import sys
 import time
 from collections import Counter
 
 import httpx
 
+from benchmarks._processes import start_service
 from service.app import create_app
 from service.execution.pool import PlannerPool
 from service.settings import Settings
 
 KEY, SLOW_KEY = "bench-key", "slow-key"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_service(env: dict[str, str]) -> tuple[subprocess.Popen, str]:
-    """``python -m service`` with one worker and ``env``; returns the process and its base URL."""
-    port = free_port()
-    full = {
-        **os.environ,
-        "DOWNWIND_PORT": str(port),
-        "DOWNWIND_WORKERS": "1",
-        "DOWNWIND_LOG_LEVEL": "warning",
-    }
-    proc = subprocess.Popen([sys.executable, "-m", "service"], env={**full, **env})
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.2)
-    proc.kill()
-    raise RuntimeError("the service did not become ready")
 
 
 async def burst(url: str, n: int, seconds: float, headers_of) -> tuple[Counter, float]:

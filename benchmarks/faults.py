@@ -23,14 +23,13 @@ import argparse
 import os
 import re
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import httpx
+from _processes import start_service
 
 from core.scenarios import hilly_heights
 
@@ -45,12 +44,6 @@ SLOW_PLAN = {
     "heuristic": "admissible",
     "neighborhood": "full26",
 }
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def descendants(pid: int) -> set[int]:
@@ -109,25 +102,7 @@ def mapped_shm(pids: set[int]) -> set[str]:
 
 class Service:
     def __init__(self, workers: int) -> None:
-        self.url = f"http://127.0.0.1:{free_port()}"
-        env = {
-            **os.environ,
-            "DOWNWIND_PORT": self.url.rsplit(":", 1)[1],
-            "DOWNWIND_WORKERS": str(workers),
-            "DOWNWIND_LOG_LEVEL": "warning",
-        }
-        self.proc = subprocess.Popen([sys.executable, "-m", "service"], env=env)
-        deadline = time.monotonic() + 300  # a first start compiles the kernel
-        while True:
-            try:
-                if httpx.get(self.url + "/readyz", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                self.stop()
-                raise RuntimeError("the service did not start")
-            time.sleep(0.1)
+        self.proc, self.url = start_service({"DOWNWIND_WORKERS": str(workers)}, timeout_s=300)
 
     def stop(self) -> None:
         if self.proc.poll() is None:

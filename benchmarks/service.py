@@ -17,47 +17,16 @@ import argparse
 import asyncio
 import os
 import signal
-import socket
 import statistics
 import subprocess
-import sys
 import time
 
 import httpx
+from _processes import start_service
 
 from core.scenarios import hilly_heights
 
 START, GOAL = [5, 5, 45], [394, 390, 45]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_service(workers: int) -> tuple[subprocess.Popen, str]:
-    """``python -m service`` with the in-process store; returns the process and its base URL."""
-    port = free_port()
-    env = {
-        **os.environ,
-        "DOWNWIND_PORT": str(port),
-        "DOWNWIND_WORKERS": str(workers),
-        "DOWNWIND_LOG_LEVEL": "warning",
-    }
-    env.pop("DOWNWIND_REDIS_URL", None)
-    proc = subprocess.Popen([sys.executable, "-m", "service"], env=env)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.2)
-    proc.kill()
-    raise RuntimeError("the service did not become ready")
 
 
 def pct(values: list[float], q: float) -> float:
@@ -105,7 +74,7 @@ async def drive(url: str, terrain_id: str, concurrency: int, seconds: float, bod
 
 def run(workers: int, seconds: float, mixes: dict[str, dict], heights: list) -> dict[str, dict]:
     """Start a service with ``workers`` workers and measure each request mix on it."""
-    proc, url = start_service(workers)
+    proc, url = start_service({"DOWNWIND_WORKERS": str(workers)}, drop=("DOWNWIND_REDIS_URL",))
     try:
         up = httpx.post(url + "/v1/terrains", json={"heights_m": heights, "z_max_m": 590}, timeout=120)
         up.raise_for_status()
