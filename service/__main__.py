@@ -7,6 +7,7 @@ import logging
 import uvicorn
 
 from service.app import create_app
+from service.header_timeout import protocol_with_header_timeout
 from service.middleware import RequestIdFilter
 from service.settings import Settings
 
@@ -37,8 +38,9 @@ def main() -> None:
         log_level=settings.log_level,
         access_log=False,
         timeout_graceful_shutdown=60,
-        # Slow clients (api.md "Timeouts"): the body is bounded in the middleware (408); uvicorn has no
-        # header timeout, so the gateway's client_header_timeout bounds headers.
+        # Slow clients (api.md "Timeouts"): uvicorn has no header timeout, so its protocol is wrapped in
+        # one (service.header_timeout); the body is bounded in the middleware (408).
+        http=protocol_with_header_timeout(settings.header_timeout_s) if settings.header_timeout_s else "auto",
         timeout_keep_alive=settings.keep_alive_s,
         # The client address that the per-address rate limits count: a trusted gateway's X-Forwarded-For.
         proxy_headers=True,

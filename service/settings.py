@@ -84,6 +84,12 @@ class Settings(BaseSettings):
     body_deadline_s: float = Field(
         300.0, gt=0, description="Longest time to receive a whole request body; then `408 request_timeout`."
     )
+    header_timeout_s: float = Field(
+        10.0,
+        ge=0,
+        description="Longest time for a request's headers to arrive (on a kept-alive connection from the "
+        "request's first byte); then the connection is closed. 0: no limit.",
+    )
     keep_alive_s: int = Field(5, ge=1, description="How long an idle keep-alive connection is kept open.")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="Comma-separated allowed CORS origins; empty means CORS closed."

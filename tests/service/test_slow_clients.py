@@ -1,6 +1,7 @@
-"""Slow clients (api.md "Timeouts"), over real sockets against a real ``python -m service``: bodies
-that stop (408, connection closed) and a body trickled past its deadline, while the service goes on
-answering everyone else.  Headers that never end are the gateway's to bound (client_header_timeout)."""
+"""Slow clients (api.md "Timeouts"), over real sockets against a real ``python -m service``: headers
+that never end (the connection closed, on its first request and on a later one), bodies that stop
+(408, connection closed) and a body trickled past its deadline, while the service goes on answering
+everyone else; and kept-alive connections, idle or busy, that the header timeout must leave alone."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ from tests.service.test_faults import ServiceProcess
 
 BODY_TIMEOUT_S = 1.0
 BODY_DEADLINE_S = 3.0
+HEADER_TIMEOUT_S = 1.5
+#: Longer than the header timeout, so that an idle connection shows which of the two governs it.
+KEEP_ALIVE_S = 4
 #: How late a connection may be closed past its timeout on this shared machine, seconds.
 SLACK_S = 2.5
 CONNECTIONS = 200
@@ -29,6 +33,8 @@ def service(tmp_path_factory):
         tmp_path_factory.mktemp("slow-clients"),
         DOWNWIND_BODY_TIMEOUT_S=str(BODY_TIMEOUT_S),
         DOWNWIND_BODY_DEADLINE_S=str(BODY_DEADLINE_S),
+        DOWNWIND_HEADER_TIMEOUT_S=str(HEADER_TIMEOUT_S),
+        DOWNWIND_KEEP_ALIVE_S=str(KEEP_ALIVE_S),
         DOWNWIND_RATE_LIMIT="",  # 200 connections from one address are this test's, not an attack
     )
     yield s
@@ -118,3 +124,107 @@ async def test_a_body_slow_but_within_its_limits_is_served(service):
     head = await reader.readuntil(b"\r\n\r\n")
     assert head.startswith((b"HTTP/1.1 200", b"HTTP/1.1 201")), head
     writer.close()
+
+
+HEALTHZ = b"GET /healthz HTTP/1.1\r\nHost: downwind.test\r\n\r\n"
+HALF_HEAD = b"GET /healthz HTTP/1.1\r\nHost: downwind.test\r\nX-Request-ID: half-"
+
+
+async def exchange(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, request: bytes) -> bytes:
+    """Send one request on a kept-alive connection and read its whole response; its status line."""
+    writer.write(request)
+    await writer.drain()
+    async with asyncio.timeout(10):
+        head = await reader.readuntil(b"\r\n\r\n")
+        fields = (line.partition(b":") for line in head.split(b"\r\n")[1:])
+        length = next(int(value) for name, _, value in fields if name.strip().lower() == b"content-length")
+        await reader.readexactly(length)
+    assert b"connection: close" not in head.lower(), head
+    return head.split(b"\r\n", 1)[0]
+
+
+async def test_headers_that_stop_half_way_are_closed(service):
+    opened = [await asyncio.open_connection("127.0.0.1", service.port) for _ in range(CONNECTIONS)]
+    for _, writer in opened[: CONNECTIONS // 2]:
+        writer.write(HALF_HEAD)  # the other half sends nothing at all
+    await asyncio.gather(*(writer.drain() for _, writer in opened))
+    sent = time.monotonic()
+    served = await others_are_served(service.url)
+    answers = await asyncio.gather(
+        *(read_to_close(reader, HEADER_TIMEOUT_S + SLACK_S) for reader, _ in opened)
+    )
+    for data, closed in answers:
+        assert data == b""  # closed, not answered: the request never was one
+        assert HEADER_TIMEOUT_S - 0.5 <= closed - sent <= HEADER_TIMEOUT_S + SLACK_S
+    assert served < min(closed for _, closed in answers), "the others waited for the slow clients"
+    for _, writer in opened:
+        writer.close()
+
+
+async def test_a_later_request_on_a_kept_alive_connection_is_bounded_from_its_first_byte(service):
+    reader, writer = await asyncio.open_connection("127.0.0.1", service.port)
+    assert await exchange(reader, writer, HEALTHZ) == b"HTTP/1.1 200 OK"
+    await asyncio.sleep(HEADER_TIMEOUT_S)  # idle, under the keep-alive timeout: not counted
+    writer.write(HALF_HEAD)
+    await writer.drain()
+    sent = time.monotonic()
+    data, closed = await read_to_close(reader, HEADER_TIMEOUT_S + SLACK_S)
+    assert data == b""
+    assert HEADER_TIMEOUT_S - 0.1 <= closed - sent <= HEADER_TIMEOUT_S + SLACK_S
+    writer.close()
+
+
+async def test_an_idle_kept_alive_connection_is_closed_by_the_keep_alive_timeout(service):
+    reader, writer = await asyncio.open_connection("127.0.0.1", service.port)
+    assert await exchange(reader, writer, HEALTHZ) == b"HTTP/1.1 200 OK"
+    answered = time.monotonic()
+    data, closed = await read_to_close(reader, KEEP_ALIVE_S + SLACK_S)
+    assert data == b""
+    assert KEEP_ALIVE_S - 0.1 <= closed - answered <= KEEP_ALIVE_S + SLACK_S
+    writer.close()
+
+
+async def test_headers_slow_but_within_the_timeout_are_served(service):
+    reader, writer = await asyncio.open_connection("127.0.0.1", service.port)
+    for part in (HEALTHZ[:10], HEALTHZ[10:25], HEALTHZ[25:]):
+        await asyncio.sleep(HEADER_TIMEOUT_S / 4)
+        writer.write(part)
+        await writer.drain()
+    assert await exchange(reader, writer, b"") == b"HTTP/1.1 200 OK"
+    writer.close()
+
+
+async def test_one_connection_is_kept_alive_across_many_requests_and_pauses(service):
+    """300 requests on one socket, some after pauses longer than the header timeout (but under the
+    keep-alive timeout): every one answered on the same connection, none told to close it."""
+    reader, writer = await asyncio.open_connection("127.0.0.1", service.port)
+    upload = post_head(len(TERRAIN)) + TERRAIN
+    for i in range(300):
+        status = await exchange(reader, writer, upload if i % 3 == 0 else HEALTHZ)
+        assert status in (b"HTTP/1.1 200 OK", b"HTTP/1.1 201 Created"), (i, status)
+        if i in (10, 150):
+            await asyncio.sleep(HEADER_TIMEOUT_S + 0.5)
+    writer.close()
+
+
+async def test_kept_alive_connections_under_concurrent_load_all_succeed(service):
+    """20 httpx clients of at most 2 kept-alive connections each, 40 requests each, all at once: no
+    request fails (each client's connections carry about 20 requests one after another)."""
+
+    async def one_client() -> list[int]:
+        transport = httpx.AsyncHTTPTransport(limits=httpx.Limits(max_connections=2))
+        async with httpx.AsyncClient(base_url=service.url, timeout=20, transport=transport) as c:
+
+            async def one(i: int) -> int:
+                if i % 4 == 0:
+                    r = await c.post(
+                        "/v1/terrains", content=TERRAIN, headers={"Content-Type": "application/json"}
+                    )
+                else:
+                    r = await c.get("/healthz")
+                return r.status_code
+
+            return list(await asyncio.gather(*(one(i) for i in range(40))))
+
+    statuses = [s for client in await asyncio.gather(*(one_client() for _ in range(20))) for s in client]
+    assert len(statuses) == 800 and set(statuses) <= {200, 201}, sorted(set(statuses))
