@@ -10,20 +10,32 @@ belongs to a dead owner, and its segments are unlinked.  A lock, not the pid
 alone: a pid is reused, and two containers sharing ``/dev/shm`` see different
 pids for the same process, while a lock means the same to both.
 
-Python's own resource tracker also unlinks a dead API's segments, once every
-process holding its pipe is gone; it cannot when it is killed with them (an
-OOM kill of the group, ``docker kill`` of a container whose /dev/shm is
-shared, systemd's SIGKILL of the unit): that is what the sweep is for.  Linux
-only, like ``/dev/shm``; elsewhere segments keep Python's default names.
+The same goes for multiprocessing's named semaphores.  Under the spawn (or
+forkserver) start method every lock of a ``multiprocessing`` queue, and so of
+each planner process's executor, is a POSIX named semaphore, the file
+``/dev/shm/sem.<name>``, kept until the lock is collected, because the child
+opens it by name.  Within :meth:`SegmentOwner.naming_semaphores` they are named
+``/<tag>_mp-<8 chars>`` (multiprocessing's prefix ``/mp`` made the owner's),
+and the sweep unlinks a dead owner's.
+
+Python's own resource tracker also unlinks a dead API's segments and
+semaphores, once every process holding its pipe is gone; it cannot when it is
+killed with them (an OOM kill of the group, ``docker kill`` of a container
+whose /dev/shm is shared, systemd's SIGKILL of the unit): that is what the
+sweep is for.  Linux only, like ``/dev/shm``; elsewhere segments and
+semaphores keep Python's default names.
 """
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import logging
+import multiprocessing
 import os
 import re
 import secrets
+from collections.abc import Iterator
 from multiprocessing import shared_memory
 
 log = logging.getLogger("service.segments")
@@ -34,6 +46,8 @@ SHM_DIR = "/dev/shm"
 #: A segment of an owner: ``dw<pid>_<6 hex>_<8 hex>``; short enough for the 31 characters macOS allows.
 _SEGMENT = re.compile(r"^(dw\d+_[0-9a-f]{6})_[0-9a-f]{8}$")
 _LOCK = re.compile(r"^(dw\d+_[0-9a-f]{6})\.lock$")
+#: A named semaphore of an owner: glibc keeps ``sem_open("/<tag>_mp-<8 chars>")`` as this file.
+_SEMAPHORE = re.compile(r"^sem\.(dw\d+_[0-9a-f]{6})_mp-[0-9a-z_]+$")
 
 
 class SegmentOwner:
@@ -81,8 +95,29 @@ class SegmentOwner:
             except FileExistsError:  # one in 4 billion: draw again
                 continue
 
+    @contextlib.contextmanager
+    def naming_semaphores(self) -> Iterator[None]:
+        """Within the block, the named semaphores that multiprocessing makes in this process (the locks
+        of its queues, an executor's among them) are named under this owner's tag, for a sweep to find.
+
+        multiprocessing names them ``<prefix>-<8 random chars>`` with the prefix of the current
+        process's configuration (``/mp``); the block sets it to ``/<tag>_mp`` and puts it back.
+        Use it on the event loop's thread alone: the prefix is the process's, not the thread's.
+        """
+        config = getattr(multiprocessing.current_process(), "_config", None)
+        if self.tag is None or not isinstance(config, dict) or "semprefix" not in config:
+            yield
+            return
+        before = config["semprefix"]
+        config["semprefix"] = f"/{self.tag}_mp"
+        try:
+            yield
+        finally:
+            config["semprefix"] = before
+
     def sweep(self) -> list[str]:
-        """Unlink the segments of every dead owner, and their lock files; returns the segments' names.
+        """Unlink the segments and named semaphores of every dead owner, and their lock files; returns
+        the names unlinked in /dev/shm (``sem.``-prefixed for a semaphore).
 
         An owner is dead when its lock can be taken, or when its lock file is
         gone (an owner makes the file before any segment and unlinks it last).
@@ -92,7 +127,7 @@ class SegmentOwner:
         segments: dict[str, list[str]] = {}
         locks: set[str] = set()
         for name in os.listdir(self._dir):
-            if m := _SEGMENT.match(name):
+            if m := _SEGMENT.match(name) or _SEMAPHORE.match(name):
                 segments.setdefault(m.group(1), []).append(name)
             elif m := _LOCK.match(name):
                 locks.add(m.group(1))
@@ -124,7 +159,10 @@ class SegmentOwner:
                 if fd is not None:
                     os.close(fd)
         if swept:
-            log.warning("unlinked %d shared-memory segments left by a process that died", len(swept))
+            log.warning(
+                "unlinked %d shared-memory segments and named semaphores left by a process that died",
+                len(swept),
+            )
         return swept
 
     def close(self) -> None:

@@ -31,6 +31,7 @@ from service.execution.process import TerrainRef
 from service.execution.runner import PlanOutcome, UnitOutcome
 from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
 from service.region import RegionConfig
+from service.segments import SegmentOwner
 
 log = logging.getLogger("service.execution.pool")
 
@@ -110,6 +111,10 @@ class PlannerPool:
         self.on_depth = on_depth
         # spawn, not fork: the parent runs an event loop and threads, which fork would copy mid-flight.
         self._context = multiprocessing.get_context("spawn")
+        # Under spawn each executor's queues hold named semaphores in /dev/shm until they are collected;
+        # named under a tag of the pool's own, those of a pool killed with its resource tracker are the
+        # next start's sweep to unlink (service.segments).
+        self._semaphores = SegmentOwner()
         self._slots: list[_Slot] = []
         # Tasks waiting for an idle process, first come first served; each gets the slot it is handed.
         self._waiters: deque[asyncio.Future[_Slot]] = deque()
@@ -125,12 +130,13 @@ class PlannerPool:
     def _new_executor(self) -> ProcessPoolExecutor:
         # Its process is spawned by the first submit, from the event loop's thread, which lives as long
         # as the service: the parent-death signal (process.init) follows the spawning thread's end.
-        return ProcessPoolExecutor(
-            max_workers=1,
-            mp_context=self._context,
-            initializer=process.init,
-            initargs=(self._terrain_bytes, self.region),
-        )
+        with self._semaphores.naming_semaphores():  # the executor makes its queues, and their locks, here
+            return ProcessPoolExecutor(
+                max_workers=1,
+                mp_context=self._context,
+                initializer=process.init,
+                initargs=(self._terrain_bytes, self.region),
+            )
 
     async def start(self) -> None:
         """Start the workers and wait until each has loaded the kernel (:meth:`launch`, then wait)."""
@@ -300,3 +306,5 @@ class PlannerPool:
             await asyncio.sleep(0.02)
         slots, self._slots = self._slots, []
         await asyncio.gather(*(asyncio.to_thread(slot.executor.shutdown, wait=True) for slot in slots))
+        del slots  # the executors, and with them their queues' semaphores, before the tag is given up
+        self._semaphores.close()

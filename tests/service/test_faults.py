@@ -376,16 +376,10 @@ def segments_of(pid: int) -> set[str]:
     return {name for name in os.listdir("/dev/shm") if re.match(rf"dw{pid}_[0-9a-f]{{6}}_", name)}
 
 
-def semaphores_of(pids: set[int]) -> set[str]:
-    """The named semaphores (multiprocessing's) that these processes have mapped."""
-    names = set()
-    for pid in pids:
-        try:
-            maps = Path(f"/proc/{pid}/maps").read_text()
-        except OSError:
-            continue
-        names.update(re.findall(r"/dev/shm/(sem\.\S+)", maps))
-    return names
+def semaphores_of(pid: int) -> set[str]:
+    """The named semaphores of a service process's planner pool (multiprocessing's queues' locks,
+    named under a tag of the API process: service/segments.py)."""
+    return {name for name in os.listdir("/dev/shm") if re.match(rf"sem\.dw{pid}_[0-9a-f]{{6}}_mp-", name)}
 
 
 def wait_for(predicate, timeout_s: float) -> bool:
@@ -414,19 +408,23 @@ def test_sigkilled_api_leaves_no_process_and_a_restart_no_segment(services, pape
         restarted = services()
         assert not segments & set(os.listdir("/dev/shm"))
 
-        # Killed with everything it started (a container's or a unit's SIGKILL), nothing is left to
-        # unlink its segments but the next start.
+        # Killed with everything it started, its resource tracker among them (a container's or a unit's
+        # SIGKILL), nothing is left to unlink its segments and its pool's named semaphores but the next
+        # start.
         tid = c.post(restarted.url + "/v1/terrains", json={"heights_m": paper_heights}).json()["terrain_id"]
         assert c.get(restarted.url + f"/v1/terrains/{tid}").status_code == 200
         segments = segments_of(restarted.proc.pid)
-        semaphores = semaphores_of({restarted.proc.pid, *descendants(restarted.proc.pid)})
+        semaphores = semaphores_of(restarted.proc.pid)
         restarted.kill()
         try:
             assert segments and segments <= set(os.listdir("/dev/shm"))
+            # Two queues of one executor per planner process: five locks (service/segments.py).
+            assert len(semaphores) >= 5 and semaphores <= set(os.listdir("/dev/shm")), semaphores
             services()
             assert not segments & set(os.listdir("/dev/shm"))
+            assert not semaphores & set(os.listdir("/dev/shm"))
         finally:
-            for name in semaphores:  # multiprocessing's, which nothing can attribute after the kill
+            for name in semaphores:  # left by a failed assertion above, not by the service
                 Path("/dev/shm", name).unlink(missing_ok=True)
 
 

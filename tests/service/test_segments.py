@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -22,6 +23,20 @@ from service.segments import SegmentOwner
 owner = SegmentOwner()
 shm = owner.create(4096)
 print(owner.tag, shm.name, flush=True)
+time.sleep(120)
+"""
+
+
+#: A process that makes a multiprocessing lock (a named semaphore under spawn) within its owner's
+#: naming, says its tag, and waits to be killed.
+SEMAPHORE_SCRIPT = """
+import multiprocessing, time
+from service.segments import SegmentOwner
+owner = SegmentOwner()
+with owner.naming_semaphores():
+    lock = multiprocessing.get_context("spawn").Lock()
+outside = multiprocessing.get_context("spawn").Lock()
+print(owner.tag, flush=True)
 time.sleep(120)
 """
 
@@ -51,21 +66,22 @@ def owners():
         owner.close()
 
 
-def killed_owner() -> tuple[str, str]:
-    """(tag, segment name) of an owner SIGKILLed with everything it started, multiprocessing's resource
-    tracker among them: nothing of it is left to unlink its segment."""
+def killed_owner(script: str = OWNER_SCRIPT) -> list[str]:
+    """What an owner said (its tag, and for OWNER_SCRIPT its segment's name), once it has been
+    SIGKILLed with everything it started, multiprocessing's resource tracker among them: nothing of
+    it is left to unlink its segments and semaphores."""
     child = subprocess.Popen(
-        [sys.executable, "-c", OWNER_SCRIPT],
+        [sys.executable, "-c", script],
         stdout=subprocess.PIPE,
         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
     )
     assert child.stdout is not None
-    tag, name = child.stdout.readline().decode().split()
+    said = child.stdout.readline().decode().split()
     for pid in descendants(child.pid):
         os.kill(pid, signal.SIGKILL)
     child.kill()
     child.wait(timeout=10)
-    return tag, name
+    return said
 
 
 def test_a_dead_owners_segments_are_swept_and_a_live_owners_kept(owners):
@@ -103,3 +119,28 @@ def test_an_owner_never_sweeps_its_own_segments(owners):
     segments.append(owner.create(4096))
     assert segments[0].name not in owner.sweep()
     assert Path(SHM_DIR, segments[0].name).exists()
+
+
+def test_a_dead_owners_named_semaphores_are_swept(owners):
+    before = shm_names()
+    (dead_tag,) = killed_owner(SEMAPHORE_SCRIPT)
+    left = shm_names() - before
+    named = {n for n in left if n.startswith(f"sem.{dead_tag}_mp-")}
+    assert len(named) == 1, left  # the lock made within naming_semaphores
+    sweeper, _ = owners()
+    swept = sweeper.sweep()
+    assert named <= set(swept)
+    assert not (named | {f"{dead_tag}.lock"}) & shm_names()
+    # The lock made outside the block, under multiprocessing's own name: not the sweep's.
+    for name in left - named - {f"{dead_tag}.lock"}:
+        assert name.startswith("sem.mp-") and name not in swept
+        Path(SHM_DIR, name).unlink(missing_ok=True)
+
+
+def test_naming_semaphores_puts_multiprocessing_s_prefix_back(owners):
+    owner, _ = owners()
+    config = multiprocessing.current_process()._config  # type: ignore[attr-defined]
+    before = config["semprefix"]
+    with owner.naming_semaphores():
+        assert config["semprefix"] == f"/{owner.tag}_mp"
+    assert config["semprefix"] == before
