@@ -323,10 +323,16 @@ def _heap_pop(heap, size):
 
 
 @njit(cache=True)
-def _grown(heap, size):
-    """The heap with twice the room, its first ``size`` rows kept."""
-    bigger = np.empty((2 * size, heap.shape[1]), dtype=heap.dtype)
-    bigger[:size] = heap[:size]
+def grown(rows, size):
+    """``rows`` (a 2-D array) with twice the room, its first ``size`` rows kept.
+
+    The copy is an explicit loop: a slice assignment would make numba compile its
+    broadcasting error messages (string formatting), some 4 s of a first start.
+    """
+    bigger = np.empty((2 * size, rows.shape[1]), dtype=rows.dtype)
+    for r in range(size):
+        for c in range(rows.shape[1]):
+            bigger[r, c] = rows[r, c]
     return bigger
 
 
@@ -722,7 +728,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ek = ek0 - move_dk[m]
             h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
             if size == heap.shape[0]:
-                heap = _grown(heap, size)
+                heap = grown(heap, size)
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, ei * cell, ej * cell, ek * dz), s_grid)
             size = _push(heap, size, f1, second, l1, nb, nb_at)

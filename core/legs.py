@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
+from core.kernel import grown
 
 #: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
 LEG_WEIGHTED = 0
@@ -132,9 +133,7 @@ def _walk(
                     continue
                 if collect:
                     if n == out.shape[0]:
-                        grown = np.empty((2 * n, 3), dtype=np.int64)
-                        grown[:n] = out
-                        out = grown
+                        out = grown(out, n)
                     out[n, 0], out[n, 1], out[n, 2] = cx, cy, cz
                     n += 1
                 elif not _free(base, lo, count, free, ny, cx, cy, cz):
