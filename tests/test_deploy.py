@@ -107,9 +107,10 @@ def test_multi_stage_slim_non_root() -> None:
 def test_kernel_cache_is_where_the_service_looks() -> None:
     """The image lets numba cache beside core/'s sources (no NUMBA_CACHE_DIR, which would move it),
     makes that folder the runtime user's, and that folder is where numba caches the search kernel and
-    where execution.pool.kernel_cached looks: so the warm-up's cache is found, and the start-up log says
-    that the kernel is loaded, not compiled."""
+    where execution.pool.kernel_cached looks (numba's own locator): so the warm-up's cache is found,
+    and the start-up log says that the kernel is loaded, not compiled."""
     from core import kernel
+    from service.execution import process
 
     final = _final_stage()
     assert "NUMBA_CACHE_DIR" not in _env(final)
@@ -129,8 +130,9 @@ def test_kernel_cache_is_where_the_service_looks() -> None:
         pytest.skip("NUMBA_CACHE_DIR is set in this environment")
     numba_dir = Path(kernel.search._cache._cache_path)
     assert numba_dir == Path(kernel.__file__).parent / "__pycache__"
-    pool_source = (REPO / "service" / "execution" / "pool.py").read_text()
-    assert 'Path(kernel.__file__).parent / "__pycache__"' in pool_source
+    for _, marks in process.COMPILE_PARTS:
+        for dispatcher in marks:
+            assert Path(dispatcher._cache._cache_file._index_path).parent == numba_dir
 
 
 def test_supervised_by_tini() -> None:

@@ -22,10 +22,8 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
 from typing import overload
 
-from core import kernel
 from service.execution import process
 from service.execution.process import TerrainRef
 from service.execution.runner import PlanOutcome, UnitOutcome
@@ -46,9 +44,8 @@ COMPILE_ESTIMATE_S = 35
 
 
 def kernel_cached() -> bool:
-    """Whether numba's on-disk cache of the search kernel exists (beside core/kernel.py)."""
-    cache = Path(kernel.__file__).parent / "__pycache__"
-    return any(cache.glob("kernel.search-*.nbi"))
+    """Whether numba's on-disk cache holds the whole first compile (:data:`process.COMPILE_PARTS`)."""
+    return all(process.compiled_on_disk(d) for _, marks in process.COMPILE_PARTS for d in marks)
 
 
 def _run_in_process(
@@ -69,14 +66,17 @@ class WorkerDied(Exception):
 class _Slot:
     """One planner process in an executor of its own; ``busy`` while a task of the pool holds it."""
 
-    def __init__(self, new_executor: Callable[[], ProcessPoolExecutor]) -> None:
+    def __init__(
+        self, new_executor: Callable[[int | None], ProcessPoolExecutor], compile_part: int | None = None
+    ) -> None:
         self._new_executor = new_executor
         self.busy = False
-        self.start()
+        self.start(compile_part)
 
-    def start(self) -> None:
-        """Put a new process in the slot; :attr:`ready` is done once it has loaded the kernel."""
-        self.executor = self._new_executor()
+    def start(self, compile_part: int | None = None) -> None:
+        """Put a new process in the slot; :attr:`ready` is done once it has loaded the kernel (after
+        compiling its ``compile_part`` of a first compile, if given: :func:`process.init`)."""
+        self.executor = self._new_executor(compile_part)
         # The first submit spawns the process, which runs process.init before this probe.
         self.ready: Future[int] = self.executor.submit(process.ping)
 
@@ -122,14 +122,14 @@ class PlannerPool:
         """Tasks submitted and not yet finished (running plus queued)."""
         return self._pending
 
-    def _new_executor(self) -> ProcessPoolExecutor:
+    def _new_executor(self, compile_part: int | None) -> ProcessPoolExecutor:
         # Its process is spawned by the first submit, from the event loop's thread, which lives as long
         # as the service: the parent-death signal (process.init) follows the spawning thread's end.
         return ProcessPoolExecutor(
             max_workers=1,
             mp_context=self._context,
             initializer=process.init,
-            initargs=(self._terrain_bytes, self.region),
+            initargs=(self._terrain_bytes, self.region, compile_part),
         )
 
     async def start(self) -> None:
@@ -142,6 +142,7 @@ class PlannerPool:
         later ones load it.  Plans may be submitted at once: they wait for the kernel in the workers,
         and :attr:`warming` says so meanwhile."""
         began = time.perf_counter()
+        parts: list[int | None] = [None] * self.size
         if kernel_cached():
             log.info("loading the compiled planner kernel into %d workers", self.size)
         else:
@@ -150,7 +151,9 @@ class PlannerPool:
                 "code is cached beside the sources; later starts load it in about a second)",
                 COMPILE_ESTIMATE_S,
             )
-        self._slots = [_Slot(self._new_executor) for _ in range(self.size)]
+            if self.size > 1:  # the parts of the compile side by side, a process each
+                parts = list(range(self.size))
+        self._slots = [_Slot(self._new_executor, part) for part in parts]
 
         async def warm(slots: list[_Slot]) -> None:
             await asyncio.gather(*(asyncio.wrap_future(slot.ready) for slot in slots))

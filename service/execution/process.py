@@ -15,15 +15,18 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 from typing import Any, overload
 
 import numpy as np
 
-from core import PlanOptions, VoxelParams, VoxelTerrain, WindSeries, kernel, plan, voxelise
+from core import PlanOptions, VoxelParams, VoxelTerrain, WindSeries, flight, kernel, legs, plan, voxelise
 from core.geo import Georeference
 from core.matrix import plan_many
+from core.planner import SearchStats, measured_plan, search_path, straight_legs
 from core.terrain import voxelise_banded
 from service.execution import runner
 from service.execution.planners import Planner, TerrainPlanner
@@ -103,20 +106,76 @@ def die_with_parent() -> None:
         os._exit(1)  # the parent died before the signal was armed: nobody is left to serve
 
 
-def init(terrain_bytes: int, region: RegionConfig | None = None) -> None:
+def init(terrain_bytes: int, region: RegionConfig | None = None, compile_part: int | None = None) -> None:
     """Process initializer: die with the API, the memory for attached terrains (bytes), the region,
     and the compiled kernel.
 
     The first search in a process JIT-loads numba's cache (0.5-5 s); doing it
-    here keeps that off the first request.
+    here keeps that off the first request.  On an install whose kernel is not
+    compiled yet, the pool gives each of its first processes a ``compile_part``
+    (an index into :data:`COMPILE_PARTS`): each compiles its part, waits for the
+    others' to reach the cache, and then loads the whole, so that the parts
+    compile side by side instead of every process compiling everything.
     """
     global _attached, _region
     die_with_parent()
     _attached = LRU(terrain_bytes, getsizeof=lambda a: a.nbytes, on_evict=_detach)
     _region = None if region is None else RegionRuntime(region)
+    if compile_part is not None:
+        compile_share(compile_part)
     warm()
     if _region is not None:
         _region.warm()
+
+
+#: How long a process waits for the other processes' parts of a first compile before it compiles
+#: them itself (s): a bound for a process that died or a machine far slower than this project's.
+COMPILE_WAIT_S = 300.0
+
+_WARM_PARAMS = VoxelParams(z_max_m=40)
+_WARM_WIND = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
+_WARM_PATH = np.array([[0, 0, 3], [1, 1, 3], [2, 2, 4], [2, 2, 3]])
+
+
+def _compile_search() -> None:
+    """The search kernel and its trace-back (the larger part of a first compile)."""
+    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
+    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, PlanOptions(objective="time"))
+
+
+def _compile_measures() -> None:
+    """The flight along a path, its energy and its straight legs (no search)."""
+    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
+    options = PlanOptions(objective="time")
+    stats = SearchStats(neighborhood="forward17", main_axis=None, expanded=0, elapsed_ms=0.0, heap_peak=0)
+    measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
+    straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
+
+
+#: The parts of a first compile, each with the compiled functions whose cache says it is done.
+COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
+    (_compile_search, (kernel.search, kernel.trace_back)),
+    (_compile_measures, (legs.shorten, flight.fly_path)),
+)
+
+
+def compiled_on_disk(dispatcher: Any) -> bool:
+    """Whether numba's on-disk cache has an index for ``dispatcher`` (a function compiled with
+    ``cache=True``), wherever numba's cache locator puts it."""
+    return os.path.exists(dispatcher._cache._cache_file._index_path)
+
+
+def compile_share(part: int) -> None:
+    """Compile part ``part`` of :data:`COMPILE_PARTS` (a process past the last part compiles none),
+    then wait (at most :data:`COMPILE_WAIT_S`) until every part is in numba's cache, so that the
+    warm-up after it loads them rather than compiling them a second time."""
+    if part < len(COMPILE_PARTS):
+        COMPILE_PARTS[part][0]()
+    waited_until = time.monotonic() + COMPILE_WAIT_S
+    while not all(compiled_on_disk(d) for _, marks in COMPILE_PARTS for d in marks):
+        if time.monotonic() > waited_until:
+            return
+        time.sleep(0.1)
 
 
 def warm() -> None:
@@ -125,12 +184,20 @@ def warm() -> None:
     # The search reads the clock (an object-mode block, compiled on its first call) every
     # CLOCK_EVERY expansions, which no tiny plan reaches: without this the first real plan compiles it.
     kernel.monotonic_s()
-    params = VoxelParams(z_max_m=40)
-    wind = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
-    for terrain in (voxelise(np.zeros((3, 3)), params), voxelise_banded(np.zeros((3, 3)), params)):
+    for terrain in (
+        voxelise(np.zeros((3, 3)), _WARM_PARAMS),
+        voxelise_banded(np.zeros((3, 3)), _WARM_PARAMS),
+    ):
         for objective in ("weighted", "time", "distance"):
-            plan(terrain, (0, 0, 3), (2, 2, 3), wind, PlanOptions(objective=objective), compare_classic=True)
-        plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], wind, PlanOptions(objective="time"))  # resuming
+            plan(
+                terrain,
+                (0, 0, 3),
+                (2, 2, 3),
+                _WARM_WIND,
+                PlanOptions(objective=objective),
+                compare_classic=True,
+            )
+        plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], _WARM_WIND, PlanOptions(objective="time"))
 
 
 def ping() -> int:
