@@ -37,7 +37,8 @@ CODES: dict[str, ProblemCode] = {
     "malformed_body": ProblemCode(
         400,
         "Malformed body",
-        "the body does not parse: not JSON, not UTF-8, nested too deeply, or broken multipart framing",
+        "the body does not parse: not JSON, not UTF-8, nested too deeply, or broken multipart framing "
+        "(also: a request that is not HTTP/1.1, such as a negative `Content-Length`; the connection closes)",
     ),
     "invalid_request": ProblemCode(
         422,

@@ -19,14 +19,26 @@ The connection is closed without a response, as nginx does for its ``client_head
 request is not yet a request, and a client that half-sent its head is not reading.  If a previous
 response on the connection (HTTP pipelining) is still being made, that response is finished first and
 the connection closed after it.
+
+A request that does not parse as HTTP/1.1 (a broken request line or header, a negative or unreadable
+``Content-Length``) is answered, as uvicorn does, with a 400 and the connection closed, but as the
+problem+json ``malformed_body`` that api.md promises for every error rather than uvicorn's plain text.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 from typing import Any, ClassVar
 
-from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+from uvicorn.protocols.http.httptools_impl import STATUS_LINE, HttpToolsProtocol
+
+from service.errors import PROBLEM_JSON, ApiError
+
+#: The answer to a request that is not HTTP/1.1 (its head is all there is to go by: no request id).
+_UNPARSABLE = json.dumps(
+    ApiError("malformed_body", "the request does not parse as HTTP/1.1").body(), separators=(",", ":")
+).encode()
 
 
 class HeaderTimeoutProtocol(HttpToolsProtocol):
@@ -73,6 +85,24 @@ class HeaderTimeoutProtocol(HttpToolsProtocol):
     def on_message_complete(self) -> None:
         super().on_message_complete()
         self._awaiting_head = True  # armed again by the next byte, not by the idle wait before it
+
+    def send_400_response(self, msg: str) -> None:
+        # uvicorn's own answer to a request its parser refuses, in api.md's problem+json (uvicorn logs
+        # ``msg``; it says no more than the problem's detail).
+        content = [STATUS_LINE[400]]
+        for name, value in self.server_state.default_headers:
+            content.extend([name, b": ", value, b"\r\n"])
+        content.extend(
+            [
+                b"content-type: " + PROBLEM_JSON.encode() + b"\r\n",
+                b"content-length: " + str(len(_UNPARSABLE)).encode() + b"\r\n",
+                b"connection: close\r\n",
+                b"\r\n",
+                _UNPARSABLE,
+            ]
+        )
+        self.transport.write(b"".join(content))
+        self.transport.close()
 
     # The timer
 

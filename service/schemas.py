@@ -26,6 +26,12 @@ from core.wind import wind_vector_from
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+#: The fastest wind a sample may give, m/s, per component as for ``speed_mps``: a physical bound, so
+#: that ground speeds and times computed from it stay finite (a 1e306 m/s wind made them overflow).
+MAX_WIND_MPS = 200.0
+WindVec3 = Annotated[
+    list[Annotated[Finite, Field(ge=-MAX_WIND_MPS, le=MAX_WIND_MPS)]], Field(min_length=3, max_length=3)
+]
 Index3 = Annotated[list[Annotated[int, Field(ge=0, le=2**31 - 1)]], Field(min_length=3, max_length=3)]
 
 #: The id of core.scenarios.hilly_heights() with the default parameters (the paper-like terrain), so that
@@ -312,10 +318,10 @@ class WindSample(_Model):
     )
 
     t_s: Finite = Field(ge=0, description="Seconds since departure.")
-    vector_mps: Vec3 | None = Field(
+    vector_mps: WindVec3 | None = Field(
         None,
-        description="Wind [east, north, up] in m/s, the direction the air moves TO: [5, 0, 0] blows "
-        "from the west toward the east.",
+        description="Wind [east, north, up] in m/s, each within ±200 (as `speed_mps`), the direction "
+        "the air moves TO: [5, 0, 0] blows from the west toward the east.",
     )
     speed_mps: Finite | None = Field(None, ge=0, le=200, description="Horizontal wind speed, m/s.")
     from_deg: Finite | None = Field(
@@ -412,9 +418,11 @@ class RotaryWingIn(_Model):
         ge=0, le=MAX_POWER_W, description="P0, the blade profile power in hover, W."
     )
     induced_w: Finite = Field(ge=0, le=MAX_POWER_W, description="Pi, the induced power in hover, W.")
-    tip_speed_mps: Finite = Field(gt=0, le=1000, description="U_tip, the rotor blade's tip speed, m/s.")
+    # Eq. (P(V)) divides by U_tip^2 and v0^2: lower bounds far below any rotor's keep the squares
+    # from underflowing to zero (v0 = 5e-324 divided by zero).
+    tip_speed_mps: Finite = Field(ge=1, le=1000, description="U_tip, the rotor blade's tip speed, m/s.")
     induced_velocity_mps: Finite = Field(
-        gt=0, le=1000, description="v0, the mean rotor induced velocity in hover, m/s."
+        ge=0.01, le=1000, description="v0, the mean rotor induced velocity in hover, m/s."
     )
     fuselage_drag_ratio: Finite = Field(gt=0, le=1000, description="d0, the fuselage drag ratio.")
     rotor_solidity: Finite = Field(gt=0, le=1, description="s, the rotor solidity.")

@@ -179,11 +179,30 @@ class Store(abc.ABC):
 
 
 def _plan_id_of(body: bytes) -> object:
-    """The ``plan_id`` of a plan body; ValueError unless it is a JSON object."""
+    """The ``plan_id`` of a plan body; ValueError unless it is a JSON object with what the service
+    reads back from a stored plan (export, the viewer, the classic re-plan): a ``terrain_id`` (a
+    string or null), a ``metrics`` object and ``waypoints``, each an object with a ``position_m`` of
+    three numbers.  A value of the right id and another shape is no plan of this service's."""
     value = json.loads(body)
     if not isinstance(value, dict):
         raise ValueError("a plan body is a JSON object")
+    waypoints = value.get("waypoints")
+    if (
+        not isinstance(value.get("terrain_id", 0), str | None)
+        or not isinstance(value.get("metrics"), dict)
+        or not isinstance(waypoints, list)
+        or not all(_is_position(w.get("position_m") if isinstance(w, dict) else None) for w in waypoints)
+    ):
+        raise ValueError("the plan body lacks its terrain_id, metrics or waypoints")
     return value.get("plan_id")
+
+
+def _is_position(value: object) -> bool:
+    return (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
+    )
 
 
 class MemoryStore(Store):
