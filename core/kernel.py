@@ -1,6 +1,6 @@
 """The compiled A* kernel: array-based, no Python object per node.
 
-One kernel serves the three objectives.  Per stored voxel it keeps the cost
+One kernel serves the four objectives.  Per stored voxel it keeps the cost
 so far, the arrival time and the track length (float64 each; time and
 distance searches share a column, see :meth:`Workspace.labels`) and one int32
 that packs a generation stamp with the move that reached the voxel: 28 bytes.
@@ -30,11 +30,13 @@ import numba
 import numpy as np
 from numba import njit
 
-from core.flight import segment_at, travel_time, zermelo_time
+from core.flight import segment_at, travel_time, vertical_time_bound, zermelo_time
+from core.power import G_MPS2, step_energy_j
 
 OBJ_WEIGHTED = 0
 OBJ_TIME = 1
 OBJ_DISTANCE = 2
+OBJ_ENERGY = 3  # model.md "Energy and battery": P(Va flown) x time + m g x climb, J
 
 H_WEIGHTED = 0  # (scaled) Eq. 9
 H_EUCLIDEAN_TIME = 1  # distance / fastest conceivable ground speed
@@ -95,12 +97,14 @@ class Moves(NamedTuple):
 
 class WindTables(NamedTuple):
     """The wind over time as the search reads it: segment start times (s) and winds (m/s), and per
-    (move, segment) the ground speed (m/s, 0 = infeasible) and Eq. 8's wind cost."""
+    (move, segment) the ground speed (m/s, 0 = infeasible), Eq. 8's wind cost and the power drawn at
+    the airspeed flown (W, :func:`core.power.power_table`; read by the energy objective only)."""
 
     seg_start_s: np.ndarray
     seg_wind: np.ndarray
     speed: np.ndarray
     wind_cost: np.ndarray
+    power: np.ndarray
 
 
 class Cost(NamedTuple):
@@ -344,7 +348,12 @@ def _grown(heap, size):
     P_LEN_XY,
     P_LEN_XZ,
     P_LEN_XYZ,
-) = range(12)
+    P_MASS,
+    P_LEAST_POWER,
+    P_MAX_CLIMB,
+    P_MAX_DESCENT,
+    P_VERTICAL,
+) = range(17)
 
 
 def pack_params(
@@ -358,9 +367,18 @@ def pack_params(
     r2_j_per_m: float,
     h_speed_mps: float,
     zermelo_airspeed_mps: float,
+    mass_kg: float = 0.0,
+    least_power_w: float = 0.0,
+    max_climb_mps: float = math.inf,
+    max_descent_mps: float = math.inf,
 ) -> np.ndarray:
     """The kernel's float parameters, in the order of the ``P_*`` slots (the lattice's diagonal
-    step lengths, m, are derived from the cell and level sizes)."""
+    step lengths, m, are derived from the cell and level sizes).
+
+    ``mass_kg`` and ``least_power_w`` (W, the least power any step of the search draws) serve the
+    energy objective; ``max_climb_mps`` and ``max_descent_mps`` (m/s, ``inf`` for none) the time
+    bounds' vertical floor, taken only where some limit is finite (``P_VERTICAL``).
+    """
     return np.array(
         [
             cell_m,
@@ -375,6 +393,11 @@ def pack_params(
             math.sqrt(2.0 * cell_m * cell_m),
             math.sqrt(cell_m * cell_m + dz_m * dz_m),
             math.sqrt(2.0 * cell_m * cell_m + dz_m * dz_m),
+            mass_kg,
+            least_power_w,
+            max_climb_mps,
+            max_descent_mps,
+            1.0 if math.isfinite(max_climb_mps) or math.isfinite(max_descent_mps) else 0.0,
         ],
         dtype=np.float64,
     )
@@ -458,7 +481,12 @@ def _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_
 
 @njit(cache=True, inline="always")
 def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
-    """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s)."""
+    """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s).
+
+    For the time kinds it is a time bound (s): the lattice's or the free-space one, and under climb
+    or descent limits at least :func:`core.flight.vertical_time_bound` of the height left (model.md
+    "Climb and descent limits"); the larger of two consistent bounds is consistent.
+    """
     cell, dz = params[P_CELL], params[P_DZ]
     if kind == H_WEIGHTED:
         # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
@@ -469,10 +497,31 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     ry = ej * cell
     rz = ek * dz
     if kind == H_LATTICE_TIME:
-        return _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
-    if kind == H_EUCLIDEAN:
+        bound = _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
+    elif kind == H_EUCLIDEAN:
         return math.sqrt(rx * rx + ry * ry + rz * rz)
-    return _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
+    else:
+        bound = _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
+    if params[P_VERTICAL] != 0.0:
+        bound = max(bound, vertical_time_bound(rz, params[P_MAX_CLIMB], params[P_MAX_DESCENT]))
+    return bound
+
+
+@njit(cache=True, inline="always")
+def _cost_to_go(objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
+    """The search's heuristic in its objective's unit: :func:`_heuristic`, and for the energy
+    objective ``P_min x (time bound) + m g x max(z_goal - z, 0)`` (J).  Every step draws at least
+    ``P_min`` (the least entry of the power table) for at least the time bound's share of the time
+    and climbs at least its share of the height, so this is admissible and consistent when the time
+    bound is (model.md "Energy and battery")."""
+    bound = _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
+    if objective != OBJ_ENERGY:
+        return bound
+    climb = max(ek * params[P_DZ], 0.0)
+    lift = params[P_MASS] * G_MPS2 * climb
+    if bound == math.inf:
+        return math.inf  # unreachable: no 0 W x inf
+    return params[P_LEAST_POWER] * bound + lift
 
 
 def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, deadline_s):
@@ -539,7 +588,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
-    seg_start, seg_wind, speed_tab, wcost_tab = wind
+    seg_start, seg_wind, speed_tab, wcost_tab, power_tab = wind
     objective, kind, strong_wind, params, free_kind, lattice = cost
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
@@ -547,16 +596,24 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nyz = ny * nz
     nmoves = move_di.shape[0]
     nseg = seg_start.shape[0]
+    mass = params[P_MASS]
     # Per (segment, move), each segment's row contiguous: the step time of a step that stays in one
-    # segment (a division-free lookup in the inner loop; inf = infeasible) and, for the weighted
-    # objective, the step's cost G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start).
+    # segment (a division-free lookup in the inner loop; inf = infeasible) and the step's cost: for the
+    # weighted objective G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start), for the
+    # energy objective P x dt + m g x climb (step_energy_j's arithmetic for a step in one segment).
     step_tab = np.empty((nseg, nmoves))
     step_cost = np.empty((nseg, nmoves))
+    move_climb = np.empty(nmoves)  # m
     for m in range(nmoves):
+        move_climb[m] = move_dk[m] * params[P_DZ]
         for s in range(nseg):
             v = speed_tab[m, s]
             step_tab[s, m] = move_len[m] / v if v > 0.0 else math.inf
-            step_cost[s, m] = lambda1 * move_energy[m] + lambda2 * wcost_tab[m, s]
+            if objective == OBJ_ENERGY:
+                lift = mass * G_MPS2 * max(move_climb[m], 0.0)
+                step_cost[s, m] = lift + power_tab[m, s] * (move_len[m] / v) if v > 0.0 else math.inf
+            else:
+                step_cost[s, m] = lambda1 * move_energy[m] + lambda2 * wcost_tab[m, s]
     seen = np.int32(2 * generation)
     closed = np.int32(2 * generation + 1)
     offsets = np.empty(nmoves, dtype=np.int64)  # flat index steps
@@ -572,8 +629,19 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     col_g, col_t, col_l = columns
     # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
     si, sj, sk = start // nyz, (start // nz) % ny, start % nz
-    h0 = _heuristic(
-        kind, gi - si, gj - sj, gk - sk, 0.0, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+    h0 = _cost_to_go(
+        objective,
+        kind,
+        gi - si,
+        gj - sj,
+        gk - sk,
+        0.0,
+        params,
+        seg_start,
+        seg_wind,
+        strong_wind,
+        free_kind,
+        lattice,
     )
     rx0, ry0, rz0 = (gi - si) * cell, (gj - sj) * cell, (gk - sk) * dz
     f_grid = _grid(h0 if h0 < math.inf else 1.0)
@@ -604,7 +672,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
             ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
-            h = _heuristic(
+            h = _cost_to_go(
+                objective,
                 kind,
                 gi - ni,
                 gj - nj,
@@ -698,8 +767,15 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 g1 = g0 + step_cost[segment, m]
             elif objective == OBJ_TIME:
                 g1 = t1
-            else:
+            elif objective == OBJ_DISTANCE:
                 g1 = l1
+            elif step_tab[segment, m] > window:
+                # Energy across a wind change: P x dt per segment flown (as travel_time integrates dt).
+                g1 = g0 + step_energy_j(
+                    seg_start, speed_tab[m], power_tab[m], segment, t0, move_len[m], move_climb[m], mass
+                )
+            else:
+                g1 = g0 + step_cost[segment, m]
             nb = node + offsets[m]
             if nb_stamp == seen:
                 g_old = label[nb_at, col_g]
@@ -720,7 +796,9 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ei = ei0 - move_di[m]
             ej = ej0 - move_dj[m]
             ek = ek0 - move_dk[m]
-            h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
+            h = _cost_to_go(
+                objective, kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+            )
             if size == heap.shape[0]:
                 heap = _grown(heap, size)
             f1 = _snap(g1 + h, f_grid)
@@ -799,12 +877,12 @@ class Workspace:
     def labels(self, objective: int) -> tuple[np.ndarray, tuple[int, int, int]]:
         """The label array for a search and its (g, t, track) columns.
 
-        The weighted objective needs all three.  For ``time`` the cost is the
+        The weighted and energy objectives need all three.  For ``time`` the cost is the
         arrival time and for ``distance`` the track, so two columns do: a
         16-byte row instead of 24, which matters when the search is bound by
         memory traffic.  Both views share one buffer.
         """
-        if objective == OBJ_WEIGHTED:
+        if objective == OBJ_WEIGHTED or objective == OBJ_ENERGY:
             return self._labels.reshape(self.voxels, 3), (0, 1, 2)
         rows = self._labels[: 2 * self.voxels].reshape(self.voxels, 2)
         return rows, ((0, 0, 1) if objective == OBJ_TIME else (0, 1, 0))

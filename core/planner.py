@@ -1,4 +1,4 @@
-"""Planning: the paper's improved A*, a time-optimal A* and a shortest-track A*.
+"""Planning: the paper's improved A*, a time-optimal, a least-energy and a shortest-track A*.
 
 :func:`plan` validates a request against the terrain, builds the move and
 wind tables, runs the compiled kernel and measures the path it returns.  The
@@ -34,12 +34,12 @@ from core.legs import (
     shorten,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.power import BatteryCheck, PowerCurve, battery_check, path_energy_j
+from core.power import J_PER_WH, BatteryCheck, PowerCurve, battery_check, path_energy_j, power_table
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 
-Objective = Literal["weighted", "time", "distance"]
-OBJECTIVES = ("weighted", "time", "distance")
+Objective = Literal["weighted", "time", "distance", "energy"]
+OBJECTIVES = ("weighted", "time", "distance", "energy")
 HEURISTICS = ("paper", "admissible")
 WIND_COSTS = ("paper", "energy_scaled")
 
@@ -152,6 +152,12 @@ class PlanOptions:
         if a.power_w is not None and not (math.isfinite(a.power_w) and 0 <= a.power_w <= MAX_POWER_W):
             raise InvalidRequest(f"power_w must be within [0, {MAX_POWER_W:g}] W", field="power_w")
         _validate_flight_figures(a)
+        if self.objective == "energy" and not a.has_energy_model:
+            raise InvalidRequest(
+                "objective energy needs the aircraft's energy model: a mass_kg and a power curve "
+                "(rotor, power_curve or a profile)",
+                field="objective",
+            )
         if self.max_expansions is not None and self.max_expansions < 0:
             raise InvalidRequest("max_expansions must be >= 0", field="max_expansions")
         if self.deadline_s is not None and not (self.deadline_s > 0):
@@ -460,6 +466,7 @@ def _heuristic_setup(
     if options.objective == "distance":
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
+    # The time objective's bounds, and the energy objective's, which scales them (kernel._cost_to_go).
     lattice = kernel.H_LATTICE_TIME if bound == "lattice" else None
     if options.flight_model != "wind_triangle":
         return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
@@ -639,6 +646,37 @@ class PreparedSearch:
         )
 
 
+KERNEL_OBJECTIVES = {
+    "weighted": kernel.OBJ_WEIGHTED,
+    "time": kernel.OBJ_TIME,
+    "distance": kernel.OBJ_DISTANCE,
+    "energy": kernel.OBJ_ENERGY,
+}
+
+
+def _power_tables(
+    options: PlanOptions, seg_wind: np.ndarray, moves: Moves, speeds: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The energy objective's power per (move, wind segment) (W, :func:`core.power.power_table`)
+    and its least feasible entry (W), the ``P_min`` of its heuristic; zeros for the other
+    objectives.
+
+    ``P_min`` is the least power of any step the search may fly, in any segment: a step that a climb
+    or descent limit slows is flown below ``Va`` and may draw more or less than at ``Va``, and the
+    table holds exactly what it draws.  (``least_power_w`` over ``[0, Va]`` is a lower bound too,
+    every flown airspeed being at most ``Va``, but it is sampled and looser.)
+    """
+    if options.objective != "energy":
+        return np.zeros((len(moves.unit), len(seg_wind))), 0.0
+    a = options.aircraft
+    assert a.power is not None  # PlanOptions.validate
+    powers = power_table(
+        seg_wind, moves.unit, speeds, a.airspeed_mps, FLIGHT_MODELS[options.flight_model], a.power
+    )
+    feasible = powers[speeds > 0.0]
+    return powers, float(feasible.min()) if feasible.size else 0.0
+
+
 def prepare_search(
     terrain: Terrain,
     start: Index,
@@ -673,9 +711,8 @@ def prepare_search(
             h_kind = free_kind
         else:
             lattice = tables
-    objective = {"weighted": kernel.OBJ_WEIGHTED, "time": kernel.OBJ_TIME, "distance": kernel.OBJ_DISTANCE}[
-        options.objective
-    ]
+    objective = KERNEL_OBJECTIVES[options.objective]
+    powers, least_power = _power_tables(options, seg_wind, moves, speeds)
     params = kernel.pack_params(
         cell_m=p.cell_m,
         dz_m=p.dz_m,
@@ -686,6 +723,10 @@ def prepare_search(
         r2_j_per_m=a.r2_j_per_m,
         h_speed_mps=h_speed,
         zermelo_airspeed_mps=zermelo_va,
+        mass_kg=a.mass_kg or 0.0,
+        least_power_w=least_power,
+        max_climb_mps=a.limits_mps[0],
+        max_descent_mps=a.limits_mps[1],
     )
     kernel_moves = kernel.Moves(
         np.ascontiguousarray(moves.delta[:, 0]),
@@ -699,7 +740,7 @@ def prepare_search(
         options=options,
         moves=moves,
         kernel_moves=kernel_moves,
-        wind_tables=kernel.WindTables(seg_start, seg_wind, speeds, wcost),
+        wind_tables=kernel.WindTables(seg_start, seg_wind, speeds, wcost, powers),
         cost=kernel.Cost(objective, h_kind, strong_wind, params, free_kind, lattice),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
     )
@@ -953,7 +994,10 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
     )
 
 
-_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE}
+#: The legs of an energy plan are shortened for time (core.legs has no energy cost); the last check of
+#: :func:`straight_legs` measures them by energy (:func:`legs_objective`) and keeps the lattice's
+#: turning points if they drew more.
+_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_TIME}
 #: How many hidden turning points in a row a point looks past for one it sees again.
 LEG_PATIENCE = 1_000_000
 
@@ -981,9 +1025,15 @@ def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> Le
 
 def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
     """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
-    the flight time (s), the track (m) or Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
-    as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
-    search measures it; ``inf`` where a leg is infeasible."""
+    the flight time (s), the track (m), Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
+    as :func:`core.legs.leg_wind_cost` does, or the energy (J, :func:`step_energies_j`).  A lattice
+    path given voxel by voxel measures as the search measures it; ``inf`` where a leg is infeasible."""
+    if options.objective == "energy":
+        metrics, _ = measure_path(params, points, wind, options.aircraft, options.flight_model)
+        assert metrics.energy_wh is not None  # PlanOptions.validate: an energy plan has the model
+        if not math.isfinite(metrics.flight_time_s):
+            return math.inf  # a leg is infeasible, and the energies after it mean nothing
+        return metrics.energy_wh * J_PER_WH
     return float(
         path_objective(np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options))
     )
