@@ -7,13 +7,15 @@ multirotor profile (mass, power curve, climb and descent limits), prints a
 markdown table: waypoints of the lattice path and of the legs, track length
 against the straight line and the lattice, flight time and energy before and
 after, and the time the shortening adds against the search's; once with the
-time objective and once with the paper's classic A* (weighted, lambda = (1, 0)).  The targets:
+time objective, once with the energy objective and once with the paper's classic A* (weighted,
+lambda = (1, 0)).  The targets:
 waypoints at most 1/4 of the lattice's turning points, objective never worse,
 shortening at most 20 % of the search time.  A benchmark, not a test: it
 reports PASS/FAIL and never asserts.
 
     taskset -c 0 python benchmarks/flyable.py              # every terrain
     taskset -c 0 python benchmarks/flyable.py --repeat 5   # median of 5 runs each
+    taskset -c 0 python benchmarks/flyable.py --objective energy
 
 Search and shortening are timed in the same run, one after the other, so their
 ratio holds on a shared machine whose absolute speed moves.
@@ -42,6 +44,8 @@ from core.scenarios import (
 )
 from core.wind import wind_vector_from
 
+#: The objectives planned on every transit.
+OBJECTIVES = ("time", "energy", "weighted")
 DEM = Path(__file__).resolve().parent.parent / "data" / "whitebox_DEM.tif"
 
 
@@ -100,6 +104,12 @@ def turning_wind(seconds: float) -> core.WindSeries:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs per terrain; medians are printed")
+    parser.add_argument(
+        "--objective",
+        action="append",
+        choices=OBJECTIVES,
+        help="an objective to run (repeatable); default all of them",
+    )
     args = parser.parse_args()
     hexa = PROFILES["spraying_hex_40kg"]
     aircraft = core.Aircraft(
@@ -114,7 +124,7 @@ def main() -> None:
         "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-    for (name, terrain, start, goal), objective in itertools.product(cases(), ("time", "weighted")):
+    for (name, terrain, start, goal), objective in itertools.product(cases(), args.objective or OBJECTIVES):
         # weighted: the paper's classic A* (lambda = (1, 0)), whose Eq. 7 ties make the zig-zags
         options = core.PlanOptions(objective=objective, aircraft=aircraft)
         p = terrain.params

@@ -30,11 +30,13 @@ from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import grown
+from core.power import step_energy_j, step_speeds_powers
 
-#: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
+#: Objectives of :func:`shorten` (model.md "Search").
 LEG_WEIGHTED = 0
 LEG_TIME = 1
 LEG_DISTANCE = 2
+LEG_ENERGY = 3
 
 #: Two costs within this relative distance count as equal (the kernel's rule, model.md "Ties").
 COST_TIE_RTOL = 1e-12
@@ -223,7 +225,9 @@ class LegModel(NamedTuple):
     (m), the wind's segments (:meth:`core.wind.WindSeries.segments`), the airspeed (m/s), the
     flight model's code, the climb and descent limits (m/s, ``inf`` for none), the objective's
     code and its weights (Eq. 6's λ1, λ2; Eq. 7's r1, r2 in J/m; the wind cost's J per metre for
-    ``energy_scaled``, else 0).  Built by :func:`core.planner.leg_model`."""
+    ``energy_scaled``, else 0), and for ``LEG_ENERGY`` the mass (kg) and the power curve's arrays
+    (:meth:`core.power.PowerCurve.arrays`; placeholders otherwise).  Built by
+    :func:`core.planner.leg_model`."""
 
     cell_m: float
     dz_m: float
@@ -239,12 +243,20 @@ class LegModel(NamedTuple):
     r1_j_per_m: float
     r2_j_per_m: float
     wind_per_metre_j: float
+    mass_kg: float
+    power_kind: int
+    power_rotary: np.ndarray
+    power_table_v: np.ndarray
+    power_table_w: np.ndarray
 
 
 @njit(cache=True)
-def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: float) -> tuple[float, float]:
+def _leg_cost(
+    m: LegModel, speeds: np.ndarray, powers: np.ndarray, di: int, dj: int, dk: int, t0_s: float
+) -> tuple[float, float]:
     """``(time s, cost)`` of the leg of ``(di, dj, dk)`` voxels leaving at ``t0_s`` under the
-    objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
+    objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible.  ``speeds`` and
+    ``powers`` are scratch space of one float per wind segment."""
     (
         cell_m,
         dz_m,
@@ -260,6 +272,11 @@ def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: 
         r1_j_per_m,
         r2_j_per_m,
         wind_per_metre_j,
+        mass_kg,
+        power_kind,
+        power_rotary,
+        power_table_v,
+        power_table_w,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     dt = leg_time(
@@ -271,6 +288,29 @@ def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: 
         return dt, dt
     if objective == LEG_DISTANCE:
         return dt, math.sqrt(dx * dx + dy * dy + dz * dz)
+    if objective == LEG_ENERGY:
+        # model.md "Energy and battery": P at the airspeed flown x dt per wind segment + m g x climb,
+        # the arithmetic of core.power.path_energy_j, so a leg predicts its measured energy.
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        segment = segment_at(seg_start_s, t0_s)
+        step_speeds_powers(
+            seg_wind,
+            dx / length,
+            dy / length,
+            dz / length,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            power_kind,
+            power_rotary,
+            power_table_v,
+            power_table_w,
+            segment,
+            speeds,
+            powers,
+        )
+        return dt, step_energy_j(seg_start_s, speeds, powers, segment, t0_s, length, dz, mass_kg)
     energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
     wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
     return dt, lambda1 * energy + lambda2 * wind
@@ -282,17 +322,21 @@ def path_objective(points: np.ndarray, m: LegModel) -> float:
     at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
     search measures it.  ``inf`` where a leg is infeasible."""
     speeds = np.zeros(m.seg_start_s.shape[0])
+    powers = np.zeros(m.seg_start_s.shape[0])
     t = 0.0
     total = 0.0
     for n in range(points.shape[0] - 1):
         dt, c = _leg_cost(
             m,
             speeds,
+            powers,
             points[n + 1, 0] - points[n, 0],
             points[n + 1, 1] - points[n, 1],
             points[n + 1, 2] - points[n, 2],
             t,
         )
+        if dt == np.inf:
+            return np.inf  # the legs after an infeasible one have no departure time
         t += dt
         total += c
     return total
@@ -313,7 +357,8 @@ def shorten(
     legs between neighbours being its runs of identical moves) that the best straight legs join.
 
     Labels are set in path order: each point keeps its least cost (``objective``: ``LEG_TIME``
-    the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D + l2 W1``) and
+    the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D + l2 W1``,
+    ``LEG_ENERGY`` the energy in J) and
     the arrival time it came with, and offers a leg to every later point it sees (a clear
     :func:`segment_clear`), stopping at the first it does not.  Between neighbours the leg is the
     lattice's own run, always allowed.  Under the time objective, where every leg is FIFO, the
@@ -330,6 +375,7 @@ def shorten(
     arrival = np.full(n, np.inf)
     pred = np.full(n, -1, dtype=np.int64)
     speeds = np.zeros(m.seg_start_s.shape[0])
+    powers = np.zeros(m.seg_start_s.shape[0])
     cost[0] = 0.0
     arrival[0] = 0.0
     for i in range(n - 1):
@@ -346,6 +392,7 @@ def shorten(
             dt, step_cost = _leg_cost(
                 m,
                 speeds,
+                powers,
                 points[j, 0] - points[i, 0],
                 points[j, 1] - points[i, 1],
                 points[j, 2] - points[i, 2],

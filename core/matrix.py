@@ -53,7 +53,7 @@ def one_to_many_exact(options: PlanOptions) -> bool:
     """Whether one search from a source gives every destination the single plan's path.
 
     It does where the single search is exact, which needs a consistent
-    heuristic: the time and distance objectives, and the weighted one with the
+    heuristic: the time, distance and energy objectives, and the weighted one with the
     admissible heuristic (the paper's equals it for λ1 = 1).  The paper's
     heuristic with λ1 < 1 overestimates, so its path depends on the search order.
     """

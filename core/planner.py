@@ -26,6 +26,7 @@ from core.flight import FLIGHT_MODELS, fly_path, leg_time, segment_at, speed_tab
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
+    LEG_ENERGY,
     LEG_TIME,
     LEG_WEIGHTED,
     LegModel,
@@ -34,7 +35,7 @@ from core.legs import (
     shorten,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.power import J_PER_WH, BatteryCheck, PowerCurve, battery_check, path_energy_j, power_table
+from core.power import BatteryCheck, PowerCurve, battery_check, path_energy_j, power_table
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 
@@ -994,10 +995,7 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
     )
 
 
-#: The legs of an energy plan are shortened for time (core.legs has no energy cost); the last check of
-#: :func:`straight_legs` measures them by energy (:func:`legs_objective`) and keeps the lattice's
-#: turning points if they drew more.
-_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_TIME}
+_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_ENERGY}
 #: How many hidden turning points in a row a point looks past for one it sees again.
 LEG_PATIENCE = 1_000_000
 
@@ -1006,6 +1004,10 @@ def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> Le
     """What a leg's time and cost depend on under ``options`` (:class:`core.legs.LegModel`)."""
     a = options.aircraft
     seg_start, seg_wind = wind.segments()
+    # The power curve serves the energy objective only; the others carry placeholders.
+    kind, rotary, table_v, table_w = (
+        a.power.arrays() if a.power is not None else (0, np.zeros(8), np.zeros(1), np.zeros(1))
+    )
     return LegModel(
         params.cell_m,
         params.dz_m,
@@ -1020,20 +1022,20 @@ def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> Le
         a.r1_j_per_m,
         a.r2_j_per_m,
         a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        a.mass_kg or 0.0,
+        kind,
+        rotary,
+        table_v,
+        table_w,
     )
 
 
 def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
     """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
     the flight time (s), the track (m), Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
-    as :func:`core.legs.leg_wind_cost` does, or the energy (J, :func:`step_energies_j`).  A lattice
-    path given voxel by voxel measures as the search measures it; ``inf`` where a leg is infeasible."""
-    if options.objective == "energy":
-        metrics, _ = measure_path(params, points, wind, options.aircraft, options.flight_model)
-        assert metrics.energy_wh is not None  # PlanOptions.validate: an energy plan has the model
-        if not math.isfinite(metrics.flight_time_s):
-            return math.inf  # a leg is infeasible, and the energies after it mean nothing
-        return metrics.energy_wh * J_PER_WH
+    as :func:`core.legs.leg_wind_cost` does, or the energy (J, as :func:`step_energies_j` measures
+    it).  A lattice path given voxel by voxel measures as the search measures it; ``inf`` where a
+    leg is infeasible."""
     return float(
         path_objective(np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options))
     )

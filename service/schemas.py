@@ -511,11 +511,12 @@ class SearchFields(_Model):
     """The fields of a plan that shape the search: wind, objective, weights, aircraft and budget."""
 
     wind: WindIn | None = Field(None, description="Wind over time; none means calm.")
-    objective: Literal["weighted", "time", "distance"] = Field(
+    objective: Literal["weighted", "time", "distance", "energy"] = Field(
         "time",
-        description="`time` (the exact least flight time under the wind; at constant airspeed the "
-        "least energy too, paper Eq. 16), `weighted` (the paper's G + H with λ) or `distance` "
-        "(shortest track).",
+        description="`time` (the exact least flight time under the wind; at constant power the "
+        "least energy too, paper Eq. 16), `energy` (the exact least energy in J: the power curve at "
+        "the airspeed flown x time, plus m g x climb; needs `aircraft.mass_kg` and a power curve), "
+        "`weighted` (the paper's G + H with λ) or `distance` (shortest track).",
     )
     weights: Weights = Field(default_factory=Weights)
     heuristic: Literal["paper", "admissible"] = Field(
@@ -771,7 +772,7 @@ class PlanOut(_Model):
     plan_id: str = Field(description="Id for `GET /v1/plans/{plan_id}`.")
     terrain_id: str | None = Field(description="The terrain planned on; null for a plan on the region.")
     region_id: str | None = Field(None, description="The region's content id, for a plan on the region.")
-    objective: Literal["weighted", "time", "distance"]
+    objective: Literal["weighted", "time", "distance", "energy"]
     path: Literal["legs", "waypoints", "voxels"]
     start: PointOut
     goal: PointOut

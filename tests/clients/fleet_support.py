@@ -40,7 +40,7 @@ PLAN_FIELDS = {
     "path",
 }
 MATRIX_FIELDS = PLAN_FIELDS - {"compare_classic", "path"}
-OBJECTIVES = {"weighted", "time", "distance"}
+OBJECTIVES = {"weighted", "time", "distance", "energy"}
 
 
 def position_of(point: dict[str, Any]) -> list[float]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from downwind_client import cli, plot
+from downwind_client import _bodies, cli, plot
 from PIL import Image
 
 from tests.clients.support import CURL_DIR
@@ -90,6 +90,14 @@ def test_plan_arguments_parse() -> None:
         {"t_s": 20.0, "vector_mps": [-1.0, 1.0, 0.0]},
     ]
     assert args.lambdas == (0.6, 0.4) and args.compare_classic
+
+
+def test_the_energy_objective_with_a_profile_parses_into_the_plan_fields() -> None:
+    args = cli.build_parser().parse_args(
+        ["plan", "--terrain", "t_1", "--objective", "energy", "--profile", "zeng2019_quad"]
+    )
+    fields = _bodies.plan_fields(**cli._plan_kwargs(args))
+    assert fields["objective"] == "energy" and fields["aircraft"] == {"profile": "zeng2019_quad"}
 
 
 def test_region_plan_arguments_parse() -> None:

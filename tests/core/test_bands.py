@@ -419,7 +419,7 @@ def test_the_heap_grows_keeping_its_entries():
     size = 0
     for e in range(4):
         size = kernel._heap_push(heap, size, float(4 - e), 0.0, 0.0, e, e)
-    bigger = kernel._grown(heap, size)
+    bigger = kernel.grown(heap, size)
     assert bigger.shape == (8, kernel.HEAP_COLUMNS_BANDED)
     size = kernel._heap_push(bigger, size, 0.5, 0.0, 0.0, 9, 9)
     popped = []

@@ -17,6 +17,7 @@ from core import Aircraft, NoPath, PlanningError, PlanOptions, VoxelParams, Wind
 from core.legs import segment_clear, segment_voxels
 from core.nofly import nofly_mask
 from core.planner import legs_objective
+from core.power import PROFILES
 from core.scenarios import PAPER_VARIABLE_GOAL, PAPER_VARIABLE_START, hilly_heights, paper_terrain
 from tests.core.oracle import step_time
 from tests.core.test_corridor import regions
@@ -56,6 +57,8 @@ def clear(free: np.ndarray, a, b) -> bool:
     base, lo, count, flat = mask_columns(free)
     return bool(segment_clear(np.array(a), np.array(b), base, lo, count, flat, free.shape[1]))
 
+
+ZENG = PROFILES["zeng2019_quad"]
 
 point = st.tuples(st.integers(0, 7), st.integers(0, 7), st.integers(0, 5))
 
@@ -160,7 +163,7 @@ winds = st.lists(
 @given(
     seed=st.integers(0, 10_000),
     samples=winds,
-    objective=st.sampled_from(["time", "distance", "weighted"]),
+    objective=st.sampled_from(["time", "distance", "weighted", "energy"]),
     neighborhood=st.sampled_from(["forward17", "full26"]),
     limits=st.sampled_from([(None, None), (2.5, 1.5)]),
 )
@@ -180,7 +183,9 @@ def test_legs_are_free_and_never_worse_than_the_lattice(seed, samples, objective
         lambda2=0.5 if objective == "weighted" else 0.0,
         heuristic="admissible",
         neighborhood=neighborhood,
-        aircraft=Aircraft(max_climb_mps=limits[0], max_descent_mps=limits[1]),
+        aircraft=Aircraft(
+            mass_kg=ZENG.mass_kg, power=ZENG.power, max_climb_mps=limits[0], max_descent_mps=limits[1]
+        ),
     )
     try:
         result = plan(terrain, tuple(a), tuple(b), wind, options)
@@ -195,6 +200,13 @@ def test_legs_are_free_and_never_worse_than_the_lattice(seed, samples, objective
         assert legs.metrics.flight_time_s <= result.metrics.flight_time_s * (1 + 1e-12)
     if objective == "distance":
         assert legs.metrics.length_m <= result.metrics.length_m * (1 + 1e-12)
+    if objective == "energy":
+        assert legs.metrics.energy_wh <= result.metrics.energy_wh * (1 + 1e-12)
+        # The objective the legs were chosen by is the energy the plan reports.
+        measured_j = legs.metrics.energy_wh * 3600.0
+        assert legs_objective(terrain.params, legs.points, wind, options) == pytest.approx(
+            measured_j, rel=1e-12
+        )
     assert len(legs.points) <= len(result.waypoints)
 
 

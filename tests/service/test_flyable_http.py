@@ -132,3 +132,62 @@ async def test_a_custom_rotor_model_is_accepted_and_with_a_table_refused(paper):
     assert a["metrics"]["energy_wh"] == pytest.approx(
         b["metrics"]["energy_wh"], rel=1e-3
     )  # 2.0 kg vs 20 N / g
+
+
+CONSTANT_WIND = {
+    "start": {"index": [4, 4, 7]},
+    "goal": {"index": [19, 19, 14]},
+    "wind": {"samples": [{"t_s": 0, "vector_mps": [2, -1, 0.5]}]},
+}
+#: Climb limits that slow the paper terrain's climbs, so that energy and time disagree.
+LIMITED_QUAD = {"profile": "zeng2019_quad", "airspeed_mps": 6, "max_climb_mps": 1.0, "max_descent_mps": 0.8}
+
+
+async def _plan(app, tid, **fields):
+    r = await app.client.post("/v1/plans", json={"terrain_id": tid, **CONSTANT_WIND, **fields})
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+async def test_the_energy_objective_draws_no_more_than_the_time_and_distance_plans(paper):
+    """In a constant wind the energy objective is exact on the lattice (model.md "Energy and
+    battery"): its lattice path draws no more than the time or the distance plan's, and its legs no
+    more than its lattice path."""
+    app, tid = paper
+    energy = await _plan(app, tid, objective="energy", aircraft=LIMITED_QUAD, path="waypoints")
+    assert energy["objective"] == "energy"
+    for objective in ("time", "distance"):
+        other = await _plan(app, tid, objective=objective, aircraft=LIMITED_QUAD, path="waypoints")
+        assert energy["metrics"]["energy_wh"] <= other["metrics"]["energy_wh"] * (1 + 1e-12)
+    legs = await _plan(app, tid, objective="energy", aircraft=LIMITED_QUAD)
+    assert legs["lattice"]["metrics"] == energy["metrics"]
+    assert legs["metrics"]["energy_wh"] <= energy["metrics"]["energy_wh"] * (1 + 1e-12)
+    assert sum(leg["energy_wh"] for leg in legs["legs"]) == pytest.approx(legs["metrics"]["energy_wh"])
+
+
+async def test_the_energy_objective_needs_an_energy_model(paper):
+    app, tid = paper
+    r = await app.client.post(
+        "/v1/plans", json={"terrain_id": tid, **CONSTANT_WIND, "objective": "energy", "aircraft": {}}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
+    assert "energy model" in r.json()["detail"]
+
+
+async def test_a_matrix_cell_of_the_energy_objective_is_the_single_plan_s_lattice_path(paper):
+    app, tid = paper
+    points = [CONSTANT_WIND["start"], CONSTANT_WIND["goal"]]
+    r = await app.client.post(
+        "/v1/matrix",
+        json={
+            "terrain_id": tid,
+            "points": points,
+            "wind": CONSTANT_WIND["wind"],
+            "objective": "energy",
+            "aircraft": LIMITED_QUAD,
+        },
+    )
+    assert r.status_code == 200, r.text
+    single = await _plan(app, tid, objective="energy", aircraft=LIMITED_QUAD, path="waypoints")
+    assert r.json()["flight_time_s"][0][1] == single["metrics"]["flight_time_s"]
+    assert r.json()["length_m"][0][1] == single["metrics"]["length_m"]

@@ -12,7 +12,7 @@ from typing import Any, Literal, TypedDict
 Vector3 = tuple[float, float, float]
 Index3 = tuple[int, int, int]
 SideRule = Literal["paper", "max8"]
-Objective = Literal["weighted", "time", "distance"]
+Objective = Literal["weighted", "time", "distance", "energy"]
 Neighborhood = Literal["forward17", "full26"]
 Heuristic = Literal["paper", "admissible"]
 WindCost = Literal["paper", "energy_scaled"]

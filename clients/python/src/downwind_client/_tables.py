@@ -42,7 +42,7 @@ BATCH_COLUMNS = ("id", "ok", "plan_id", "length_m", "flight_time_s", "distance_e
 MATRIX_COLUMNS = ("source", "destination", "flight_time_s", "distance_energy_j", "length_m", "code")
 
 _CHOICES = {
-    "objective": ("weighted", "time", "distance"),
+    "objective": ("weighted", "time", "distance", "energy"),
     "heuristic": ("paper", "admissible"),
     "wind_cost": ("paper", "energy_scaled"),
     "neighborhood": ("forward17", "full26"),

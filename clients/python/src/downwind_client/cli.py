@@ -96,9 +96,10 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
     )
     p.add_argument(
         "--objective",
-        choices=["weighted", "time", "distance"],
-        help="time (min flight time, s; the service's default), weighted (the paper's G+H with "
-        "--lambda) or distance (min track, m)",
+        choices=["weighted", "time", "distance", "energy"],
+        help="time (min flight time, s; the service's default), energy (min energy, Wh: needs an "
+        "energy model, e.g. --profile), weighted (the paper's G+H with --lambda) or distance (min "
+        "track, m)",
     )
     p.add_argument("--heuristic", choices=["paper", "admissible"], help="weighted objective's heuristic")
     p.add_argument("--wind-cost", choices=["paper", "energy_scaled"], help="scale of the wind term")
@@ -110,6 +111,12 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
     p.add_argument("--r1-j-per-m", type=float, help="horizontal distance energy, J/m (default 106)")
     p.add_argument("--r2-j-per-m", type=float, help="vertical distance energy, J/m (default 340)")
     p.add_argument("--power-w", type=float, help="UAV power draw, W; gives energy_j = power * time")
+    p.add_argument(
+        "--profile",
+        choices=["zeng2019_quad", "spraying_hex_40kg"],
+        help="a named aircraft (mass, power curve, cruise airspeed, climb limits); its energy model "
+        "gives energy_wh and the energy objective",
+    )
     if not transit:
         return
     p.add_argument(
@@ -473,6 +480,7 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         r1_j_per_m=args.r1_j_per_m,
         r2_j_per_m=args.r2_j_per_m,
         power_w=args.power_w,
+        aircraft={"profile": args.profile} if args.profile else None,
         compare_classic=True if getattr(args, "compare_classic", False) else None,
         path=getattr(args, "path", None),
     )
