@@ -3,6 +3,7 @@ run by one `downwind-worker` and by two, and the one-to-many matrix beside the s
 
     python benchmarks/fleet.py                     # about 5-10 minutes on 2 cores
     python benchmarks/fleet.py --points 8 --items 40 --objective weighted   # a quick look
+    python benchmarks/fleet.py --workers 2 --items 0 --methods auto --accuracy exact bounded   # the matrix
 
 It starts its own Redis (a private redis-server on a free port), one API process in broker mode and the
 workers (each `downwind-worker --processes 1`), uploads the terrain through the Python client and times
@@ -110,6 +111,20 @@ def main() -> int:
     ap.add_argument("--neighborhood", default="forward17", choices=["forward17", "full26"])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts to run")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        default=["auto", "pairwise"],
+        choices=["auto", "pairwise"],
+        help="matrix methods (pairwise runs with the most workers only)",
+    )
+    ap.add_argument(
+        "--accuracy",
+        nargs="+",
+        default=["exact"],
+        choices=["exact", "bounded"],
+        help="matrix accuracies; bounded needs --objective time and runs with method auto",
+    )
     args = ap.parse_args()
     if shutil.which("redis-server") is None:
         raise SystemExit("redis-server is not on PATH")
@@ -175,16 +190,33 @@ def main() -> int:
                     wait_until(
                         lambda log=log: "ready for action" in log.read_text(errors="replace"), "a worker"
                     )
-                methods = ["auto", "pairwise"] if n_workers == max(args.workers) else ["auto"]
-                for method in methods:
+                runs = [("auto" if a == "bounded" else m, a) for a in args.accuracy for m in args.methods]
+                runs = list(
+                    dict.fromkeys(r for r in runs if r[0] == "auto" or n_workers == max(args.workers))
+                )
+                for method, accuracy in runs:
                     wall, result = run_job(
-                        dw, lambda method=method: dw.matrix(tid, points, method=method, async_=True, **fields)
+                        dw,
+                        lambda method=method, accuracy=accuracy: dw.matrix(
+                            tid, points, method=method, accuracy=accuracy, async_=True, **fields
+                        ),
                     )
-                    how = f"{result['method']}, {result['searches']} searches"
+                    how = f"{result['method']}, {accuracy}, {result['searches']} searches"
                     name = f"matrix {args.points}x{args.points} ({how})"
                     rows.append((name, n_workers, wall, args.points * args.points))
-                    matrices[(method, n_workers)] = result
-                    print(f"  {name}, {n_workers} worker(s): {wall:.1f} s", flush=True)
+                    matrices[(method, accuracy, n_workers)] = result
+                    cells = args.points * args.points
+                    print(
+                        f"  {name}, {n_workers} worker(s): {wall:.1f} s, "
+                        f"{result['expanded'] / cells:.0f} expansions per cell",
+                        flush=True,
+                    )
+                    if accuracy == "bounded":
+                        print(f"    widest bound: upper/lower = {_widest(result):.10f}", flush=True)
+                if args.items == 0:
+                    for proc in workers:
+                        procs.stop(proc)
+                    continue
                 wall, result = run_job(
                     dw,
                     lambda: dw.plan_batch(
@@ -199,12 +231,15 @@ def main() -> int:
     finally:
         procs.close()
 
-    reference = next(iter(matrices.values()))
+    # Exact matrices are identical whatever the method and workers; a bounded one's cells may be
+    # other paths of least time, so it is held to its bounds (and those to the exact times) instead.
+    exact = [m for (_, accuracy, _), m in matrices.items() if accuracy == "exact"]
     identical = all(
-        m[key] == reference[key]
-        for m in matrices.values()
-        for key in ("flight_time_s", "distance_energy_j", "length_m")
+        m[key] == exact[0][key] for m in exact for key in ("flight_time_s", "distance_energy_j", "length_m")
     )
+    for (_, accuracy, _), m in matrices.items():
+        if accuracy == "bounded" and exact:
+            identical = identical and _holds(m, exact[0]["flight_time_s"])
     print()
     print("| run | workers | wall s | per pair ms | speed-up from the second worker |")
     print("|---|---:|---:|---:|---:|")
@@ -213,16 +248,40 @@ def main() -> int:
         speedup = f"{one / wall:.2f}x" if one is not None and n_workers == 2 else ""
         print(f"| {name} | {n_workers} | {wall:.1f} | {1000 * wall / count:.1f} | {speedup} |")
     two = max(args.workers)
-    if ("pairwise", two) in matrices and ("auto", two) in matrices:
-        auto = next(
-            w for nm, nw, w, _ in rows if nm.startswith("matrix") and "pairwise" not in nm and nw == two
-        )
-        pair = next(w for nm, nw, w, _ in rows if "pairwise" in nm and nw == two)
+    if ("pairwise", "exact", two) in matrices and ("auto", "exact", two) in matrices:
+        auto = next(w for nm, nw, w, _ in rows if "one_to_many, exact" in nm and nw == two)
+        pair = next(w for nm, nw, w, _ in rows if "pairwise, exact" in nm and nw == two)
         print(
             f"\none-to-many vs one by one ({two} workers): {auto:.1f} s vs {pair:.1f} s = {pair / auto:.2f}x"
         )
-    print(f"all matrices identical (methods and worker counts): {'yes' if identical else 'NO'}")
+    print(
+        "all exact matrices identical (methods and worker counts), every exact time within the bounded "
+        f"cells' bounds: {'yes' if identical else 'NO'}"
+    )
     return 0 if identical else 1
+
+
+def _widest(result: dict) -> float:
+    """The largest upper / lower bound of a bounded matrix's cells (1 where both are 0)."""
+    widest = 1.0
+    for uppers, lowers in zip(result["flight_time_s"], result["flight_time_lower_s"], strict=True):
+        for upper, lower in zip(uppers, lowers, strict=True):
+            if upper is not None and lower:
+                widest = max(widest, upper / lower)
+    return widest
+
+
+def _holds(bounded: dict, exact_times: list) -> bool:
+    """Whether every exact time lies within the bounded cell's bounds (the exact plan is the least time
+    up to the kernel's tie tolerance, 1e-12 relative), and every bound within 1 %."""
+    rows = zip(bounded["flight_time_s"], bounded["flight_time_lower_s"], exact_times, strict=True)
+    for uppers, lowers, times in rows:
+        for upper, lower, t in zip(uppers, lowers, times, strict=True):
+            if (t is None) != (upper is None):
+                return False
+            if t is not None and not (lower <= t <= upper * (1 + 1e-12) and upper <= 1.01 * lower + 1e-12):
+                return False
+    return True
 
 
 def _defaults(fields: dict) -> dict:

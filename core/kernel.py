@@ -350,7 +350,8 @@ def grown(rows, size):
     P_LEN_XY,
     P_LEN_XZ,
     P_LEN_XYZ,
-) = range(12)
+    P_ANY_TIE,
+) = range(13)
 
 
 def pack_params(
@@ -364,9 +365,11 @@ def pack_params(
     r2_j_per_m: float,
     h_speed_mps: float,
     zermelo_airspeed_mps: float,
+    any_tie: bool = False,
 ) -> np.ndarray:
     """The kernel's float parameters, in the order of the ``P_*`` slots (the lattice's diagonal
-    step lengths, m, are derived from the cell and level sizes)."""
+    step lengths, m, are derived from the cell and level sizes).  ``any_tie``: the search may
+    return any of the paths of least cost (:func:`search`, "Any tie")."""
     return np.array(
         [
             cell_m,
@@ -381,6 +384,7 @@ def pack_params(
             math.sqrt(2.0 * cell_m * cell_m),
             math.sqrt(cell_m * cell_m + dz_m * dz_m),
             math.sqrt(2.0 * cell_m * cell_m + dz_m * dz_m),
+            1.0 if any_tie else 0.0,
         ],
         dtype=np.float64,
     )
@@ -493,12 +497,18 @@ def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, de
 
 
 @njit(cache=True, inline="always")
-def _second_key(objective, track, rx, ry, rz):
-    """The heap's second key: the track plus the straight line to the goal, an
-    admissible and consistent estimate of the final track.  For the distance
-    objective that is f itself, so 0 (the track then decides)."""
+def _second_key(objective, track, ei, ej, ek, params, any_tie):
+    """The heap's second key from the offset ``(ei, ej, ek)`` (cells, levels) to the goal: the track
+    plus the straight line to the goal, an admissible and consistent estimate of the final track.
+    For the distance objective that is f itself, so 0 (the track then decides).  With ``any_tie``
+    the lattice distance replaces the straight line: exact in open air, so that every voxel of a
+    plateau of equal-cost paths ties on it with the goal, and the deepest-first order then reaches
+    the goal along one of them instead of sweeping the plateau."""
     if objective == OBJ_DISTANCE:
         return 0.0
+    if any_tie:
+        return track + _lattice_distance(abs(ei), abs(ej), abs(ek), params)
+    rx, ry, rz = ei * params[P_CELL], ej * params[P_CELL], ek * params[P_DZ]
     return track + math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
@@ -538,6 +548,13 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     among paths equal in (g, track) the parent with the lower index wins
     whatever the search order.
 
+    Any tie (``params[P_ANY_TIE]``, model.md "Any tie"): the second key takes
+    the lattice distance and the track orders the open list deepest first.
+    The cost found is still the least (the heuristic is consistent, whatever
+    breaks its ties), but the path is one of the paths of least cost, not the
+    one the tie rule picks: ties are no longer resolved before a voxel closes,
+    which is what saves sweeping the plateau of tied paths in open air.
+
     Returns ``(status, expanded, infeasible_steps, heap, size, heap_peak,
     carry)``; the heap is returned because it may have grown, and ``carry`` is
     the voxel closed but not expanded (the goal found), or -1.
@@ -550,6 +567,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
+    any_tie = params[P_ANY_TIE] != 0.0
     nyz = ny * nz
     nmoves = move_di.shape[0]
     nseg = seg_start.shape[0]
@@ -624,9 +642,9 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 lattice,
             )
             track = label[at, col_l]
-            second = _second_key(objective, track, (gi - ni) * cell, (gj - nj) * cell, (gk - nk) * dz)
+            second = _second_key(objective, track, gi - ni, gj - nj, gk - nk, params, any_tie)
             f = _snap(label[at, col_g] + h, f_grid)
-            _heap_put(heap, kept, f, _snap(second, s_grid), track, node, at)
+            _heap_put(heap, kept, f, _snap(second, s_grid), -track if any_tie else track, node, at)
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
@@ -730,8 +748,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             if size == heap.shape[0]:
                 heap = grown(heap, size)
             f1 = _snap(g1 + h, f_grid)
-            second = _snap(_second_key(objective, l1, ei * cell, ej * cell, ek * dz), s_grid)
-            size = _push(heap, size, f1, second, l1, nb, nb_at)
+            second = _snap(_second_key(objective, l1, ei, ej, ek, params, any_tie), s_grid)
+            size = _push(heap, size, f1, second, -l1 if any_tie else l1, nb, nb_at)
             if size > peak:
                 peak = size
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1

@@ -4,7 +4,10 @@
 Where it is exact it runs one A* from the source that settles destination
 after destination, re-keying its open list for each (one-to-many); elsewhere
 one search per pair (pairwise).  Either way each destination's path is the
-one :func:`core.planner.plan` returns for that pair.
+one :func:`core.planner.plan` returns for that pair.  The ``bounded`` accuracy
+gives up that last point for speed: each pair's search may return any path of
+least time, and the cell carries a proven lower bound beside the time of the
+path flown (docs/fleet.md "Bounded accuracy").
 """
 
 from __future__ import annotations
@@ -47,6 +50,20 @@ class ManyResult:
     method: str
     searches: int
     expanded: int
+    #: ``bounded`` accuracy only: per destination a proven lower bound (s) of the least flight time,
+    #: at most the flight time of the path measured (its upper bound); None where there is no path.
+    time_lower_s: list[float | None] | None = None
+
+
+#: The matrix accuracies: ``exact``, every cell the single plan's; ``bounded``, every cell the time of
+#: a path of least time (not always the single plan's among equal ones) with a proven lower bound.
+ACCURACIES = ("exact", "bounded")
+
+#: The bounded cells' lower bound is the time found times (1 - this).  A* with a consistent heuristic
+#: closes the goal at the least cost but for two roundings (model.md "Ties"): the heap keys' grid,
+#: 2**-34 of the search's scale, and the tie tolerance of a relaxation, 1e-12 of the cost per step;
+#: 1e-8 covers both for paths of up to 10,000 steps.
+BOUND_RTOL = 1e-8
 
 
 def one_to_many_exact(options: PlanOptions) -> bool:
@@ -70,6 +87,7 @@ def plan_many(
     options: PlanOptions = CLASSIC,
     method: str = "auto",
     searched: Callable[[], None] | None = None,
+    accuracy: str = "exact",
 ) -> ManyResult:
     """Measure the transits from ``start`` to each of ``goals`` (voxel indices).
 
@@ -79,9 +97,20 @@ def plan_many(
     ``searched``, if given, is called as each search ends (a pairwise search,
     or a one-to-many tree), while the terrain's workspace still holds the
     voxels it closed (:func:`core.planner.closed_voxels`).
+
+    ``accuracy`` is ``exact`` (every cell the single plan's) or ``bounded`` (the time objective only:
+    one search per pair that may return any path of least time, far fewer expansions in open air;
+    ``time_lower_s`` then holds each cell's proven lower bound, see :data:`BOUND_RTOL`).
     """
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
+    if accuracy not in ACCURACIES:
+        raise InvalidRequest(f"accuracy must be one of {ACCURACIES}, got {accuracy!r}", field="accuracy")
+    if accuracy == "bounded" and options.objective != "time":
+        raise InvalidRequest(
+            f"accuracy bounded bounds the flight time: it needs objective time, got {options.objective!r}",
+            field="accuracy",
+        )
     options.validate()
     wind = wind or WindSeries.constant()
     start = checked_endpoint(terrain, start, "start")
@@ -92,6 +121,11 @@ def plan_many(
             valid.append((n, checked_endpoint(terrain, goal, "goal")))
         except PlanningError as exc:
             result.errors[n] = exc
+    if accuracy == "bounded":
+        result.time_lower_s = [None] * len(goals)
+        for n, goal in valid:
+            result.bounded(terrain, start, n, goal, wind, options)
+        return result.done("pairwise")
     if method == "pairwise" or not one_to_many_exact(options):
         for n, goal in valid:
             result.pairwise(terrain, start, n, goal, wind, options)
@@ -115,6 +149,7 @@ class _Row:
         self.searches = 0
         self.expanded = 0
         self.searched = searched
+        self.time_lower_s: list[float | None] | None = None
 
     def search_ended(self) -> None:
         if self.searched is not None:
@@ -137,8 +172,51 @@ class _Row:
         self.expanded += stats.expanded
         self.measure(terrain, n, voxels, wind, options)
 
+    def bounded(self, terrain, start, n, goal, wind, options) -> None:
+        """One search that may return any path of least time; the cell gets its lower bound too."""
+        self.searches += 1
+        prep = prepare_search(terrain, start, goal, wind, options, any_tie=True)
+        with searching(terrain) as ws:
+            flat_goal = prep.flat(goal)
+            began = time.perf_counter()
+            status, expanded, infeasible, ws.heap, _peak = kernel.astar(
+                ws.grid,
+                prep.flat(start),
+                flat_goal,
+                prep.kernel_moves,
+                prep.wind_tables,
+                prep.cost,
+                prep.labels(ws, ws.next_generation()),
+                ws.heap,
+                prep.max_expansions,
+                prep.deadline(began),
+            )
+            self.expanded += int(expanded)
+            if status != kernel.FOUND:
+                try:
+                    prep.raise_for(status, expanded, infeasible, (time.perf_counter() - began) * 1000.0)
+                except PlanningError as exc:
+                    self.errors[n] = exc
+                self.search_ended()
+                return
+            label, columns = ws.labels(prep.objective)
+            found_s = float(label[_stored_index(ws.grid, flat_goal), columns[0]])
+            self.measure(terrain, n, prep.path(ws, flat_goal), wind, options)
+            self.search_ended()
+        upper = self.metrics[n]
+        assert upper is not None and self.time_lower_s is not None
+        self.time_lower_s[n] = min(found_s, upper.flight_time_s) * (1.0 - BOUND_RTOL)
+
     def done(self, method: str) -> ManyResult:
-        return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded)
+        return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded, self.time_lower_s)
+
+
+def _stored_index(grid: kernel.Grid, flat: int) -> int:
+    """Where the workspace stores voxel ``flat`` (the :class:`core.kernel.Grid` layout): the flat index
+    itself in a dense grid, its column's base plus its level in a banded one."""
+    if grid.band.shape[0] == 0:
+        return flat
+    return int(grid.band[flat // grid.nz, 0]) + flat % grid.nz
 
 
 #: Going on toward the next goal re-keys the whole open list, one random access into the labels per

@@ -647,13 +647,16 @@ def prepare_search(
     options: PlanOptions,
     *,
     bound: Bound = "lattice",
+    any_tie: bool = False,
 ) -> PreparedSearch:
     """The kernel's tables for a search from ``start`` toward ``goal`` (Eqs. 7-8, 11-15 tabulated).
 
     ``bound`` chooses the time and distance objectives' heuristic (model.md "The heuristic decides
     the speed"): ``lattice``, the least cost of a lattice path in free space, or ``free_space``, the
     straight line and the Zermelo bound, which ignore the lattice.  Both are admissible and consistent
-    and give the same paths; the lattice bound expands fewer voxels.
+    and give the same paths; the lattice bound expands fewer voxels.  ``any_tie`` lets the search
+    return any path of least cost instead of the tie rule's (model.md "Any tie"): the same cost, far
+    fewer expansions in open air.
     """
     p, a = terrain.params, options.aircraft
     moves = build_moves(options.neighborhood, start, goal, p.cell_m, p.dz_m, a.r1_j_per_m, a.r2_j_per_m)
@@ -686,6 +689,7 @@ def prepare_search(
         r2_j_per_m=a.r2_j_per_m,
         h_speed_mps=h_speed,
         zermelo_airspeed_mps=zermelo_va,
+        any_tie=any_tie,
     )
     kernel_moves = kernel.Moves(
         np.ascontiguousarray(moves.delta[:, 0]),

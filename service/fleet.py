@@ -138,7 +138,12 @@ class FleetService:
         )
         return [
             MatrixRowUnit(
-                row=row, source=p, destinations=list(destinations), search=search, method=req.method
+                row=row,
+                source=p,
+                destinations=list(destinations),
+                search=search,
+                method=req.method,
+                accuracy=req.accuracy,
             )
             for row, p in enumerate(sources)
         ]

@@ -29,7 +29,7 @@ from core.corridor import (
     plan_corridor,
     plan_many_corridor,
 )
-from core.errors import PlanningError
+from core.errors import InvalidRequest, PlanningError
 from core.geo import TooLarge
 from core.matrix import ManyResult
 from core.planner import Plan, PlanOptions
@@ -414,8 +414,19 @@ class RegionRuntime(Planner):
         return result, {"region_id": self.region.content_id, "corridor": self._corridor(stats, before)}
 
     def plan_many(
-        self, start: Index, goals: list[Index], wind: WindSeries | None, options: PlanOptions, method: str
+        self,
+        start: Index,
+        goals: list[Index],
+        wind: WindSeries | None,
+        options: PlanOptions,
+        method: str,
+        accuracy: str = "exact",
     ) -> ManyResult:
+        if accuracy != "exact":
+            # A region's rows run on corridors that grow where a search fails; they run exact only.
+            raise InvalidRequest(
+                "accuracy bounded is for uploaded terrains; a region's matrix is exact", field="accuracy"
+            )
         try:
             many, _ = plan_many_corridor(
                 self.tiles.get,

@@ -901,6 +901,13 @@ class MatrixRequest(SearchFields):
     method: Literal["auto", "pairwise"] = Field(
         "auto", description="`auto`: one-to-many searches where they are exact; `pairwise`: one per pair."
     )
+    accuracy: Literal["exact", "bounded"] = Field(
+        "exact",
+        description="`exact`: every cell is the single plan's. `bounded` (objective `time`, uploaded "
+        "terrains): each cell is the time of a path of least time, which may be another of the equally "
+        "fast paths than the single plan's, with a proven lower bound in `flight_time_lower_s`; one "
+        "search per pair, far fewer expansions in open air (docs/fleet.md).",
+    )
     run_async: bool = Field(
         False, alias="async", description="Answer 202 with a job at once instead of waiting for the matrix."
     )
@@ -928,12 +935,18 @@ class MatrixOut(_Model):
     method: Literal["one_to_many", "pairwise"] = Field(
         description="How the rows ran: one-to-many searches (where exact), or one search per pair."
     )
+    accuracy: Literal["exact", "bounded"] = Field(description="The request's accuracy.")
     searches: int = Field(description="Kernel searches run.")
     sources: list[PointOut | None] = Field(description="Each source as snapped; null off the grid.")
     destinations: list[PointOut | None] = Field(description="Each destination as snapped; null off the grid.")
     flight_time_s: list[list[float | None]]
     distance_energy_j: list[list[float | None]]
     length_m: list[list[float | None]]
+    flight_time_lower_s: list[list[float | None]] | None = Field(
+        None,
+        description="`bounded` accuracy only: per pair a proven lower bound of the least flight time "
+        "(s), within a relative 1e-8 of `flight_time_s` (its upper bound, the time of the path found).",
+    )
     unreachable: list[UnreachableOut]
     expanded: int = Field(description="Expansions of all searches.")
     elapsed_ms: float = Field(

@@ -49,7 +49,13 @@ class Planner:
         raise NotImplementedError
 
     def plan_many(
-        self, start: Index, goals: list[Index], wind: WindSeries | None, options: PlanOptions, method: str
+        self,
+        start: Index,
+        goals: list[Index],
+        wind: WindSeries | None,
+        options: PlanOptions,
+        method: str,
+        accuracy: str = "exact",
     ) -> ManyResult:
         """One source to many goals (a matrix row), as :func:`core.matrix.plan_many`."""
         raise NotImplementedError
@@ -94,6 +100,12 @@ class TerrainPlanner(Planner):
         return result, {}
 
     def plan_many(
-        self, start: Index, goals: list[Index], wind: WindSeries | None, options: PlanOptions, method: str
+        self,
+        start: Index,
+        goals: list[Index],
+        wind: WindSeries | None,
+        options: PlanOptions,
+        method: str,
+        accuracy: str = "exact",
     ) -> ManyResult:
-        return plan_many(self.frame, start, goals, wind, options, method=method)
+        return plan_many(self.frame, start, goals, wind, options, method=method, accuracy=accuracy)

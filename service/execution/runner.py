@@ -93,9 +93,12 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         "length_m": [None] * n,
         "unreachable": [],
         "method": "pairwise",
+        "accuracy": unit.accuracy,
         "searches": 0,
         "expanded": 0,
     }
+    if unit.accuracy == "bounded":
+        row["flight_time_lower_s"] = [None] * n
     goals: list[tuple[int, int, int]] = []
     columns: list[int] = []
     destinations_out: list[dict[str, Any] | None] = []
@@ -116,7 +119,7 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         start, asked = snap(terrain, georef, unit.source, "start")
         row["source"] = formatter.point(terrain, start, asked, georef)
         options = plan_options(unit.search)
-        many = planner.plan_many(start, goals, wind_of(unit.search.wind), options, unit.method)
+        many = planner.plan_many(start, goals, wind_of(unit.search.wind), options, unit.method, unit.accuracy)
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
         reason = _reason(exc)
         row["unreachable"] = [{"destination": j, **reason} for j in range(n)]
@@ -132,6 +135,9 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         row["flight_time_s"][j] = m["flight_time_s"]
         row["distance_energy_j"][j] = m["distance_energy_j"]
         row["length_m"][j] = m["length_m"]
+    if many.time_lower_s is not None:
+        for j, lower in zip(columns, many.time_lower_s, strict=True):
+            row["flight_time_lower_s"][j] = lower
     row["unreachable"].sort(key=lambda u: u["destination"])
     row.update(method=many.method, searches=many.searches, expanded=many.expanded)
     row["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
@@ -158,15 +164,21 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
         # Every row has the same options, so the same method (api.md names two).
         method = "one_to_many" if "one_to_many" in methods else "pairwise"
         unreachable = [{"source": r["row"], **u} for r in results for u in r["unreachable"]]
+        accuracy = results[0].get("accuracy", "exact") if results else "exact"
+        bounds = {}
+        if accuracy == "bounded":
+            bounds["flight_time_lower_s"] = [r["flight_time_lower_s"] for r in results]
         return {
             "terrain_id": context["terrain_id"],
             "method": method,
+            "accuracy": accuracy,
             "searches": sum(r["searches"] for r in results),
             "sources": [r["source"] for r in results],
             "destinations": results[0]["destinations"] if results else [],
             "flight_time_s": [r["flight_time_s"] for r in results],
             "distance_energy_j": [r["distance_energy_j"] for r in results],
             "length_m": [r["length_m"] for r in results],
+            **bounds,
             "unreachable": unreachable,
             "expanded": sum(r["expanded"] for r in results),
             "elapsed_ms": context.get("elapsed_ms", sum(r["elapsed_ms"] for r in results)),

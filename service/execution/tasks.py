@@ -48,6 +48,7 @@ class MatrixRowUnit(_Task):
     destinations: list[PointIn]
     search: SearchFields
     method: Literal["auto", "pairwise"]
+    accuracy: Literal["exact", "bounded"] = "exact"
 
 
 #: A unit of a batch or matrix job.

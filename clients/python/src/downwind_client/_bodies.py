@@ -321,6 +321,7 @@ def matrix_body(
     destinations: Iterable[Point] | None = None,
     method: str = "auto",
     async_: bool = False,
+    accuracy: str = "exact",
     **fields: Any,
 ) -> dict[str, Any]:
     """The ``POST /v1/matrix`` body (docs/fleet.md): ``points`` (both sources and destinations),
@@ -339,6 +340,8 @@ def matrix_body(
         raise ValueError("a matrix needs points, or both sources and destinations")
     body.update(fields_of(fields, "matrix"))
     body["method"] = method
+    if accuracy != "exact":
+        body["accuracy"] = accuracy
     if async_:
         body["async"] = True
     return body

@@ -688,6 +688,7 @@ class Client(_BaseClient):
         destinations: Iterable[_bodies.Point] | None = None,
         method: str = "auto",
         async_: bool = False,
+        accuracy: str = "exact",
         **plan_fields: Any,
     ) -> Matrix | Job:
         """Flight time (s), distance energy (J) and track length (m) between every source and
@@ -696,8 +697,11 @@ class Client(_BaseClient):
         ``interpolation``, ``objective``, ``lambdas``, ``heuristic``, ``wind_cost``,
         ``neighborhood``, ``flight_model``, ``airspeed_mps``, ``r1_j_per_m``, ``r2_j_per_m``,
         ``power_w``) or API fields (``max_expansions``, ``deadline_s``).  ``method``: ``auto``
-        or ``pairwise``.  Returns the matrices (``None`` where a pair has no result, the reason
-        in ``unreachable``), or with ``async_=True`` the queued job.
+        or ``pairwise``.  ``accuracy``: ``exact`` (every cell the single plan's) or ``bounded``
+        (objective ``time``: each cell a path of least time, not always the single plan's among
+        equally fast ones, with a proven lower bound in ``flight_time_lower_s``).  Returns the
+        matrices (``None`` where a pair has no result, the reason in ``unreachable``), or with
+        ``async_=True`` the queued job.
         """
         body = _bodies.matrix_body(
             terrain_id,
@@ -706,6 +710,7 @@ class Client(_BaseClient):
             destinations=destinations,
             method=method,
             async_=async_,
+            accuracy=accuracy,
             **plan_fields,
         )
         return cast("Matrix | Job", self._request("POST", "/v1/matrix", json=body))
@@ -1012,6 +1017,7 @@ class AsyncClient(_BaseClient):
         destinations: Iterable[_bodies.Point] | None = None,
         method: str = "auto",
         async_: bool = False,
+        accuracy: str = "exact",
         **plan_fields: Any,
     ) -> Matrix | Job:
         """See :meth:`Client.matrix` (s, J, m)."""
@@ -1022,6 +1028,7 @@ class AsyncClient(_BaseClient):
             destinations=destinations,
             method=method,
             async_=async_,
+            accuracy=accuracy,
             **plan_fields,
         )
         return cast("Matrix | Job", await self._request("POST", "/v1/matrix", json=body))

@@ -258,12 +258,15 @@ class Matrix(TypedDict, total=False):
 
     terrain_id: str
     method: str
+    accuracy: str
     searches: int
     sources: list[PointOut | None]
     destinations: list[PointOut | None]
     flight_time_s: list[list[float | None]]
     distance_energy_j: list[list[float | None]]
     length_m: list[list[float | None]]
+    #: ``accuracy: bounded`` only: a proven lower bound of each pair's least flight time (s).
+    flight_time_lower_s: list[list[float | None]]
     unreachable: list[Unreachable]
     expanded: int
     elapsed_ms: float
