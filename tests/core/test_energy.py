@@ -106,6 +106,35 @@ def test_no_other_objective_draws_less(case, samples, limited):
         assert energy.metrics.energy_wh <= other.metrics.energy_wh * (1.0 + RTOL)
 
 
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), samples=winds(), neighborhood=st.sampled_from(["forward17", "full26"]))
+def test_the_time_objective_under_climb_limits_equals_the_oracle(case, samples, neighborhood):
+    """model.md "Climb and descent limits": the search's steps are slowed as the metrics' are, and
+    its time bound with the vertical floor keeps it exact.  The oracle at 1 W and no mass counts
+    seconds."""
+    terrain, start, goal = case
+    options = PlanOptions(objective="time", neighborhood=neighborhood, aircraft=_aircraft(True))
+    expected, _ = energy_oracle.least_energy(
+        terrain.free.astype(bool),
+        start,
+        goal,
+        samples,
+        AIRSPEED,
+        1.0,
+        0.0,
+        neighborhood=neighborhood,
+        **_limits(True),
+    )
+    try:
+        got = plan(terrain, start, goal, WindSeries.from_samples(samples), options)
+    except NoPath:
+        assert expected == math.inf, "the kernel found no path where the oracle did"
+        return
+    assert got.metrics.flight_time_s == pytest.approx(expected, rel=RTOL)
+
+
 def test_an_aircraft_without_an_energy_model_is_refused():
     terrain = voxelise(np.zeros((4, 4)), VoxelParams(z_max_m=30.0))
     with pytest.raises(InvalidRequest) as caught:
@@ -154,6 +183,15 @@ def _shifted(samples, t):
     return out
 
 
+def _oracle_cost(options):
+    """The oracle's (power W or curve, mass kg) whose energy is the objective's cost: the aircraft's
+    for the energy objective; 1 W and no mass for the time objective, whose cost is then seconds."""
+    a = options.aircraft
+    if options.objective == "time":
+        return 1.0, 0.0
+    return a.power.power_w, a.mass_kg
+
+
 def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
     """Steps ``n -> n'`` leaving at the times of :func:`_times` where
     ``scale*h(n, t) > step energy + scale*h(n', t')`` beyond rounding (the oracle's step energy)."""
@@ -175,8 +213,7 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
                     t,
                     (d[0] * CELL, d[1] * CELL, d[2] * DZ),
                     AIRSPEED,
-                    a.power.power_w,
-                    a.mass_kg,
+                    *_oracle_cost(options),
                     **limits,
                 )
                 if math.isinf(step):
@@ -199,7 +236,7 @@ def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=
     for node in map(tuple, nodes[:: max(1, len(nodes) // sample)]):
         for t in _times(samples):
             best, _ = energy_oracle.least_energy(
-                free, node, goal, _shifted(samples, t), AIRSPEED, a.power.power_w, a.mass_kg, **limits
+                free, node, goal, _shifted(samples, t), AIRSPEED, *_oracle_cost(options), **limits
             )
             if best == math.inf:
                 continue
@@ -219,18 +256,20 @@ slow = settings(
     samples=winds(),
     limited=st.booleans(),
     neighborhood=st.sampled_from(["forward17", "full26"]),
+    objective=st.sampled_from(["energy", "time"]),
 )
-def test_the_energy_heuristic_is_consistent(case, samples, limited, neighborhood):
+def test_the_heuristic_is_consistent(case, samples, limited, neighborhood, objective):
+    """The energy bound, and the time bound with its vertical floor under climb limits."""
     terrain, start, goal = case
-    options = PlanOptions(objective="energy", neighborhood=neighborhood, aircraft=_aircraft(limited))
+    options = PlanOptions(objective=objective, neighborhood=neighborhood, aircraft=_aircraft(limited))
     assert consistency_violations(terrain, start, goal, samples, options) == 0
 
 
 @slow
-@given(case=terrains(), samples=winds(), limited=st.booleans())
-def test_the_energy_heuristic_is_admissible(case, samples, limited):
+@given(case=terrains(), samples=winds(), limited=st.booleans(), objective=st.sampled_from(["energy", "time"]))
+def test_the_heuristic_is_admissible(case, samples, limited, objective):
     terrain, _, goal = case
-    options = PlanOptions(objective="energy", neighborhood="full26", aircraft=_aircraft(limited))
+    options = PlanOptions(objective=objective, neighborhood="full26", aircraft=_aircraft(limited))
     assert admissibility_violations(terrain, goal, samples, options) == 0
 
 
@@ -242,19 +281,20 @@ def _open_box(nx=6, ny=5, nz=4):
 TURNING = [(0.0, (2.0, 1.0, 0.5)), (4.0, (-1.5, 2.0, 0.0))]
 
 
+@pytest.mark.parametrize("objective", ["energy", "time"])
 @pytest.mark.parametrize("limited", [False, True], ids=["no limits", "climb limits"])
 @pytest.mark.parametrize(
     "samples",
     [[(0.0, (0.0, 0.0, 0.0))], [(0.0, (2.0, -1.0, 0.3))], TURNING],
     ids=["calm", "constant", "turning"],
 )
-def test_the_checks_catch_a_bound_five_per_cent_high(samples, limited):
+def test_the_checks_catch_a_bound_five_per_cent_high(samples, limited, objective):
     """Mutation check: in open air the bound is tight along some path (the lattice time bound at the
     least power, or the vertical bound where the climb limit holds the UAV back), so scaled by 1.05
     it overestimates and steps over a step's energy, and both checks must say so."""
     terrain = _open_box()
     start, goal = (0, 0, 0), (5, 4, 3)
-    options = PlanOptions(objective="energy", neighborhood="full26", aircraft=_aircraft(limited))
+    options = PlanOptions(objective=objective, neighborhood="full26", aircraft=_aircraft(limited))
     assert consistency_violations(terrain, start, goal, samples, options) == 0
     assert admissibility_violations(terrain, goal, samples, options, sample=200) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
