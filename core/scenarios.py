@@ -26,7 +26,9 @@ def hilly_heights(
         sx, sy = rng.uniform(0.08, 0.2) * nx, rng.uniform(0.08, 0.2) * ny
         h += rng.uniform(0.4, 1.0) * np.exp(-((x - cx) ** 2 / (2 * sx**2) + (y - cy) ** 2 / (2 * sy**2)))
     h -= h.min()
-    return h * (max_height_m / h.max())
+    # Rounded to micrometres: np.exp's last bits differ between CPUs (its SIMD paths), and a
+    # terrain's content id hashes the heights' bits, so the same call must give the same bits anywhere.
+    return np.round(h * (max_height_m / h.max()), 6)
 
 
 #: The paper's endpoints in our 0-based voxel indices (model.md): the fixed-wind

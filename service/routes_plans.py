@@ -20,7 +20,7 @@ _EXAMPLES = {
     "minimal": {
         "summary": "Only the required fields (the paper's classic A*, no wind)",
         "value": {
-            "terrain_id": "t_e52830d377d8cd520f38df14",
+            "terrain_id": "t_ac7ed1e6e0652b71de4f6de3",
             "start": {"index": [0, 5, 6]},
             "goal": {"position_m": [200.0, 170.0, 170.0]},
         },

@@ -36,10 +36,10 @@ Index3 = Annotated[list[Annotated[int, Field(ge=0, le=2**31 - 1)]], Field(min_le
 
 #: The id of core.scenarios.hilly_heights() with the default parameters (the paper-like terrain), so that
 #: the examples run as they stand once that terrain is uploaded (a test keeps it in step).
-PAPER_TERRAIN_ID = "t_e52830d377d8cd520f38df14"
+PAPER_TERRAIN_ID = "t_ac7ed1e6e0652b71de4f6de3"
 
 PAPER_FIXED: JsonDict = {
-    "terrain_id": "t_e52830d377d8cd520f38df14",
+    "terrain_id": "t_ac7ed1e6e0652b71de4f6de3",
     "start": {"index": [0, 5, 6]},
     "goal": {"index": [20, 17, 17]},
     "wind": {"interpolation": "step", "samples": [{"t_s": 0, "vector_mps": [1, 1, 1]}]},
@@ -48,7 +48,7 @@ PAPER_FIXED: JsonDict = {
     "compare_classic": True,
 }
 PAPER_VARIABLE: JsonDict = {
-    "terrain_id": "t_e52830d377d8cd520f38df14",
+    "terrain_id": "t_ac7ed1e6e0652b71de4f6de3",
     "start": {"index": [4, 4, 7]},
     "goal": {"index": [19, 19, 14]},
     "wind": {
@@ -240,7 +240,7 @@ class TerrainOut(_Model):
         json_schema_extra={
             "examples": [
                 {
-                    "terrain_id": "t_e52830d377d8cd520f38df14",
+                    "terrain_id": "t_ac7ed1e6e0652b71de4f6de3",
                     "shape": {"nx": 21, "ny": 21, "nz": 21},
                     "cell_m": 10.0,
                     "dz_m": 10.0,

@@ -90,7 +90,7 @@ async def test_without_keys_everyone_is_one_tenant(make_app, paper_heights):
     app = await make_app("memory")
     c = app.client
     tid = (await c.post("/v1/terrains", json={"heights_m": paper_heights})).json()["terrain_id"]
-    assert tid == "t_e52830d377d8cd520f38df14"  # the content id of an open service is unchanged
+    assert tid == "t_ac7ed1e6e0652b71de4f6de3"  # the content id of an open service is unchanged
     assert (await c.post("/v1/plans", json={"terrain_id": tid, **PAPER})).status_code == 200
 
 
