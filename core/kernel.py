@@ -534,6 +534,18 @@ def _cost_to_go(objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, str
     return params[P_LEAST_POWER] * bound + lift
 
 
+@njit(cache=True)
+def _cost_to_go_once(
+    objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+):
+    """:func:`_cost_to_go` not inlined, for the search's cold call sites (its start and the re-keying
+    of a resumed open list): numba inlines an ``inline="always"`` function's IR, and types it again,
+    at every call site, so each such site adds seconds to a first compile and nothing to the speed."""
+    return _cost_to_go(
+        objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+    )
+
+
 def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, deadline_s):
     """Run one A* search from ``start`` to ``goal``; see :func:`search`.
 
@@ -653,7 +665,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     col_g, col_t, col_l = columns
     # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
     si, sj, sk = start // nyz, (start // nz) % ny, start % nz
-    h0 = _cost_to_go(
+    h0 = _cost_to_go_once(
         objective,
         kind,
         gi - si,
@@ -676,7 +688,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         label[at, col_t] = 0.0
         label[at, col_l] = 0.0
         meta[at] = (seen << MOVE_BITS) | NO_MOVE
-        size = _push(heap, 0, h0, 0.0, 0.0, start, at)  # the start's keys are never compared
+        size = _heap_push(heap, 0, h0, 0.0, 0.0, start, at)  # the start's keys are never compared
     else:
         if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
             return (
@@ -696,7 +708,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             if (meta[at] >> MOVE_BITS) == closed:
                 continue
             ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
-            h = _cost_to_go(
+            h = _cost_to_go_once(
                 objective,
                 kind,
                 gi - ni,
@@ -717,7 +729,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             kept += 1
         size = kept
         for e in range(size // 2 - 1, -1, -1):
-            _sift(heap, size, e)
+            _sift_down(heap, size, e)
     peak = size
 
     while size > 0 or carry >= 0:
