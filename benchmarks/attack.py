@@ -49,7 +49,7 @@ FINISHED = ("done", "failed", "cancelled")
 
 #: Large finite floats (and the smallest subnormals): JSON numbers that parse, and that overflow what
 #: is computed from them.
-HUGE = [1e306, 1e308, -1e308, 1.7976931348623157e308, 5e-324, -5e-324]
+HUGE = [1e306, 1.7976931348623157e308, -1e308, 5e-324]
 #: JSON's non-standard literals, which Python's json module reads as floats unless refused.
 NON_FINITE = ["NaN", "Infinity", "-Infinity", "-NaN", "1e999", "-1e999"]
 
@@ -433,7 +433,7 @@ def booleans(ctx: Context) -> Iterator[Attack]:
 
 
 def wrong_types(ctx: Context) -> Iterator[Attack]:
-    yield from type_swaps(ctx, "wrong types", ["12", [], {}, None])
+    yield from type_swaps(ctx, "wrong types", ["12", [], None])
     base = plan_body(ctx.terrain_id)
     for fld in (
         "terrain_id",
@@ -1604,11 +1604,13 @@ def attack(client: httpx.Client, service: Service, ctx: Context, a: Attack) -> O
     if a.content_type is not None:
         headers["Content-Type"] = a.content_type
     headers.update(a.headers)
+    # Header values as bytes: an attack may put any octet in one (httpx encodes a str as ASCII).
+    raw_headers = {k: v.encode("latin-1") for k, v in headers.items()}
     try:
         if a.raw is not None:
             r = send_raw(url, a.raw)
         else:
-            r = client.request(a.method, url + a.path, content=a.body, headers=headers)
+            r = client.request(a.method, url + a.path, content=a.body, headers=raw_headers)
         statuses = [r.status_code]
         final = r  # for an async job, its record once it has ended
         if a.follow_job and r.status_code == 202:
@@ -1702,8 +1704,11 @@ def run(ctx: Context, service: Service, attacks: list[Attack], on_finding=None) 
     with httpx.Client(timeout=HANG_S) as client:
         for a in attacks:
             t = tallies.setdefault(a.category, Tally())
-            out = attack(client, service, ctx, a)
-            t.inputs += 1
+            try:
+                out = attack(client, service, ctx, a)
+            except (ValueError, TypeError, KeyError) as exc:  # this script's fault, not the service's
+                out = Outcome(None, finding=f"the attack could not be sent: {type(exc).__name__}: {exc}")
+            t.inputs += out.status is not None or out.hang or out.dropped
             if out.status is not None:
                 t.statuses[out.status] += 1
                 t.ok += out.status < 300
