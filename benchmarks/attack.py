@@ -7,8 +7,9 @@ records, with a table per category of what came back.  Not a test: it prints a t
     PYTHONPATH=. taskset -c 0 python -m benchmarks.attack [--every N] [--only CATEGORY]
 
 Columns: *inputs* sent; *2xx*, *4xx*, *5xx* the statuses they got (the worst of a request and, for
-an async job, of its polls until it ends); *hangs*: no answer within 30 s; *dropped*: the connection
-closed without an answer; *crashes*: the service process died (it is then started again);
+an async job, of its polls until it ends, or of its cancellation when it runs longer than 30 s);
+*hangs*: no answer within 30 s; *dropped*: the connection closed without an answer; *crashes*: the
+service process died (it is then started again);
 *problem+json*: of the 4xx, those that are ``application/problem+json`` with a code of
 docs/api.md's table and that code's status.  The findings (every 5xx, hang, drop, crash, a 4xx that is
 no problem, and what a category's own check refuses) are listed below the table.
@@ -314,6 +315,17 @@ def huge_floats(ctx: Context) -> Iterator[Attack]:
                 f"wind estimate {fld}={value!r}",
                 path="/v1/wind/estimate",
                 body=dumps(doc),
+                check=finite_answer,
+            )
+        for fld in ("gps_velocity_ned_mps", "body_velocity_mps"):
+            # Opposite extremes in ground and air velocity: their difference (the wind) overflows.
+            other = "body_velocity_mps" if fld == "gps_velocity_ned_mps" else "gps_velocity_ned_mps"
+            sample = {"t_s": 0, "attitude_rad": [0, 0, 0], fld: [value, value, 0], other: [-value, -value, 0]}
+            yield Attack(
+                "huge finite floats",
+                f"wind estimate {fld}={value!r}, {other}={-value!r}",
+                path="/v1/wind/estimate",
+                body=dumps({"samples": [sample]}),
                 check=finite_answer,
             )
         yield Attack(
@@ -1622,7 +1634,11 @@ def attack(client: httpx.Client, service: Service, ctx: Context, a: Attack) -> O
                 if final.status_code != 200 or final.json()["state"] in FINISHED:
                     break
                 if time.monotonic() > deadline:
-                    return Outcome(None, hang=True, finding="the job never finished")
+                    # Polls answered: a long job (40,000 pairs take minutes), not a hang.  Cancelled,
+                    # so that it does not hold the planner from the attacks after it.
+                    final = client.delete(location, headers=HEADERS)
+                    statuses.append(final.status_code)
+                    break
                 time.sleep(0.05)
             if final.status_code >= 400:
                 r = final

@@ -276,11 +276,29 @@ def _scale(terrain: Terrain) -> np.ndarray:
 def wind_estimate(
     times_s: np.ndarray, wind_ned: np.ndarray, wind_planning: np.ndarray, series: WindSeries | None
 ) -> dict[str, Any]:
-    """The body of ``POST /v1/wind/estimate``."""
+    """The body of ``POST /v1/wind/estimate``.
+
+    Up to ``DOWNWIND_MAX_TELEMETRY_SAMPLES`` (100,000) samples: converted a whole array at a time
+    (``+ 0.0`` turns -0.0 into 0.0, as :func:`_f` does), which is some ten times faster than a
+    float at a time and keeps the largest estimate well inside a client's patience.
+    """
+    ts, ned, planning = _floats(times_s), _floats(wind_ned), _floats(wind_planning)
     return {
         "samples": [
-            {"t_s": _f(t), "wind_ned_mps": _vec(n), "wind_mps": _vec(p)}
-            for t, n, p in zip(times_s, wind_ned, wind_planning, strict=True)
+            {"t_s": t, "wind_ned_mps": n, "wind_mps": p} for t, n, p in zip(ts, ned, planning, strict=True)
         ],
-        "series": None if series is None else wind(series),
+        "series": None
+        if series is None
+        else {
+            "interpolation": series.interpolation,
+            "samples": [
+                {"t_s": t, "vector_mps": v}
+                for t, v in zip(_floats(series.times_s), _floats(series.vectors_mps), strict=True)
+            ],
+        },
     }
+
+
+def _floats(values: np.ndarray) -> list:
+    """An array as (nested) lists of Python floats, -0.0 as 0.0."""
+    return (np.asarray(values, dtype=np.float64) + 0.0).tolist()

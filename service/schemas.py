@@ -952,13 +952,26 @@ class MatrixOut(_Model):
 # ------------------------------------------------------------------------------------------ wind estimate
 
 
+#: The fastest velocity a telemetry sample may report, m/s per component: far above any UAV's, and
+#: low enough that the wind, the ground velocity less the rotated air velocity (paper Eq. 3), stays
+#: finite (1e308 and -1e308 gave a wind of inf, which no JSON holds).
+MAX_TELEMETRY_MPS = 1000.0
+TelemetryVec3 = Annotated[
+    list[Annotated[Finite, Field(ge=-MAX_TELEMETRY_MPS, le=MAX_TELEMETRY_MPS)]],
+    Field(min_length=3, max_length=3),
+]
+
+
 class TelemetrySample(_Model):
     """One telemetry sample (autopilot frames)."""
 
     t_s: Finite = Field(description="Time, seconds.")
-    gps_velocity_ned_mps: Vec3 = Field(description="GPS ground velocity [vn, ve, vd], m/s.")
-    body_velocity_mps: Vec3 = Field(
-        description="Air-relative velocity in the body frame [u, v, w] (forward, right, down), m/s."
+    gps_velocity_ned_mps: TelemetryVec3 = Field(
+        description="GPS ground velocity [vn, ve, vd], m/s (each within ±1000)."
+    )
+    body_velocity_mps: TelemetryVec3 = Field(
+        description="Air-relative velocity in the body frame [u, v, w] (forward, right, down), m/s "
+        "(each within ±1000)."
     )
     attitude_rad: Vec3 = Field(description="[roll, pitch, yaw], radians (Z-Y-X).")
 

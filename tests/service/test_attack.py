@@ -88,6 +88,23 @@ def test_a_wind_of_1e306_mps_is_422_not_500(target, component):
     assert attack.finite_answer(r) is None
 
 
+def test_telemetry_velocities_whose_difference_overflows_are_422_not_500(target):
+    """The wind is the ground velocity less the air velocity (Eq. 3): 1e308 and -1e308 gave inf."""
+    service, _ = target
+    sample = {
+        "t_s": 0,
+        "attitude_rad": [0, 0, 0],
+        "gps_velocity_ned_mps": [1e308, 0, 0],
+        "body_velocity_mps": [-1e308, 0, 0],
+    }
+    r = post(service.url, "/v1/wind/estimate", {"samples": [sample]})
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request", r.text
+    sample.update(gps_velocity_ned_mps=[1000, 0, 0], body_velocity_mps=[-1000, 0, 0])  # the bounds
+    r = post(service.url, "/v1/wind/estimate", {"samples": [sample]})
+    assert r.status_code == 200, r.text
+    assert r.json()["samples"][0]["wind_ned_mps"] == [2000.0, 0.0, 0.0]
+
+
 @pytest.mark.parametrize(
     "length", [b"-1", b"99999999999999999999", b"0x10"], ids=["negative", "huge", "hexadecimal"]
 )
