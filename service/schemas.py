@@ -26,9 +26,10 @@ from core.wind import wind_vector_from
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-#: The fastest wind a sample may give, m/s, per component as for ``speed_mps``: a physical bound, so
-#: that ground speeds and times computed from it stay finite (a 1e306 m/s wind made them overflow).
-MAX_WIND_MPS = 200.0
+#: The fastest wind a sample may give, m/s per component: a physical bound, so that ground speeds and
+#: times computed from it stay finite (a 1e306 m/s wind made them overflow), and above the fastest
+#: wind a telemetry estimate can give (MAX_TELEMETRY_MPS below), whose series is a plan's wind.
+MAX_WIND_MPS = 300.0
 WindVec3 = Annotated[
     list[Annotated[Finite, Field(ge=-MAX_WIND_MPS, le=MAX_WIND_MPS)]], Field(min_length=3, max_length=3)
 ]
@@ -320,8 +321,8 @@ class WindSample(_Model):
     t_s: Finite = Field(ge=0, description="Seconds since departure.")
     vector_mps: WindVec3 | None = Field(
         None,
-        description="Wind [east, north, up] in m/s, each within ±200 (as `speed_mps`), the direction "
-        "the air moves TO: [5, 0, 0] blows from the west toward the east.",
+        description="Wind [east, north, up] in m/s, each within ±300, the direction the air moves TO: "
+        "[5, 0, 0] blows from the west toward the east.",
     )
     speed_mps: Finite | None = Field(None, ge=0, le=200, description="Horizontal wind speed, m/s.")
     from_deg: Finite | None = Field(
@@ -952,10 +953,11 @@ class MatrixOut(_Model):
 # ------------------------------------------------------------------------------------------ wind estimate
 
 
-#: The fastest velocity a telemetry sample may report, m/s per component: far above any UAV's, and
-#: low enough that the wind, the ground velocity less the rotated air velocity (paper Eq. 3), stays
-#: finite (1e308 and -1e308 gave a wind of inf, which no JSON holds).
-MAX_TELEMETRY_MPS = 1000.0
+#: The fastest velocity a telemetry sample may report, m/s per component: far above a spraying UAV's.
+#: The wind, the ground velocity less the rotated air velocity (paper Eq. 3), then stays finite (1e308
+#: and -1e308 gave a wind of inf, which no JSON holds) and within MAX_WIND_MPS per component
+#: (100 + sqrt(3) 100 < 300), so that an estimate's mean series is a wind a plan takes.
+MAX_TELEMETRY_MPS = 100.0
 TelemetryVec3 = Annotated[
     list[Annotated[Finite, Field(ge=-MAX_TELEMETRY_MPS, le=MAX_TELEMETRY_MPS)]],
     Field(min_length=3, max_length=3),
@@ -967,11 +969,11 @@ class TelemetrySample(_Model):
 
     t_s: Finite = Field(description="Time, seconds.")
     gps_velocity_ned_mps: TelemetryVec3 = Field(
-        description="GPS ground velocity [vn, ve, vd], m/s (each within ±1000)."
+        description="GPS ground velocity [vn, ve, vd], m/s (each within ±100)."
     )
     body_velocity_mps: TelemetryVec3 = Field(
         description="Air-relative velocity in the body frame [u, v, w] (forward, right, down), m/s "
-        "(each within ±1000)."
+        "(each within ±100)."
     )
     attitude_rad: Vec3 = Field(description="[roll, pitch, yaw], radians (Z-Y-X).")
 

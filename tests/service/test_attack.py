@@ -74,15 +74,15 @@ def test_a_rotor_whose_squares_underflow_is_422_not_500(target, rotor_field):
 
 @pytest.mark.parametrize("component", [0, 2], ids=["east", "up"])
 def test_a_wind_of_1e306_mps_is_422_not_500(target, component):
-    """A wind vector's components are bounded as its speed is (±200 m/s): 1e306 m/s gave ground speeds
-    and times of inf, which no JSON can hold (a 500)."""
+    """A wind vector's components are bounded (±300 m/s): 1e306 m/s gave ground speeds and times of
+    inf, which no JSON can hold (a 500)."""
     service, ctx = target
     vector = [1.0, 1.0, 1.0]
     vector[component] = 1e306
     wind = {"samples": [{"t_s": 0, "vector_mps": vector}]}
     r = post(service.url, "/v1/plans", {**attack.plan_body(ctx.terrain_id), "wind": wind})
     assert r.status_code == 422 and r.json()["code"] == "invalid_request", r.text
-    vector[component] = 200.0  # the bound itself plans (or finds no path), and stays finite
+    vector[component] = 300.0  # the bound itself plans (or finds no path), and stays finite
     r = post(service.url, "/v1/plans", {**attack.plan_body(ctx.terrain_id), "wind": wind})
     assert r.status_code in (200, 422), r.text
     assert attack.finite_answer(r) is None
@@ -99,10 +99,14 @@ def test_telemetry_velocities_whose_difference_overflows_are_422_not_500(target)
     }
     r = post(service.url, "/v1/wind/estimate", {"samples": [sample]})
     assert r.status_code == 422 and r.json()["code"] == "invalid_request", r.text
-    sample.update(gps_velocity_ned_mps=[1000, 0, 0], body_velocity_mps=[-1000, 0, 0])  # the bounds
-    r = post(service.url, "/v1/wind/estimate", {"samples": [sample]})
+    sample.update(gps_velocity_ned_mps=[100, 0, 0], body_velocity_mps=[-100, 0, 0])  # the bounds
+    r = post(service.url, "/v1/wind/estimate", {"samples": [sample], "bin_s": 10})
     assert r.status_code == 200, r.text
-    assert r.json()["samples"][0]["wind_ned_mps"] == [2000.0, 0.0, 0.0]
+    assert r.json()["samples"][0]["wind_ned_mps"] == [200.0, 0.0, 0.0]
+    # The mean series is a wind a plan takes (its components within a wind sample's bounds).
+    wind = r.json()["series"]
+    r = post(service.url, "/v1/plans", {**attack.plan_body(target[1].terrain_id), "wind": wind})
+    assert r.status_code in (200, 422) and r.json().get("code") != "invalid_request", r.text
 
 
 @pytest.mark.parametrize(
