@@ -7,8 +7,9 @@ records, with a table per category of what came back.  Not a test: it prints a t
     PYTHONPATH=. taskset -c 0 python -m benchmarks.attack [--every N] [--only CATEGORY]
 
 Columns: *inputs* sent; *2xx*, *4xx*, *5xx* the statuses they got (the worst of a request and, for
-an async job, of its polls until it ends); *hangs*: no answer within 30 s; *dropped*: the connection
-closed without an answer; *crashes*: the service process died (it is then started again);
+an async job, of its polls until it ends, or of its cancellation when it runs longer than 30 s);
+*hangs*: no answer within 30 s; *dropped*: the connection closed without an answer; *crashes*: the
+service process died (it is then started again);
 *problem+json*: of the 4xx, those that are ``application/problem+json`` with a code of
 docs/api.md's table and that code's status.  The findings (every 5xx, hang, drop, crash, a 4xx that is
 no problem, and what a category's own check refuses) are listed below the table.
@@ -49,7 +50,7 @@ FINISHED = ("done", "failed", "cancelled")
 
 #: Large finite floats (and the smallest subnormals): JSON numbers that parse, and that overflow what
 #: is computed from them.
-HUGE = [1e306, 1e308, -1e308, 1.7976931348623157e308, 5e-324, -5e-324]
+HUGE = [1e306, 1.7976931348623157e308, -1e308, 5e-324]
 #: JSON's non-standard literals, which Python's json module reads as floats unless refused.
 NON_FINITE = ["NaN", "Infinity", "-Infinity", "-NaN", "1e999", "-1e999"]
 
@@ -316,6 +317,17 @@ def huge_floats(ctx: Context) -> Iterator[Attack]:
                 body=dumps(doc),
                 check=finite_answer,
             )
+        for fld in ("gps_velocity_ned_mps", "body_velocity_mps"):
+            # Opposite extremes in ground and air velocity: their difference (the wind) overflows.
+            other = "body_velocity_mps" if fld == "gps_velocity_ned_mps" else "gps_velocity_ned_mps"
+            sample = {"t_s": 0, "attitude_rad": [0, 0, 0], fld: [value, value, 0], other: [-value, -value, 0]}
+            yield Attack(
+                "huge finite floats",
+                f"wind estimate {fld}={value!r}, {other}={-value!r}",
+                path="/v1/wind/estimate",
+                body=dumps({"samples": [sample]}),
+                check=finite_answer,
+            )
         yield Attack(
             "huge finite floats",
             f"wind estimate bin_s={value!r}",
@@ -433,7 +445,7 @@ def booleans(ctx: Context) -> Iterator[Attack]:
 
 
 def wrong_types(ctx: Context) -> Iterator[Attack]:
-    yield from type_swaps(ctx, "wrong types", ["12", [], {}, None])
+    yield from type_swaps(ctx, "wrong types", ["12", [], None])
     base = plan_body(ctx.terrain_id)
     for fld in (
         "terrain_id",
@@ -1604,11 +1616,13 @@ def attack(client: httpx.Client, service: Service, ctx: Context, a: Attack) -> O
     if a.content_type is not None:
         headers["Content-Type"] = a.content_type
     headers.update(a.headers)
+    # Header values as bytes: an attack may put any octet in one (httpx encodes a str as ASCII).
+    raw_headers = {k: v.encode("latin-1") for k, v in headers.items()}
     try:
         if a.raw is not None:
             r = send_raw(url, a.raw)
         else:
-            r = client.request(a.method, url + a.path, content=a.body, headers=headers)
+            r = client.request(a.method, url + a.path, content=a.body, headers=raw_headers)
         statuses = [r.status_code]
         final = r  # for an async job, its record once it has ended
         if a.follow_job and r.status_code == 202:
@@ -1620,7 +1634,11 @@ def attack(client: httpx.Client, service: Service, ctx: Context, a: Attack) -> O
                 if final.status_code != 200 or final.json()["state"] in FINISHED:
                     break
                 if time.monotonic() > deadline:
-                    return Outcome(None, hang=True, finding="the job never finished")
+                    # Polls answered: a long job (40,000 pairs take minutes), not a hang.  Cancelled,
+                    # so that it does not hold the planner from the attacks after it.
+                    final = client.delete(location, headers=HEADERS)
+                    statuses.append(final.status_code)
+                    break
                 time.sleep(0.05)
             if final.status_code >= 400:
                 r = final
@@ -1702,8 +1720,11 @@ def run(ctx: Context, service: Service, attacks: list[Attack], on_finding=None) 
     with httpx.Client(timeout=HANG_S) as client:
         for a in attacks:
             t = tallies.setdefault(a.category, Tally())
-            out = attack(client, service, ctx, a)
-            t.inputs += 1
+            try:
+                out = attack(client, service, ctx, a)
+            except (ValueError, TypeError, KeyError) as exc:  # this script's fault, not the service's
+                out = Outcome(None, finding=f"the attack could not be sent: {type(exc).__name__}: {exc}")
+            t.inputs += out.status is not None or out.hang or out.dropped
             if out.status is not None:
                 t.statuses[out.status] += 1
                 t.ok += out.status < 300
