@@ -144,6 +144,9 @@ async def exchange(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, r
 
 
 async def test_headers_that_stop_half_way_are_closed(service):
+    # A connection's header clock starts when it opens: none may close before its own timeout (so the
+    # lower bound counts from before the first opened), nor long after the last opened's.
+    began = time.monotonic()
     opened = [await asyncio.open_connection("127.0.0.1", service.port) for _ in range(CONNECTIONS)]
     for _, writer in opened[: CONNECTIONS // 2]:
         writer.write(HALF_HEAD)  # the other half sends nothing at all
@@ -155,7 +158,8 @@ async def test_headers_that_stop_half_way_are_closed(service):
     )
     for data, closed in answers:
         assert data == b""  # closed, not answered: the request never was one
-        assert HEADER_TIMEOUT_S - 0.5 <= closed - sent <= HEADER_TIMEOUT_S + SLACK_S
+        assert closed - began >= HEADER_TIMEOUT_S - 0.1
+        assert closed - sent <= HEADER_TIMEOUT_S + SLACK_S
     assert served < min(closed for _, closed in answers), "the others waited for the slow clients"
     for _, writer in opened:
         writer.close()
