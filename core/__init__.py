@@ -33,11 +33,13 @@ from core.wind import (
     mean_wind_series,
     ned_to_planning,
 )
+from core.windfield import HeightProfile
 
 __all__ = [
     "Aircraft",
     "ClassicComparison",
     "GoalBlocked",
+    "HeightProfile",
     "InvalidRequest",
     "InvalidTerrain",
     "InvalidWind",

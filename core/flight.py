@@ -254,19 +254,27 @@ def leg_time(
     model: int,
     max_climb_mps: float,
     max_descent_mps: float,
+    scale: float = 1.0,
 ) -> float:
     """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
     along it integrated across wind changes (:func:`travel_time`, the arithmetic of
-    :func:`fly_path`); ``inf`` where it is infeasible.  ``speeds`` is scratch space of
-    one float per wind segment; it is left holding the leg's ground speed per segment."""
+    :func:`fly_path`); ``inf`` where it is infeasible.  The leg feels every segment's wind times
+    ``scale`` (a height profile's, model.md "Wind"; 1 for none).  ``speeds`` is scratch space of
+    one float per wind segment; it is left holding the leg's ground speed in every segment it
+    flies through (the only ones :func:`travel_time` reads)."""
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     ux, uy, uz = dx / length, dy / length, dz / length
     segment = segment_at(seg_start_s, t0_s)
-    for s in range(segment, seg_start_s.shape[0]):
-        speeds[s] = limited_speed(
-            seg_wind[s, 0],
-            seg_wind[s, 1],
-            seg_wind[s, 2],
+    n = seg_start_s.shape[0]
+    # The speeds of the segments the leg reaches, found as travel_time walks them (a long
+    # linear wind has thousands of segments, and a leg flies through a few).
+    t = t0_s
+    remaining = length
+    for s in range(segment, n):
+        v = limited_speed(
+            scale * seg_wind[s, 0],
+            scale * seg_wind[s, 1],
+            scale * seg_wind[s, 2],
             ux,
             uy,
             uz,
@@ -275,6 +283,14 @@ def leg_time(
             max_climb_mps,
             max_descent_mps,
         )
+        speeds[s] = v
+        if v <= 0.0 or s + 1 >= n:
+            break
+        reach = v * (seg_start_s[s + 1] - t)
+        if reach >= remaining:
+            break
+        remaining -= reach
+        t = seg_start_s[s + 1]
     return travel_time(seg_start_s, speeds, segment, t0_s, length)
 
 
@@ -292,6 +308,32 @@ def fly_path(
     (``(n, 3)`` metres), leaving at t = 0, and the path's Eq. 8 wind cost (the
     wind at each step's start time).  Uses the kernel's own arithmetic, with the
     climb and descent limits (m/s) of :func:`limited_speed`."""
+    return fly_field_path(
+        seg_start_s,
+        seg_wind,
+        deltas_m,
+        np.ones(deltas_m.shape[0]),
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+    )
+
+
+@njit(cache=True)
+def fly_field_path(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    deltas_m: np.ndarray,
+    step_scale: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> tuple[np.ndarray, float]:
+    """:func:`fly_path` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
+    profile's scale at the voxel it leaves, model.md "Wind").  Eq. 8's wind cost depends on the
+    wind's direction only, which a scale keeps, so it reads the unscaled wind."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     arrival = np.zeros(n + 1)
@@ -301,7 +343,18 @@ def fly_path(
         dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
         t0 = arrival[step]
         arrival[step + 1] = t0 + leg_time(
-            seg_start_s, seg_wind, speeds, dx, dy, dz, t0, airspeed, model, max_climb_mps, max_descent_mps
+            seg_start_s,
+            seg_wind,
+            speeds,
+            dx,
+            dy,
+            dz,
+            t0,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            step_scale[step],
         )
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         segment = segment_at(seg_start_s, t0)

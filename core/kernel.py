@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from core.flight import segment_at, travel_time, zermelo_time
+from core.flight import leg_time, segment_at, travel_time, zermelo_time
 
 OBJ_WEIGHTED = 0
 OBJ_TIME = 1
@@ -95,12 +95,23 @@ class Moves(NamedTuple):
 
 class WindTables(NamedTuple):
     """The wind over time as the search reads it: segment start times (s) and winds (m/s), and per
-    (move, segment) the ground speed (m/s, 0 = infeasible) and Eq. 8's wind cost."""
+    (move, segment) the ground speed (m/s, 0 = infeasible) and Eq. 8's wind cost.
+
+    A wind that varies with height (model.md "Wind") has ``voxel_scale``, per stored voxel the
+    factor its segments' winds are felt with by a step that leaves it; a step's time is then
+    :func:`core.flight.leg_time` of the move's ``delta_m`` (m) with the ``flight`` figures
+    (airspeed m/s, flight model code, climb and descent limits m/s), the arithmetic the path
+    metrics use.  Empty: the same wind everywhere, and the speed table holds.  ``heuristic_wind``
+    is the per-segment wind the time heuristic assumes (the segments' own without a profile)."""
 
     seg_start_s: np.ndarray
     seg_wind: np.ndarray
     speed: np.ndarray
     wind_cost: np.ndarray
+    voxel_scale: np.ndarray
+    delta_m: np.ndarray
+    flight: np.ndarray
+    heuristic_wind: np.ndarray
 
 
 class Cost(NamedTuple):
@@ -539,7 +550,9 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
-    seg_start, seg_wind, speed_tab, wcost_tab = wind
+    seg_start, seg_wind, speed_tab, wcost_tab, voxel_scale, delta_m, flight, h_wind = wind
+    scaled = voxel_scale.shape[0] != 0
+    airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
     objective, kind, strong_wind, params, free_kind, lattice = cost
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
@@ -552,6 +565,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     # objective, the step's cost G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start).
     step_tab = np.empty((nseg, nmoves))
     step_cost = np.empty((nseg, nmoves))
+    speeds = np.empty(nseg)  # scratch for leg_time
     for m in range(nmoves):
         for s in range(nseg):
             v = speed_tab[m, s]
@@ -573,7 +587,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
     si, sj, sk = start // nyz, (start // nz) % ny, start % nz
     h0 = _heuristic(
-        kind, gi - si, gj - sj, gk - sk, 0.0, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+        kind, gi - si, gj - sj, gk - sk, 0.0, params, seg_start, h_wind, strong_wind, free_kind, lattice
     )
     rx0, ry0, rz0 = (gi - si) * cell, (gj - sj) * cell, (gk - sk) * dz
     f_grid = _grid(h0 if h0 < math.inf else 1.0)
@@ -612,7 +626,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 label[at, col_t],
                 params,
                 seg_start,
-                seg_wind,
+                h_wind,
                 strong_wind,
                 free_kind,
                 lattice,
@@ -685,9 +699,25 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
-            dt = step_tab[segment, m]  # the step's time if the wind holds throughout
-            if dt > window:
-                dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
+            if scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    voxel_scale[at],
+                )
+            else:
+                dt = step_tab[segment, m]  # the step's time if the wind holds throughout
+                if dt > window:
+                    dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
             if dt == math.inf:
                 infeasible += 1  # the wind is too strong for this step
                 continue
@@ -720,7 +750,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ei = ei0 - move_di[m]
             ej = ej0 - move_dj[m]
             ek = ek0 - move_dk[m]
-            h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
+            h = _heuristic(kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice)
             if size == heap.shape[0]:
                 heap = _grown(heap, size)
             f1 = _snap(g1 + h, f_grid)

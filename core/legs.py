@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
+from core.windfield import LAW_NONE, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
 LEG_WEIGHTED = 0
@@ -224,7 +225,9 @@ class LegModel(NamedTuple):
     (m), the wind's segments (:meth:`core.wind.WindSeries.segments`), the airspeed (m/s), the
     flight model's code, the climb and descent limits (m/s, ``inf`` for none), the objective's
     code and its weights (Eq. 6's λ1, λ2; Eq. 7's r1, r2 in J/m; the wind cost's J per metre for
-    ``energy_scaled``, else 0).  Built by :func:`core.planner.leg_model`."""
+    ``energy_scaled``, else 0), and the wind's height profile (:attr:`core.wind.WindSeries.profile_code`,
+    ``LAW_NONE`` for none) with the terrain's ``(ny, nx)`` ground heights (m).  Built by
+    :func:`core.planner.leg_model`."""
 
     cell_m: float
     dz_m: float
@@ -240,12 +243,118 @@ class LegModel(NamedTuple):
     r1_j_per_m: float
     r2_j_per_m: float
     wind_per_metre_j: float
+    profile_law: int
+    profile_parameter: float
+    profile_ref_m: float
+    heights_m: np.ndarray
 
 
 @njit(cache=True)
-def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: float) -> tuple[float, float]:
-    """``(time s, cost)`` of the leg of ``(di, dj, dk)`` voxels leaving at ``t0_s`` under the
-    objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
+def substep_voxel(a: int, d: int, q: int, n: int) -> int:
+    """Along one axis, the voxel nearest the start of sub-step ``q`` of ``n`` of a leg from voxel
+    ``a`` over ``d`` voxels: ``a + q*d/n`` rounded, halves up, in integers (model.md "Straight
+    legs")."""
+    return a + (2 * q * d + n) // (2 * n)
+
+
+@njit(cache=True)
+def leg_substeps(points: np.ndarray, cell_m: float, dz_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sub-steps that straight legs between the voxel centres ``points`` (``(m, 3)``) are flown
+    as in a wind that varies with height (model.md "Straight legs"): each leg of ``(di, dj, dk)``
+    voxels in ``max(|di|, |dj|, |dk|)`` equal sub-steps.  Returns their ``(N, 3)`` offsets (m),
+    the ``(N, 3)`` voxels whose wind each feels (:func:`substep_voxel`) and, per point, the
+    number of sub-steps before it."""
+    total = 0
+    for n in range(points.shape[0] - 1):
+        d = points[n + 1] - points[n]
+        total += max(abs(d[0]), abs(d[1]), abs(d[2]))
+    deltas = np.empty((total, 3))
+    voxels = np.empty((total, 3), dtype=np.int64)
+    ends = np.zeros(points.shape[0], dtype=np.int64)
+    at = 0
+    for n in range(points.shape[0] - 1):
+        di, dj, dk = (
+            points[n + 1, 0] - points[n, 0],
+            points[n + 1, 1] - points[n, 1],
+            points[n + 1, 2] - points[n, 2],
+        )
+        steps = max(abs(di), abs(dj), abs(dk))
+        for q in range(steps):
+            deltas[at, 0] = di * cell_m / steps
+            deltas[at, 1] = dj * cell_m / steps
+            deltas[at, 2] = dk * dz_m / steps
+            voxels[at, 0] = substep_voxel(points[n, 0], di, q, steps)
+            voxels[at, 1] = substep_voxel(points[n, 1], dj, q, steps)
+            voxels[at, 2] = substep_voxel(points[n, 2], dk, q, steps)
+            at += 1
+        ends[n + 1] = at
+    return deltas, voxels, ends
+
+
+@njit(cache=True)
+def _field_leg(
+    m: LegModel, speeds: np.ndarray, ai: int, aj: int, ak: int, di: int, dj: int, dk: int, t0_s: float
+) -> tuple[float, float]:
+    """``(arrival s, Eq. 8 wind cost)`` of a leg in a wind that varies with height: its
+    :func:`leg_substeps`, each in the wind of its voxel and from the time the one before ends
+    (the arithmetic of :func:`core.flight.fly_field_path` over them); ``inf`` where infeasible."""
+    steps = max(abs(di), abs(dj), abs(dk))
+    dx, dy, dz = di * m.cell_m / steps, dj * m.cell_m / steps, dk * m.dz_m / steps
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    t = t0_s
+    wind = 0.0
+    for q in range(steps):
+        scale = voxel_scale(
+            m.profile_law,
+            m.profile_parameter,
+            m.profile_ref_m,
+            m.heights_m,
+            m.dz_m,
+            substep_voxel(ai, di, q, steps),
+            substep_voxel(aj, dj, q, steps),
+            substep_voxel(ak, dk, q, steps),
+        )
+        s = segment_at(m.seg_start_s, t)
+        w = wind_cost_term(
+            m.seg_wind[s, 0], m.seg_wind[s, 1], m.seg_wind[s, 2], dx / length, dy / length, dz / length
+        )
+        wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
+        t = t + leg_time(
+            m.seg_start_s,
+            m.seg_wind,
+            speeds,
+            dx,
+            dy,
+            dz,
+            t,
+            m.airspeed,
+            m.model,
+            m.max_climb_mps,
+            m.max_descent_mps,
+            scale,
+        )
+        if t == np.inf:
+            return np.inf, np.inf
+    return t, wind
+
+
+@njit(cache=True)
+def _leg_cost(
+    m: LegModel, speeds: np.ndarray, a: np.ndarray, di: int, dj: int, dk: int, t0_s: float
+) -> tuple[float, float]:
+    """``(arrival s, cost)`` of the leg of ``(di, dj, dk)`` voxels from voxel ``a`` leaving at
+    ``t0_s`` under the objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
+    if m.profile_law != LAW_NONE:
+        t1, wind = _field_leg(m, speeds, a[0], a[1], a[2], di, dj, dk, t0_s)
+        if t1 == np.inf:
+            return np.inf, np.inf
+        dx, dy, dz = di * m.cell_m, dj * m.cell_m, dk * m.dz_m
+        if m.objective == LEG_TIME:
+            return t1, t1 - t0_s
+        if m.objective == LEG_DISTANCE:
+            return t1, math.sqrt(dx * dx + dy * dy + dz * dz)
+        energy = m.r1_j_per_m * (abs(dx) + abs(dy)) + m.r2_j_per_m * abs(dz)  # Eq. 7
+        return t1, m.lambda1 * energy + m.lambda2 * wind
     (
         cell_m,
         dz_m,
@@ -261,6 +370,10 @@ def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: 
         r1_j_per_m,
         r2_j_per_m,
         wind_per_metre_j,
+        _law,
+        _parameter,
+        _ref,
+        _heights,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     dt = leg_time(
@@ -269,12 +382,12 @@ def _leg_cost(m: LegModel, speeds: np.ndarray, di: int, dj: int, dk: int, t0_s: 
     if dt == np.inf:
         return np.inf, np.inf
     if objective == LEG_TIME:
-        return dt, dt
+        return t0_s + dt, dt
     if objective == LEG_DISTANCE:
-        return dt, math.sqrt(dx * dx + dy * dy + dz * dz)
+        return t0_s + dt, math.sqrt(dx * dx + dy * dy + dz * dz)
     energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
     wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
-    return dt, lambda1 * energy + lambda2 * wind
+    return t0_s + dt, lambda1 * energy + lambda2 * wind
 
 
 @njit(cache=True)
@@ -286,15 +399,15 @@ def path_objective(points: np.ndarray, m: LegModel) -> float:
     t = 0.0
     total = 0.0
     for n in range(points.shape[0] - 1):
-        dt, c = _leg_cost(
+        t, c = _leg_cost(
             m,
             speeds,
+            points[n],
             points[n + 1, 0] - points[n, 0],
             points[n + 1, 1] - points[n, 1],
             points[n + 1, 2] - points[n, 2],
             t,
         )
-        t += dt
         total += c
     return total
 
@@ -344,18 +457,18 @@ def shorten(
                     break
                 continue
             misses = 0
-            dt, step_cost = _leg_cost(
+            t, step_cost = _leg_cost(
                 m,
                 speeds,
+                points[i],
                 points[j, 0] - points[i, 0],
                 points[j, 1] - points[i, 1],
                 points[j, 2] - points[i, 2],
                 arrival[i],
             )
-            if dt == np.inf:
+            if t == np.inf:
                 continue
             c = cost[i] + step_cost
-            t = arrival[i] + dt
             # Costs within COST_TIE_RTOL are equal (sums of one path's steps in another order):
             # the earlier arrival, and so the shorter leg, wins the tie.
             tie = COST_TIE_RTOL * max(1.0, abs(cost[j])) if cost[j] != np.inf else 0.0

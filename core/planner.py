@@ -22,21 +22,23 @@ import numpy as np
 
 from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
-from core.flight import FLIGHT_MODELS, fly_path, leg_time, segment_at, speed_table, wind_cost_table
+from core.flight import FLIGHT_MODELS, fly_field_path, leg_time, segment_at, speed_table, wind_cost_table
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
     LEG_TIME,
     LEG_WEIGHTED,
     LegModel,
+    leg_substeps,
     leg_wind_cost,
     path_objective,
     shorten,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.power import BatteryCheck, PowerCurve, battery_check, path_energy_j
+from core.power import BatteryCheck, PowerCurve, battery_check, path_field_energy_j
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
+from core.windfield import LAW_NONE, path_scales, stored_scales
 
 Objective = Literal["weighted", "time", "distance"]
 OBJECTIVES = ("weighted", "time", "distance")
@@ -319,27 +321,70 @@ def path_metrics(
     terrain: Terrain, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
 ) -> tuple[PathMetrics, np.ndarray]:
     """Measure a voxel path of ``terrain`` (model.md "Flight time and metrics"); see :func:`measure_path`."""
-    return measure_path(terrain.params, voxels, wind, aircraft, flight_model)
+    return measure_path(terrain.params, voxels, wind, aircraft, flight_model, heights_m=terrain.heights_m)
+
+
+def point_scales(
+    params: VoxelParams, voxels: np.ndarray, wind: WindSeries, heights_m: np.ndarray | None
+) -> np.ndarray:
+    """The factor a step leaving each of ``voxels`` (``(n, 3)``) feels its wind with: the height
+    profile's scale at that voxel (model.md "Wind"; ``heights_m`` the terrain's ``(ny, nx)``
+    ground heights in m, in the frame of ``voxels``), or 1 for a wind without a profile."""
+    law, parameter, ref = wind.profile_code
+    if law == LAW_NONE:
+        return np.ones(len(voxels))
+    if heights_m is None:
+        raise InvalidRequest("a wind with a height profile needs the terrain's heights", field="wind")
+    return path_scales(
+        law,
+        parameter,
+        ref,
+        np.ascontiguousarray(heights_m, dtype=np.float64),
+        params.dz_m,
+        np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3)),
+    )
 
 
 def measure_path(
-    params: VoxelParams, voxels: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+    params: VoxelParams,
+    voxels: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    *,
+    heights_m: np.ndarray | None = None,
 ) -> tuple[PathMetrics, np.ndarray]:
     """Measure a voxel path (model.md "Flight time and metrics").
 
     Returns the metrics and the arrival time (s) at every voxel.  Eq. 7's
     energy, Eq. 8's wind cost (wind at each step's start time) and the step
-    times integrated exactly across wind changes (Eqs. 13, 15).  Only the
-    steps matter, so a path measures alike in any frame of voxel indices.
+    times integrated exactly across wind changes (Eqs. 13, 15), each step in
+    the wind of the voxel it leaves.  A wind without a height profile needs no
+    ``heights_m`` (the terrain's ground, m), and a path then measures alike in
+    any frame of voxel indices.
     """
     p = params
-    seg_start, seg_wind = wind.segments()
     deltas_m = np.diff(voxels, axis=0) * np.array([p.cell_m, p.cell_m, p.dz_m])
-    deltas_m = np.ascontiguousarray(deltas_m, dtype=np.float64)
-    arrival, wind_cost = fly_path(
+    return _measure_steps(
+        np.ascontiguousarray(deltas_m, dtype=np.float64),
+        np.ascontiguousarray(point_scales(p, voxels, wind, heights_m)[:-1]),
+        wind,
+        aircraft,
+        flight_model,
+    )
+
+
+def _measure_steps(
+    deltas_m: np.ndarray, scales: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+) -> tuple[PathMetrics, np.ndarray]:
+    """:func:`measure_path` of straight steps ``deltas_m`` (``(n, 3)`` m), step ``n`` feeling the
+    wind times ``scales[n]``."""
+    seg_start, seg_wind = wind.segments()
+    arrival, wind_cost = fly_field_path(
         seg_start,
         seg_wind,
         deltas_m,
+        scales,
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
@@ -356,25 +401,31 @@ def measure_path(
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
         climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
         descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,  # + 0.0: no "-0.0"
-        energy_wh=_energy_wh(step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)),
+        energy_wh=_energy_wh(step_energies_j(deltas_m, arrival, wind, aircraft, flight_model, scales)),
     )
     return metrics, arrival
 
 
 def step_energies_j(
-    deltas_m: np.ndarray, arrival_s: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+    deltas_m: np.ndarray,
+    arrival_s: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    scales: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """Each straight step's energy in J (model.md "Energy and battery"): the power at the airspeed
     flown times the step's time, plus ``m g`` times its climb; none without an energy model.
 
     ``deltas_m`` are the steps (``(n, 3)`` m) and ``arrival_s`` the arrival times at the path's
-    points (s), from :func:`measure_path`.
+    points (s), from :func:`measure_path`; ``scales`` the factor each step feels the wind with
+    (:func:`point_scales`; none: 1).
     """
     if aircraft.mass_kg is None or aircraft.power is None:
         return None
     seg_start, seg_wind = wind.segments()
     kind, rotary, table_v, table_w = aircraft.power.arrays()
-    return path_energy_j(
+    return path_field_energy_j(
         seg_start,
         seg_wind,
         np.ascontiguousarray(deltas_m, dtype=np.float64),
@@ -387,6 +438,7 @@ def step_energies_j(
         table_v,
         table_w,
         aircraft.mass_kg,
+        np.ones(len(deltas_m)) if scales is None else np.ascontiguousarray(scales, dtype=np.float64),
     )
 
 
@@ -413,17 +465,20 @@ def _waypoints(
     aircraft: Aircraft,
     flight_model: str,
     energy_used_j: np.ndarray | None = None,
+    heights_m: np.ndarray | None = None,
 ) -> list[Waypoint]:
     """The waypoints at ``voxels[keep]``; ``energy_used_j``, if given, is the energy used on arrival
-    at every voxel (J)."""
+    at every voxel (J).  A waypoint's wind is the one its voxel feels (``heights_m``: the terrain's
+    ground, for a wind with a height profile)."""
     p = params
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
+    scales = point_scales(params, voxels, wind, heights_m)
     out = []
     for n in keep:
         i, j, k = (int(v) for v in voxels[n])
         index = (i, j, k)
-        w = seg_wind[segment_at(seg_start, arrival[n])]
+        w = scales[n] * seg_wind[segment_at(seg_start, arrival[n])]
         speed = None
         if n + 1 < len(voxels):
             d = (voxels[n + 1] - voxels[n]) * np.array([p.cell_m, p.cell_m, p.dz_m])
@@ -447,12 +502,20 @@ def _waypoints(
 
 
 def _heuristic_setup(
-    options: PlanOptions, seg_wind: np.ndarray, bound: Bound
+    options: PlanOptions, seg_wind: np.ndarray, bound: Bound, scale_range: tuple[float, float] = (1.0, 1.0)
 ) -> tuple[int, int, float, float, float, bool]:
     """(kind, free-space floor, weighted scale, straight-line speed, Zermelo airspeed, strong wind)
-    for the kernel; a lattice time bound still needs its tables (:func:`lattice_time_tables`)."""
+    for the kernel; a lattice time bound still needs its tables (:func:`lattice_time_tables`).
+
+    ``scale_range`` is the least and the largest factor any free voxel feels the wind with (a
+    height profile's, model.md "The time heuristic in a wind that varies with height"); the
+    Zermelo bound is then that of the wind times the range's middle, flown at the airspeed plus
+    the most the wind can differ from it (the kernel's ``heuristic_wind``).
+    """
     va = options.aircraft.airspeed_mps
-    max_wind = float(np.max(np.linalg.norm(seg_wind, axis=1)))
+    low, high = scale_range
+    sample_max = float(np.max(np.linalg.norm(seg_wind, axis=1)))
+    max_wind = sample_max * high
     straight_speed = va + max_wind  # no step is ever faster (either flight model)
     if options.objective == "weighted":
         scale = 1.0 if options.heuristic == "paper" else options.lambda1
@@ -460,13 +523,17 @@ def _heuristic_setup(
     if options.objective == "distance":
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
-    lattice = kernel.H_LATTICE_TIME if bound == "lattice" else None
+    # The move-count LP of the lattice bound assumes one wind for every voxel.
+    lattice = kernel.H_LATTICE_TIME if bound == "lattice" and low == high == 1.0 else None
     if options.flight_model != "wind_triangle":
         return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
+    # A voxel's wind c*W with c in [low, high] is the middle wind plus at most half the range's spread.
+    relaxed_va = va + sample_max * (high - low) / 2.0
+    middle_wind = sample_max * (low + high) / 2.0
     # model.md: where some |W| >= Va the UAV cannot hold station and t + h may
     # fall as t grows; a slightly faster notional aircraft restores consistency.
-    strong = max_wind >= va
-    zermelo_va = 1.000001 * max_wind if strong else va
+    strong = middle_wind >= relaxed_va
+    zermelo_va = 1.000001 * middle_wind if strong else relaxed_va
     return lattice or kernel.H_ZERMELO, kernel.H_ZERMELO, 1.0, straight_speed, zermelo_va, strong
 
 
@@ -664,7 +731,15 @@ def prepare_search(
     wcost = wind_cost_table(seg_wind, moves.unit)
     if options.wind_cost == "energy_scaled":
         wcost = wcost * (a.r1_j_per_m * moves.length_m)[:, None]
-    h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(options, seg_wind, bound)
+    scales = np.zeros(0)
+    scale_range = (1.0, 1.0)
+    if wind.profile_code[0] != LAW_NONE:
+        scales = stored_scales(terrain, wind.profile_code)
+        flown = scales[terrain.stored_free() != 0]
+        scale_range = (float(flown.min()), float(flown.max())) if flown.size else (1.0, 1.0)
+    h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(
+        options, seg_wind, bound, scale_range
+    )
     lattice = kernel.NO_LATTICE
     if h_kind == kernel.H_LATTICE_TIME:
         delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
@@ -699,7 +774,16 @@ def prepare_search(
         options=options,
         moves=moves,
         kernel_moves=kernel_moves,
-        wind_tables=kernel.WindTables(seg_start, seg_wind, speeds, wcost),
+        wind_tables=kernel.WindTables(
+            seg_start,
+            seg_wind,
+            speeds,
+            wcost,
+            scales,
+            np.ascontiguousarray(moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])),
+            np.array([a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps], dtype=np.float64),
+            np.ascontiguousarray(seg_wind * (scale_range[0] + scale_range[1]) / 2.0),
+        ),
         cost=kernel.Cost(objective, h_kind, strong_wind, params, free_kind, lattice),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
     )
@@ -880,7 +964,16 @@ def plan(
     if compare_classic:
         classic_voxels, _ = search_path(terrain, start, goal, wind, classic_of(options))
     result = measured_plan(
-        terrain.params, start, goal, wind, options, voxels, stats, classic_voxels, keep_all_voxels
+        terrain.params,
+        start,
+        goal,
+        wind,
+        options,
+        voxels,
+        stats,
+        classic_voxels,
+        keep_all_voxels,
+        heights_m=terrain.heights_m,
     )
     return replace(result, legs=straight_legs(terrain, result.voxels, wind, options))
 
@@ -903,20 +996,28 @@ def measured_plan(
     stats: SearchStats,
     classic_voxels: np.ndarray | None = None,
     keep_all_voxels: bool = False,
+    *,
+    heights_m: np.ndarray | None = None,
 ) -> Plan:
     """The :class:`Plan` of a searched path: its metrics, waypoints and, given the classic A*'s path,
-    the comparison with it.  Indices and positions are in the frame of ``voxels``."""
-    metrics, arrival = measure_path(params, voxels, wind, options.aircraft, options.flight_model)
+    the comparison with it.  Indices and positions are in the frame of ``voxels``, as are the
+    ground heights ``heights_m`` (m) a wind with a height profile needs."""
+    metrics, arrival = measure_path(
+        params, voxels, wind, options.aircraft, options.flight_model, heights_m=heights_m
+    )
     keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
     deltas_m = np.diff(voxels, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    used_j = _energy_used_j(step_energies_j(deltas_m, arrival, wind, options.aircraft, options.flight_model))
+    scales = point_scales(params, voxels, wind, heights_m)[:-1]
+    used_j = _energy_used_j(
+        step_energies_j(deltas_m, arrival, wind, options.aircraft, options.flight_model, scales)
+    )
     waypoints = _waypoints(
-        params, voxels, arrival, keep, wind, options.aircraft, options.flight_model, used_j
+        params, voxels, arrival, keep, wind, options.aircraft, options.flight_model, used_j, heights_m
     )
     classic = None
     if classic_voxels is not None:
         classic_metrics, _ = measure_path(
-            params, classic_voxels, wind, options.aircraft, options.flight_model
+            params, classic_voxels, wind, options.aircraft, options.flight_model, heights_m=heights_m
         )
         classic = ClassicComparison(
             metrics=classic_metrics, savings_pct=savings_pct(classic_metrics, metrics)
@@ -958,10 +1059,17 @@ _LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_D
 LEG_PATIENCE = 1_000_000
 
 
-def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> LegModel:
-    """What a leg's time and cost depend on under ``options`` (:class:`core.legs.LegModel`)."""
+def leg_model(
+    params: VoxelParams, wind: WindSeries, options: PlanOptions, heights_m: np.ndarray | None = None
+) -> LegModel:
+    """What a leg's time and cost depend on under ``options`` (:class:`core.legs.LegModel`);
+    ``heights_m``, the terrain's ground (m), for a wind with a height profile."""
     a = options.aircraft
     seg_start, seg_wind = wind.segments()
+    law, parameter, ref = wind.profile_code
+    if law != LAW_NONE and heights_m is None:
+        raise InvalidRequest("a wind with a height profile needs the terrain's heights", field="wind")
+    ground = np.zeros((1, 1)) if heights_m is None else np.ascontiguousarray(heights_m, dtype=np.float64)
     return LegModel(
         params.cell_m,
         params.dz_m,
@@ -976,21 +1084,38 @@ def leg_model(params: VoxelParams, wind: WindSeries, options: PlanOptions) -> Le
         a.r1_j_per_m,
         a.r2_j_per_m,
         a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        law,
+        parameter,
+        ref,
+        ground,
     )
 
 
-def legs_objective(params: VoxelParams, points: np.ndarray, wind: WindSeries, options: PlanOptions) -> float:
+def legs_objective(
+    params: VoxelParams,
+    points: np.ndarray,
+    wind: WindSeries,
+    options: PlanOptions,
+    heights_m: np.ndarray | None = None,
+) -> float:
     """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
     the flight time (s), the track (m) or Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
     as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
     search measures it; ``inf`` where a leg is infeasible."""
     return float(
-        path_objective(np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options))
+        path_objective(
+            np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options, heights_m)
+        )
     )
 
 
 def measure_legs(
-    params: VoxelParams, points: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+    params: VoxelParams,
+    points: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    heights_m: np.ndarray | None = None,
 ) -> tuple[PathMetrics, np.ndarray, np.ndarray | None]:
     """Measure straight legs between the voxel centres ``points`` (``(m, 3)``), as
     :func:`measure_path` measures a lattice path (model.md "Straight legs").
@@ -998,7 +1123,11 @@ def measure_legs(
     Returns the metrics, the arrival time (s) at every point and each leg's energy (J; none without
     an energy model).  Each leg's time is the wind triangle along it integrated across wind changes;
     its Eq. 8 wind cost counts ``max(|di|, |dj|, |dk|)`` steps, each with the wind at its start.
+    In a wind with a height profile (``heights_m``: the terrain's ground, m) a leg is flown as
+    those steps, each in the wind of the voxel nearest its start (:func:`core.legs.leg_substeps`).
     """
+    if wind.profile_code[0] != LAW_NONE:
+        return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
     metrics, arrival = measure_path(params, points, wind, aircraft, flight_model)
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
@@ -1024,6 +1153,37 @@ def measure_legs(
     deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
     leg_j = step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)
     return replace(metrics, wind_cost=wind_cost), arrival, leg_j
+
+
+def _measure_field_legs(
+    params: VoxelParams,
+    points: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    heights_m: np.ndarray | None,
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None]:
+    """:func:`measure_legs` in a wind with a height profile: the legs' sub-steps measured as a path."""
+    points = np.ascontiguousarray(points, dtype=np.int64)
+    sub_deltas, sub_voxels, ends = leg_substeps(points, params.cell_m, params.dz_m)
+    scales = point_scales(params, sub_voxels, wind, heights_m)
+    metrics, sub_arrival = _measure_steps(sub_deltas, scales, wind, aircraft, flight_model)
+    sub_j = step_energies_j(sub_deltas, sub_arrival, wind, aircraft, flight_model, scales)
+    leg_j = (
+        None
+        if sub_j is None
+        else np.array([sub_j[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True)])
+    )
+    deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
+    metrics = replace(
+        metrics,
+        length_m=float(np.sqrt((deltas_m**2).sum(axis=1)).sum()),
+        distance_energy_j=aircraft.r1_j_per_m * float(np.abs(deltas_m[:, :2]).sum())
+        + aircraft.r2_j_per_m * float(np.abs(deltas_m[:, 2]).sum()),
+        climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
+        descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,
+    )
+    return metrics, sub_arrival[ends], leg_j
 
 
 def straight_legs(
@@ -1066,19 +1226,34 @@ def straight_legs(
         count,
         terrain.stored_free(),
         terrain.shape[1],
-        leg_model(p, wind, options),
+        leg_model(p, wind, options, terrain.heights_m),
         LEG_PATIENCE,
     )
     points = turns[keep]
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
-    lattice = legs_objective(p, voxels, wind, options)
-    if legs_objective(p, points, wind, options) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
+    lattice = legs_objective(p, voxels, wind, options, terrain.heights_m)
+    if legs_objective(p, points, wind, options, terrain.heights_m) > lattice + COST_TIE_RTOL * max(
+        1.0, abs(lattice)
+    ):
         points = turns
-    points = points + np.asarray(origin, dtype=np.int64)
-    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model)
+    # Measured in the terrain's frame (its ground heights), reported in the caller's.
+    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
     waypoints = _waypoints(
-        p, points, arrival, np.arange(len(points)), wind, a, options.flight_model, _energy_used_j(leg_j)
+        p,
+        points,
+        arrival,
+        np.arange(len(points)),
+        wind,
+        a,
+        options.flight_model,
+        _energy_used_j(leg_j),
+        terrain.heights_m,
     )
+    points = points + np.asarray(origin, dtype=np.int64)
+    waypoints = [
+        replace(w, index=tuple(int(v) for v in pt), position_m=voxel_centre_m(p, tuple(int(v) for v in pt)))
+        for w, pt in zip(waypoints, points, strict=True)
+    ]
     return Legs(
         points=points,
         arrival_s=arrival,

@@ -269,11 +269,13 @@ def step_speeds_powers(
     first: int,
     speeds: np.ndarray,
     powers: np.ndarray,
+    scale: float = 1.0,
 ) -> None:
     """Fill ``speeds[s]`` (m/s) and ``powers[s]`` (W) for the wind segments ``s >= first`` of a step
-    along ``u``: the limited ground speed and the power at the airspeed flown."""
+    along ``u``: the limited ground speed and the power at the airspeed flown, in each segment's
+    wind times ``scale`` (a height profile's, model.md "Wind")."""
     for s in range(first, seg_wind.shape[0]):
-        wx, wy, wz = seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2]
+        wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
         v = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
         speeds[s] = v
         powers[s] = (
@@ -303,6 +305,43 @@ def path_energy_j(
 ) -> np.ndarray:
     """Energy in J of each straight step ``deltas_m`` (``(n, 3)`` m) of a path leaving step ``n`` at
     ``arrival_s[n]`` (s): :func:`step_energy_j` step by step."""
+    return path_field_energy_j(
+        seg_start_s,
+        seg_wind,
+        deltas_m,
+        arrival_s,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        kind,
+        rotary,
+        table_v,
+        table_w,
+        mass_kg,
+        np.ones(deltas_m.shape[0]),
+    )
+
+
+@njit(cache=True)
+def path_field_energy_j(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    deltas_m: np.ndarray,
+    arrival_s: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    kind: int,
+    rotary: np.ndarray,
+    table_v: np.ndarray,
+    table_w: np.ndarray,
+    mass_kg: float,
+    step_scale: np.ndarray,
+) -> np.ndarray:
+    """:func:`path_energy_j` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
+    profile's scale at the voxel it leaves, model.md "Wind")."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     out = np.zeros(n)
@@ -329,6 +368,7 @@ def path_energy_j(
             segment,
             speeds,
             powers,
+            step_scale[step],
         )
         out[step] = step_energy_j(seg_start_s, speeds, powers, segment, t0, length, dz, mass_kg)
     return out

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 
 from core.errors import InvalidWind
+from core.windfield import NO_PROFILE, HeightProfile
 
 Interpolation = Literal["step", "linear"]
 LINEAR_SUBSTEP_S = 0.5
@@ -47,12 +48,25 @@ class WindSeries:
     """Wind samples ``vectors_mps[n] = [wx, wy, wz]`` (east, north, up; m/s)
     from ``times_s[n]`` (seconds since departure) on.
 
-    Before the first sample the first value holds, after the last the last.
+    Before the first sample the first value holds, after the last the last.  With a ``profile``
+    the samples are the wind at its reference height above the ground, and a voxel feels them
+    times the profile's scale at its own height (model.md "Wind"); without one, at every height.
     """
 
     times_s: np.ndarray
     vectors_mps: np.ndarray
     interpolation: Interpolation = "step"
+    profile: HeightProfile | None = None
+
+    @property
+    def profile_code(self) -> tuple[int, float, float]:
+        """``(law code, parameter, reference height m)`` of the profile for the compiled code
+        (:func:`core.windfield.profile_scale`); ``LAW_NONE`` without one."""
+        return NO_PROFILE if self.profile is None else self.profile.code
+
+    def with_profile(self, profile: HeightProfile | None) -> WindSeries:
+        """The same samples with ``profile``."""
+        return WindSeries(self.times_s, self.vectors_mps, self.interpolation, profile)
 
     @classmethod
     def constant(cls, vector_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> WindSeries:
