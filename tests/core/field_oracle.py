@@ -1,0 +1,71 @@
+"""An independent reference for winds that vary with height: plain Dijkstra over dicts, the wind of a
+step the time series' wind at the voxel it leaves times the height profile's scale there, written from
+model.md "Wind" with no code from ``core`` (the flight physics are oracle.py's)."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+from tests.core import oracle
+
+
+def profile_factor(law, parameter, ref_m, height_m):
+    """model.md's profile: (h/h_ref)^alpha or ln(h/z0)/ln(h_ref/z0), h held at 1 m or more."""
+    h = max(height_m, 1.0)
+    if law == "power":
+        return (h / ref_m) ** parameter
+    return math.log(h / parameter) / math.log(ref_m / parameter)
+
+
+def voxel_factor(heights, dz, law, parameter, ref_m, node):
+    """The scale of a voxel: its centre's altitude k*dz minus the ground of its column."""
+    i, j, k = node
+    return profile_factor(law, parameter, ref_m, k * dz - float(heights[j][i]))
+
+
+def scaled(samples, factor):
+    """The wind series times a factor."""
+    return [(t, tuple(factor * c for c in w)) for t, w in samples]
+
+
+def dijkstra_time(free, heights, start, goal, samples, profile, *, dz=10.0, cell=10.0, airspeed=6.0, moves):
+    """The least flight time from start to goal (time-dependent Dijkstra, FIFO), or None."""
+    law, parameter, ref_m = profile
+    nx, ny, nz = free.shape
+    best = {start: 0.0}
+    heap = [(0.0, start)]
+    done = set()
+    while heap:
+        t0, node = heapq.heappop(heap)
+        if node in done:
+            continue
+        done.add(node)
+        if node == goal:
+            return t0
+        wind = scaled(samples, voxel_factor(heights, dz, law, parameter, ref_m, node))
+        for d in moves:
+            nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
+            if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
+                continue
+            dt = oracle.step_time(wind, t0, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, "wind_triangle")
+            if math.isinf(dt):
+                continue
+            if nb not in best or t0 + dt < best[nb]:
+                best[nb] = t0 + dt
+                heapq.heappush(heap, (t0 + dt, nb))
+    return None
+
+
+def path_time(voxels, heights, samples, profile, *, dz=10.0, cell=10.0, airspeed=6.0):
+    """The flight time of a voxel path under the same rule."""
+    law, parameter, ref_m = profile
+    t = 0.0
+    for a, b in zip(voxels[:-1], voxels[1:], strict=True):
+        a = tuple(int(v) for v in a)
+        d = np.subtract(b, a)
+        wind = scaled(samples, voxel_factor(heights, dz, law, parameter, ref_m, a))
+        t += oracle.step_time(wind, t, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, "wind_triangle")
+    return t

@@ -1,0 +1,249 @@
+"""Wind that varies with height (model.md "Wind"): the profile's scale, the time-optimal search and
+its heuristic against an independent Dijkstra (field_oracle.py), the straight legs' rule, and what a
+sheared wind does to the altitude of the time-optimal plan."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from core import (
+    HeightProfile,
+    InvalidWind,
+    NoPath,
+    PlanOptions,
+    VoxelParams,
+    WindSeries,
+    kernel,
+    plan,
+    voxelise,
+)
+from core.planner import legs_objective, measure_legs, path_metrics, prepare_search
+from tests.core import field_oracle, oracle
+from tests.core.test_optimality import terrains
+
+CELL, DZ = 10.0, 10.0
+AIRSPEED = 6.0
+RTOL = 1e-9
+
+#: Components within 2 m/s: |W| <= 3.5 m/s, at most 1.7 times that at any height drawn here, so
+#: every step stays feasible at every time (FIFO, model.md "When it is exact").
+gentle = st.tuples(*[st.floats(-2.0, 2.0, allow_nan=False).map(lambda v: round(v, 3))] * 3)
+
+
+@st.composite
+def gentle_winds(draw):
+    times = sorted(set(draw(st.lists(st.floats(0.5, 40.0).map(lambda v: round(v, 2)), max_size=2))))
+    return [(0.0, draw(gentle))] + [(t, draw(gentle)) for t in times]
+
+
+profiles = st.one_of(
+    st.builds(
+        lambda a, r: ("power", a, r),
+        st.floats(0.0, 0.3).map(lambda v: round(v, 3)),
+        st.sampled_from([5.0, 10.0, 20.0]),
+    ),
+    st.builds(
+        lambda z, r: ("log", z, r),
+        st.sampled_from([0.01, 0.03, 0.1, 0.3]),
+        st.sampled_from([5.0, 10.0, 20.0]),
+    ),
+)
+
+
+def _profile(law, parameter, ref):
+    if law == "power":
+        return HeightProfile("power", alpha=parameter, ref_height_m=ref)
+    return HeightProfile("log", z0_m=parameter, ref_height_m=ref)
+
+
+def test_profile_scale_is_the_law_held_at_one_metre():
+    power = HeightProfile("power", alpha=0.2, ref_height_m=10.0)
+    assert power.scale(10.0) == 1.0
+    assert power.scale(40.0) == pytest.approx(4.0**0.2, rel=1e-15)
+    assert power.scale(0.2) == power.scale(1.0) == pytest.approx(0.1**0.2, rel=1e-15)
+    log = HeightProfile("log", z0_m=0.03, ref_height_m=10.0)
+    assert log.scale(50.0) == pytest.approx(math.log(50.0 / 0.03) / math.log(10.0 / 0.03), rel=1e-15)
+    assert log.scale(-5.0) == log.scale(1.0) > 0.0
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"law": "cubic"},
+        {"alpha": -0.1},
+        {"alpha": 1.5},
+        {"law": "log", "z0_m": 0.0},
+        {"law": "log", "z0_m": 2.0},
+    ],
+)
+def test_profile_out_of_range_is_refused(kwargs):
+    with pytest.raises(InvalidWind):
+        HeightProfile(**kwargs)
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), samples=gentle_winds(), profile=profiles, full=st.booleans())
+def test_time_objective_equals_the_field_oracle(case, samples, profile, full):
+    terrain, start, goal = case
+    neighborhood = "full26" if full else "forward17"
+    wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+    options = PlanOptions(objective="time", neighborhood=neighborhood)
+    expected = field_oracle.dijkstra_time(
+        terrain.free.astype(bool),
+        terrain.heights_m,
+        start,
+        goal,
+        samples,
+        profile,
+        moves=oracle.moves(neighborhood, start, goal),
+    )
+    try:
+        result = plan(terrain, start, goal, wind, options)
+    except NoPath:
+        assert expected is None
+        return
+    assert expected is not None
+    assert result.metrics.flight_time_s == pytest.approx(expected, rel=RTOL, abs=1e-9)
+    # The metrics fly the returned path by the same rule as the oracle.
+    own = field_oracle.path_time(result.voxels, terrain.heights_m, samples, profile)
+    assert result.metrics.flight_time_s == pytest.approx(own, rel=RTOL, abs=1e-9)
+    # The straight legs: never worse than the lattice, and measured as they were chosen.
+    legs = result.legs
+    assert legs.metrics.flight_time_s <= result.metrics.flight_time_s * (1 + 1e-12) + 1e-12
+    chosen = legs_objective(terrain.params, legs.points, wind, options, terrain.heights_m)
+    assert legs.metrics.flight_time_s == pytest.approx(chosen, rel=1e-12)
+
+
+def _bound(terrain, start, goal, wind, options):
+    prep = prepare_search(terrain, start, goal, wind, options)
+    cost, tables = prep.cost, prep.wind_tables
+
+    def h(node, t):
+        e = np.subtract(goal, node)
+        return kernel._heuristic(
+            cost.heuristic,
+            int(e[0]),
+            int(e[1]),
+            int(e[2]),
+            float(t),
+            cost.params,
+            tables.seg_start_s,
+            tables.heuristic_wind,
+            cost.strong_wind,
+            cost.free_kind,
+            cost.lattice,
+        )
+
+    return h, prep
+
+
+def _violations(terrain, start, goal, samples, profile, factor=1.0):
+    """Steps between free voxels where ``factor*h(n, t) > step time + factor*h(n', t')``, and
+    voxels where ``factor*h`` at t = 0 exceeds the oracle's least time to the goal."""
+    wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+    options = PlanOptions(objective="time", neighborhood="full26")
+    h, prep = _bound(terrain, start, goal, wind, options)
+    free = terrain.free.astype(bool)
+    nx, ny, nz = free.shape
+    law, parameter, ref = profile
+    inconsistent = inadmissible = 0
+    for node in map(tuple, np.argwhere(free)):
+        step_wind = field_oracle.scaled(
+            samples, field_oracle.voxel_factor(terrain.heights_m, DZ, law, parameter, ref, node)
+        )
+        for t in (0.0, 5.0, 19.0):
+            here = factor * h(node, t)
+            for d in map(tuple, prep.moves.delta):
+                nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
+                if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
+                    continue
+                dt = oracle.step_time(
+                    step_wind, t, (d[0] * CELL, d[1] * CELL, d[2] * DZ), AIRSPEED, "wind_triangle"
+                )
+                if math.isinf(dt):
+                    continue
+                if here > dt + factor * h(nb, t + dt) + RTOL * max(1.0, here):
+                    inconsistent += 1
+        best = field_oracle.dijkstra_time(
+            free, terrain.heights_m, node, goal, samples, profile, moves=oracle.moves("full26", node, goal)
+        )
+        if best is not None and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-12:
+            inadmissible += 1
+    return inconsistent, inadmissible
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), samples=gentle_winds(), profile=profiles)
+def test_heuristic_is_admissible_and_consistent_in_a_profile(case, samples, profile):
+    terrain, start, goal = case
+    assume(terrain.free.sum() <= 120)
+    assert _violations(terrain, start, goal, samples, profile) == (0, 0)
+
+
+def _open_terrain():
+    heights = np.zeros((3, 12))
+    heights[:, 6:] = 20.0  # a step in the ground: the same altitude is lower above the ridge
+    return voxelise(heights, VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=60.0, clearance_m=0.0))
+
+
+def test_heuristic_checks_catch_a_bound_five_per_cent_too_high():
+    terrain = _open_terrain()
+    samples = [(0.0, (0.3, 0.0, 0.0)), (10.0, (0.2, 0.1, 0.0))]
+    profile = ("power", 0.1, 10.0)
+    assert _violations(terrain, (0, 1, 3), (11, 1, 4), samples, profile) == (0, 0)
+    inconsistent, inadmissible = _violations(terrain, (0, 1, 3), (11, 1, 4), samples, profile, factor=1.05)
+    assert inconsistent > 0 and inadmissible > 0
+
+
+def _mean_level(wind, level):
+    """The mean level of the time-optimal lattice path across a flat 60-cell field at ``level``."""
+    terrain = voxelise(np.zeros((3, 60)), VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=100.0, clearance_m=10.0))
+    result = plan(terrain, (0, 1, level), (59, 1, level), wind, PlanOptions(objective="time"))
+    expected = field_oracle.path_time(
+        result.voxels,
+        terrain.heights_m,
+        [(0.0, tuple(wind.vectors_mps[0]))],
+        (("power", wind.profile.alpha, wind.profile.ref_height_m) if wind.profile else ("power", 0.0, 10.0)),
+    )
+    assert result.metrics.flight_time_s == pytest.approx(expected, rel=RTOL)
+    return float(result.voxels[:, 2].mean()), result
+
+
+@pytest.mark.parametrize("toward", [-1.0, 1.0], ids=["headwind", "tailwind"])
+def test_a_sheared_wind_moves_the_time_optimal_plan_down_or_up(toward):
+    uniform = WindSeries.constant((toward * 3.0, 0.0, 0.0))
+    sheared = uniform.with_profile(HeightProfile("power", alpha=0.3))
+    level = 5 if toward < 0 else 2  # room to go down, or up
+    level_uniform, flat = _mean_level(uniform, level)
+    level_sheared, _ = _mean_level(sheared, level)
+    assert level_uniform == level  # a uniform wind: the straight line is quickest
+    if toward < 0:
+        assert level_sheared < level_uniform  # less headwind near the ground
+    else:
+        assert level_sheared > level_uniform  # more tailwind aloft
+    assert flat.search.expanded > 0
+
+
+def test_measured_legs_equal_the_lattice_run_they_stand_for():
+    terrain = _open_terrain()
+    wind = WindSeries.from_samples([(0.0, (2.0, 1.0, 0.0)), (7.0, (-1.0, 2.0, 0.0))]).with_profile(
+        HeightProfile("log", z0_m=0.1)
+    )
+    voxels = np.array([[0, 1, 2], [1, 1, 3], [2, 1, 4], [3, 1, 5], [4, 1, 5], [5, 1, 5]])
+    lattice, _ = path_metrics(terrain, voxels, wind, PlanOptions().aircraft, "wind_triangle")
+    legs, arrival, _ = measure_legs(
+        terrain.params, voxels[[0, 3, 5]], wind, PlanOptions().aircraft, "wind_triangle", terrain.heights_m
+    )
+    assert legs.flight_time_s == pytest.approx(lattice.flight_time_s, rel=1e-12)
+    assert legs.wind_cost == pytest.approx(lattice.wind_cost, rel=1e-12)
+    assert legs.length_m == pytest.approx(lattice.length_m, rel=1e-12)
+    assert arrival[-1] == legs.flight_time_s
