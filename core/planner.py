@@ -1251,8 +1251,8 @@ def straight_legs(
     )
     points = points + np.asarray(origin, dtype=np.int64)
     waypoints = [
-        replace(w, index=tuple(int(v) for v in pt), position_m=voxel_centre_m(p, tuple(int(v) for v in pt)))
-        for w, pt in zip(waypoints, points, strict=True)
+        replace(w, index=voxel, position_m=voxel_centre_m(p, voxel))
+        for w, voxel in zip(waypoints, ((int(i), int(j), int(k)) for i, j, k in points), strict=True)
     ]
     return Legs(
         points=points,

@@ -23,6 +23,14 @@ from core.planner import (
     MAX_VERTICAL_MPS,
 )
 from core.wind import wind_vector_from
+from core.windfield import (
+    ALPHA_RANGE,
+    DEFAULT_ALPHA,
+    DEFAULT_REF_HEIGHT_M,
+    DEFAULT_Z0_M,
+    MAX_Z0_M,
+    REF_HEIGHT_RANGE_M,
+)
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
@@ -340,6 +348,54 @@ class WindSample(_Model):
         return self
 
 
+class WindShearIn(_Model):
+    """How the wind grows with height above the ground (model.md "Wind"): the samples are the wind at
+    ``reference_height_m`` above the ground, and a voxel ``h`` metres above the ground of its column feels
+    them times ``(h / reference_height_m) ** alpha`` (``power``) or ``ln(h / z0_m) / ln(reference_height_m /
+    z0_m)`` (``log``), ``h`` held at 1 m or more."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        strict=True,
+        json_schema_extra={
+            "examples": [
+                {"law": "power", "alpha": 0.14},
+                {"law": "log", "z0_m": 0.03, "reference_height_m": 10},
+            ]
+        },
+    )
+
+    law: Literal["power", "log"] = Field(
+        description="`power` (exponent `alpha`) or `log` (roughness length `z0_m`)."
+    )
+    alpha: Finite = Field(
+        DEFAULT_ALPHA,
+        ge=ALPHA_RANGE[0],
+        le=ALPHA_RANGE[1],
+        description="The power law's exponent (default 1/7, open farmland); `power` only.",
+    )
+    z0_m: Finite = Field(
+        DEFAULT_Z0_M,
+        gt=0,
+        le=MAX_Z0_M,
+        description="The roughness length, m (default 0.03, open farmland); `log` only.",
+    )
+    reference_height_m: Finite = Field(
+        DEFAULT_REF_HEIGHT_M,
+        ge=REF_HEIGHT_RANGE_M[0],
+        le=REF_HEIGHT_RANGE_M[1],
+        description="Height above the ground the samples hold at, m (default 10, the WMO's).",
+    )
+
+    @model_validator(mode="after")
+    def _one_law(self) -> WindShearIn:
+        other = "z0_m" if self.law == "power" else "alpha"
+        if other in self.model_fields_set:
+            raise ValueError(f"{other} does not apply to the {self.law} law")
+        return self
+
+
 class WindIn(_Model):
     """A wind time series, ground frame.  Before the first sample the first holds, after the last the last."""
 
@@ -347,6 +403,10 @@ class WindIn(_Model):
         "step", description="`step` holds each sample until the next (the paper); `linear` interpolates."
     )
     samples: list[WindSample] = Field(min_length=1, description="Samples in strictly increasing time.")
+    shear: WindShearIn | None = Field(
+        None,
+        description="How the wind grows with height above the ground; none: the samples hold at all heights.",
+    )
 
 
 # ------------------------------------------------------------------------------------------------ plans

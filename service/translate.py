@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from core import Aircraft, PlanOptions, WindSeries
+from core import Aircraft, HeightProfile, PlanOptions, WindSeries
 from core.geo import Georeference, NotGeoreferenced, crs_point_to_index, resolve_lonlat_point
 from core.power import PROFILES, PowerCurve, RotaryWing
 from core.terrain import Terrain
@@ -109,4 +109,8 @@ def wind_of(wind: WindIn | None) -> WindSeries | None:
     for s in wind.samples:
         east, north, up = s.vector_mps or (0.0, 0.0, 0.0)  # the schema has set it from any other form
         samples.append((s.t_s, (east, north, up)))
-    return WindSeries.from_samples(samples, wind.interpolation)
+    series = WindSeries.from_samples(samples, wind.interpolation)
+    if wind.shear is None:
+        return series
+    shear = wind.shear
+    return series.with_profile(HeightProfile(shear.law, shear.alpha, shear.z0_m, shear.reference_height_m))
