@@ -33,13 +33,17 @@ from core.wind import (
     mean_wind_series,
     ned_to_planning,
 )
-from core.windfield import HeightProfile
+from core.windfield import HeightProfile, PlacedField, WindGrid, place_on_columns, place_on_terrain_frame
 
 __all__ = [
     "Aircraft",
     "ClassicComparison",
     "GoalBlocked",
     "HeightProfile",
+    "PlacedField",
+    "WindGrid",
+    "place_on_columns",
+    "place_on_terrain_frame",
     "InvalidRequest",
     "InvalidTerrain",
     "InvalidWind",

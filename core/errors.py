@@ -45,6 +45,12 @@ class InvalidWind(PlanningError):
     code = "invalid_wind"
 
 
+class InvalidWindField(InvalidWind):
+    """A gridded wind field that does not read, or whose arrays do not fit its axes."""
+
+    code = "invalid_wind_field"
+
+
 class InvalidRequest(PlanningError):
     """Options that contradict each other or are out of their range."""
 

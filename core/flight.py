@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from core.windfield import field_wind
+
 WIND_TRIANGLE = 0
 PAPER = 1
 FLIGHT_MODELS = {"wind_triangle": WIND_TRIANGLE, "paper": PAPER}
@@ -255,11 +257,17 @@ def leg_time(
     max_climb_mps: float,
     max_descent_mps: float,
     scale: float = 1.0,
+    field=None,
+    vi: int = 0,
+    vj: int = 0,
+    vk: int = 0,
 ) -> float:
     """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
     along it integrated across wind changes (:func:`travel_time`, the arithmetic of
     :func:`fly_path`); ``inf`` where it is infeasible.  The leg feels every segment's wind times
-    ``scale`` (a height profile's, model.md "Wind"; 1 for none).  ``speeds`` is scratch space of
+    ``scale`` (a height profile's, model.md "Wind"; 1 for none), or, given a gridded ``field``
+    (:class:`core.windfield.FieldArrays`), the field's wind at the centre of voxel ``(vi, vj,
+    vk)``, the voxel it leaves.  ``speeds`` is scratch space of
     one float per wind segment; it is left holding the leg's ground speed in every segment it
     flies through (the only ones :func:`travel_time` reads)."""
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -271,10 +279,14 @@ def leg_time(
     t = t0_s
     remaining = length
     for s in range(segment, n):
+        if field is not None:
+            wx, wy, wz = field_wind(field, vi, vj, vk, s)
+        else:
+            wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
         v = limited_speed(
-            scale * seg_wind[s, 0],
-            scale * seg_wind[s, 1],
-            scale * seg_wind[s, 2],
+            wx,
+            wy,
+            wz,
             ux,
             uy,
             uz,
@@ -317,6 +329,8 @@ def fly_path(
         model,
         max_climb_mps,
         max_descent_mps,
+        None,
+        None,
     )
 
 
@@ -330,10 +344,14 @@ def fly_field_path(
     model: int,
     max_climb_mps: float,
     max_descent_mps: float,
+    field,
+    step_voxels,
 ) -> tuple[np.ndarray, float]:
     """:func:`fly_path` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
     profile's scale at the voxel it leaves, model.md "Wind").  Eq. 8's wind cost depends on the
-    wind's direction only, which a scale keeps, so it reads the unscaled wind."""
+    wind's direction only, which a scale keeps, so it reads the unscaled wind.  Given a gridded
+    ``field`` (:class:`core.windfield.FieldArrays`, else None), step ``n`` feels the field's wind
+    at the centre of voxel ``step_voxels[n]`` instead, in its time and its cost."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     arrival = np.zeros(n + 1)
@@ -342,26 +360,49 @@ def fly_field_path(
     for step in range(n):
         dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
         t0 = arrival[step]
-        arrival[step + 1] = t0 + leg_time(
-            seg_start_s,
-            seg_wind,
-            speeds,
-            dx,
-            dy,
-            dz,
-            t0,
-            airspeed,
-            model,
-            max_climb_mps,
-            max_descent_mps,
-            step_scale[step],
-        )
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         segment = segment_at(seg_start_s, t0)
+        if field is not None:
+            vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
+            arrival[step + 1] = t0 + leg_time(
+                seg_start_s,
+                seg_wind,
+                speeds,
+                dx,
+                dy,
+                dz,
+                t0,
+                airspeed,
+                model,
+                max_climb_mps,
+                max_descent_mps,
+                1.0,
+                field,
+                vi,
+                vj,
+                vk,
+            )
+            wx, wy, wz = field_wind(field, vi, vj, vk, segment)
+        else:
+            arrival[step + 1] = t0 + leg_time(
+                seg_start_s,
+                seg_wind,
+                speeds,
+                dx,
+                dy,
+                dz,
+                t0,
+                airspeed,
+                model,
+                max_climb_mps,
+                max_descent_mps,
+                step_scale[step],
+            )
+            wx, wy, wz = seg_wind[segment, 0], seg_wind[segment, 1], seg_wind[segment, 2]
         wind_cost += wind_cost_term(
-            seg_wind[segment, 0],
-            seg_wind[segment, 1],
-            seg_wind[segment, 2],
+            wx,
+            wy,
+            wz,
             dx / length,
             dy / length,
             dz / length,

@@ -27,6 +27,7 @@ import numpy as np
 
 from core.errors import InvalidRequest, OutOfBounds, PlanningError
 from core.terrain import Terrain
+from core.windfield import PlacedField, WindGrid, place_on_columns, place_on_terrain_frame
 
 __all__ = [
     "BelowGround",
@@ -989,3 +990,28 @@ def waypoint_geo(terrain: Terrain, georef: Georeference, index: tuple[int, int, 
         "alt_amsl_m": float(z),
         "alt_agl_m": None if math.isnan(ground) else float(z - ground),
     }
+
+
+def place_wind_grid(
+    grid: WindGrid, shape: tuple[int, int], cell_m: float, georef: Georeference | None
+) -> PlacedField:
+    """Place a gridded wind field on a terrain of ``shape = (nx, ny)`` columns of ``cell_m`` metres
+    (model.md "Wind"): each column centre's position in the field's grid, once per terrain and
+    field.  A field in the ``terrain`` frame fits any terrain; one in a CRS needs a georeferenced
+    terrain (:class:`NotGeoreferenced` otherwise), whose column centres are transformed to it."""
+    if grid.crs == "terrain":
+        return place_on_terrain_frame(grid, shape, cell_m)
+    if georef is None or georef.crs is None:
+        raise NotGeoreferenced(
+            f"a wind field in {grid.crs[:40]!r} needs a georeferenced terrain; give the field in the "
+            "terrain's own frame (crs 'terrain') instead"
+        )
+    nx, ny = shape
+    x_m = np.repeat(np.arange(nx, dtype=np.float64)[:, None] * cell_m, ny, axis=1)
+    y_m = np.repeat(np.arange(ny, dtype=np.float64)[None, :] * cell_m, nx, axis=0)
+    x, y = georef.local_to_crs(x_m, y_m)
+    try:
+        fx, fy = _transformer(georef.crs, grid.crs).transform(x, y)
+    except Exception as exc:  # noqa: BLE001 - pyproj's errors for an unknown CRS vary by version
+        raise InvalidCRS(f"the wind field's CRS does not transform from the terrain's ({exc})") from exc
+    return place_on_columns(grid, np.asarray(fx).reshape(nx, ny), np.asarray(fy).reshape(nx, ny))

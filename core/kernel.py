@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, zermelo_time
+from core.windfield import FieldArrays
 
 OBJ_WEIGHTED = 0
 OBJ_TIME = 1
@@ -102,7 +103,9 @@ class WindTables(NamedTuple):
     :func:`core.flight.leg_time` of the move's ``delta_m`` (m) with the ``flight`` figures
     (airspeed m/s, flight model code, climb and descent limits m/s), the arithmetic the path
     metrics use.  Empty: the same wind everywhere, and the speed table holds.  ``heuristic_wind``
-    is the per-segment wind the time heuristic assumes (the segments' own without a profile)."""
+    is the per-segment wind the time heuristic assumes (the segments' own without a profile).
+    A gridded ``field`` (:class:`core.windfield.FieldArrays`, empty ``uvw`` for none) takes the
+    place of both: a step then feels the field's wind at the centre of the voxel it leaves."""
 
     seg_start_s: np.ndarray
     seg_wind: np.ndarray
@@ -112,6 +115,7 @@ class WindTables(NamedTuple):
     delta_m: np.ndarray
     flight: np.ndarray
     heuristic_wind: np.ndarray
+    field: FieldArrays
 
 
 class Cost(NamedTuple):
@@ -556,8 +560,9 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
-    seg_start, seg_wind, speed_tab, wcost_tab, voxel_scale, delta_m, flight, h_wind = wind
+    seg_start, seg_wind, speed_tab, wcost_tab, voxel_scale, delta_m, flight, h_wind, field = wind
     scaled = voxel_scale.shape[0] != 0
+    fielded = field.uvw.shape[0] != 0
     airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
     objective, kind, strong_wind, params, free_kind, lattice = cost
     label, columns, meta, generation = labels
@@ -705,7 +710,26 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
-            if scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
+            if fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    1.0,
+                    field,
+                    i,
+                    j,
+                    k,
+                )
+            elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
                 dt = leg_time(
                     seg_start,
                     seg_wind,

@@ -30,7 +30,7 @@ from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import grown
-from core.windfield import LAW_NONE, voxel_scale
+from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search"; ``energy`` awaits the kernel's).
 LEG_WEIGHTED = 0
@@ -225,7 +225,8 @@ class LegModel(NamedTuple):
     flight model's code, the climb and descent limits (m/s, ``inf`` for none), the objective's
     code and its weights (Eq. 6's λ1, λ2; Eq. 7's r1, r2 in J/m; the wind cost's J per metre for
     ``energy_scaled``, else 0), and the wind's height profile (:attr:`core.wind.WindSeries.profile_code`,
-    ``LAW_NONE`` for none) with the terrain's ``(ny, nx)`` ground heights (m).  Built by
+    ``LAW_NONE`` for none) with the terrain's ``(ny, nx)`` ground heights (m), and a gridded
+    ``field`` (:class:`core.windfield.FieldArrays`, empty for none).  Built by
     :func:`core.planner.leg_model`."""
 
     cell_m: float
@@ -246,6 +247,7 @@ class LegModel(NamedTuple):
     profile_parameter: float
     profile_ref_m: float
     heights_m: np.ndarray
+    field: FieldArrays
 
 
 @njit(cache=True)
@@ -302,36 +304,57 @@ def _field_leg(
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     t = t0_s
     wind = 0.0
+    fielded = m.field.uvw.shape[0] != 0
     for q in range(steps):
-        scale = voxel_scale(
-            m.profile_law,
-            m.profile_parameter,
-            m.profile_ref_m,
-            m.heights_m,
-            m.dz_m,
-            substep_voxel(ai, di, q, steps),
-            substep_voxel(aj, dj, q, steps),
-            substep_voxel(ak, dk, q, steps),
-        )
+        vi = substep_voxel(ai, di, q, steps)
+        vj = substep_voxel(aj, dj, q, steps)
+        vk = substep_voxel(ak, dk, q, steps)
         s = segment_at(m.seg_start_s, t)
-        w = wind_cost_term(
-            m.seg_wind[s, 0], m.seg_wind[s, 1], m.seg_wind[s, 2], dx / length, dy / length, dz / length
-        )
-        wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
-        t = t + leg_time(
-            m.seg_start_s,
-            m.seg_wind,
-            speeds,
-            dx,
-            dy,
-            dz,
-            t,
-            m.airspeed,
-            m.model,
-            m.max_climb_mps,
-            m.max_descent_mps,
-            scale,
-        )
+        if fielded:
+            wx, wy, wz = field_wind(m.field, vi, vj, vk, s)
+            w = wind_cost_term(wx, wy, wz, dx / length, dy / length, dz / length)
+            wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
+            dt = leg_time(
+                m.seg_start_s,
+                m.seg_wind,
+                speeds,
+                dx,
+                dy,
+                dz,
+                t,
+                m.airspeed,
+                m.model,
+                m.max_climb_mps,
+                m.max_descent_mps,
+                1.0,
+                m.field,
+                vi,
+                vj,
+                vk,
+            )
+        else:
+            scale = voxel_scale(
+                m.profile_law, m.profile_parameter, m.profile_ref_m, m.heights_m, m.dz_m, vi, vj, vk
+            )
+            w = wind_cost_term(
+                m.seg_wind[s, 0], m.seg_wind[s, 1], m.seg_wind[s, 2], dx / length, dy / length, dz / length
+            )
+            wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
+            dt = leg_time(
+                m.seg_start_s,
+                m.seg_wind,
+                speeds,
+                dx,
+                dy,
+                dz,
+                t,
+                m.airspeed,
+                m.model,
+                m.max_climb_mps,
+                m.max_descent_mps,
+                scale,
+            )
+        t = t + dt
         if t == np.inf:
             return np.inf, np.inf
     return t, wind
@@ -343,7 +366,7 @@ def _leg_cost(
 ) -> tuple[float, float]:
     """``(arrival s, cost)`` of the leg of ``(di, dj, dk)`` voxels from voxel ``a`` leaving at
     ``t0_s`` under the objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible."""
-    if m.profile_law != LAW_NONE:
+    if m.profile_law != LAW_NONE or m.field.uvw.shape[0] != 0:
         t1, wind = _field_leg(m, speeds, a[0], a[1], a[2], di, dj, dk, t0_s)
         if t1 == np.inf:
             return np.inf, np.inf
@@ -373,6 +396,7 @@ def _leg_cost(
         _parameter,
         _ref,
         _heights,
+        _field,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     dt = leg_time(

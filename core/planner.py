@@ -38,7 +38,15 @@ from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import BatteryCheck, PowerCurve, battery_check, path_field_energy_j
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
-from core.windfield import LAW_NONE, path_scales, stored_scales
+from core.windfield import (
+    LAW_NONE,
+    FieldArrays,
+    field_bounds,
+    field_wind,
+    free_voxels,
+    path_scales,
+    stored_scales,
+)
 
 Objective = Literal["weighted", "time", "distance"]
 OBJECTIVES = ("weighted", "time", "distance")
@@ -371,14 +379,27 @@ def measure_path(
         wind,
         aircraft,
         flight_model,
+        _placed(p, wind, heights_m),
+        np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3)[:-1]),
     )
 
 
+def _placed(params: VoxelParams, wind: WindSeries, heights_m: np.ndarray | None) -> FieldArrays | None:
+    """The wind's gridded field for the compiled code (none without one)."""
+    return None if wind.field is None else wind.field_arrays(heights_m, params.dz_m)
+
+
 def _measure_steps(
-    deltas_m: np.ndarray, scales: np.ndarray, wind: WindSeries, aircraft: Aircraft, flight_model: str
+    deltas_m: np.ndarray,
+    scales: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    field_arrays: FieldArrays | None = None,
+    step_voxels: np.ndarray | None = None,
 ) -> tuple[PathMetrics, np.ndarray]:
     """:func:`measure_path` of straight steps ``deltas_m`` (``(n, 3)`` m), step ``n`` feeling the
-    wind times ``scales[n]``."""
+    wind times ``scales[n]``, or in a gridded field the field's wind at ``step_voxels[n]``."""
     seg_start, seg_wind = wind.segments()
     arrival, wind_cost = fly_field_path(
         seg_start,
@@ -388,6 +409,8 @@ def _measure_steps(
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
+        field_arrays,
+        step_voxels,
     )
     length = float(np.sqrt((deltas_m**2).sum(axis=1)).sum())
     horizontal = float(np.abs(deltas_m[:, :2]).sum())
@@ -401,7 +424,11 @@ def _measure_steps(
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
         climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
         descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,  # + 0.0: no "-0.0"
-        energy_wh=_energy_wh(step_energies_j(deltas_m, arrival, wind, aircraft, flight_model, scales)),
+        energy_wh=_energy_wh(
+            step_energies_j(
+                deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
+            )
+        ),
     )
     return metrics, arrival
 
@@ -413,13 +440,15 @@ def step_energies_j(
     aircraft: Aircraft,
     flight_model: str,
     scales: np.ndarray | None = None,
+    field_arrays: FieldArrays | None = None,
+    step_voxels: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """Each straight step's energy in J (model.md "Energy and battery"): the power at the airspeed
     flown times the step's time, plus ``m g`` times its climb; none without an energy model.
 
     ``deltas_m`` are the steps (``(n, 3)`` m) and ``arrival_s`` the arrival times at the path's
     points (s), from :func:`measure_path`; ``scales`` the factor each step feels the wind with
-    (:func:`point_scales`; none: 1).
+    (:func:`point_scales`; none: 1), or in a gridded field the voxel each step leaves.
     """
     if aircraft.mass_kg is None or aircraft.power is None:
         return None
@@ -439,6 +468,8 @@ def step_energies_j(
         table_w,
         aircraft.mass_kg,
         np.ones(len(deltas_m)) if scales is None else np.ascontiguousarray(scales, dtype=np.float64),
+        field_arrays,
+        step_voxels,
     )
 
 
@@ -474,11 +505,17 @@ def _waypoints(
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
     scales = point_scales(params, voxels, wind, heights_m)
+    field_arrays = _placed(params, wind, heights_m)
     out = []
     for n in keep:
         i, j, k = (int(v) for v in voxels[n])
         index = (i, j, k)
-        w = scales[n] * seg_wind[segment_at(seg_start, arrival[n])]
+        segment = segment_at(seg_start, arrival[n])
+        w = (
+            scales[n] * seg_wind[segment]
+            if field_arrays is None
+            else np.array(field_wind(field_arrays, i, j, k, segment))
+        )
         speed = None
         if n + 1 < len(voxels):
             d = (voxels[n + 1] - voxels[n]) * np.array([p.cell_m, p.cell_m, p.dz_m])
@@ -502,7 +539,11 @@ def _waypoints(
 
 
 def _heuristic_setup(
-    options: PlanOptions, seg_wind: np.ndarray, bound: Bound, scale_range: tuple[float, float] = (1.0, 1.0)
+    options: PlanOptions,
+    seg_wind: np.ndarray,
+    bound: Bound,
+    scale_range: tuple[float, float] = (1.0, 1.0),
+    bounds: tuple[np.ndarray, float, float] | None = None,
 ) -> tuple[int, int, float, float, float, bool]:
     """(kind, free-space floor, weighted scale, straight-line speed, Zermelo airspeed, strong wind)
     for the kernel; a lattice time bound still needs its tables (:func:`lattice_time_tables`).
@@ -510,12 +551,16 @@ def _heuristic_setup(
     ``scale_range`` is the least and the largest factor any free voxel feels the wind with (a
     height profile's, model.md "The time heuristic in a wind that varies with height"); the
     Zermelo bound is then that of the wind times the range's middle, flown at the airspeed plus
-    the most the wind can differ from it (the kernel's ``heuristic_wind``).
+    the most the wind can differ from it (the kernel's ``heuristic_wind``).  ``bounds``, for a
+    gridded field, are :func:`core.windfield.field_bounds`: the heuristic's wind per segment, the
+    most any voxel's wind differs from it and the field's largest speed (m/s).
     """
     va = options.aircraft.airspeed_mps
     low, high = scale_range
     sample_max = float(np.max(np.linalg.norm(seg_wind, axis=1)))
     max_wind = sample_max * high
+    if bounds is not None:
+        max_wind = bounds[2]
     straight_speed = va + max_wind  # no step is ever faster (either flight model)
     if options.objective == "weighted":
         scale = 1.0 if options.heuristic == "paper" else options.lambda1
@@ -524,12 +569,15 @@ def _heuristic_setup(
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
     # The move-count LP of the lattice bound assumes one wind for every voxel.
-    lattice = kernel.H_LATTICE_TIME if bound == "lattice" and low == high == 1.0 else None
+    lattice = kernel.H_LATTICE_TIME if bound == "lattice" and low == high == 1.0 and bounds is None else None
     if options.flight_model != "wind_triangle":
         return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
     # A voxel's wind c*W with c in [low, high] is the middle wind plus at most half the range's spread.
     relaxed_va = va + sample_max * (high - low) / 2.0
     middle_wind = sample_max * (low + high) / 2.0
+    if bounds is not None:  # each voxel's wind lies within bounds[1] of the heuristic's wind
+        relaxed_va = va + bounds[1]
+        middle_wind = float(np.max(np.linalg.norm(bounds[0], axis=1)))
     # model.md: where some |W| >= Va the UAV cannot hold station and t + h may
     # fall as t grows; a slightly faster notional aircraft restores consistency.
     strong = middle_wind >= relaxed_va
@@ -737,8 +785,17 @@ def prepare_search(
         scales = stored_scales(terrain, wind.profile_code)
         flown = scales[terrain.stored_free() != 0]
         scale_range = (float(flown.min()), float(flown.max())) if flown.size else (1.0, 1.0)
+    h_wind = np.ascontiguousarray(seg_wind * (scale_range[0] + scale_range[1]) / 2.0)
+    field_arrays = wind.field_arrays(terrain.heights_m, p.dz_m)
+    bounds = None
+    if wind.field is not None:
+        if options.objective == "weighted":
+            # Eq. 8's wind cost is tabulated per move and segment, for one wind everywhere.
+            raise InvalidRequest("the weighted objective needs a wind without a gridded field", field="wind")
+        bounds = field_bounds(field_arrays, free_voxels(terrain))
+        h_wind = bounds[0]
     h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(
-        options, seg_wind, bound, scale_range
+        options, seg_wind, bound, scale_range, bounds
     )
     lattice = kernel.NO_LATTICE
     if h_kind == kernel.H_LATTICE_TIME:
@@ -782,7 +839,8 @@ def prepare_search(
             scales,
             np.ascontiguousarray(moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])),
             np.array([a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps], dtype=np.float64),
-            np.ascontiguousarray(seg_wind * (scale_range[0] + scale_range[1]) / 2.0),
+            h_wind,
+            field_arrays,
         ),
         cost=kernel.Cost(objective, h_kind, strong_wind, params, free_kind, lattice),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
@@ -1070,6 +1128,7 @@ def leg_model(
     if law != LAW_NONE and heights_m is None:
         raise InvalidRequest("a wind with a height profile needs the terrain's heights", field="wind")
     ground = np.zeros((1, 1)) if heights_m is None else np.ascontiguousarray(heights_m, dtype=np.float64)
+    field_arrays = wind.field_arrays(heights_m, params.dz_m)
     return LegModel(
         params.cell_m,
         params.dz_m,
@@ -1088,6 +1147,7 @@ def leg_model(
         parameter,
         ref,
         ground,
+        field_arrays,
     )
 
 
@@ -1126,7 +1186,7 @@ def measure_legs(
     In a wind with a height profile (``heights_m``: the terrain's ground, m) a leg is flown as
     those steps, each in the wind of the voxel nearest its start (:func:`core.legs.leg_substeps`).
     """
-    if wind.profile_code[0] != LAW_NONE:
+    if wind.profile_code[0] != LAW_NONE or wind.field is not None:
         return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
     metrics, arrival = measure_path(params, points, wind, aircraft, flight_model)
     seg_start, seg_wind = wind.segments()
@@ -1167,8 +1227,13 @@ def _measure_field_legs(
     points = np.ascontiguousarray(points, dtype=np.int64)
     sub_deltas, sub_voxels, ends = leg_substeps(points, params.cell_m, params.dz_m)
     scales = point_scales(params, sub_voxels, wind, heights_m)
-    metrics, sub_arrival = _measure_steps(sub_deltas, scales, wind, aircraft, flight_model)
-    sub_j = step_energies_j(sub_deltas, sub_arrival, wind, aircraft, flight_model, scales)
+    field_arrays = _placed(params, wind, heights_m)
+    metrics, sub_arrival = _measure_steps(
+        sub_deltas, scales, wind, aircraft, flight_model, field_arrays, sub_voxels
+    )
+    sub_j = step_energies_j(
+        sub_deltas, sub_arrival, wind, aircraft, flight_model, scales, field_arrays, sub_voxels
+    )
     leg_j = (
         None
         if sub_j is None

@@ -25,6 +25,7 @@ from numba import njit
 
 from core.errors import InvalidRequest
 from core.flight import WIND_TRIANGLE, limited_speed, segment_at
+from core.windfield import field_wind
 
 #: Standard gravity, m/s^2.
 G_MPS2 = 9.80665
@@ -270,12 +271,20 @@ def step_speeds_powers(
     speeds: np.ndarray,
     powers: np.ndarray,
     scale: float = 1.0,
+    field=None,
+    vi: int = 0,
+    vj: int = 0,
+    vk: int = 0,
 ) -> None:
     """Fill ``speeds[s]`` (m/s) and ``powers[s]`` (W) for the wind segments ``s >= first`` of a step
     along ``u``: the limited ground speed and the power at the airspeed flown, in each segment's
-    wind times ``scale`` (a height profile's, model.md "Wind")."""
+    wind times ``scale`` (a height profile's, model.md "Wind"), or given a gridded ``field``
+    (:class:`core.windfield.FieldArrays`) in its wind at the centre of voxel ``(vi, vj, vk)``."""
     for s in range(first, seg_wind.shape[0]):
-        wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
+        if field is not None:
+            wx, wy, wz = field_wind(field, vi, vj, vk, s)
+        else:
+            wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
         v = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
         speeds[s] = v
         powers[s] = (
@@ -320,6 +329,8 @@ def path_energy_j(
         table_w,
         mass_kg,
         np.ones(deltas_m.shape[0]),
+        None,
+        None,
     )
 
 
@@ -339,9 +350,13 @@ def path_field_energy_j(
     table_w: np.ndarray,
     mass_kg: float,
     step_scale: np.ndarray,
+    field,
+    step_voxels,
 ) -> np.ndarray:
     """:func:`path_energy_j` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
-    profile's scale at the voxel it leaves, model.md "Wind")."""
+    profile's scale at the voxel it leaves, model.md "Wind"), or given a gridded ``field``
+    (:class:`core.windfield.FieldArrays`, else None) the field's wind at the centre of voxel
+    ``step_voxels[n]``."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     out = np.zeros(n)
@@ -352,6 +367,9 @@ def path_field_energy_j(
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         t0 = arrival_s[step]
         segment = segment_at(seg_start_s, t0)
+        vi = vj = vk = 0
+        if field is not None:
+            vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
         step_speeds_powers(
             seg_wind,
             dx / length,
@@ -369,6 +387,10 @@ def path_field_energy_j(
             speeds,
             powers,
             step_scale[step],
+            field,
+            vi,
+            vj,
+            vk,
         )
         out[step] = step_energy_j(seg_start_s, speeds, powers, segment, t0, length, dz, mass_kg)
     return out

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from core.errors import InvalidWind
-from core.windfield import NO_PROFILE, HeightProfile
+from core.windfield import NO_PROFILE, FieldArrays, HeightProfile, PlacedField, no_field
 
 Interpolation = Literal["step", "linear"]
 LINEAR_SUBSTEP_S = 0.5
@@ -57,6 +57,7 @@ class WindSeries:
     vectors_mps: np.ndarray
     interpolation: Interpolation = "step"
     profile: HeightProfile | None = None
+    field: PlacedField | None = None
 
     @property
     def profile_code(self) -> tuple[int, float, float]:
@@ -66,7 +67,65 @@ class WindSeries:
 
     def with_profile(self, profile: HeightProfile | None) -> WindSeries:
         """The same samples with ``profile``."""
-        return WindSeries(self.times_s, self.vectors_mps, self.interpolation, profile)
+        return WindSeries(self.times_s, self.vectors_mps, self.interpolation, profile, self.field)
+
+    @classmethod
+    def from_field(cls, field: PlacedField, interpolation: Interpolation = "step") -> WindSeries:
+        """The wind of a gridded field placed on a terrain (model.md "Wind"): a voxel feels the
+        field's wind at its centre; the series' own vectors are the field's mean over its grid
+        points at each of its times."""
+        grid = field.grid
+        means = grid.uvw.reshape(len(grid.times_s), -1, 3).mean(axis=1)
+        series = cls.from_samples(
+            [
+                (float(t), (float(m[0]), float(m[1]), float(m[2])))
+                for t, m in zip(grid.times_s, means, strict=True)
+            ],
+            interpolation,
+        )
+        return WindSeries(series.times_s, series.vectors_mps, interpolation, None, field)
+
+    def field_arrays(self, heights_m: np.ndarray | None, dz_m: float) -> FieldArrays:
+        """The gridded field for the compiled code on a terrain of ground ``heights_m`` (``(ny,
+        nx)`` m, the frame the field was placed in) and layers of ``dz_m`` m; empty without one."""
+        if self.field is None:
+            return no_field()
+        if heights_m is None:
+            raise InvalidWind("a gridded wind field needs the terrain's heights")
+        sample, weight = self.segment_samples()
+        return FieldArrays(
+            np.ascontiguousarray(self.field.grid.uvw, dtype=np.float64),
+            np.ascontiguousarray(self.field.grid.levels_m, dtype=np.float64),
+            self.field.col_x,
+            self.field.col_y,
+            np.ascontiguousarray(heights_m, dtype=np.float64),
+            float(dz_m),
+            sample,
+            weight,
+        )
+
+    def segment_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per segment (:meth:`segments`), the sample ``n`` its wind is taken at and the weight of
+        sample ``n + 1`` (0 for ``step``; for ``linear`` the segment's midpoint, as the segments'
+        own winds are).  The last segment holds the last sample."""
+        start_s, _ = self.segments()
+        times = self.times_s
+        sample = np.zeros(len(start_s), dtype=np.int64)
+        weight = np.zeros(len(start_s))
+        for s in range(len(start_s)):
+            t = float(start_s[s])
+            if self.interpolation == "linear" and s + 1 < len(start_s):
+                t = 0.5 * (t + float(start_s[s + 1]))
+            n = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+            sample[s] = n
+            if (
+                self.interpolation == "linear"
+                and s + 1 < len(start_s)
+                and n + 1 < len(times)
+                and t > times[n]
+            ):
+                weight[s] = (t - times[n]) / (times[n + 1] - times[n])
+        return sample, weight
 
     @classmethod
     def constant(cls, vector_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> WindSeries:
@@ -168,9 +227,11 @@ class WindSeries:
             put(float(times[-1]), vectors[-1])
         start_s = np.array(starts, dtype=np.float64)
         wind_mps = np.array(winds, dtype=np.float64).reshape(-1, 3)
-        # Merge neighbours with the same wind: fewer segments, same physics.
+        # Merge neighbours with the same wind: fewer segments, same physics (not under a
+        # field, whose voxels may differ where its mean does not).
         keep = np.ones(len(start_s), dtype=bool)
-        keep[1:] = np.any(wind_mps[1:] != wind_mps[:-1], axis=1)
+        if self.field is None:
+            keep[1:] = np.any(wind_mps[1:] != wind_mps[:-1], axis=1)
         start_s, wind_mps = np.ascontiguousarray(start_s[keep]), np.ascontiguousarray(wind_mps[keep])
         start_s.flags.writeable = wind_mps.flags.writeable = False
         return start_s, wind_mps

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
 
-from core.errors import InvalidWind
+from core.errors import InvalidWind, InvalidWindField
 
 ProfileLaw = Literal["power", "log"]
 #: Law codes of :func:`profile_scale` (``LAW_NONE``: the wind is the same at every height).
@@ -160,3 +160,275 @@ def path_scales(
     for n in range(voxels.shape[0]):
         out[n] = voxel_scale(law, parameter, ref_m, heights_m, dz_m, voxels[n, 0], voxels[n, 1], voxels[n, 2])
     return out
+
+
+# ------------------------------------------------------------------------------------- gridded fields
+
+
+class FieldArrays(NamedTuple):
+    """A gridded wind field placed on a terrain, for the compiled code (model.md "Wind").
+
+    ``uvw`` ``(nt, nh, gy, gx, 3)`` holds the field's vectors (east, north, up; m/s) at its times,
+    at its heights above the ground ``levels_m`` (``(nh,)``, increasing, m) and at its grid
+    points; ``col_x``, ``col_y`` ``(nx, ny)`` are the fractional grid indices of each terrain
+    column's centre (held inside the grid); ``ground_m`` ``(ny, nx)`` the terrain's ground (m,
+    NaN for nodata) and ``dz_m`` its layer height.  ``seg_sample``, ``seg_weight`` give each wind
+    segment (:meth:`core.wind.WindSeries.segments`) its field time: sample ``n`` and the weight of
+    sample ``n + 1`` (0 for a ``step`` wind).  An empty ``uvw`` (``nt == 0``): no field.
+    """
+
+    uvw: np.ndarray
+    levels_m: np.ndarray
+    col_x: np.ndarray
+    col_y: np.ndarray
+    ground_m: np.ndarray
+    dz_m: float
+    seg_sample: np.ndarray
+    seg_weight: np.ndarray
+
+
+def no_field() -> FieldArrays:
+    """The :class:`FieldArrays` of a wind without a gridded field."""
+    return FieldArrays(
+        np.zeros((0, 1, 1, 1, 3)),
+        np.zeros(1),
+        np.zeros((1, 1)),
+        np.zeros((1, 1)),
+        np.zeros((1, 1)),
+        1.0,
+        np.zeros(1, dtype=np.int64),
+        np.zeros(1),
+    )
+
+
+@njit(cache=True)
+def _bracket(x: float, size: int) -> tuple[int, float]:
+    """``(lower index, weight of the upper)`` of the fractional index ``x`` in ``[0, size - 1]``."""
+    if size == 1:
+        return 0, 0.0
+    lower = min(int(math.floor(x)), size - 2)
+    return lower, x - lower
+
+
+@njit(cache=True)
+def field_wind(field: FieldArrays, i: int, j: int, k: int, segment: int) -> tuple[float, float, float]:
+    """The wind (east, north, up; m/s) at the centre of voxel ``(i, j, k)`` in wind segment
+    ``segment``: trilinear in space over the field's grid (bilinear at the column's fractional
+    grid position, linear in height above the ground ``k*dz_m - ground``, held at the lowest and
+    the highest level beyond them), then linear between the segment's two field times
+    (model.md "Wind")."""
+    ground = field.ground_m[j, i]
+    if ground != ground:  # NaN: a nodata column (all blocked; never flown)
+        ground = 0.0
+    levels = field.levels_m
+    nh = levels.shape[0]
+    h = min(max(k * field.dz_m - ground, levels[0]), levels[nh - 1])
+    lz = 0
+    while lz < nh - 2 and h > levels[lz + 1]:
+        lz += 1
+    fz = 0.0 if nh == 1 else (h - levels[lz]) / (levels[lz + 1] - levels[lz])
+    nt, _, gy, gx, _ = field.uvw.shape
+    lx, fx = _bracket(field.col_x[i, j], gx)
+    ly, fy = _bracket(field.col_y[i, j], gy)
+    n = field.seg_sample[segment]
+    ft = field.seg_weight[segment]
+    out = np.zeros(3)
+    for dt in range(2):
+        wt = ft if dt == 1 else 1.0 - ft
+        if wt == 0.0:
+            continue
+        tn = min(n + dt, nt - 1)
+        for dz in range(2):
+            wz = fz if dz == 1 else 1.0 - fz
+            if wz == 0.0:
+                continue
+            for dy in range(2):
+                wy = fy if dy == 1 else 1.0 - fy
+                if wy == 0.0:
+                    continue
+                for dx in range(2):
+                    wx = fx if dx == 1 else 1.0 - fx
+                    if wx == 0.0:
+                        continue
+                    weight = wt * wz * wy * wx
+                    for c in range(3):
+                        out[c] += weight * field.uvw[tn, lz + dz, ly + dy, lx + dx, c]
+    return out[0], out[1], out[2]
+
+
+@njit(cache=True)
+def field_extremes(field: FieldArrays, free_voxels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per wind segment, over the voxels ``free_voxels`` (``(n, 3)``): the least and the largest
+    component of the field's wind (``(nseg, 3)`` each, m/s) and its largest speed (``(nseg,)``)."""
+    nseg = field.seg_sample.shape[0]
+    low = np.full((nseg, 3), np.inf)
+    high = np.full((nseg, 3), -np.inf)
+    top = np.zeros(nseg)
+    for s in range(nseg):
+        for v in range(free_voxels.shape[0]):
+            w = field_wind(field, free_voxels[v, 0], free_voxels[v, 1], free_voxels[v, 2], s)
+            speed2 = 0.0
+            for c in range(3):
+                low[s, c] = min(low[s, c], w[c])
+                high[s, c] = max(high[s, c], w[c])
+                speed2 += w[c] * w[c]
+            top[s] = max(top[s], math.sqrt(speed2))
+    return low, high, top
+
+
+@dataclass(frozen=True)
+class WindGrid:
+    """A gridded wind field (model.md "Wind"): ``uvw[n, l, y, x] = [u, v, w]`` (east, north, up;
+    m/s) at times ``times_s[n]`` (s since departure, increasing), at heights ``levels_m[l]`` (m
+    above the ground, increasing) and at grid points ``(x_coords[x], y_coords[y])`` (each axis
+    increasing, in the coordinates of ``crs``: ``"terrain"`` for metres from the terrain's first
+    cell centre, else a CRS such as ``EPSG:4326`` for longitude and latitude)."""
+
+    times_s: np.ndarray
+    levels_m: np.ndarray
+    x_coords: np.ndarray
+    y_coords: np.ndarray
+    uvw: np.ndarray
+    crs: str = "terrain"
+    #: Times are POSIX seconds (UTC) rather than seconds since departure: see :meth:`departing`.
+    absolute: bool = False
+
+    def __post_init__(self) -> None:
+        nt, nh, gy, gx = len(self.times_s), len(self.levels_m), len(self.y_coords), len(self.x_coords)
+        if self.uvw.shape != (nt, nh, gy, gx, 3):
+            raise InvalidWindField(
+                f"a wind field's vectors must have the shape (times, levels, y, x, 3) = "
+                f"{(nt, nh, gy, gx, 3)}, got {self.uvw.shape}"
+            )
+        if min(nt, nh, gy, gx) < 1:
+            raise InvalidWindField("a wind field needs at least one time, level and grid point")
+        for name, axis in (
+            ("times_s", self.times_s),
+            ("levels_m", self.levels_m),
+            ("x", self.x_coords),
+            ("y", self.y_coords),
+        ):
+            if not np.isfinite(axis).all() or np.any(np.diff(axis) <= 0):
+                raise InvalidWindField(f"a wind field's {name} must be finite and strictly increasing")
+        if not np.isfinite(self.uvw).all():
+            raise InvalidWindField("a wind field's vectors must be finite numbers")
+        if self.times_s[0] < 0 and not self.absolute:
+            raise InvalidWindField("a wind field's times are seconds since departure and cannot be negative")
+        if self.levels_m[0] < 0:
+            raise InvalidWindField(
+                "a wind field's levels are heights above the ground and cannot be negative"
+            )
+
+    def departing(self, depart_s: float | None, interpolation: str = "step") -> WindGrid:
+        """The field in seconds since a departure at ``depart_s`` (POSIX seconds, UTC) for a field
+        with absolute times: from the sample in effect at departure on (``linear``: the field
+        interpolated to the departure), earlier ones dropped.  A field in seconds since departure
+        is returned as it is; with absolute times it needs ``depart_s``."""
+        if not self.absolute:
+            return self
+        if depart_s is None or not math.isfinite(depart_s):
+            raise InvalidWindField(
+                "a wind field with absolute times needs the plan's departure time (depart_at)"
+            )
+        rel = self.times_s - float(depart_s)
+        first = max(int(np.searchsorted(rel, 0.0, side="right")) - 1, 0)
+        times, uvw = rel[first:].copy(), self.uvw[first:].copy()
+        if times[0] < 0.0:
+            if interpolation == "linear" and len(times) > 1:
+                f = -times[0] / (times[1] - times[0])
+                uvw[0] = uvw[0] + f * (uvw[1] - uvw[0])
+            times[0] = 0.0
+        return WindGrid(times, self.levels_m, self.x_coords, self.y_coords, uvw, self.crs)
+
+    def fractional_index(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fractional grid indices of the points ``(x, y)`` (in the field's ``crs``), held
+        inside the grid (a point beyond its edge feels the edge's wind)."""
+        fx = np.interp(x, self.x_coords, np.arange(len(self.x_coords), dtype=np.float64))
+        fy = np.interp(y, self.y_coords, np.arange(len(self.y_coords), dtype=np.float64))
+        return fx, fy
+
+    def speed_mps(self) -> np.ndarray:
+        """The field's largest speed per time (m/s, ``(nt,)``)."""
+        return np.sqrt((self.uvw**2).sum(axis=-1)).reshape(len(self.times_s), -1).max(axis=1)
+
+
+@dataclass(frozen=True)
+class PlacedField:
+    """A :class:`WindGrid` placed on a terrain's columns: ``col_x``, ``col_y`` ``(nx, ny)`` are each
+    column centre's fractional grid indices (:meth:`WindGrid.fractional_index`), computed once per
+    terrain and field."""
+
+    grid: WindGrid
+    col_x: np.ndarray
+    col_y: np.ndarray
+
+
+def place_on_columns(grid: WindGrid, column_x: np.ndarray, column_y: np.ndarray) -> PlacedField:
+    """Place ``grid`` on a terrain whose column centres are at ``(column_x, column_y)`` (``(nx,
+    ny)`` each, in the grid's ``crs``)."""
+    fx, fy = grid.fractional_index(
+        np.asarray(column_x, dtype=np.float64), np.asarray(column_y, dtype=np.float64)
+    )
+    return PlacedField(
+        grid,
+        np.ascontiguousarray(fx.reshape(np.shape(column_x))),
+        np.ascontiguousarray(fy.reshape(np.shape(column_y))),
+    )
+
+
+def place_on_terrain_frame(grid: WindGrid, shape: tuple[int, int], cell_m: float) -> PlacedField:
+    """Place a field given in the terrain's own frame (``crs == "terrain"``: metres from the
+    first cell centre) on ``shape = (nx, ny)`` columns of ``cell_m`` metres."""
+    nx, ny = shape
+    x = np.repeat(np.arange(nx, dtype=np.float64)[:, None] * cell_m, ny, axis=1)
+    y = np.repeat(np.arange(ny, dtype=np.float64)[None, :] * cell_m, nx, axis=0)
+    return place_on_columns(grid, x, y)
+
+
+@njit(cache=True)
+def _stored_voxels(ny: int, base: np.ndarray, lo: np.ndarray, count: np.ndarray, total: int) -> np.ndarray:
+    out = np.empty((total, 3), dtype=np.int64)
+    for c in range(base.shape[0]):
+        i = c // ny
+        j = c - i * ny
+        for level in range(count[c]):
+            at = base[c] + level
+            out[at, 0] = i
+            out[at, 1] = j
+            out[at, 2] = lo[c] + level
+    return out
+
+
+def free_voxels(terrain) -> np.ndarray:
+    """The ``(n, 3)`` indices of the free voxels of ``terrain`` (a :class:`core.terrain.Terrain`)."""
+    base, lo, count = terrain.stored_columns()
+    every = _stored_voxels(
+        terrain.shape[1],
+        np.asarray(base, dtype=np.int64),
+        np.asarray(lo, dtype=np.int64),
+        np.asarray(count, dtype=np.int64),
+        int(terrain.stored_voxels),
+    )
+    return np.ascontiguousarray(every[np.asarray(terrain.stored_free()) != 0])
+
+
+def field_bounds(field: FieldArrays, voxels: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """What the time heuristic in a gridded field assumes (model.md "The time heuristic in a wind
+    that varies with height and place"): per wind segment the centre of the box that holds the
+    field's wind at every voxel of ``voxels`` (``(nseg, 3)`` m/s), the largest half-diagonal of
+    those boxes (m/s) and the field's largest speed (m/s).
+
+    The boxes are taken at the field's own times and blended for a segment between two of them:
+    a blend of two vectors lies in the blend of their boxes.
+    """
+    nt = field.uvw.shape[0]
+    at_samples = field._replace(seg_sample=np.arange(nt, dtype=np.int64), seg_weight=np.zeros(nt))
+    low, high, top = field_extremes(at_samples, np.ascontiguousarray(voxels, dtype=np.int64))
+    n = field.seg_sample
+    nxt = np.minimum(n + 1, nt - 1)
+    f = field.seg_weight[:, None]
+    seg_low = (1.0 - f) * low[n] + f * low[nxt]
+    seg_high = (1.0 - f) * high[n] + f * high[nxt]
+    centre = np.ascontiguousarray(0.5 * (seg_low + seg_high))
+    radius = float(np.max(np.linalg.norm(0.5 * (high - low), axis=1)))
+    return centre, radius, float(top.max())

@@ -1,6 +1,7 @@
-"""Wind that varies with height (model.md "Wind"): the profile's scale, the time-optimal search and
-its heuristic against an independent Dijkstra (field_oracle.py), the straight legs' rule, and what a
-sheared wind does to the altitude of the time-optimal plan."""
+"""Wind that varies with height and place (model.md "Wind"): the profile's scale and a gridded field's
+interpolation by hand, the time-optimal search and its heuristic against an independent Dijkstra
+(field_oracle.py), the straight legs' rule, and what a sheared wind does to the altitude of the
+time-optimal plan."""
 
 from __future__ import annotations
 
@@ -13,16 +14,20 @@ from hypothesis import strategies as st
 
 from core import (
     HeightProfile,
+    InvalidRequest,
     InvalidWind,
     NoPath,
     PlanOptions,
     VoxelParams,
+    WindGrid,
     WindSeries,
     kernel,
+    place_on_terrain_frame,
     plan,
     voxelise,
 )
 from core.planner import legs_objective, measure_legs, path_metrics, prepare_search
+from core.windfield import field_wind
 from tests.core import field_oracle, oracle
 from tests.core.test_optimality import terrains
 
@@ -247,3 +252,181 @@ def test_measured_legs_equal_the_lattice_run_they_stand_for():
     assert legs.wind_cost == pytest.approx(lattice.wind_cost, rel=1e-12)
     assert legs.length_m == pytest.approx(lattice.length_m, rel=1e-12)
     assert arrival[-1] == legs.flight_time_s
+
+
+# ------------------------------------------------------------------------------------ gridded fields
+
+
+def _grid_series(field, terrain):
+    times, levels, xs, ys, uvw = field
+    grid = WindGrid(
+        np.array(times, dtype=float),
+        np.array(levels, dtype=float),
+        np.array(xs, dtype=float),
+        np.array(ys, dtype=float),
+        np.array(uvw, dtype=float),
+    )
+    nx, ny, _ = terrain.shape
+    return WindSeries.from_field(place_on_terrain_frame(grid, (nx, ny), terrain.params.cell_m))
+
+
+def test_field_wind_is_trilinear_in_space_by_hand():
+    # Two grid points 20 m apart in x and y, levels 10 and 50 m above the ground; u = x + 10*y + h/10.
+    xs, ys, levels = [0.0, 20.0], [0.0, 20.0], [10.0, 50.0]
+    uvw = [[[[(x + 10 * y + h / 10, 1.0, 0.0) for x in xs] for y in ys] for h in levels]]
+    heights = np.full((3, 3), 5.0)
+    terrain = voxelise(heights, VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=60.0, clearance_m=0.0))
+    wind = _grid_series(([0.0], levels, xs, ys, uvw), terrain)
+    arrays = wind.field_arrays(terrain.heights_m, DZ)
+    # Voxel (1, 1, 3): x = y = 10 m, h = 30 - 5 = 25 m: u = 10 + 100 + 2.5 (linear in each axis).
+    assert field_wind(arrays, 1, 1, 3, 0) == pytest.approx((112.5, 1.0, 0.0), rel=1e-15)
+    # Voxel (2, 0, 1): x = 20, y = 0, h = 5 m, below the lowest level: held at 10 m.
+    assert field_wind(arrays, 2, 0, 1, 0) == pytest.approx((21.0, 1.0, 0.0), rel=1e-15)
+    # Voxel (0, 2, 6): h = 55 m, above the highest: held at 50 m; x = 0, y = 20.
+    assert field_wind(arrays, 0, 2, 6, 0) == pytest.approx((205.0, 1.0, 0.0), rel=1e-15)
+
+
+def test_field_follows_its_times_linearly_between_samples():
+    uvw = [[[[(2.0, 0.0, 0.0)]]], [[[(4.0, 0.0, 0.0)]]]]
+    terrain = voxelise(np.zeros((2, 2)), VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=30.0, clearance_m=0.0))
+    grid = WindGrid(np.array([0.0, 10.0]), np.array([10.0]), np.array([0.0]), np.array([0.0]), np.array(uvw))
+    wind = WindSeries.from_field(place_on_terrain_frame(grid, (2, 2), CELL), "linear")
+    arrays = wind.field_arrays(terrain.heights_m, DZ)
+    start_s, _ = wind.segments()
+    # The segment [2.5 s, 3 s) holds the wind at its midpoint, 2.75 s: 2 + 2*0.275.
+    s = int(np.searchsorted(start_s, 2.5))
+    assert start_s[s] == 2.5
+    assert field_wind(arrays, 1, 1, 2, s)[0] == pytest.approx(2.55, rel=1e-15)
+
+
+def test_a_field_refuses_what_it_is_not():
+    with pytest.raises(InvalidWind):
+        WindGrid(
+            np.array([0.0]),
+            np.array([10.0, 5.0]),
+            np.array([0.0]),
+            np.array([0.0]),
+            np.zeros((1, 2, 1, 1, 3)),
+        )
+    with pytest.raises(InvalidWind):
+        WindGrid(
+            np.array([0.0]), np.array([10.0]), np.array([0.0]), np.array([0.0]), np.zeros((1, 1, 2, 1, 3))
+        )
+
+
+@st.composite
+def fields(draw, terrain):
+    """A field over the terrain on a coarse grid, two levels, one or two times; ``sign`` fields
+    blow one way in the valleys (low levels) and the other way over the ridges (high levels)."""
+    nx, ny, nz = terrain.shape
+    xs = sorted({0.0, draw(st.sampled_from([10.0, 20.0, 30.0])), (nx - 1) * CELL + 5.0})
+    ys = sorted({0.0, (ny - 1) * CELL + 5.0})
+    levels = [draw(st.sampled_from([0.0, 5.0, 10.0])), draw(st.sampled_from([20.0, 40.0]))]
+    times = [0.0] + ([draw(st.floats(1.0, 30.0).map(lambda v: round(v, 2)))] if draw(st.booleans()) else [])
+    if draw(st.booleans()):
+        speed = draw(st.floats(0.5, 2.5).map(lambda v: round(v, 3)))
+        uvw = [
+            [
+                [[(speed * (1 if lz == 0 else -1), draw(gentle)[1] / 2, 0.0) for _ in xs] for _ in ys]
+                for lz in range(2)
+            ]
+            for _ in times
+        ]
+    else:
+        uvw = [[[[draw(gentle) for _ in xs] for _ in ys] for _ in levels] for _ in times]
+    return times, levels, xs, ys, uvw
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), data=st.data(), full=st.booleans())
+def test_time_objective_in_a_field_equals_the_field_oracle(case, data, full):
+    terrain, start, goal = case
+    field = data.draw(fields(terrain))
+    neighborhood = "full26" if full else "forward17"
+    wind = _grid_series(field, terrain)
+    options = PlanOptions(objective="time", neighborhood=neighborhood)
+    expected = field_oracle.dijkstra_field_time(
+        terrain.free.astype(bool),
+        terrain.heights_m,
+        start,
+        goal,
+        field,
+        moves=oracle.moves(neighborhood, start, goal),
+    )
+    try:
+        result = plan(terrain, start, goal, wind, options)
+    except NoPath:
+        assert expected is None
+        return
+    assert expected is not None
+    assert result.metrics.flight_time_s == pytest.approx(expected, rel=RTOL, abs=1e-9)
+    own = field_oracle.path_field_time(result.voxels, terrain.heights_m, field)
+    assert result.metrics.flight_time_s == pytest.approx(own, rel=RTOL, abs=1e-9)
+    legs = result.legs
+    assert legs.metrics.flight_time_s <= result.metrics.flight_time_s * (1 + 1e-12) + 1e-12
+    chosen = legs_objective(terrain.params, legs.points, wind, options, terrain.heights_m)
+    assert legs.metrics.flight_time_s == pytest.approx(chosen, rel=1e-12)
+
+
+def _field_violations(terrain, start, goal, field, factor=1.0):
+    """As :func:`_violations`, in a gridded field."""
+    wind = _grid_series(field, terrain)
+    options = PlanOptions(objective="time", neighborhood="full26")
+    h, prep = _bound(terrain, start, goal, wind, options)
+    free = terrain.free.astype(bool)
+    nx, ny, nz = free.shape
+    inconsistent = inadmissible = 0
+    for node in map(tuple, np.argwhere(free)):
+        step_wind = field_oracle.grid_samples(field, terrain.heights_m, node)
+        for t in (0.0, 5.0, 19.0):
+            here = factor * h(node, t)
+            for d in map(tuple, prep.moves.delta):
+                nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
+                if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
+                    continue
+                dt = oracle.step_time(
+                    step_wind, t, (d[0] * CELL, d[1] * CELL, d[2] * DZ), AIRSPEED, "wind_triangle"
+                )
+                if math.isinf(dt):
+                    continue
+                if here > dt + factor * h(nb, t + dt) + RTOL * max(1.0, here):
+                    inconsistent += 1
+        best = field_oracle.dijkstra_field_time(
+            free, terrain.heights_m, node, goal, field, moves=oracle.moves("full26", node, goal)
+        )
+        if best is not None and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-12:
+            inadmissible += 1
+    return inconsistent, inadmissible
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), data=st.data())
+def test_heuristic_is_admissible_and_consistent_in_a_field(case, data):
+    terrain, start, goal = case
+    assume(terrain.free.sum() <= 120)
+    assert _field_violations(terrain, start, goal, data.draw(fields(terrain))) == (0, 0)
+
+
+def _valley_ridge_field():
+    """Over _open_terrain: a light tailwind at 10 m above the ground, a headwind from 30 m up."""
+    xs, ys, levels = [0.0, 110.0], [0.0, 20.0], [10.0, 30.0]
+    uvw = [[[[(0.4, 0.0, 0.0) if lz == 0 else (-0.3, 0.1, 0.0) for _ in xs] for _ in ys] for lz in range(2)]]
+    return [0.0], levels, xs, ys, uvw
+
+
+def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high():
+    terrain = _open_terrain()
+    field = _valley_ridge_field()
+    assert _field_violations(terrain, (0, 1, 3), (11, 1, 4), field) == (0, 0)
+    inconsistent, inadmissible = _field_violations(terrain, (0, 1, 3), (11, 1, 4), field, factor=1.05)
+    assert inconsistent > 0 and inadmissible > 0
+
+
+def test_the_weighted_objective_refuses_a_field():
+    terrain = _open_terrain()
+    with pytest.raises(InvalidRequest):
+        plan(terrain, (0, 1, 3), (11, 1, 4), _grid_series(_valley_ridge_field(), terrain), PlanOptions())
