@@ -327,9 +327,7 @@ class WindGrid:
         if not self.absolute:
             return self
         if depart_s is None or not math.isfinite(depart_s):
-            raise InvalidWindField(
-                "a wind field with absolute times needs the plan's departure time (depart_at)"
-            )
+            raise InvalidWind("a wind field with absolute times needs the plan's departure time (depart_at)")
         rel = self.times_s - float(depart_s)
         first = max(int(np.searchsorted(rel, 0.0, side="right")) - 1, 0)
         times, uvw = rel[first:].copy(), self.uvw[first:].copy()

@@ -21,6 +21,7 @@ from service import (
     routes_terrains,
     routes_view,
     routes_wind,
+    routes_winds,
     uploads,
 )
 from service.auth import KeyTable
@@ -35,6 +36,7 @@ from service.responses import problems
 from service.settings import Settings
 from service.store import StoreUnavailable, build_store
 from service.terrains import TerrainService
+from service.winds import WindService
 
 log = logging.getLogger("service")
 
@@ -127,7 +129,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         app.state.region = (
             None if region is None or region_config is None else describe(region_config, region)
         )
-        app.state.plans = PlanService(store, planner, terrains, settings, metrics, region)
+        app.state.winds = WindService(store, settings, metrics)
+        app.state.plans = PlanService(store, planner, terrains, settings, metrics, region, app.state.winds)
         # Async batch/matrix jobs: through the broker to downwind-workers, or on this pool without one.
         jobs = build_jobs(settings, planner, terrains, app.state.plans.keep)
         app.state.jobs = jobs
@@ -188,6 +191,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
         routes_fleet,
         routes_jobs,
         routes_wind,
+        routes_winds,
         routes_ops,
     ):
         # Any /v1 request may be refused for its rate (429) or a body that is too slow (408).

@@ -25,6 +25,7 @@ MAGIC = b"DWND"
 VERSION = 1
 KIND_TERRAIN = 1
 KIND_PLAN = 2
+KIND_WIND = 3
 
 _HEAD = struct.Struct("<4sHHII")
 _DTYPES: dict[int, np.dtype] = {1: np.dtype("<f8"), 2: np.dtype("u1"), 3: np.dtype("<i8")}

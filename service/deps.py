@@ -19,6 +19,7 @@ from service.planning import PlanService
 from service.settings import Settings
 from service.store import Store
 from service.terrains import TerrainService
+from service.winds import WindService
 
 
 async def _settings(request: Request) -> Settings:
@@ -35,6 +36,10 @@ async def _pool(request: Request) -> PlannerPool:
 
 async def _terrains(request: Request) -> TerrainService:
     return request.app.state.terrains
+
+
+async def _winds(request: Request) -> WindService:
+    return request.app.state.winds
 
 
 async def _plans(request: Request) -> PlanService:
@@ -54,6 +59,7 @@ StoreDep = Annotated[Store, Depends(_store)]
 PoolDep = Annotated[PlannerPool, Depends(_pool)]
 TerrainsDep = Annotated[TerrainService, Depends(_terrains)]
 PlansDep = Annotated[PlanService, Depends(_plans)]
+WindsDep = Annotated[WindService, Depends(_winds)]
 MetricsDep = Annotated[Metrics, Depends(_metrics)]
 JobsDep = Annotated[JobService, Depends(_jobs)]
 

@@ -63,6 +63,12 @@ CODES: dict[str, ProblemCode] = {
         "the uploaded file is not a raster Downwind can read (truncated, rotated, non-metric local "
         "units, no cell size, no valid height, ...)",
     ),
+    "invalid_wind_field": ProblemCode(
+        422,
+        "Not a readable wind field",
+        "an uploaded wind field (JSON, NetCDF or GRIB) does not read, has no u and v, or its arrays do "
+        "not fit its axes",
+    ),
     "invalid_crs": ProblemCode(
         422,
         "Invalid coordinate reference system",
@@ -87,6 +93,7 @@ CODES: dict[str, ProblemCode] = {
     "terrain_not_found": ProblemCode(
         404, "Terrain not found", "no such terrain (never uploaded, or deleted)"
     ),
+    "wind_not_found": ProblemCode(404, "Wind field not found", "no such wind field (never uploaded)"),
     "plan_not_found": ProblemCode(404, "Plan not found", "no such plan, or its time-to-live ran out"),
     "job_not_found": ProblemCode(
         404, "Job not found", "no such job, or it finished more than `DOWNWIND_JOB_TTL_S` ago"
@@ -144,6 +151,7 @@ def codes_markdown() -> str:
 #: BelowGround an OutOfBounds).
 CORE_CODES: dict[type[ce.PlanningError], str] = {
     geo.InvalidRaster: "invalid_raster",
+    ce.InvalidWindField: "invalid_wind_field",
     geo.InvalidCRS: "invalid_crs",
     geo.TooLarge: "too_large",
     geo.NotGeoreferenced: "not_georeferenced",
@@ -441,6 +449,12 @@ _EXAMPLES: dict[str, tuple[str, dict[str, Any]]] = {
     "terrain_not_found": (
         "no terrain t_000000000000000000000000",
         {"terrain_id": "t_000000000000000000000000"},
+    ),
+    "wind_not_found": ("no wind field w_000000000000000000000000", {"wind_id": "w_000000000000000000000000"}),
+    "invalid_wind_field": (
+        "the netcdf file does not read as a wind field: a wind file needs eastward and northward wind "
+        "variables (u and v, or CF standard names eastward_wind and northward_wind)",
+        {},
     ),
     "plan_not_found": (
         "no plan p_000000000000000000000000: it never existed or its time-to-live (86400 s) ran out",

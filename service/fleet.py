@@ -91,7 +91,18 @@ class FleetService:
         await self._require_terrain(
             req.terrain_id, caller
         )  # 404 for the whole batch if the terrain is unknown
-        work = self.batch_units(req)
+        work = [
+            unit
+            if unit.task is None
+            else unit.model_copy(
+                update={
+                    "task": unit.task.model_copy(
+                        update={"request": await self._plans.winds.resolve(unit.task.request, caller)}
+                    )
+                }
+            )
+            for unit in self.batch_units(req)
+        ]
         context: dict[str, Any] = {"terrain_id": req.terrain_id, "tenant": caller.tenant}
         if req.run_async:
             return 202, await self._jobs.submit("batch", context, work)
@@ -146,7 +157,9 @@ class FleetService:
     async def matrix(self, req: MatrixRequest, caller: Caller = ANYONE) -> tuple[int, dict[str, Any]]:
         """``(200, matrix)``, or ``(202, job)`` for an async matrix."""
         await self._require_terrain(req.terrain_id, caller)
-        work = self.matrix_units(req)
+        units = self.matrix_units(req)
+        search = await self._plans.winds.resolve(units[0].search, caller) if units else None
+        work = [unit.model_copy(update={"search": search}) for unit in units]
         context: dict[str, Any] = {"terrain_id": req.terrain_id, "tenant": caller.tenant}
         if req.run_async:
             return 202, await self._jobs.submit("matrix", context, work)

@@ -6,6 +6,7 @@ format takes new keys instead of misreading old values:
 - ``downwind:v1:terrain:{terrain_id}``: a terrain (:mod:`service.codec` bytes), in the store;
 - ``downwind:v1:deleted:{terrain_id}``: a terrain's tombstone, so that processes holding a
   copy stop using it;
+- ``downwind:v1:wind:{wind_id}``: a gridded wind field (:mod:`service.codec` bytes), in the store;
 - ``downwind:v1:plan:{plan_id}``: a plan's response body, with the plan TTL;
 - ``downwind:v1:tile:...``: a region's voxel tile (:func:`core.region.tile_key`, which the
   tile's own header repeats, so that a value under another tile's key is a miss);
@@ -25,6 +26,11 @@ QUEUE_NAMESPACE = f"{PREFIX}dramatiq"
 def terrain_key(terrain_id: str) -> str:
     """Store key of a terrain."""
     return f"{PREFIX}terrain:{terrain_id}"
+
+
+def wind_key(wind_id: str) -> str:
+    """Store key of a gridded wind field."""
+    return f"{PREFIX}wind:{wind_id}"
 
 
 def tombstone_key(terrain_id: str) -> str:

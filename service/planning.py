@@ -27,6 +27,7 @@ from service.schemas import PlanRequest, SearchFields
 from service.settings import Settings
 from service.store import Store, StoredPlan, StoreUnavailable
 from service.terrains import TerrainService, georeference_of
+from service.winds import WindService
 
 log = logging.getLogger("service.planning")
 
@@ -74,8 +75,10 @@ class PlanService:
         settings: Settings,
         metrics: Metrics,
         region: RegionDEM | None = None,
+        winds: WindService | None = None,
     ) -> None:
         self._store, self._pool, self._terrains = store, pool, terrains
+        self.winds = winds if winds is not None else WindService(store, settings, metrics)
         self._settings, self._metrics = settings, metrics
         self._region = region  # the service's region (opened for its georeference), or None
         self._local: LRU[str, _Held] = LRU(max(settings.local_plans, 1))
@@ -104,7 +107,7 @@ class PlanService:
 
     async def create(self, req: PlanRequest, caller: Caller = ANYONE) -> bytes:
         """Plan ``req`` on the caller's terrain (or the region) and return the response's JSON bytes."""
-        task = self.task(req)
+        task = self.task(await self.winds.resolve(req, caller))
         if req.terrain_id is None:
             self.require_region()
             ref = None

@@ -7,10 +7,12 @@ NaN, and Python's parser would otherwise let ``NaN``, ``Infinity`` and
 
 from __future__ import annotations
 
+from datetime import datetime
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic.config import JsonDict
+from pydantic.json_schema import SkipJsonSchema
 
 from core.geo import ResamplingMethod
 from core.planner import (
@@ -396,17 +398,119 @@ class WindShearIn(_Model):
         return self
 
 
+Grid4 = list[list[list[list[Finite]]]]
+#: An ISO 8601 time: a string in a JSON body, parsed whether the body comes as JSON or as Python.
+IsoTime = Annotated[datetime, Field(strict=False)]
+
+
+class WindFieldIn(_Model):
+    """A gridded wind field (model.md "Wind"): `u`, `v` (and `w`) as `[time][level][y][x]` in m/s
+    (east, north, up), at heights `levels_m` above the ground, at the grid points `x` by `y` in `crs`,
+    over `times` (ISO 8601, UTC) or `times_s` (seconds since departure)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        strict=True,
+        json_schema_extra={
+            "examples": [
+                {
+                    "crs": "terrain",
+                    "x": [0, 1000],
+                    "y": [0, 1000],
+                    "levels_m": [10, 100],
+                    "times_s": [0],
+                    "u": [[[[3, 3], [3, 3]], [[5, 5], [5, 5]]]],
+                    "v": [[[[0, 0], [0, 0]], [[1, 1], [1, 1]]]],
+                }
+            ]
+        },
+    )
+
+    crs: str = Field(
+        "terrain",
+        min_length=1,
+        max_length=2000,
+        description="`terrain`: metres east and north of the terrain's first cell centre (any terrain); "
+        "else a CRS (`EPSG:4326`: x longitude, y latitude) for georeferenced terrains.",
+    )
+    x: list[Finite] = Field(min_length=1, description="Grid x coordinates, strictly increasing.")
+    y: list[Finite] = Field(min_length=1, description="Grid y coordinates, strictly increasing.")
+    levels_m: list[Finite] = Field(
+        min_length=1, description="Heights above the ground, m, strictly increasing."
+    )
+    times: list[IsoTime] | None = Field(
+        None, description="Absolute times (ISO 8601, UTC); a plan then gives `depart_at`."
+    )
+    times_s: list[Finite] | None = Field(None, description="Or: seconds since departure, from 0.")
+    u: Grid4 = Field(description="Eastward wind, m/s, `[time][level][y][x]`.")
+    v: Grid4 = Field(description="Northward wind, m/s, `[time][level][y][x]`.")
+    w: Grid4 | None = Field(None, description="Upward wind, m/s (none: 0).")
+
+    @model_validator(mode="after")
+    def _one_clock(self) -> WindFieldIn:
+        if (self.times is None) == (self.times_s is None):
+            raise ValueError("give either times (absolute) or times_s (seconds since departure)")
+        return self
+
+
+class WindFieldOut(_Model):
+    """A stored wind field: its id (from its content) and what it holds."""
+
+    wind_id: str = Field(description="Content id: give it as a plan's `wind.wind_id`.")
+    created: bool = Field(description="False when the same field was known already.")
+    crs: str
+    shape: list[int] = Field(description="[times, levels, y, x].")
+    times: list[str] | None = Field(
+        None, description="Absolute times (ISO 8601, UTC), if the field has them."
+    )
+    times_s: list[float] | None = Field(None, description="Seconds since departure, if the field has them.")
+    levels_m: list[float]
+    x_range: list[float] = Field(description="[least, largest] x coordinate.")
+    y_range: list[float] = Field(description="[least, largest] y coordinate.")
+    max_speed_mps: float = Field(description="The field's largest wind speed, m/s.")
+
+
 class WindIn(_Model):
-    """A wind time series, ground frame.  Before the first sample the first holds, after the last the last."""
+    """A wind time series, ground frame, or a stored gridded field by `wind_id`.  Before the first
+    sample the first holds, after the last the last."""
 
     interpolation: Literal["step", "linear"] = Field(
         "step", description="`step` holds each sample until the next (the paper); `linear` interpolates."
     )
-    samples: list[WindSample] = Field(min_length=1, description="Samples in strictly increasing time.")
+    samples: list[WindSample] = Field(
+        default_factory=list, description="Samples in strictly increasing time (not with `wind_id`)."
+    )
     shear: WindShearIn | None = Field(
         None,
         description="How the wind grows with height above the ground; none: the samples hold at all heights.",
     )
+    wind_id: str | None = Field(
+        None,
+        min_length=1,
+        max_length=100,
+        description="A gridded field from POST /v1/winds: each voxel feels the field's wind at its centre.",
+    )
+    depart_at: IsoTime | None = Field(
+        None,
+        description="Departure time (ISO 8601, UTC) for a field with absolute times: picks its window.",
+    )
+    #: The stored field of ``wind_id``, set by the service before the plan runs (never by a client).
+    field: SkipJsonSchema[WindFieldIn | None] = Field(None, exclude=False)
+
+    @model_validator(mode="after")
+    def _one_source(self) -> WindIn:
+        if self.wind_id is None:
+            if not self.samples:
+                raise ValueError("a wind needs samples, or a wind_id")
+            if self.depart_at is not None:
+                raise ValueError("depart_at applies to a wind_id's field only")
+        else:
+            if self.samples:
+                raise ValueError("give either samples or a wind_id, not both")
+            if self.shear is not None:
+                raise ValueError("a gridded field has its own levels: shear applies to samples only")
+        return self
 
 
 # ------------------------------------------------------------------------------------------------ plans

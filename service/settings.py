@@ -97,6 +97,11 @@ class Settings(BaseSettings):
     max_terrain_cells: int = Field(1_000_000, gt=0, description="Largest height field (nx * ny cells).")
     max_terrain_voxels: int = Field(20_000_000, gt=0, description="Largest voxel grid (nx * ny * nz).")
     max_wind_samples: int = Field(1000, gt=0, description="Most samples in a plan's wind series.")
+    max_wind_field_values: int = Field(
+        2_000_000,
+        gt=0,
+        description="Most values (times x levels x grid points x 3) in an uploaded wind field.",
+    )
     max_telemetry_samples: int = Field(100_000, gt=0, description="Most samples in a wind estimate.")
     plan_ttl_s: int = Field(24 * 3600, gt=0, description="How long a finished plan can be fetched again.")
     terrain_ttl_s: int | None = Field(

@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import math
+from datetime import UTC, datetime
 from typing import Any
 
-from core import Aircraft, HeightProfile, PlanOptions, WindSeries
-from core.geo import Georeference, NotGeoreferenced, crs_point_to_index, resolve_lonlat_point
+import numpy as np
+
+from core import Aircraft, HeightProfile, PlanOptions, WindGrid, WindSeries
+from core.errors import InvalidRequest, InvalidWindField
+from core.geo import (
+    Georeference,
+    NotGeoreferenced,
+    crs_point_to_index,
+    place_wind_grid,
+    resolve_lonlat_point,
+)
 from core.power import PROFILES, PowerCurve, RotaryWing
 from core.terrain import Terrain
-from service.schemas import CrsPoint, IndexPoint, LonLatPoint, PointIn, SearchFields, WindIn
+from service.schemas import CrsPoint, IndexPoint, LonLatPoint, PointIn, SearchFields, WindFieldIn, WindIn
 
 
 def snap(
@@ -101,10 +111,62 @@ def aircraft_of(spec: dict[str, Any]) -> Aircraft:
     )
 
 
-def wind_of(wind: WindIn | None) -> WindSeries | None:
-    """A request's wind series, or None for calm air."""
+def grid_of(field: WindFieldIn) -> WindGrid:
+    """The core's :class:`~core.windfield.WindGrid` of a stored or uploaded field (``InvalidWindField``
+    for one whose arrays do not fit its axes)."""
+    shape = (len(field.times or field.times_s or ()), len(field.levels_m), len(field.y), len(field.x))
+    try:
+        parts = [np.asarray(c, dtype=np.float64) for c in (field.u, field.v)]
+        parts.append(np.zeros(shape) if field.w is None else np.asarray(field.w, dtype=np.float64))
+        if any(p.shape != shape for p in parts):
+            raise ValueError
+    except ValueError as exc:  # ragged lists, or another shape
+        raise InvalidWindField(
+            f"a wind field's u, v and w must each be [time][level][y][x] of shape {list(shape)}"
+        ) from exc
+    if field.times is not None:
+        times = np.array([_posix_s(t) for t in field.times])
+    else:
+        times = np.asarray(field.times_s, dtype=np.float64)
+    return WindGrid(
+        times,
+        np.asarray(field.levels_m, dtype=np.float64),
+        np.asarray(field.x, dtype=np.float64),
+        np.asarray(field.y, dtype=np.float64),
+        np.stack(parts, axis=-1),
+        field.crs,
+        absolute=field.times is not None,
+    )
+
+
+def _posix_s(moment: datetime) -> float:
+    """POSIX seconds of a datetime; one without a zone is UTC (api.md: times are UTC)."""
+    if moment.tzinfo is None:
+        moment = moment.replace(tzinfo=UTC)
+    return moment.timestamp()
+
+
+def wind_of(
+    wind: WindIn | None, terrain: Terrain | None = None, georef: Georeference | None = None
+) -> WindSeries | None:
+    """A request's wind series, or None for calm air.  A gridded field (``wind.field``, resolved
+    from its ``wind_id`` by the service) is placed on ``terrain``'s columns (model.md "Wind")."""
     if wind is None:
         return None
+    if wind.wind_id is not None:
+        if wind.field is None:
+            raise InvalidRequest(f"wind {wind.wind_id} was not resolved to its field", field="wind")
+        if terrain is None:
+            raise InvalidRequest(
+                "a gridded wind field needs an uploaded terrain (terrain_id): region plans take a wind "
+                "series",
+                field="wind",
+            )
+        depart_s = None if wind.depart_at is None else _posix_s(wind.depart_at)
+        grid = grid_of(wind.field).departing(depart_s, wind.interpolation)
+        nx, ny, _ = terrain.shape
+        placed = place_wind_grid(grid, (nx, ny), terrain.params.cell_m, georef)
+        return WindSeries.from_field(placed, wind.interpolation)
     samples = []
     for s in wind.samples:
         east, north, up = s.vector_mps or (0.0, 0.0, 0.0)  # the schema has set it from any other form

@@ -16,8 +16,9 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from starlette.datastructures import UploadFile
 
+from core.windfile import WindFileFormat
 from service.errors import too_large
-from service.schemas import TerrainCreate, TerrainUploadForm
+from service.schemas import TerrainCreate, TerrainUploadForm, WindFieldIn
 
 #: The setting that caps a DEM file's size.
 UPLOAD_SETTING = "DOWNWIND_MAX_UPLOAD_BYTES"
@@ -220,3 +221,41 @@ def _upload_form_schema() -> dict[str, Any]:
     form["title"] = "TerrainUpload"
     form.pop("examples", None)
     return form
+
+
+async def json_wind_field(request: Request) -> WindFieldIn:
+    """The JSON body as a :class:`WindFieldIn`; 422 ``invalid_request`` listing the fields otherwise."""
+    body = await request.body()
+    try:
+        return WindFieldIn.model_validate_json(body)
+    except ValidationError as exc:
+        raise _validation_error(exc) from exc
+
+
+async def wind_file_upload(request: Request, max_bytes: int) -> bytes:
+    """The bytes of a multipart wind file (field ``file``; at most ``max_bytes``, else 413)."""
+    form = await request.form(max_files=1, max_fields=_MAX_FIELDS)
+    try:
+        upload = form.get("file")
+        if not isinstance(upload, UploadFile):
+            raise RequestValidationError(
+                [
+                    {
+                        "type": "missing",
+                        "loc": ("body", "file"),
+                        "msg": "Field required (the NetCDF or GRIB file)",
+                    }
+                ]
+            )
+        return await _read_capped(upload, max_bytes)
+    finally:
+        await form.close()
+
+
+def wind_file_format(data: bytes) -> WindFileFormat | None:
+    """``netcdf`` (classic or HDF5-based) or ``grib`` from a file's first bytes; None for neither."""
+    if data[:3] == b"CDF" or data[:8] == b"\x89HDF\r\n\x1a\n":
+        return "netcdf"
+    if data[:4] == b"GRIB":
+        return "grib"
+    return None

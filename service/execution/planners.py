@@ -18,10 +18,13 @@ from core.geo import Georeference
 from core.matrix import ManyResult, plan_many
 from core.terrain import Terrain
 from service import formatter
-from service.schemas import PlanRequest
+from service.lru import LRU
+from service.schemas import PlanRequest, WindIn
 from service.translate import plan_options, snap, wind_of
 
 Index = tuple[int, int, int]
+#: Gridded wind fields a terrain's planner keeps placed on its columns.
+PLACED_FIELDS = 4
 
 
 @dataclass(frozen=True)
@@ -54,11 +57,17 @@ class Planner:
         """One source to many goals (a matrix row), as :func:`core.matrix.plan_many`."""
         raise NotImplementedError
 
+    def wind_series(self, wind: WindIn | None) -> WindSeries | None:
+        """The core's wind of a request's ``wind`` (:func:`service.translate.wind_of`); a planner
+        without a terrain of its own takes no gridded field."""
+        return wind_of(wind)
+
     def plan_body(self, plan_id: str, request: PlanRequest) -> PlanBody:
         """The response body of one plan; raises the core's :class:`~core.PlanningError`."""
         start, start_m = snap(self.frame, self.georef, request.start, "start")
         goal, goal_m = snap(self.frame, self.georef, request.goal, "goal")
-        result, extra = self.search(start, goal, wind_of(request.wind), plan_options(request), request)
+        wind = self.wind_series(request.wind)
+        result, extra = self.search(start, goal, wind, plan_options(request), request)
         body = formatter.plan(
             result,
             plan_id=plan_id,
@@ -78,6 +87,25 @@ class TerrainPlanner(Planner):
 
     def __init__(self, terrain: Terrain, terrain_id: str, georef: Georeference | None) -> None:
         self.frame, self.terrain_id, self.georef = terrain, terrain_id, georef
+
+        #: Gridded fields placed on this terrain, by (wind id, departure, interpolation): a field is
+        #: placed on the columns once per terrain, not once per plan.
+        self._placed: LRU[tuple[str, str | None, str], WindSeries] = LRU(PLACED_FIELDS)
+
+    def wind_series(self, wind: WindIn | None) -> WindSeries | None:
+        if wind is None or wind.wind_id is None:
+            return wind_of(wind)
+        key = (
+            wind.wind_id,
+            None if wind.depart_at is None else wind.depart_at.isoformat(),
+            wind.interpolation,
+        )
+        series = self._placed.get(key)
+        if series is None:
+            series = wind_of(wind, self.frame, self.georef)
+            if series is not None:
+                self._placed[key] = series
+        return series
 
     def search(
         self, start: Index, goal: Index, wind: WindSeries | None, options: PlanOptions, request: PlanRequest

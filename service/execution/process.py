@@ -155,7 +155,7 @@ def _compile_measures() -> None:
 #: The parts of a first compile, each with the compiled functions whose cache says it is done.
 COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
     (_compile_search, (kernel.search, kernel.trace_back)),
-    (_compile_measures, (legs.shorten, flight.fly_path)),
+    (_compile_measures, (legs.shorten, flight.fly_field_path)),
 )
 
 

@@ -21,7 +21,7 @@ from service import formatter
 from service.errors import from_core
 from service.execution.planners import Planner
 from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
-from service.translate import plan_options, snap, wind_of
+from service.translate import plan_options, snap
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,8 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         start, asked = snap(terrain, georef, unit.source, "start")
         row["source"] = formatter.point(terrain, start, asked, georef)
         options = plan_options(unit.search)
-        many = planner.plan_many(start, goals, wind_of(unit.search.wind), options, unit.method)
+        wind = planner.wind_series(unit.search.wind)
+        many = planner.plan_many(start, goals, wind, options, unit.method)
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
         reason = _reason(exc)
         row["unreachable"] = [{"destination": j, **reason} for j in range(n)]

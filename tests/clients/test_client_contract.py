@@ -71,6 +71,8 @@ RESPONSES = [
     ("/v1/plans", "post", "200", _models.Plan),
     ("/v1/plans/{plan_id}", "get", "200", _models.Plan),
     ("/v1/wind/estimate", "post", "200", _models.WindEstimate),
+    ("/v1/winds", "post", "201", _models.WindFieldInfo),
+    ("/v1/winds/{wind_id}", "get", "200", _models.WindFieldInfo),
     ("/healthz", "get", "200", _models.Health),
 ]
 
@@ -98,6 +100,7 @@ def test_plan_body_fields_exist(service_openapi: dict) -> None:
         (0, 0, 0),
         (1, 1, 1),
         wind="0:1,1,1",
+        shear="log:0.03",
         lambdas=(0.5, 0.5),
         objective="time",
         heuristic="admissible",
@@ -129,7 +132,10 @@ def test_plan_body_fields_exist(service_openapi: dict) -> None:
     weights = _resolve(service_openapi, schema["properties"]["weights"])
     assert set(body["weights"]) == set(weights["properties"])
     wind = _resolve(service_openapi, schema["properties"]["wind"])
-    assert set(body["wind"]) == set(wind["properties"])
+    field = dw.plan_body("t_1", (0, 0, 0), (1, 1, 1), wind_id="w_1", depart_at="2026-06-01T10:00:00Z")["wind"]
+    assert set(body["wind"]) | set(field) == set(wind["properties"])
+    shear = _resolve(service_openapi, wind["properties"]["shear"])
+    assert set(body["wind"]["shear"]) <= set(shear["properties"]) and body["wind"]["shear"]["z0_m"] == 0.03
     sample = _resolve(service_openapi, wind["properties"]["samples"])
     assert set(body["wind"]["samples"][0]) | {"speed_mps", "from_deg"} == set(sample["properties"])
     forecast = dw.plan_body("t_1", (0, 0, 0), (1, 1, 1), wind="0:5@270;600:8@250")["wind"]["samples"]

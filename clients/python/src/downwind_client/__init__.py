@@ -40,6 +40,7 @@ from downwind_client._errors import (
     InvalidCrsError,
     InvalidRasterError,
     InvalidRequestError,
+    InvalidWindFieldError,
     JobCancelledError,
     JobError,
     JobFailedError,
@@ -67,6 +68,7 @@ from downwind_client._errors import (
     UnavailableError,
     UnprocessableEntityError,
     UnsupportedMediaTypeError,
+    WindNotFoundError,
     error_from_response,
 )
 from downwind_client._models import (
@@ -89,6 +91,7 @@ from downwind_client._models import (
     Waypoint,
     WindEstimate,
     WindEstimateSample,
+    WindFieldInfo,
     WindSample,
     WindSeries,
 )
@@ -151,6 +154,9 @@ __all__ = [
     "StartBlockedError",
     "TelemetrySample",
     "TerrainInfo",
+    "WindFieldInfo",
+    "WindNotFoundError",
+    "InvalidWindFieldError",
     "TerrainNotFoundError",
     "TooLargeError",
     "UnauthorizedError",

@@ -124,10 +124,60 @@ def wind_body(wind: WindLike, interpolation: str = "step") -> dict[str, Any] | N
     return {"interpolation": interpolation, "samples": samples}
 
 
+def shear_body(shear: float | str | Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """A wind's ``shear`` from a power-law exponent (``0.14``), a string ``"0.14"``, ``"power:0.14"``
+    or ``"log:0.03"`` (the roughness length z0, m), or a mapping sent as it is."""
+    if shear is None:
+        return None
+    if isinstance(shear, Mapping):
+        return dict(shear)
+    if isinstance(shear, str) and ":" in shear:
+        law, _, value = shear.partition(":")
+        if law not in ("power", "log"):
+            raise ValueError(f"a shear is 'power:ALPHA' or 'log:Z0_M', got {shear!r}")
+        return (
+            {"law": "power", "alpha": float(value)}
+            if law == "power"
+            else {"law": "log", "z0_m": float(value)}
+        )
+    return {"law": "power", "alpha": float(shear)}
+
+
+def plan_wind(
+    wind: WindLike = None,
+    interpolation: str = "step",
+    *,
+    shear: float | str | Mapping[str, Any] | None = None,
+    wind_id: str | None = None,
+    depart_at: str | None = None,
+) -> dict[str, Any] | None:
+    """A plan's ``wind``: :func:`wind_body` of ``wind`` with a ``shear`` (:func:`shear_body`), or a
+    stored gridded field by ``wind_id`` (``POST /v1/winds``) departing at ``depart_at`` (ISO 8601)."""
+    if wind_id is not None:
+        if wind is not None or shear is not None:
+            raise ValueError("a wind_id takes no wind samples and no shear")
+        body: dict[str, Any] = {"interpolation": interpolation, "wind_id": wind_id}
+        if depart_at is not None:
+            body["depart_at"] = depart_at
+        return body
+    if depart_at is not None:
+        raise ValueError("depart_at applies to a wind_id's field only")
+    w = wind_body(wind, interpolation)
+    s = shear_body(shear)
+    if s is not None:
+        if w is None:
+            raise ValueError("a shear needs a wind series")
+        w["shear"] = s
+    return w
+
+
 def plan_fields(
     *,
     wind: WindLike = None,
     interpolation: str = "step",
+    shear: float | str | Mapping[str, Any] | None = None,
+    wind_id: str | None = None,
+    depart_at: str | None = None,
     objective: str | None = None,
     lambdas: Sequence[float] | None = None,
     heuristic: str | None = None,
@@ -149,7 +199,7 @@ def plan_fields(
     aircraft fields as the API names them (``profile``, ``mass_kg``, ``battery_wh``,
     ``reserve_pct``, ``max_climb_mps``, ...; docs/api.md), beside the ones given as arguments."""
     body: dict[str, Any] = {}
-    w = wind_body(wind, interpolation)
+    w = plan_wind(wind, interpolation, shear=shear, wind_id=wind_id, depart_at=depart_at)
     if w is not None:
         body["wind"] = w
     if lambdas is not None:
@@ -192,6 +242,9 @@ PLAN_KWARGS = frozenset(
     {
         "wind",
         "interpolation",
+        "shear",
+        "wind_id",
+        "depart_at",
         "objective",
         "lambdas",
         "heuristic",
@@ -231,6 +284,9 @@ def plan_body(
     *,
     wind: WindLike = None,
     interpolation: str = "step",
+    shear: float | str | Mapping[str, Any] | None = None,
+    wind_id: str | None = None,
+    depart_at: str | None = None,
     objective: str | None = None,
     lambdas: Sequence[float] | None = None,
     heuristic: str | None = None,
@@ -255,6 +311,9 @@ def plan_body(
         plan_fields(
             wind=wind,
             interpolation=interpolation,
+            shear=shear,
+            wind_id=wind_id,
+            depart_at=depart_at,
             objective=objective,
             lambdas=lambdas,
             heuristic=heuristic,

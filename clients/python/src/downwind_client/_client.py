@@ -38,6 +38,7 @@ from downwind_client._models import (
     TelemetrySample,
     TerrainInfo,
     WindEstimate,
+    WindFieldInfo,
 )
 
 __all__ = ["AsyncClient", "Client", "DEFAULT_BASE_URL", "JobProgressCallback", "ProgressCallback"]
@@ -154,6 +155,33 @@ class _AsyncProgressStream(_SyncProgressStream):
     async def __aiter__(self) -> AsyncIterator[bytes]:
         for chunk in self.__iter__():
             yield chunk
+
+
+_WIND_FILE_SUFFIXES = {
+    ".nc": "application/x-netcdf",
+    ".nc4": "application/x-netcdf",
+    ".grib": "application/x-grib",
+    ".grib2": "application/x-grib",
+    ".grb": "application/x-grib",
+    ".grb2": "application/x-grib",
+}
+
+
+def wind_file_body(path: str | os.PathLike[str]) -> tuple[bytes, str]:
+    """Encode a wind field file for ``POST /v1/winds``: ``(body, content_type)``.  A ``.json`` file
+    is the JSON field itself; NetCDF and GRIB files go as ``multipart/form-data``, field ``file``."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".json":
+        return p.read_bytes(), "application/json"
+    if suffix not in _WIND_FILE_SUFFIXES:
+        raise ValueError(f"{p}: unsupported wind file type {suffix!r} (use .json, .nc or .grib2)")
+    request = httpx.Request(
+        "POST",
+        "http://upload.invalid/",
+        files={"file": (p.name, p.read_bytes(), _WIND_FILE_SUFFIXES[suffix])},
+    )
+    return request.read(), request.headers["content-type"]
 
 
 def terrain_file_body(path: str | os.PathLike[str], params: Mapping[str, Any]) -> tuple[bytes, str]:
@@ -553,6 +581,20 @@ class Client(_BaseClient):
         """A stored terrain's metadata (``GET /v1/terrains/{id}``)."""
         return cast(TerrainInfo, self._request("GET", f"/v1/terrains/{terrain_id}"))
 
+    def upload_wind_file(self, path: str | os.PathLike[str]) -> WindFieldInfo:
+        """Store a gridded wind field (``POST /v1/winds``): a ``.json`` field as api.md gives it, or a
+        NetCDF (``.nc``) or GRIB (``.grib``, ``.grib2``, ``.grb``) file; its ``wind_id`` goes in a
+        plan's ``wind_id``."""
+        content, ctype = wind_file_body(path)
+        return cast(
+            WindFieldInfo,
+            self._request("POST", "/v1/winds", content=content, headers={"Content-Type": ctype}),
+        )
+
+    def get_wind(self, wind_id: str) -> WindFieldInfo:
+        """A stored wind field's description (``GET /v1/winds/{id}``)."""
+        return cast(WindFieldInfo, self._request("GET", f"/v1/winds/{wind_id}"))
+
     def region(self) -> dict[str, Any]:
         """The service's region (``GET /v1/region``): its CRS, bounds in lon/lat, resolution and the
         voxel settings of its tiles; :class:`NotFoundError` where the service has none."""
@@ -578,6 +620,9 @@ class Client(_BaseClient):
         *,
         wind: _bodies.WindLike = None,
         interpolation: str = "step",
+        shear: float | str | Mapping[str, Any] | None = None,
+        wind_id: str | None = None,
+        depart_at: str | None = None,
         objective: str | None = None,
         lambdas: Sequence[float] | None = None,
         heuristic: str | None = None,
@@ -600,7 +645,10 @@ class Client(_BaseClient):
         (``{"position_m": [x, y, z]}`` in metres, :func:`lonlat_point`).  ``wind``: a vector in m/s, a
         list of ``(t_s, (wx, wy, wz))`` (seconds, m/s), a wind object, or the
         CLI string ``"0:1,1,1;20:-1,1,0"``; ``interpolation`` ``step`` or
-        ``linear``.  ``lambdas`` = (λ1, λ2), summing to 1.  ``airspeed_mps``
+        ``linear``; ``shear`` a power-law exponent (``0.14``), ``"log:0.03"`` or a shear object
+        (the samples then hold at 10 m above the ground); ``wind_id`` a field from
+        :meth:`upload_wind_file` instead, ``depart_at`` (ISO 8601, UTC) its departure.
+        ``lambdas`` = (λ1, λ2), summing to 1.  ``airspeed_mps``
         in m/s, ``r1_j_per_m``/``r2_j_per_m`` in J/m, ``power_w`` in W; ``aircraft`` the other
         aircraft fields as the API names them (``profile``, ``battery_wh``, ...).
         Options left ``None`` take the service's (the paper's) defaults;
@@ -612,6 +660,9 @@ class Client(_BaseClient):
             goal,
             wind=wind,
             interpolation=interpolation,
+            shear=shear,
+            wind_id=wind_id,
+            depart_at=depart_at,
             objective=objective,
             lambdas=lambdas,
             heuristic=heuristic,
@@ -908,6 +959,18 @@ class AsyncClient(_BaseClient):
             ),
         )
 
+    async def upload_wind_file(self, path: str | os.PathLike[str]) -> WindFieldInfo:
+        """As :meth:`Client.upload_wind_file`."""
+        content, ctype = wind_file_body(path)
+        return cast(
+            WindFieldInfo,
+            await self._request("POST", "/v1/winds", content=content, headers={"Content-Type": ctype}),
+        )
+
+    async def get_wind(self, wind_id: str) -> WindFieldInfo:
+        """As :meth:`Client.get_wind`."""
+        return cast(WindFieldInfo, await self._request("GET", f"/v1/winds/{wind_id}"))
+
     async def get_terrain(self, terrain_id: str) -> TerrainInfo:
         """See :meth:`Client.get_terrain`."""
         return cast(TerrainInfo, await self._request("GET", f"/v1/terrains/{terrain_id}"))
@@ -933,6 +996,9 @@ class AsyncClient(_BaseClient):
         *,
         wind: _bodies.WindLike = None,
         interpolation: str = "step",
+        shear: float | str | Mapping[str, Any] | None = None,
+        wind_id: str | None = None,
+        depart_at: str | None = None,
         objective: str | None = None,
         lambdas: Sequence[float] | None = None,
         heuristic: str | None = None,
@@ -955,6 +1021,9 @@ class AsyncClient(_BaseClient):
             goal,
             wind=wind,
             interpolation=interpolation,
+            shear=shear,
+            wind_id=wind_id,
+            depart_at=depart_at,
             objective=objective,
             lambdas=lambdas,
             heuristic=heuristic,

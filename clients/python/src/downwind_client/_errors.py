@@ -221,6 +221,18 @@ class InvalidCrsError(InvalidRequestError):
     code = "invalid_crs"
 
 
+class WindNotFoundError(NotFoundError):
+    """404 ``wind_not_found``."""
+
+    code = "wind_not_found"
+
+
+class InvalidWindFieldError(InvalidRequestError):
+    """422 ``invalid_wind_field``: an uploaded wind field (JSON, NetCDF or GRIB) does not read."""
+
+    code = "invalid_wind_field"
+
+
 class TerrainNotFoundError(NotFoundError):
     """404 ``terrain_not_found``."""
 
@@ -338,7 +350,9 @@ ERROR_CLASSES: dict[str, type[APIStatusError]] = {
         InvalidRequestError,
         InvalidRasterError,
         InvalidCrsError,
+        InvalidWindFieldError,
         TerrainNotFoundError,
+        WindNotFoundError,
         PlanNotFoundError,
         JobNotFoundError,
         RegionNotConfiguredError,

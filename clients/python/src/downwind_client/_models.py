@@ -29,6 +29,21 @@ class Shape(TypedDict):
     nz: int
 
 
+class WindFieldInfo(TypedDict, total=False):
+    """``POST/GET /v1/winds``: a stored gridded wind field (lengths in m, speeds in m/s)."""
+
+    wind_id: str
+    created: bool
+    crs: str
+    shape: list[int]
+    times: list[str] | None
+    times_s: list[float] | None
+    levels_m: list[float]
+    x_range: list[float]
+    y_range: list[float]
+    max_speed_mps: float
+
+
 class TerrainInfo(TypedDict, total=False):
     """``POST/GET /v1/terrains``: a voxelised terrain's metadata (lengths in m)."""
 
@@ -77,11 +92,25 @@ class WindSample(TypedDict, total=False):
     from_deg: float
 
 
+class WindShear(TypedDict, total=False):
+    """How a wind series grows with height above the ground: ``power`` (``alpha``) or ``log``
+    (``z0_m``, m), the samples holding at ``reference_height_m`` (m)."""
+
+    law: str
+    alpha: float
+    z0_m: float
+    reference_height_m: float
+
+
 class WindSeries(TypedDict, total=False):
-    """A plan's wind: samples held (``step``) or interpolated (``linear``)."""
+    """A plan's wind: samples held (``step``) or interpolated (``linear``), with a ``shear``; or a
+    stored gridded field by ``wind_id``, departing at ``depart_at`` (ISO 8601, UTC)."""
 
     interpolation: str
     samples: list[WindSample]
+    shear: WindShear | None
+    wind_id: str | None
+    depart_at: str | None
 
 
 class PointOut(TypedDict, total=False):

@@ -89,6 +89,19 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
         help="wind between samples: held (step) or linear",
     )
     p.add_argument(
+        "--shear",
+        help="the --wind samples hold at 10 m above the ground and grow with height: a power-law "
+        "exponent ('0.14', open farmland 1/7), 'power:ALPHA' or 'log:Z0_M' (roughness length, m)",
+    )
+    p.add_argument(
+        "--wind-id", help="plan in a gridded wind field stored with 'downwind wind upload' (w_...)"
+    )
+    p.add_argument(
+        "--depart-at",
+        help="departure time (ISO 8601, UTC, e.g. 2026-06-01T10:30:00Z) of a --wind-id field with "
+        "absolute times",
+    )
+    p.add_argument(
         "--lambda",
         dest="lambdas",
         type=_lambdas,
@@ -198,6 +211,13 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("terrain_id", help="terrain id (t_...)")
     delete = tsub.add_parser("delete", help="delete a terrain")
     delete.add_argument("terrain_id", help="terrain id (t_...)")
+
+    wind = sub.add_parser("wind", help="upload or show gridded wind fields")
+    wsub = wind.add_subparsers(dest="wind_command", required=True, metavar="ACTION")
+    wup = wsub.add_parser("upload", help="store a wind field: .json, NetCDF (.nc) or GRIB (.grib2)")
+    wup.add_argument("file", type=Path, help="wind field file (u, v in m/s at heights above the ground)")
+    wshow = wsub.add_parser("show", help="a wind field's description")
+    wshow.add_argument("wind_id", help="wind id (w_...)")
 
     pl = sub.add_parser("plan", help="plan a transit and print its metrics")
     pl.add_argument(
@@ -459,10 +479,23 @@ def _cmd_terrain(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_wind(args: argparse.Namespace) -> int:
+    with _client(args) as dw:
+        if args.wind_command == "upload":
+            info = dw.upload_wind_file(args.file)
+        else:
+            info = dw.get_wind(args.wind_id)
+    print(json.dumps(info, indent=2))
+    return 0
+
+
 def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return dict(
         wind=args.wind,
         interpolation=args.interpolation,
+        shear=args.shear,
+        wind_id=args.wind_id,
+        depart_at=args.depart_at,
         objective=args.objective,
         lambdas=args.lambdas,
         heuristic=args.heuristic,
@@ -815,6 +848,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "health": _cmd_health,
         "region": _cmd_region,
         "terrain": _cmd_terrain,
+        "wind": _cmd_wind,
         "plan": _cmd_plan,
         "batch": _cmd_batch,
         "matrix": _cmd_matrix,
