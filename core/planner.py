@@ -1,4 +1,4 @@
-"""Planning: the paper's improved A*, a time-optimal A* and a shortest-track A*.
+"""Planning: the paper's improved A*, a time-optimal, a least-energy and a shortest-track A*.
 
 :func:`plan` validates a request against the terrain, builds the move and
 wind tables, runs the compiled kernel and measures the path it returns.  The
@@ -26,6 +26,7 @@ from core.flight import FLIGHT_MODELS, fly_field_path, leg_time, segment_at, spe
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
+    LEG_ENERGY,
     LEG_TIME,
     LEG_WEIGHTED,
     LegModel,
@@ -35,7 +36,7 @@ from core.legs import (
     shorten,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.power import BatteryCheck, PowerCurve, battery_check, path_field_energy_j
+from core.power import BatteryCheck, PowerCurve, battery_check, path_field_energy_j, power_table
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 from core.windfield import (
@@ -48,8 +49,8 @@ from core.windfield import (
     stored_scales,
 )
 
-Objective = Literal["weighted", "time", "distance"]
-OBJECTIVES = ("weighted", "time", "distance")
+Objective = Literal["weighted", "time", "distance", "energy"]
+OBJECTIVES = ("weighted", "time", "distance", "energy")
 HEURISTICS = ("paper", "admissible")
 WIND_COSTS = ("paper", "energy_scaled")
 
@@ -162,6 +163,12 @@ class PlanOptions:
         if a.power_w is not None and not (math.isfinite(a.power_w) and 0 <= a.power_w <= MAX_POWER_W):
             raise InvalidRequest(f"power_w must be within [0, {MAX_POWER_W:g}] W", field="power_w")
         _validate_flight_figures(a)
+        if self.objective == "energy" and not a.has_energy_model:
+            raise InvalidRequest(
+                "objective energy needs the aircraft's energy model: a mass_kg and a power curve "
+                "(rotor, power_curve or a profile)",
+                field="objective",
+            )
         if self.max_expansions is not None and self.max_expansions < 0:
             raise InvalidRequest("max_expansions must be >= 0", field="max_expansions")
         if self.deadline_s is not None and not (self.deadline_s > 0):
@@ -568,6 +575,7 @@ def _heuristic_setup(
     if options.objective == "distance":
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
+    # The time objective's bounds, and the energy objective's, which scales them (kernel._cost_to_go).
     # The move-count LP of the lattice bound assumes one wind for every voxel.
     lattice = kernel.H_LATTICE_TIME if bound == "lattice" and low == high == 1.0 and bounds is None else None
     if options.flight_model != "wind_triangle":
@@ -754,6 +762,37 @@ class PreparedSearch:
         )
 
 
+KERNEL_OBJECTIVES = {
+    "weighted": kernel.OBJ_WEIGHTED,
+    "time": kernel.OBJ_TIME,
+    "distance": kernel.OBJ_DISTANCE,
+    "energy": kernel.OBJ_ENERGY,
+}
+
+
+def _power_tables(
+    options: PlanOptions, seg_wind: np.ndarray, moves: Moves, speeds: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The energy objective's power per (move, wind segment) (W, :func:`core.power.power_table`)
+    and its least feasible entry (W), the ``P_min`` of its heuristic; zeros for the other
+    objectives.
+
+    ``P_min`` is the least power of any step the search may fly, in any segment: a step that a climb
+    or descent limit slows is flown below ``Va`` and may draw more or less than at ``Va``, and the
+    table holds exactly what it draws.  (``least_power_w`` over ``[0, Va]`` is a lower bound too,
+    every flown airspeed being at most ``Va``, but it is sampled and looser.)
+    """
+    if options.objective != "energy":
+        return np.zeros((len(moves.unit), len(seg_wind))), 0.0
+    a = options.aircraft
+    assert a.power is not None  # PlanOptions.validate
+    powers = power_table(
+        seg_wind, moves.unit, speeds, a.airspeed_mps, FLIGHT_MODELS[options.flight_model], a.power
+    )
+    feasible = powers[speeds > 0.0]
+    return powers, float(feasible.min()) if feasible.size else 0.0
+
+
 def prepare_search(
     terrain: Terrain,
     start: Index,
@@ -779,6 +818,13 @@ def prepare_search(
     wcost = wind_cost_table(seg_wind, moves.unit)
     if options.wind_cost == "energy_scaled":
         wcost = wcost * (a.r1_j_per_m * moves.length_m)[:, None]
+    varies = wind.profile_code[0] != LAW_NONE or wind.field is not None
+    if varies and options.objective == "energy":
+        # The energy objective's power table is per move and segment, for one wind everywhere.
+        raise InvalidRequest(
+            "the energy objective needs a wind that is the same everywhere (no shear, no gridded field)",
+            field="wind",
+        )
     scales = np.zeros(0)
     scale_range = (1.0, 1.0)
     if wind.profile_code[0] != LAW_NONE:
@@ -805,9 +851,8 @@ def prepare_search(
             h_kind = free_kind
         else:
             lattice = tables
-    objective = {"weighted": kernel.OBJ_WEIGHTED, "time": kernel.OBJ_TIME, "distance": kernel.OBJ_DISTANCE}[
-        options.objective
-    ]
+    objective = KERNEL_OBJECTIVES[options.objective]
+    powers, least_power = _power_tables(options, seg_wind, moves, speeds)
     params = kernel.pack_params(
         cell_m=p.cell_m,
         dz_m=p.dz_m,
@@ -818,6 +863,10 @@ def prepare_search(
         r2_j_per_m=a.r2_j_per_m,
         h_speed_mps=h_speed,
         zermelo_airspeed_mps=zermelo_va,
+        mass_kg=a.mass_kg or 0.0,
+        least_power_w=least_power,
+        max_climb_mps=a.limits_mps[0],
+        max_descent_mps=a.limits_mps[1],
     )
     kernel_moves = kernel.Moves(
         np.ascontiguousarray(moves.delta[:, 0]),
@@ -836,6 +885,7 @@ def prepare_search(
             seg_wind,
             speeds,
             wcost,
+            powers,
             scales,
             np.ascontiguousarray(moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])),
             np.array([a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps], dtype=np.float64),
@@ -1112,7 +1162,7 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
     )
 
 
-_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE}
+_LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_ENERGY}
 #: How many hidden turning points in a row a point looks past for one it sees again.
 LEG_PATIENCE = 1_000_000
 
@@ -1129,6 +1179,10 @@ def leg_model(
         raise InvalidRequest("a wind with a height profile needs the terrain's heights", field="wind")
     ground = np.zeros((1, 1)) if heights_m is None else np.ascontiguousarray(heights_m, dtype=np.float64)
     field_arrays = wind.field_arrays(heights_m, params.dz_m)
+    # The power curve serves the energy objective only; the others carry placeholders.
+    kind, rotary, table_v, table_w = (
+        a.power.arrays() if a.power is not None else (0, np.zeros(8), np.zeros(1), np.zeros(1))
+    )
     return LegModel(
         params.cell_m,
         params.dz_m,
@@ -1143,6 +1197,11 @@ def leg_model(
         a.r1_j_per_m,
         a.r2_j_per_m,
         a.r1_j_per_m if options.wind_cost == "energy_scaled" else 0.0,
+        a.mass_kg or 0.0,
+        kind,
+        rotary,
+        table_v,
+        table_w,
         law,
         parameter,
         ref,
@@ -1159,9 +1218,10 @@ def legs_objective(
     heights_m: np.ndarray | None = None,
 ) -> float:
     """The plan's objective over straight legs between the voxel centres ``points`` (``(m, 3)``):
-    the flight time (s), the track (m) or Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
-    as :func:`core.legs.leg_wind_cost` does.  A lattice path given voxel by voxel measures as the
-    search measures it; ``inf`` where a leg is infeasible."""
+    the flight time (s), the track (m), Eq. 6's ``l1 D + l2 W1``, each leg's wind cost counted
+    as :func:`core.legs.leg_wind_cost` does, or the energy (J, as :func:`step_energies_j` measures
+    it).  A lattice path given voxel by voxel measures as the search measures it; ``inf`` where a
+    leg is infeasible."""
     return float(
         path_objective(
             np.ascontiguousarray(points, dtype=np.int64), leg_model(params, wind, options, heights_m)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from core import Plan, PlanOptions, WindSeries, plan
+from core.errors import InvalidRequest
 from core.geo import Georeference
 from core.matrix import ManyResult, plan_many
 from core.terrain import Terrain
@@ -59,7 +60,9 @@ class Planner:
 
     def wind_series(self, wind: WindIn | None) -> WindSeries | None:
         """The core's wind of a request's ``wind`` (:func:`service.translate.wind_of`); a planner
-        without a terrain of its own takes no gridded field."""
+        without a terrain of its own (the region's corridors) takes no gridded field and no shear."""
+        if wind is not None and wind.shear is not None:
+            raise InvalidRequest("region plans take a wind series without shear", field="wind")
         return wind_of(wind)
 
     def plan_body(self, plan_id: str, request: PlanRequest) -> PlanBody:
