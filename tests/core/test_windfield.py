@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from core import (
+    Aircraft,
     HeightProfile,
     InvalidRequest,
     InvalidWind,
@@ -27,6 +28,7 @@ from core import (
     voxelise,
 )
 from core.planner import legs_objective, measure_legs, path_metrics, prepare_search
+from core.power import PROFILES
 from core.windfield import field_wind
 from tests.core import field_oracle, oracle
 from tests.core.test_optimality import terrains
@@ -426,7 +428,14 @@ def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high():
     assert inconsistent > 0 and inadmissible > 0
 
 
-def test_the_weighted_objective_refuses_a_field():
+def test_the_weighted_and_energy_objectives_refuse_what_their_tables_cannot_hold():
     terrain = _open_terrain()
+    field = _grid_series(_valley_ridge_field(), terrain)
     with pytest.raises(InvalidRequest):
-        plan(terrain, (0, 1, 3), (11, 1, 4), _grid_series(_valley_ridge_field(), terrain), PlanOptions())
+        plan(terrain, (0, 1, 3), (11, 1, 4), field, PlanOptions())
+    hexa = PROFILES["spraying_hex_40kg"]
+    aircraft = Aircraft(airspeed_mps=hexa.airspeed_mps, mass_kg=hexa.mass_kg, power=hexa.power)
+    sheared = WindSeries.constant((1.0, 0.0, 0.0)).with_profile(HeightProfile())
+    for wind in (field, sheared):
+        with pytest.raises(InvalidRequest):
+            plan(terrain, (0, 1, 3), (11, 1, 4), wind, PlanOptions(objective="energy", aircraft=aircraft))

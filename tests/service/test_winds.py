@@ -116,6 +116,13 @@ async def test_unknown_and_malformed_fields_have_their_codes(app):
     problem(await app.client.post("/v1/winds", json=unsorted), 422, "invalid_wind_field")
     files = {"file": ("wind.nc", b"not a wind file at all", "application/octet-stream")}
     problem(await app.client.post("/v1/winds", files=files), 422, "invalid_wind_field")
+    wind_id = (await app.client.post("/v1/winds", json=FIELD)).json()["wind_id"]
+    energy = {**plan_body, "objective": "energy", "aircraft": {"profile": "spraying_hex_40kg"}}
+    problem(
+        await app.client.post("/v1/plans", json={**energy, "wind": {"wind_id": wind_id}}),
+        422,
+        "invalid_request",
+    )
     both = {"wind_id": "w_000000000000000000000000", "samples": [{"t_s": 0, "vector_mps": [1, 0, 0]}]}
     problem(await app.client.post("/v1/plans", json={**plan_body, "wind": both}), 422, "invalid_request")
 
