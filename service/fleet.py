@@ -149,7 +149,12 @@ class FleetService:
         )
         return [
             MatrixRowUnit(
-                row=row, source=p, destinations=list(destinations), search=search, method=req.method
+                row=row,
+                source=p,
+                destinations=list(destinations),
+                search=search,
+                method=req.method,
+                accuracy=req.accuracy,
             )
             for row, p in enumerate(sources)
         ]
