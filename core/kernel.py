@@ -30,8 +30,9 @@ import numba
 import numpy as np
 from numba import njit
 
-from core.flight import segment_at, travel_time, vertical_time_bound, zermelo_time
+from core.flight import leg_time, segment_at, travel_time, vertical_time_bound, zermelo_time
 from core.power import G_MPS2, step_energy_j
+from core.windfield import FieldArrays
 
 OBJ_WEIGHTED = 0
 OBJ_TIME = 1
@@ -98,13 +99,27 @@ class Moves(NamedTuple):
 class WindTables(NamedTuple):
     """The wind over time as the search reads it: segment start times (s) and winds (m/s), and per
     (move, segment) the ground speed (m/s, 0 = infeasible), Eq. 8's wind cost and the power drawn at
-    the airspeed flown (W, :func:`core.power.power_table`; read by the energy objective only)."""
+    the airspeed flown (W, :func:`core.power.power_table`; read by the energy objective only).
+
+    A wind that varies with height (model.md "Wind") has ``voxel_scale``, per stored voxel the
+    factor its segments' winds are felt with by a step that leaves it; a step's time is then
+    :func:`core.flight.leg_time` of the move's ``delta_m`` (m) with the ``flight`` figures
+    (airspeed m/s, flight model code, climb and descent limits m/s), the arithmetic the path
+    metrics use.  Empty: the same wind everywhere, and the speed table holds.  ``heuristic_wind``
+    is the per-segment wind the time heuristic assumes (the segments' own without a profile).
+    A gridded ``field`` (:class:`core.windfield.FieldArrays`, empty ``uvw`` for none) takes the
+    place of both: a step then feels the field's wind at the centre of the voxel it leaves."""
 
     seg_start_s: np.ndarray
     seg_wind: np.ndarray
     speed: np.ndarray
     wind_cost: np.ndarray
     power: np.ndarray
+    voxel_scale: np.ndarray
+    delta_m: np.ndarray
+    flight: np.ndarray
+    heuristic_wind: np.ndarray
+    field: FieldArrays
 
 
 class Cost(NamedTuple):
@@ -623,7 +638,10 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
-    seg_start, seg_wind, speed_tab, wcost_tab, power_tab = wind
+    seg_start, seg_wind, speed_tab, wcost_tab, power_tab, voxel_scale, delta_m, flight, h_wind, field = wind
+    scaled = voxel_scale.shape[0] != 0
+    fielded = field.uvw.shape[0] != 0
+    airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
     objective, kind, strong_wind, params, free_kind, lattice = cost
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
@@ -640,6 +658,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     step_tab = np.empty((nseg, nmoves))
     step_cost = np.empty((nseg, nmoves))
     move_climb = np.empty(nmoves)  # m
+    speeds = np.empty(nseg)  # scratch for leg_time
     for m in range(nmoves):
         move_climb[m] = move_dk[m] * params[P_DZ]
         for s in range(nseg):
@@ -674,7 +693,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         0.0,
         params,
         seg_start,
-        seg_wind,
+        h_wind,
         strong_wind,
         free_kind,
         lattice,
@@ -717,7 +736,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 label[at, col_t],
                 params,
                 seg_start,
-                seg_wind,
+                h_wind,
                 strong_wind,
                 free_kind,
                 lattice,
@@ -790,9 +809,44 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
-            dt = step_tab[segment, m]  # the step's time if the wind holds throughout
-            if dt > window:
-                dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
+            if fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    1.0,
+                    field,
+                    i,
+                    j,
+                    k,
+                )
+            elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    voxel_scale[at],
+                )
+            else:
+                dt = step_tab[segment, m]  # the step's time if the wind holds throughout
+                if dt > window:
+                    dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
             if dt == math.inf:
                 infeasible += 1  # the wind is too strong for this step
                 continue
@@ -833,7 +887,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ej = ej0 - move_dj[m]
             ek = ek0 - move_dk[m]
             h = _cost_to_go(
-                objective, kind, ei, ej, ek, t1, params, seg_start, seg_wind, strong_wind, free_kind, lattice
+                objective, kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice
             )
             if size == heap.shape[0]:
                 heap = grown(heap, size)

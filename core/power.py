@@ -25,6 +25,7 @@ from numba import njit
 
 from core.errors import InvalidRequest
 from core.flight import WIND_TRIANGLE, limited_speed, segment_at
+from core.windfield import field_wind
 
 #: Standard gravity, m/s^2.
 G_MPS2 = 9.80665
@@ -269,11 +270,21 @@ def step_speeds_powers(
     first: int,
     speeds: np.ndarray,
     powers: np.ndarray,
+    scale: float = 1.0,
+    field=None,
+    vi: int = 0,
+    vj: int = 0,
+    vk: int = 0,
 ) -> None:
     """Fill ``speeds[s]`` (m/s) and ``powers[s]`` (W) for the wind segments ``s >= first`` of a step
-    along ``u``: the limited ground speed and the power at the airspeed flown."""
+    along ``u``: the limited ground speed and the power at the airspeed flown, in each segment's
+    wind times ``scale`` (a height profile's, model.md "Wind"), or given a gridded ``field``
+    (:class:`core.windfield.FieldArrays`) in its wind at the centre of voxel ``(vi, vj, vk)``."""
     for s in range(first, seg_wind.shape[0]):
-        wx, wy, wz = seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2]
+        if field is not None:
+            wx, wy, wz = field_wind(field, vi, vj, vk, s)
+        else:
+            wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
         v = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
         speeds[s] = v
         powers[s] = (
@@ -303,6 +314,49 @@ def path_energy_j(
 ) -> np.ndarray:
     """Energy in J of each straight step ``deltas_m`` (``(n, 3)`` m) of a path leaving step ``n`` at
     ``arrival_s[n]`` (s): :func:`step_energy_j` step by step."""
+    return path_field_energy_j(
+        seg_start_s,
+        seg_wind,
+        deltas_m,
+        arrival_s,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        kind,
+        rotary,
+        table_v,
+        table_w,
+        mass_kg,
+        np.ones(deltas_m.shape[0]),
+        None,
+        None,
+    )
+
+
+@njit(cache=True)
+def path_field_energy_j(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    deltas_m: np.ndarray,
+    arrival_s: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    kind: int,
+    rotary: np.ndarray,
+    table_v: np.ndarray,
+    table_w: np.ndarray,
+    mass_kg: float,
+    step_scale: np.ndarray,
+    field,
+    step_voxels,
+) -> np.ndarray:
+    """:func:`path_energy_j` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
+    profile's scale at the voxel it leaves, model.md "Wind"), or given a gridded ``field``
+    (:class:`core.windfield.FieldArrays`, else None) the field's wind at the centre of voxel
+    ``step_voxels[n]``."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     out = np.zeros(n)
@@ -313,6 +367,9 @@ def path_energy_j(
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         t0 = arrival_s[step]
         segment = segment_at(seg_start_s, t0)
+        vi = vj = vk = 0
+        if field is not None:
+            vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
         step_speeds_powers(
             seg_wind,
             dx / length,
@@ -329,6 +386,11 @@ def path_energy_j(
             segment,
             speeds,
             powers,
+            step_scale[step],
+            field,
+            vi,
+            vj,
+            vk,
         )
         out[step] = step_energy_j(seg_start_s, speeds, powers, segment, t0, length, dz, mass_kg)
     return out
