@@ -91,8 +91,8 @@ def plan_many(
 ) -> ManyResult:
     """Measure the transits from ``start`` to each of ``goals`` (voxel indices).
 
-    ``method`` is ``auto`` (one-to-many where :func:`one_to_many_exact`) or
-    ``pairwise``.  Raises for a bad start or bad options (as
+    ``method`` is ``auto`` (one-to-many where :func:`one_to_many_exact` and
+    :func:`feasibility_is_fixed`) or ``pairwise``.  Raises for a bad start or bad options (as
     :func:`core.planner.plan`); a bad or unreachable goal is that goal's error.
     ``searched``, if given, is called as each search ends (a pairwise search,
     or a one-to-many tree), while the terrain's workspace still holds the
@@ -135,9 +135,8 @@ def plan_many(
     for n, goal in valid:
         axis = main_axis(start, goal) if options.neighborhood == "forward17" else None
         groups.setdefault(axis, []).append((n, goal))
-    for group in groups.values():
-        _one_to_many(terrain, start, group, wind, options, result)
-    return result.done("one_to_many")
+    searched_many = [_one_to_many(terrain, start, group, wind, options, result) for group in groups.values()]
+    return result.done("one_to_many" if any(searched_many) else "pairwise")
 
 
 class _Row:
@@ -219,6 +218,21 @@ def _stored_index(grid: kernel.Grid, flat: int) -> int:
     return int(grid.band[flat // grid.nz, 0]) + flat % grid.nz
 
 
+def feasibility_is_fixed(ground_speed_mps: np.ndarray) -> bool:
+    """Whether every move is feasible in every wind segment or in none (model.md "When it is exact").
+
+    ``ground_speed_mps`` is the search's ``(nmoves, nseg)`` table (m/s, 0 = infeasible).  Only then is
+    the network FIFO, so that a voxel's earliest arrival is the one label worth keeping and every
+    search closes each voxel with the same label whatever goal it aims at.  Where a spell of wind rules
+    some move out, the time bounds can fall as a voxel is reached later (Zermelo's under a wind faster
+    than the airspeed: an early arrival is blown further off), a search aiming at one goal can close a
+    voxel on a later arrival than the single plan to it finds, and the destinations after it inherit
+    that label; such rows run one search per pair.
+    """
+    feasible = ground_speed_mps > 0.0
+    return bool(np.all(feasible == feasible[:, :1]))
+
+
 #: Going on toward the next goal re-keys the whole open list, one random access into the labels per
 #: entry (about a tenth of an expansion's cost).  Where the open list holds more than this many entries
 #: per expansion each settled goal has needed, a fresh search is cheaper: where the heuristic is nearly
@@ -233,8 +247,10 @@ def _one_to_many(
     wind: WindSeries,
     options: PlanOptions,
     row: _Row,
-) -> None:
-    """Searches from ``start`` settling the goals of ``group`` in turn (all on one main axis).
+) -> bool:
+    """Searches from ``start`` settling the goals of ``group`` in turn (all on one main axis); returns
+    whether it did, rather than one search per pair where the wind rules a move out for a while only
+    (:func:`feasibility_is_fixed`).
 
     The nearest goal (straight line) comes first, so that the voxels settled
     for it lie on the way to the next.  A search goes on toward the next goal
@@ -245,6 +261,10 @@ def _one_to_many(
     get single searches, each with the same budget.
     """
     prep = prepare_search(terrain, start, group[0][1], wind, options)
+    if not feasibility_is_fixed(prep.wind_tables.speed):
+        for n, goal in group:
+            row.pairwise(terrain, start, n, goal, wind, options)
+        return False
     with searching(terrain) as ws:
         p = terrain.params
         scale = np.array([p.cell_m, p.cell_m, p.dz_m])
@@ -296,6 +316,7 @@ def _one_to_many(
             row.search_ended()
             for m, other in order[position:]:
                 row.pairwise(terrain, start, m, other, wind, options)
-            return
+            return True
         row.expanded += int(expanded)
         row.search_ended()
+    return True

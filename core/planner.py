@@ -556,7 +556,11 @@ def lattice_time_tables(
         fly = speeds[:, s] > 0.0
         if not fly.any():
             return None
-        rate[:, s] = (gain[:, fly] / step_s[fly, s]).max(axis=1)  # per second of flight
+        # Per second of flight, and never below 0: where every feasible move loses ground along a dual
+        # (a wind as strong as the airspeed) a negative rate would make the bound the larger the
+        # earlier a voxel is reached, so that t + h fell with the arrival time and A* closed a voxel
+        # on a later arrival before the earlier one (model.md "The lattice time bound").
+        rate[:, s] = np.maximum((gain[:, fly] / step_s[fly, s]).max(axis=1), 0.0)
     ahead = np.zeros((len(duals), nseg + 1))
     for s in range(nseg - 2, -1, -1):
         ahead[:, s] = ahead[:, s + 1] + (seg_start[s + 1] - seg_start[s]) * rate[:, s]

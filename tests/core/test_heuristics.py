@@ -4,6 +4,7 @@ and winds; each check is shown to catch a bound 5 % too high."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -115,6 +116,21 @@ def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=
             if options.objective == "distance":
                 best *= AIRSPEED  # calm air: track = time x airspeed
             if scale * h(node, t) > best * (1.0 + RTOL) + 1e-12:
+                bad += 1
+    return bad
+
+
+def later_arrival_violations(terrain, start, goal, samples, options, times):
+    """Free voxels ``n`` and arrival times ``t < t'`` of ``times`` where ``t' + h(n, t')`` is below
+    ``t + h(n, t)`` beyond rounding.  A* closes a voxel on its entry of least f: where a later arrival
+    has the smaller f it closes the voxel on that arrival, and a search resumed toward another goal
+    keeps the later label (model.md "The lattice time bound")."""
+    h, _ = _bound(terrain, start, goal, samples, options)
+    bad = 0
+    for node in map(tuple, np.argwhere(terrain.free.astype(bool))):
+        arrivals = [t + h(node, t) for t in times]
+        for earlier, later in itertools.pairwise(arrivals):
+            if later < earlier - RTOL * max(1.0, earlier):
                 bad += 1
     return bad
 
@@ -239,3 +255,25 @@ def test_the_lattice_bound_expands_fewer_voxels_for_the_same_plan():
         free, free_stats = search_path(terrain, start, goal, wind, options, bound="free_space")
         assert np.array_equal(lattice, free)
         assert lattice_stats.expanded < free_stats.expanded
+
+
+#: A wind as fast as the 6 m/s airspeed blows east until 5 s, then (0, 1, 2) m/s: in the spell every
+#: move that can be flown loses ground toward the west, a negative rate for the duals that point there.
+EAST_SPELL = [(0.0, (6.0, 0.0, 0.0)), (5.0, (0.0, 1.0, 2.0))]
+
+
+@pytest.mark.parametrize(
+    "goal, neighborhood",
+    [((0, 0, 2), "full26"), ((0, 1, 3), "full26"), ((2, 1, 1), "full26"), ((0, 0, 2), "forward17")],
+    ids=["above", "north, up", "east", "above, forward17"],
+)
+def test_a_later_arrival_never_lowers_the_lattice_time_bounds_f(goal, neighborhood):
+    """The lattice time bound counts each earlier wind segment's gain along a dual at its best rate,
+    never below 0.  A rate below 0 (where every feasible move loses ground) made the bound the larger
+    the earlier a voxel was reached: over this spell t + h fell by up to 2.6 s as the arrival came
+    later, at hundreds of (voxel, time) pairs for each of these goals."""
+    params = VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=3 * DZ, clearance_m=0.0)
+    terrain = voxelise(np.zeros((2, 3)), params)
+    options = PlanOptions(objective="time", neighborhood=neighborhood)
+    times = list(np.linspace(0.0, 7.0, 57))
+    assert later_arrival_violations(terrain, (0, 0, 1), goal, EAST_SPELL, options, times) == 0

@@ -22,7 +22,8 @@ from core import (
     plan,
     voxelise,
 )
-from core.matrix import one_to_many_exact, plan_many
+from core.matrix import feasibility_is_fixed, one_to_many_exact, plan_many
+from core.planner import prepare_search
 from core.scenarios import hilly_heights
 from tests.core import oracle
 from tests.core.test_optimality import winds
@@ -99,7 +100,11 @@ def test_one_to_many_equals_the_single_plans(case, samples, options):
     wind = WindSeries.from_samples(samples)
     for start in points[:3]:
         row = plan_many(terrain, start, points, wind, options)
-        assert row.method == "one_to_many"
+        if options.neighborhood == "full26":  # one search, unless the wind rules moves out for a while
+            fixed = feasibility_is_fixed(
+                prepare_search(terrain, start, start, wind, options).wind_tables.speed
+            )
+            assert row.method == ("one_to_many" if fixed else "pairwise")
         _assert_row_equals_single_plans(terrain, start, points, wind, options, row)
 
 
@@ -246,3 +251,58 @@ def test_unreachable_goals_are_no_path(paper_terrain):
     row = plan_many(paper_terrain, points[0], points, storm, options)
     _assert_row_equals_single_plans(paper_terrain, points[0], points, storm, options, row)
     assert any(isinstance(e, NoPath) for e in row.errors)
+
+
+#: A wind as fast as the 6 m/s airspeed blows east until 5 s, so that no move with a westward part can
+#: be flown before then, and then (0, 1, 2) m/s: a row from (0, 0, 1) that differed from the single
+#: plans (found by the random cases above).
+EAST_SPELL = [(0.0, (6.0, 0.0, 0.0)), (5.0, (0.0, 1.0, 2.0))]
+
+
+def _east_spell_row():
+    """The flat 3 x 2 terrain, levels 1 to 3 free; the source, its goals, the wind and the options."""
+    params = VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=3 * DZ, clearance_m=0.0)
+    terrain = voxelise([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], params)
+    options = PlanOptions(objective="time", neighborhood="full26")
+    return terrain, (0, 0, 1), [(0, 0, 1), (0, 0, 2), (2, 0, 1)], WindSeries.from_samples(EAST_SPELL), options
+
+
+def test_a_wind_that_rules_moves_out_for_a_while_runs_pairwise():
+    """One search aiming at (0, 0, 2), which no path reaches, closed (2, 0, 1) on its 3.33 s arrival
+    over (1, 0, 2) before its 1.67 s arrival along the level, and the next destination, (2, 0, 1)
+    itself, kept that label.  Where the wind rules moves out for a while only, the network is not
+    FIFO and the row runs one search per pair."""
+    terrain, start, goals, wind, options = _east_spell_row()
+    row = plan_many(terrain, start, goals, wind, options)
+    assert row.method == "pairwise" and row.searches == len(goals)
+    assert isinstance(row.errors[1], NoPath)
+    assert row.metrics[2] is not None and row.metrics[2].flight_time_s == pytest.approx(20.0 / 12.0)
+    _assert_row_equals_single_plans(terrain, start, goals, wind, options, row)
+
+
+def test_one_search_in_that_wind_closes_each_voxel_on_its_earliest_arrival(monkeypatch):
+    """The same row as one search resumed goal after goal: the lattice time bound toward (0, 0, 2)
+    once fell as a voxel was reached later (a negative rate in the spell, model.md "The lattice time
+    bound"), so (2, 0, 1)'s later arrival had the smaller f and closed it."""
+    monkeypatch.setattr(matrix_module, "feasibility_is_fixed", lambda ground_speed_mps: True)
+    monkeypatch.setattr(matrix_module, "RESUME_OPEN_PER_EXPANSION", float("inf"))
+    terrain, start, goals, wind, options = _east_spell_row()
+    row = plan_many(terrain, start, goals, wind, options)
+    assert row.method == "one_to_many" and row.searches == 1
+    _assert_row_equals_single_plans(terrain, start, goals, wind, options, row)
+
+
+@pytest.mark.parametrize(
+    "samples, fixed",
+    [
+        ([(0.0, (0.0, 0.0, 0.0))], True),
+        ([(0.0, (0.0, 9.0, 0.0))], True),
+        (EAST_SPELL, False),
+        ([(0.0, (1.0, 1.0, 1.0)), (20.0, (-1.0, 1.0, 0.0))], True),
+    ],
+    ids=["calm", "constant storm", "a spell as fast as the airspeed", "changing, slower than the airspeed"],
+)
+def test_feasibility_is_fixed(samples, fixed):
+    terrain, start, goals, _, options = _east_spell_row()
+    prep = prepare_search(terrain, start, goals[2], WindSeries.from_samples(samples), options)
+    assert feasibility_is_fixed(prep.wind_tables.speed) is fixed
