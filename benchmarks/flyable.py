@@ -9,7 +9,7 @@ against the straight line and the lattice, flight time and energy before and
 after, and the time the shortening adds against the search's; once with the
 time objective, once with the energy objective and once with the paper's classic A* (weighted,
 lambda = (1, 0)).  The targets:
-waypoints at most 1/4 of the lattice's turning points, objective never worse,
+the legs' turning points (waypoints between the two ends) at most 1/4 of the lattice's, objective never worse,
 shortening at most 20 % of the search time.  A benchmark, not a test: it
 reports PASS/FAIL and never asserts.
 
@@ -147,7 +147,8 @@ def main() -> None:
             terrain.params, result.voxels, wind, options
         ) * (1 + 1e-12)
         targets = [
-            "waypoints" if len(legs.points) * 4 <= len(result.waypoints) else "",
+            # turning points: the waypoints between the two ends
+            "waypoints" if (len(legs.points) - 2) * 4 <= len(result.waypoints) - 2 else "",
             "" if worse else "objective",
             "time" if ratio <= 0.20 else "",
         ]
