@@ -164,6 +164,21 @@ async def test_a_plan_wind_may_carry_a_shear(app):
     assert (
         sheared.json()["metrics"]["flight_time_s"] > flat["metrics"]["flight_time_s"]
     )  # 40 m AGL: more headwind
+    # Each waypoint's wind, which the viewer and `downwind plot` draw, is the wind at its height
+    # above the ground (flat, at 0 m): the sample's at the reference 10 m, scaled by (h / 10)^0.3.
+    waypoints = (
+        await app.client.post(
+            "/v1/plans",
+            json={
+                **base,
+                "path": "waypoints",
+                "wind": {"samples": samples, "shear": {"law": "power", "alpha": 0.3}},
+            },
+        )
+    ).json()["waypoints"]
+    for wp in waypoints:
+        height_m = wp["index"][2] * 10.0
+        assert wp["wind_mps"] == pytest.approx([-2.0 * (height_m / 10.0) ** 0.3, 0.0, 0.0], rel=1e-12)
     r = await app.client.post(
         "/v1/plans", json={**base, "wind": {"samples": samples, "shear": {"law": "power", "z0_m": 0.1}}}
     )
