@@ -4,9 +4,11 @@ Starts the service of ``--repo`` with ``--python`` (a fresh virtualenv's, for a 
 free loopback port with the in-process store and the default worker count, and prints the seconds from
 the start to the first 200 of ``/healthz``, to ``/readyz`` saying ``ready`` (the planner kernel loaded,
 or compiled on a fresh install), and to the first plan of the README's "Try it" (the paper terrain
-uploaded, then the variable-wind transit planned).  The kernel's compiled code is cached beside the
-sources, so the first run on a fresh clone compiles it and the later ones only load it.  Not a test:
-it prints one line per run.
+uploaded, then the variable-wind transit planned).  Then, as a process that plans with the library
+(``downwind plan --local``, a notebook, a batch script) starts, the seconds from spawning ``python`` to
+its exit after importing ``core`` and planning that transit on the terrain's heights.  The kernel's
+compiled code is cached beside the sources, so the first run on a fresh clone compiles it and the
+later ones only load it.  Not a test: it prints one line per run.
 
     python benchmarks/startup.py --repo /tmp/rc --python /tmp/rv/bin/python --runs 3
 """
@@ -68,6 +70,26 @@ def measure(repo: Path, python: str) -> dict[str, float]:
     return times
 
 
+#: What the library process runs: the README's variable-wind transit on the paper-like terrain.
+LIBRARY_PLAN = """
+import json
+import numpy as np
+from core import PlanOptions, VoxelParams, WindSeries, plan, voxelise
+heights = np.array(json.load(open("clients/curl/terrain-paper-21.json"))["heights_m"])
+wind = WindSeries.from_samples([(0.0, (1.0, 1.0, 1.0)), (20.0, (-1.0, 1.0, 0.0))], interpolation="step")
+options = PlanOptions(objective="weighted", lambda1=0.6, lambda2=0.4, neighborhood="forward17")
+plan(voxelise(heights, VoxelParams()), (4, 4, 7), (19, 19, 14), wind, options)
+"""
+
+
+def library_plan_s(repo: Path, python: str) -> float:
+    """Seconds from spawning ``python`` to its exit after it imported ``core`` and planned one transit."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("DOWNWIND_", "PYTHONPATH"))}
+    began = time.perf_counter()
+    subprocess.run([python, "-c", LIBRARY_PLAN], cwd=repo, env=env, check=True)
+    return time.perf_counter() - began
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repo", type=Path, default=Path(__file__).resolve().parents[1], help="checkout")
@@ -76,9 +98,10 @@ def main() -> None:
     args = parser.parse_args()
     for run in range(1, args.runs + 1):
         t = measure(args.repo.resolve(), args.python)
+        library_s = library_plan_s(args.repo.resolve(), args.python)
         print(
             f"run {run}: healthz {t['healthz_s']:.1f} s, ready {t['ready_s']:.1f} s, "
-            f"first plan {t['first_plan_s']:.1f} s",
+            f"first plan {t['first_plan_s']:.1f} s; a library process's plan {library_s:.2f} s",
             flush=True,
         )
 
