@@ -226,14 +226,17 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
 
 def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=6):
     """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` exceeds the oracle's least
-    energy from ``n`` leaving at ``t`` (full26); about ``sample`` voxels, evenly spread."""
+    energy from ``n`` leaving at ``t`` (full26); about ``sample`` voxels, evenly spread, the goal's column
+    and its row at its level (where the bounds are tight: a straight climb, a level flight)."""
     h, _ = _bound(terrain, goal, goal, samples, options)
     a = options.aircraft
     limits = {"max_climb": a.limits_mps[0], "max_descent": a.limits_mps[1]}
     free = terrain.free.astype(bool)
     nodes = np.argwhere(free)
+    column = nodes[(nodes[:, 0] == goal[0]) & (nodes[:, 1] == goal[1])]
+    row = nodes[(nodes[:, 1] == goal[1]) & (nodes[:, 2] == goal[2])]
     bad = 0
-    for node in map(tuple, nodes[:: max(1, len(nodes) // sample)]):
+    for node in map(tuple, np.concatenate([nodes[:: max(1, len(nodes) // sample)], column, row])):
         for t in _times(samples):
             best, _ = energy_oracle.least_energy(
                 free, node, goal, _shifted(samples, t), AIRSPEED, *_oracle_cost(options), **limits
@@ -296,9 +299,9 @@ def test_the_checks_catch_a_bound_five_per_cent_high(samples, limited, objective
     start, goal = (0, 0, 0), (5, 4, 3)
     options = PlanOptions(objective=objective, neighborhood="full26", aircraft=_aircraft(limited))
     assert consistency_violations(terrain, start, goal, samples, options) == 0
-    assert admissibility_violations(terrain, goal, samples, options, sample=200) == 0
+    assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
-    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=200) > 0
+    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=25) > 0
 
 
 def test_the_least_power_is_what_the_slowest_steps_draw():
