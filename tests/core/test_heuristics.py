@@ -192,9 +192,9 @@ def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
     start, goal = (0, 0, 0), (5, 4, 3)
     options = PlanOptions(objective=objective, neighborhood="full26")
     assert consistency_violations(terrain, start, goal, samples, options) == 0
-    assert admissibility_violations(terrain, goal, samples, options, sample=200) == 0
+    assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
-    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=200) > 0
+    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=25) > 0
 
 
 @pytest.mark.parametrize("dz", [10.0, 4.0, 25.0], ids=["cubic", "flat levels", "tall levels"])

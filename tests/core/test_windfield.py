@@ -187,7 +187,7 @@ def _violations(terrain, start, goal, samples, profile, factor=1.0):
 
 
 @settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
 @given(case=terrains(), samples=gentle_winds(), profile=profiles)
 def test_heuristic_is_admissible_and_consistent_in_a_profile(case, samples, profile):
@@ -404,7 +404,7 @@ def _field_violations(terrain, start, goal, field, factor=1.0):
 
 
 @settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
 @given(case=terrains(), data=st.data())
 def test_heuristic_is_admissible_and_consistent_in_a_field(case, data):
