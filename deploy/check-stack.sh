@@ -319,7 +319,8 @@ post /v1/matrix "$WORK/matrix.json" >"$WORK/sync.json"
 say "synchronous matrix: $(json '"%d searches, %d pairs unreachable" % (d["searches"], len(d["unreachable"]))' <"$WORK/sync.json") in $((SECONDS - sync_began)) s"
 job_began=$SECONDS
 JOB="$(post /v1/matrix "$WORK/job.json" | json 'd["job_id"]')"
-job() { curl -fsS "$GW/v1/jobs/$JOB"; }
+# Retried: while an API container restarts, the gateway may answer one request with a 502.
+job() { curl -fsS --retry 5 --retry-all-errors --retry-delay 1 "$GW/v1/jobs/$JOB"; }
 progress() { job | json '"%s, %d of %d pairs done" % (d["state"], d["progress"]["done"], d["progress"]["total"])'; }
 until [[ "$(job | json 'd["progress"]["done"]')" -ge 1 ]]; do
     ((SECONDS - job_began < 180)) || fail "job $JOB made no progress in 180 s: $(progress)"
@@ -336,10 +337,10 @@ restarts_before="$(docker inspect -f '{{.RestartCount}}' "$worker")"
 init_pid="$(docker inspect -f '{{.State.Pid}}' "$worker")"
 worker_pid="$(pgrep -P "$init_pid" -f downwind-worker | head -n1)"
 [[ -n $worker_pid ]] || fail "no downwind-worker process under the worker container's init ($init_pid)"
+at_kill="$(job)"
 kill -KILL "$worker_pid"
 docker restart --time 20 "$api1" >"$WORK/restart.log" 2>&1 &
 restart_pid=$!
-at_kill="$(job)"
 [[ "$(json 'd["progress"]["total"] - d["progress"]["done"]' <<<"$at_kill")" -gt 0 ]] \
     || fail "job $JOB had finished when the worker was killed: make it bigger"
 say "SIGKILLed downwind-worker (host pid $worker_pid) and restarting API container $api1_name, mid-job: $(json '"%s, %d of %d pairs done" % (d["state"], d["progress"]["done"], d["progress"]["total"])' <<<"$at_kill")"
