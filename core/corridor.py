@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
-from core.geo import Georeference, TooLarge
+from core.geo import Georeference, TooLarge, place_wind_grid
 from core.matrix import ManyResult, plan_many
 from core.neighborhoods import build_moves, move_deltas
 from core.nofly import LocalVolume, local_volumes, nofly_band_free
@@ -60,12 +60,29 @@ from core.planner import (
     straight_legs,
     workspace,
 )
-from core.terrain import BandedTerrain, VoxelParams, check_index
-from core.wind import WindSeries
+from core.terrain import BandedTerrain, VoxelParams, check_index, voxel_centre_m
+from core.wind import Interpolation, WindSeries
+from core.windfield import (
+    LAW_NONE,
+    PlacedField,
+    WindEnvelope,
+    WindGrid,
+    field_envelope,
+    profile_envelope,
+)
 
-__all__ = ["CorridorStats", "Tile", "corridor_tiles", "plan_corridor", "plan_many_corridor"]
+__all__ = [
+    "CorridorStats",
+    "RegionField",
+    "Tile",
+    "corridor_tiles",
+    "plan_corridor",
+    "plan_many_corridor",
+]
 
 TileIndex = tuple[int, int]
+#: Gridded fields a kept corridor keeps placed on its columns (each two float64 per column).
+PLACED_PER_CORRIDOR = 2
 
 
 @dataclass(frozen=True)
@@ -104,6 +121,23 @@ class CorridorStats:
     band_voxels: int
     box_voxels: int
     workspace_bytes: int
+
+
+@dataclass(frozen=True)
+class RegionField:
+    """A gridded wind field over a tiled region, placed on each corridor's columns as it is searched
+    (model.md "Wind on a region").
+
+    ``grid`` is in seconds since departure (:meth:`~core.windfield.WindGrid.departing` applied),
+    in the region's frame (``crs`` ``"terrain"``: metres from the centre of the region's first cell)
+    or in a CRS reached through the region's georeference.  ``key``, if given, names the field
+    across calls (the same grid axes and CRS whenever it recurs): a kept corridor keeps the field's
+    placement on its columns under it.
+    """
+
+    grid: WindGrid
+    interpolation: Interpolation = "step"
+    key: Hashable | None = None
 
 
 def _tiles_of_segment(a: Index, b: Index, tile_size: int) -> set[TileIndex]:
@@ -221,7 +255,26 @@ class _Corridor:
         owned = inside_e & (count_e > 0)
         levels = int((lo_e + count_e)[owned].max() - lo_e[owned].min()) if owned.any() else 0
         self.box_voxels = w * h * levels
+        self.cells = (w, h)  # the terrain's columns along x and y
         self._terrain: BandedTerrain | None = None
+        #: Column placements ``(col_x, col_y)`` of gridded fields, by :attr:`RegionField.key`.
+        self.placed: OrderedDict[Hashable, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def placed_field(
+        self, field: RegionField, params: VoxelParams, georef: Georeference | None
+    ) -> PlacedField:
+        """``field`` placed on the corridor's columns, at their places in the region (kept under its
+        key, the latest :data:`PLACED_PER_CORRIDOR`)."""
+        kept = None if field.key is None else self.placed.get(field.key)
+        if kept is not None:
+            self.placed.move_to_end(field.key)
+            return PlacedField(field.grid, *kept)
+        placed = place_wind_grid(field.grid, self.cells, params.cell_m, georef, origin=self.origin)
+        if field.key is not None:
+            self.placed[field.key] = (placed.col_x, placed.col_y)
+            while len(self.placed) > PLACED_PER_CORRIDOR:
+                self.placed.popitem(last=False)
+        return placed
 
     @property
     def terrain(self) -> BandedTerrain:
@@ -375,6 +428,98 @@ class _Region:
         )
 
 
+class _RegionWind:
+    """A plan's wind on a region's corridors (model.md "Wind on a region").
+
+    A height profile or a gridded field makes the heuristic's bounds depend on the winds of the
+    free voxels; taken over a corridor's alone they would differ from corridor to corridor and
+    need not hold outside it.  So every corridor gets one envelope that holds on the whole region
+    (:class:`~core.windfield.WindEnvelope`), and a search on any corridor is the region's search
+    step by step.  A gridded field is placed on each corridor's columns at their places in the
+    region, the very floats its placement on the whole region gives those columns.
+    """
+
+    def __init__(
+        self,
+        wind: WindSeries | RegionField | None,
+        region_cells: tuple[int, int],
+        params: VoxelParams,
+        georef: Georeference | None,
+    ) -> None:
+        self.params, self.georef = params, georef
+        self.field = wind if isinstance(wind, RegionField) else None
+        self._on: dict[int, WindSeries] = {}  # by corridor, for this call
+        if isinstance(wind, RegionField):
+            low, high, top = _region_field_envelope(wind.grid, region_cells, params, georef)
+            self.envelope = WindEnvelope(field_low=low, field_high=high, field_top=top)
+            self.series = None
+            return
+        series = wind or WindSeries.constant()
+        if series.field is not None:
+            raise InvalidRequest(
+                "a region plan takes a gridded field as a RegionField, placed on each corridor's columns",
+                field="wind",
+            )
+        if series.profile_code[0] != LAW_NONE:
+            if params.max_agl_m is None:
+                raise InvalidRequest(
+                    "a wind with a height profile needs a region whose bands end max_agl_m above the ground",
+                    field="wind",
+                )
+            series = series.with_envelope(
+                WindEnvelope(scale_range=profile_envelope(series.profile_code, params.max_agl_m))
+            )
+        self.series = series
+
+    def on(self, corridor: _Corridor) -> WindSeries:
+        """The wind as a search on ``corridor`` takes it (in the corridor's frame)."""
+        if self.series is not None:
+            return self.series
+        series = self._on.get(id(corridor))
+        if series is None:
+            assert self.field is not None
+            placed = corridor.placed_field(self.field, self.params, self.georef)
+            base = WindSeries.from_field(placed, self.field.interpolation)
+            series = self._on[id(corridor)] = base.with_envelope(self.envelope)
+        return series
+
+
+def _region_field_envelope(
+    grid: WindGrid, region_cells: tuple[int, int], params: VoxelParams, georef: Georeference | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`~core.windfield.field_envelope` of ``grid`` over the region: its placement on the
+    region's edge columns bounds that of every column (a placement is continuous and one to one)."""
+    nx, ny = region_cells
+    edges = (((nx, 1), (0, 0)), ((nx, 1), (0, ny - 1)), ((1, ny), (0, 0)), ((1, ny), (nx - 1, 0)))
+    placed = [place_wind_grid(grid, cells, params.cell_m, georef, origin=at) for cells, at in edges]
+    top = math.inf if params.max_agl_m is None else params.max_agl_m
+    return field_envelope(
+        grid,
+        np.concatenate([p.col_x.ravel() for p in placed]),
+        np.concatenate([p.col_y.ravel() for p in placed]),
+        top,
+    )
+
+
+def _in_region(plan: Plan, params: VoxelParams, origin: Index) -> Plan:
+    """A plan measured in a corridor's frame, with its indices and positions the region's."""
+    shift = np.asarray(origin, dtype=np.int64)
+
+    def moved(index: Index) -> Index:
+        return index[0] + origin[0], index[1] + origin[1], index[2] + origin[2]
+
+    return replace(
+        plan,
+        start=moved(plan.start),
+        goal=moved(plan.goal),
+        voxels=plan.voxels + shift,
+        waypoints=[
+            replace(w, index=moved(w.index), position_m=voxel_centre_m(params, moved(w.index)))
+            for w in plan.waypoints
+        ],
+    )
+
+
 def _search_once(
     corridor: _Corridor,
     start: Index,
@@ -406,7 +551,7 @@ def plan_corridor(
     params: VoxelParams,
     start: Index,
     goal: Index,
-    wind: WindSeries | None = None,
+    wind: WindSeries | RegionField | None = None,
     options: PlanOptions = CLASSIC,
     *,
     margin_tiles: int = 1,
@@ -433,7 +578,12 @@ def plan_corridor(
         ``k`` at ``k*dz_m`` above the datum, cells of ``cell_m``).
     start, goal:
         The region's voxel indices ``[i, j, k]``.
-    wind, options, compare_classic, keep_all_voxels:
+    wind:
+        As :func:`core.planner.plan`, or a gridded field over the region
+        (:class:`RegionField`, placed on each corridor's columns).  With a
+        height profile or a field the heuristic takes bounds that hold on the
+        whole region (model.md "Wind on a region").
+    options, compare_classic, keep_all_voxels:
         As :func:`core.planner.plan`.  ``options.max_expansions`` bounds each
         search alike on every corridor (``None``: no bound, since a search
         never expands more voxels than its corridor's bands hold, as
@@ -466,7 +616,11 @@ def plan_corridor(
         Equal to :func:`core.planner.plan` on the whole region voxelised in one
         piece (path, arrival times, metrics, expansions, heap peak; indices
         and positions the region's).  Only ``search.elapsed_ms`` is the last
-        search's own.
+        search's own.  Under a height profile or a field the search is that of
+        :func:`~core.planner.plan` given the region's envelope
+        (:attr:`~core.wind.WindSeries.envelope`): the same path and metrics as
+        without it (the tie rule picks the path, not the search order), other
+        expansions.
     stats : CorridorStats
 
     Raises
@@ -477,7 +631,7 @@ def plan_corridor(
         A corridor would hold more than ``max_voxels`` band voxels.
     """
     options.validate()
-    wind = wind or WindSeries.constant()
+    winds = _RegionWind(wind, region_cells, params, georef)
     began = time.perf_counter()
     deadline_at = math.inf if options.deadline_s is None else began + options.deadline_s
     region = _Region(
@@ -501,8 +655,9 @@ def plan_corridor(
             corridor = region.corridor(tiles)
             s, g = corridor.local(start), corridor.local(goal)
             wider: set[TileIndex] = set()
+            wind_here = winds.on(corridor)
             for kind in kinds[len(settled) :]:  # a search settled on a corridor is settled on any wider one
-                outcome, contact = _search_once(corridor, s, g, wind, kind, deltas, deadline_at)
+                outcome, contact = _search_once(corridor, s, g, wind_here, kind, deltas, deadline_at)
                 if contact:
                     wider |= contact
                     break
@@ -514,11 +669,25 @@ def plan_corridor(
                 break
             tiles |= _around(wider, region_cells, tile_size, margin_tiles)
             widenings += 1
-        (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
-        plan = measured_plan(params, start, goal, wind, options, voxels, stats, classic, keep_all_voxels)
+        # Measured in the final corridor's frame (its ground heights, the field placed on its
+        # columns: the region's values there), reported in the region's.
         origin = (*corridor.origin, 0)
-        legs = straight_legs(corridor.terrain, voxels - np.array(origin), wind, options, origin)
-        plan = replace(plan, legs=legs)
+        (voxels, stats), classic = settled[0], (settled[1][0] if compare_classic else None)
+        local = voxels - np.array(origin)
+        plan = measured_plan(
+            params,
+            corridor.local(start),
+            corridor.local(goal),
+            wind_here,
+            options,
+            local,
+            stats,
+            None if classic is None else classic - np.array(origin),
+            keep_all_voxels,
+            heights_m=corridor.terrain.heights_m,
+        )
+        legs = straight_legs(corridor.terrain, local, wind_here, options, origin)
+        plan = replace(_in_region(plan, params, origin), legs=legs)
         region.remember_growth(first, tiles)
         return plan, region.stats(tiles, widenings, corridor)
     finally:
@@ -543,7 +712,7 @@ def plan_many_corridor(
     params: VoxelParams,
     start: Index,
     goals: list[Index],
-    wind: WindSeries | None = None,
+    wind: WindSeries | RegionField | None = None,
     options: PlanOptions = CLASSIC,
     *,
     method: str = "auto",
@@ -571,7 +740,7 @@ def plan_many_corridor(
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
     options.validate()
-    wind = wind or WindSeries.constant()
+    winds = _RegionWind(wind, region_cells, params, georef)
     region = _Region(
         get_tile, region_cells, tile_size, params, local_volumes(nofly, georef), max_voxels, corridors
     )
@@ -596,7 +765,7 @@ def plan_many_corridor(
                     corridor.terrain,
                     corridor.local(start),
                     goals_here,
-                    wind,
+                    winds.on(corridor),
                     options,
                     method,
                     partial(_widen_if_touched, corridor, every_move),
@@ -647,6 +816,7 @@ class KeptCorridors(OrderedDict):
         terrain = corridor.terrain
         held = terrain.heights_m.nbytes + terrain.band_lo.nbytes * 2 + terrain.base.nbytes
         held += terrain.band_free.nbytes
+        held += sum(x.nbytes + y.nbytes for x, y in corridor.placed.values())
         ws = terrain._workspace
         return held + (ws.nbytes if ws is not None else 0)
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from core.errors import InvalidRequest, OutOfBounds, PlanningError
 from core.terrain import Terrain
-from core.windfield import PlacedField, WindGrid, place_on_columns, place_on_terrain_frame
+from core.windfield import PlacedField, WindGrid, place_on_columns
 
 __all__ = [
     "BelowGround",
@@ -993,22 +993,31 @@ def waypoint_geo(terrain: Terrain, georef: Georeference, index: tuple[int, int, 
 
 
 def place_wind_grid(
-    grid: WindGrid, shape: tuple[int, int], cell_m: float, georef: Georeference | None
+    grid: WindGrid,
+    shape: tuple[int, int],
+    cell_m: float,
+    georef: Georeference | None,
+    origin: tuple[int, int] = (0, 0),
 ) -> PlacedField:
     """Place a gridded wind field on a terrain of ``shape = (nx, ny)`` columns of ``cell_m`` metres
     (model.md "Wind"): each column centre's position in the field's grid, once per terrain and
     field.  A field in the ``terrain`` frame fits any terrain; one in a CRS needs a georeferenced
-    terrain (:class:`NotGeoreferenced` otherwise), whose column centres are transformed to it."""
+    terrain (:class:`NotGeoreferenced` otherwise), whose column centres are transformed to it.
+
+    ``origin`` is the cell ``(i, j)`` of ``georef``'s grid that the terrain's column ``(0, 0)`` is
+    (a region's corridor: the region cell of its first column), so that column ``(i, j)`` is placed
+    at the centre of cell ``(origin[0] + i, origin[1] + j)``, exactly as on the whole grid."""
+    nx, ny = shape
+    # Integer cell indices times cell_m: the same floats whatever the box's origin.
+    x_m = np.repeat((np.arange(nx, dtype=np.float64) + origin[0])[:, None] * cell_m, ny, axis=1)
+    y_m = np.repeat((np.arange(ny, dtype=np.float64) + origin[1])[None, :] * cell_m, nx, axis=0)
     if grid.crs == "terrain":
-        return place_on_terrain_frame(grid, shape, cell_m)
+        return place_on_columns(grid, x_m, y_m)
     if georef is None or georef.crs is None:
         raise NotGeoreferenced(
             f"a wind field in {grid.crs[:40]!r} needs a georeferenced terrain; give the field in the "
             "terrain's own frame (crs 'terrain') instead"
         )
-    nx, ny = shape
-    x_m = np.repeat(np.arange(nx, dtype=np.float64)[:, None] * cell_m, ny, axis=1)
-    y_m = np.repeat(np.arange(ny, dtype=np.float64)[None, :] * cell_m, nx, axis=0)
     x, y = georef.local_to_crs(x_m, y_m)
     try:
         fx, fy = _transformer(georef.crs, grid.crs).transform(x, y)

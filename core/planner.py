@@ -834,10 +834,14 @@ def prepare_search(
         )
     scales = np.zeros(0)
     scale_range = (1.0, 1.0)
+    envelope = wind.envelope  # a region's bounds, the same on each of its corridors
     if wind.profile_code[0] != LAW_NONE:
         scales = stored_scales(terrain, wind.profile_code)
-        flown = scales[terrain.stored_free() != 0]
-        scale_range = (float(flown.min()), float(flown.max())) if flown.size else (1.0, 1.0)
+        if envelope is not None and envelope.scale_range is not None:
+            scale_range = envelope.scale_range
+        else:
+            flown = scales[terrain.stored_free() != 0]
+            scale_range = (float(flown.min()), float(flown.max())) if flown.size else (1.0, 1.0)
     h_wind = np.ascontiguousarray(seg_wind * (scale_range[0] + scale_range[1]) / 2.0)
     field_arrays = wind.field_arrays(terrain.heights_m, p.dz_m)
     bounds = None
@@ -845,7 +849,10 @@ def prepare_search(
         if options.objective == "weighted":
             # Eq. 8's wind cost is tabulated per move and segment, for one wind everywhere.
             raise InvalidRequest("the weighted objective needs a wind without a gridded field", field="wind")
-        bounds = field_bounds(field_arrays, free_voxels(terrain))
+        if envelope is not None and envelope.field_low is not None:
+            bounds = envelope.field_bounds(field_arrays)
+        else:
+            bounds = field_bounds(field_arrays, free_voxels(terrain))
         h_wind = bounds[0]
     h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(
         options, seg_wind, bound, scale_range, bounds

@@ -12,14 +12,14 @@ speeds per segment instead of computing them per relaxation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Literal
 
 import numpy as np
 
 from core.errors import InvalidWind
-from core.windfield import NO_PROFILE, FieldArrays, HeightProfile, PlacedField, no_field
+from core.windfield import NO_PROFILE, FieldArrays, HeightProfile, PlacedField, WindEnvelope, no_field
 
 Interpolation = Literal["step", "linear"]
 LINEAR_SUBSTEP_S = 0.5
@@ -51,6 +51,8 @@ class WindSeries:
     Before the first sample the first value holds, after the last the last.  With a ``profile``
     the samples are the wind at its reference height above the ground, and a voxel feels them
     times the profile's scale at its own height (model.md "Wind"); without one, at every height.
+    An ``envelope`` bounds the wind of a frame wider than the terrain searched (a region's, for its
+    corridors): the search's heuristic then takes it instead of the terrain's own free voxels.
     """
 
     times_s: np.ndarray
@@ -58,6 +60,7 @@ class WindSeries:
     interpolation: Interpolation = "step"
     profile: HeightProfile | None = None
     field: PlacedField | None = None
+    envelope: WindEnvelope | None = None
 
     @property
     def profile_code(self) -> tuple[int, float, float]:
@@ -67,7 +70,11 @@ class WindSeries:
 
     def with_profile(self, profile: HeightProfile | None) -> WindSeries:
         """The same samples with ``profile``."""
-        return WindSeries(self.times_s, self.vectors_mps, self.interpolation, profile, self.field)
+        return replace(self, profile=profile)
+
+    def with_envelope(self, envelope: WindEnvelope | None) -> WindSeries:
+        """The same wind, its heuristic bounded by ``envelope`` (:class:`~core.windfield.WindEnvelope`)."""
+        return replace(self, envelope=envelope)
 
     @classmethod
     def from_field(cls, field: PlacedField, interpolation: Interpolation = "step") -> WindSeries:

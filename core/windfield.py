@@ -422,6 +422,15 @@ def field_bounds(field: FieldArrays, voxels: np.ndarray) -> tuple[np.ndarray, fl
     nt = field.uvw.shape[0]
     at_samples = field._replace(seg_sample=np.arange(nt, dtype=np.int64), seg_weight=np.zeros(nt))
     low, high, top = field_extremes(at_samples, np.ascontiguousarray(voxels, dtype=np.int64))
+    return blended_bounds(field, low, high, top)
+
+
+def blended_bounds(
+    field: FieldArrays, low: np.ndarray, high: np.ndarray, top: np.ndarray
+) -> tuple[np.ndarray, float, float]:
+    """:func:`field_bounds` of the boxes ``[low[n], high[n]]`` (``(nt, 3)`` m/s) and the largest
+    speeds ``top[n]`` (m/s) that hold the wind at the field's time ``n``: blended per segment."""
+    nt = field.uvw.shape[0]
     n = field.seg_sample
     nxt = np.minimum(n + 1, nt - 1)
     f = field.seg_weight[:, None]
@@ -429,4 +438,72 @@ def field_bounds(field: FieldArrays, voxels: np.ndarray) -> tuple[np.ndarray, fl
     seg_high = (1.0 - f) * high[n] + f * high[nxt]
     centre = np.ascontiguousarray(0.5 * (seg_low + seg_high))
     radius = float(np.max(np.linalg.norm(0.5 * (high - low), axis=1)))
-    return centre, radius, float(top.max())
+    return centre, radius, float(np.max(top))
+
+
+# ------------------------------------------------------------------------------ envelopes of a region
+
+
+@dataclass(frozen=True)
+class WindEnvelope:
+    """Bounds on the wind of every free voxel of a frame wider than the terrain searched (a region,
+    searched on corridors of its tiles): the time heuristic takes them instead of those over the
+    terrain's own free voxels, so that it is the same, and admissible, on every corridor (model.md
+    "Wind on a region").
+
+    ``scale_range`` holds a height profile's scale at every free voxel (``(lo, hi)``; None without a
+    profile).  ``field_low``, ``field_high`` (``(nt, 3)`` m/s) and ``field_top`` (``(nt,)`` m/s) hold a
+    gridded field's wind at each of its times, and its largest speed (None without a field).
+    """
+
+    scale_range: tuple[float, float] | None = None
+    field_low: np.ndarray | None = None
+    field_high: np.ndarray | None = None
+    field_top: np.ndarray | None = None
+
+    def field_bounds(self, field: FieldArrays) -> tuple[np.ndarray, float, float]:
+        """:func:`field_bounds` from the envelope's boxes (the field's segments from ``field``)."""
+        if self.field_low is None or self.field_high is None or self.field_top is None:
+            raise ValueError("this wind envelope has no field boxes")
+        return blended_bounds(field, self.field_low, self.field_high, self.field_top)
+
+
+def profile_envelope(profile: tuple[int, float, float], max_agl_m: float) -> tuple[float, float]:
+    """The least and largest scale of a profile (its :attr:`HeightProfile.code`) over every voxel at
+    most ``max_agl_m`` above the ground of its column.
+
+    The scale rises with height under both laws (``alpha >= 0``; ``h_ref > z0``), and heights are
+    held at ``MIN_HEIGHT_M`` or more, so the range is the scale at ``MIN_HEIGHT_M`` to that at
+    ``max_agl_m``: it holds on any terrain whose bands end ``max_agl_m`` above the ground."""
+    law, parameter, ref = profile
+    return (
+        float(profile_scale(law, parameter, ref, MIN_HEIGHT_M)),
+        float(profile_scale(law, parameter, ref, max(max_agl_m, MIN_HEIGHT_M))),
+    )
+
+
+def field_envelope(
+    grid: WindGrid, col_x: np.ndarray, col_y: np.ndarray, max_agl_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per time of ``grid``, the box (``low``, ``high``, ``(nt, 3)`` m/s) and the largest speed
+    (``(nt,)`` m/s) of its wind at any voxel at most ``max_agl_m`` above the ground whose column's
+    fractional grid indices lie within the ranges of ``col_x``, ``col_y`` (any shape: the columns of
+    a frame's edge bound those of its inside, the placement being continuous and one to one).
+
+    :func:`field_wind` blends, with weights summing to 1, the grid points of the brackets around a
+    voxel's position and height, so its wind lies in the box of those points' vectors, and its speed
+    is at most their largest speed: the bounds are the box over the grid points a voxel may blend.
+    """
+    _, nh, gy, gx, _ = grid.uvw.shape
+
+    def span(values: np.ndarray, size: int) -> slice:
+        lo, hi = float(np.min(values)), float(np.max(values))
+        return slice(max(int(math.floor(lo)), 0), min(int(math.ceil(hi)), size - 1) + 1)
+
+    # Heights above the ground are held within the levels; a voxel at most max_agl_m up blends
+    # levels up to the first at or above max_agl_m.
+    top_level = min(int(np.searchsorted(grid.levels_m, max_agl_m, side="left")), nh - 1)
+    box = grid.uvw[:, : top_level + 1, span(col_y, gy), span(col_x, gx), :]
+    nt = box.shape[0]
+    flat = box.reshape(nt, -1, 3)
+    return flat.min(axis=1), flat.max(axis=1), np.sqrt((flat**2).sum(axis=-1)).max(axis=1)

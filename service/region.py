@@ -24,6 +24,7 @@ import redis
 from core.corridor import (
     CorridorStats,
     KeptCorridors,
+    RegionField,
     Tile,
     corridor_tiles,
     plan_corridor,
@@ -35,11 +36,11 @@ from core.matrix import ManyResult
 from core.planner import Plan, PlanOptions
 from core.region import RegionDEM, TileKey, open_region, tile_from_bytes, tile_to_bytes, voxelise_tile
 from core.terrain import MAX_LEVELS, Terrain, VoxelParams
-from core.wind import WindSeries
-from service.execution.planners import Index, PlanBody, Planner
+from service.execution.planners import PLACED_FIELDS, Index, PlanBody, Planner, PlanWind, field_key
 from service.lru import LRU
-from service.schemas import PlanRequest
+from service.schemas import PlanRequest, WindIn
 from service.settings import Settings
+from service.translate import departing_grid, wind_of
 
 log = logging.getLogger("service.region")
 
@@ -316,6 +317,24 @@ class RegionRuntime(Planner):
         self.frame: RegionFrame = RegionFrame(self.tiles)
         self.georef = self.region.georeference
         self._plan_began = threading.local()  # the reads when this thread's plan began
+        #: Gridded fields decoded for the region, by (wind id, departure, interpolation); each
+        #: corridor keeps the placement on its columns (core.corridor.PLACED_PER_CORRIDOR).
+        self._fields: LRU[tuple[str, str | None, str], RegionField] = LRU(PLACED_FIELDS)
+        self._fields_lock = threading.Lock()
+
+    def wind_series(self, wind: WindIn | None) -> PlanWind | None:
+        """A request's wind for the region's corridors: a series (with its shear), or a gridded field
+        over the region that each corridor places on its own columns (model.md "Wind on a region")."""
+        if wind is None or wind.wind_id is None:
+            return wind_of(wind)
+        key = field_key(wind)
+        with self._fields_lock:
+            field = self._fields.get(key)
+        if field is None:
+            field = RegionField(departing_grid(wind), wind.interpolation, key)
+            with self._fields_lock:
+                self._fields[key] = field
+        return field
 
     def warm(self) -> None:
         """One short plan in the middle of the region, so that what a first plan would load once (the
@@ -387,7 +406,7 @@ class RegionRuntime(Planner):
         self,
         start: Index,
         goal: Index,
-        wind: WindSeries | None,
+        wind: PlanWind | None,
         options: PlanOptions,
         request: PlanRequest,
     ) -> tuple[Plan, dict[str, Any]]:
@@ -406,6 +425,7 @@ class RegionRuntime(Planner):
                 options,
                 max_voxels=self.config.max_corridor_voxels,
                 corridors=self.corridors,
+                georef=self.georef,
                 compare_classic=request.compare_classic,
                 keep_all_voxels=request.path == "voxels",
             )
@@ -417,7 +437,7 @@ class RegionRuntime(Planner):
         self,
         start: Index,
         goals: list[Index],
-        wind: WindSeries | None,
+        wind: PlanWind | None,
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
@@ -440,6 +460,7 @@ class RegionRuntime(Planner):
                 method=method,
                 max_voxels=self.config.max_corridor_voxels,
                 corridors=self.corridors,
+                georef=self.georef,
             )
         except TooLarge as exc:
             raise self._too_long(exc, start, goals) from None

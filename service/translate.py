@@ -146,6 +146,15 @@ def _posix_s(moment: datetime) -> float:
     return moment.timestamp()
 
 
+def departing_grid(wind: WindIn) -> WindGrid:
+    """The gridded field of a request's ``wind`` (resolved from its ``wind_id``), in seconds since
+    its departure (:meth:`~core.windfield.WindGrid.departing`)."""
+    if wind.field is None:
+        raise InvalidRequest(f"wind {wind.wind_id} was not resolved to its field", field="wind")
+    depart_s = None if wind.depart_at is None else _posix_s(wind.depart_at)
+    return grid_of(wind.field).departing(depart_s, wind.interpolation)
+
+
 def wind_of(
     wind: WindIn | None, terrain: Terrain | None = None, georef: Georeference | None = None
 ) -> WindSeries | None:
@@ -162,8 +171,7 @@ def wind_of(
                 "series",
                 field="wind",
             )
-        depart_s = None if wind.depart_at is None else _posix_s(wind.depart_at)
-        grid = grid_of(wind.field).departing(depart_s, wind.interpolation)
+        grid = departing_grid(wind)
         nx, ny, _ = terrain.shape
         placed = place_wind_grid(grid, (nx, ny), terrain.params.cell_m, georef)
         return WindSeries.from_field(placed, wind.interpolation)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from core import Plan, PlanOptions, WindSeries, plan
-from core.errors import InvalidRequest
+from core.corridor import RegionField
 from core.geo import Georeference
 from core.matrix import ManyResult, plan_many
 from core.terrain import Terrain
@@ -24,8 +24,17 @@ from service.schemas import PlanRequest, WindIn
 from service.translate import plan_options, snap, wind_of
 
 Index = tuple[int, int, int]
-#: Gridded wind fields a terrain's planner keeps placed on its columns.
+#: Gridded wind fields a terrain's planner keeps placed on its columns (the region's: decoded).
 PLACED_FIELDS = 4
+#: A plan's wind as a planner's search takes it: a series (which may carry a field placed on the
+#: terrain), or a field over the region, placed on each corridor (:class:`core.corridor.RegionField`).
+PlanWind = WindSeries | RegionField
+
+
+def field_key(wind: WindIn) -> tuple[str, str | None, str]:
+    """What a gridded field's placement depends on: its id, the departure and the interpolation."""
+    assert wind.wind_id is not None
+    return wind.wind_id, None if wind.depart_at is None else wind.depart_at.isoformat(), wind.interpolation
 
 
 @dataclass(frozen=True)
@@ -46,7 +55,7 @@ class Planner:
     terrain_id: str | None = None
 
     def search(
-        self, start: Index, goal: Index, wind: WindSeries | None, options: PlanOptions, request: PlanRequest
+        self, start: Index, goal: Index, wind: PlanWind | None, options: PlanOptions, request: PlanRequest
     ) -> tuple[Plan, dict[str, Any]]:
         """The core's plan for ``request`` and the fields it adds to the body (keyword arguments of
         :func:`service.formatter.plan`)."""
@@ -56,7 +65,7 @@ class Planner:
         self,
         start: Index,
         goals: list[Index],
-        wind: WindSeries | None,
+        wind: PlanWind | None,
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
@@ -64,12 +73,9 @@ class Planner:
         """One source to many goals (a matrix row), as :func:`core.matrix.plan_many`."""
         raise NotImplementedError
 
-    def wind_series(self, wind: WindIn | None) -> WindSeries | None:
-        """The core's wind of a request's ``wind`` (:func:`service.translate.wind_of`); a planner
-        without a terrain of its own (the region's corridors) takes no gridded field and no shear."""
-        if wind is not None and wind.shear is not None:
-            raise InvalidRequest("region plans take a wind series without shear", field="wind")
-        return wind_of(wind)
+    def wind_series(self, wind: WindIn | None) -> PlanWind | None:
+        """The core's wind of a request's ``wind`` (:func:`service.translate.wind_of`)."""
+        raise NotImplementedError
 
     def plan_body(self, plan_id: str, request: PlanRequest) -> PlanBody:
         """The response body of one plan; raises the core's :class:`~core.PlanningError`."""
@@ -104,11 +110,7 @@ class TerrainPlanner(Planner):
     def wind_series(self, wind: WindIn | None) -> WindSeries | None:
         if wind is None or wind.wind_id is None:
             return wind_of(wind)
-        key = (
-            wind.wind_id,
-            None if wind.depart_at is None else wind.depart_at.isoformat(),
-            wind.interpolation,
-        )
+        key = field_key(wind)
         series = self._placed.get(key)
         if series is None:
             series = wind_of(wind, self.frame, self.georef)
@@ -117,8 +119,9 @@ class TerrainPlanner(Planner):
         return series
 
     def search(
-        self, start: Index, goal: Index, wind: WindSeries | None, options: PlanOptions, request: PlanRequest
+        self, start: Index, goal: Index, wind: PlanWind | None, options: PlanOptions, request: PlanRequest
     ) -> tuple[Plan, dict[str, Any]]:
+        assert not isinstance(wind, RegionField)  # wind_series places a field on the terrain
         result = plan(
             self.frame,
             start,
@@ -134,9 +137,10 @@ class TerrainPlanner(Planner):
         self,
         start: Index,
         goals: list[Index],
-        wind: WindSeries | None,
+        wind: PlanWind | None,
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
     ) -> ManyResult:
+        assert not isinstance(wind, RegionField)
         return plan_many(self.frame, start, goals, wind, options, method=method, accuracy=accuracy)

@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 
 from core import (
     GoalBlocked,
+    HeightProfile,
+    InvalidRequest,
     InvalidTerrain,
     NoPath,
     OutOfBounds,
@@ -21,18 +23,29 @@ from core import (
     SearchLimit,
     StartBlocked,
     VoxelParams,
+    WindGrid,
     WindSeries,
+    place_on_terrain_frame,
     plan,
     voxelise,
 )
-from core.corridor import KeptCorridors, Tile, corridor_tiles, plan_corridor, plan_many_corridor
+from core.corridor import (
+    KeptCorridors,
+    RegionField,
+    Tile,
+    corridor_tiles,
+    plan_corridor,
+    plan_many_corridor,
+)
 from core.geo import TooLarge
 from core.matrix import plan_many
 from core.nofly import nofly_mask
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
+from core.windfield import WindEnvelope, field_envelope, profile_envelope
 from tests.core.test_bands import assert_same_error, assert_same_plan, options_any, volume
 from tests.core.test_optimality import winds
+from tests.core.test_windfield import fields, gentle_winds, profiles
 
 
 class Region:
@@ -352,3 +365,101 @@ def test_kept_corridors_give_the_same_plans(budget):
     other = PlanOptions(objective="distance", neighborhood="full26")  # another search on kept corridors
     expected_other, got_other, _ = _both(region, start, goal, None, other, corridors=kept)
     assert_same_plan(expected_other, got_other)
+
+
+# ------------------------------------------------------------------ winds that vary with height and place
+
+
+def _region_wind(whole, samples, profile, field):
+    """The wind on the whole region, and what plan_corridor takes for it: a sheared series (the same),
+    or a gridded field in the region's frame (placed on the whole region; a RegionField)."""
+    if field is None:
+        law, parameter, ref = profile
+        shape = {"alpha": parameter} if law == "power" else {"z0_m": parameter}
+        wind = WindSeries.from_samples(samples).with_profile(HeightProfile(law, ref_height_m=ref, **shape))
+        return wind, wind
+    times, levels, xs, ys, uvw = field
+    grid = WindGrid(*(np.array(a, dtype=float) for a in (times, levels, xs, ys, uvw)))
+    nx, ny, _ = whole.shape
+    return WindSeries.from_field(place_on_terrain_frame(grid, (nx, ny), whole.params.cell_m)), RegionField(
+        grid, key="w"
+    )
+
+
+def _envelope(whole, wind):
+    """The region's bounds on ``wind`` computed here from the public functions: a profile's scale from
+    1 m to max_agl_m, a field's box over the grid points its placement on every column can blend."""
+    agl = whole.params.max_agl_m
+    if wind.field is None:
+        return WindEnvelope(scale_range=profile_envelope(wind.profile_code, agl))
+    low, high, top = field_envelope(wind.field.grid, wind.field.col_x, wind.field.col_y, agl)
+    return WindEnvelope(field_low=low, field_high=high, field_top=top)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=regions(), data=st.data(), full=st.booleans(), sheared=st.booleans())
+def test_corridor_plans_in_a_shear_or_a_field_are_the_whole_region_s(case, data, full, sheared):
+    """Under a height profile or a gridded field (model.md "Wind on a region"): the corridor's plan
+    is plan()'s on the whole region given the region's envelope, to the last bit (expansions too),
+    and has the path, times and metrics of plan() on the whole region with its own bounds; a
+    matrix row alike."""
+    region, start, goal = case
+    whole = voxelise(region.heights, region.params)
+    objectives = ["time", "distance"] + (["weighted"] if sheared else [])  # weighted refuses a field
+    options = PlanOptions(
+        objective=data.draw(st.sampled_from(objectives)), neighborhood="full26" if full else "forward17"
+    )
+    samples = data.draw(gentle_winds())
+    profile = data.draw(profiles) if sheared else None
+    field = None if sheared else data.draw(fields(whole))
+    wind, taken = _region_wind(whole, samples, profile, field)
+    enveloped = wind.with_envelope(_envelope(whole, wind))
+    try:
+        expected = plan(whole, start, goal, enveloped, options)
+    except PlanningError as exc:
+        expected = exc
+    try:
+        got, stats = region.plan(start, goal, taken, options)
+    except PlanningError as exc:
+        got = exc
+    assert_same_plan(expected, got)
+    if isinstance(expected, PlanningError):
+        return
+    own = plan(whole, start, goal, wind, options)  # the terrain's own bounds: another search order
+    assert own.voxels.tobytes() == got.voxels.tobytes()
+    assert own.arrival_s.tobytes() == got.arrival_s.tobytes()
+    assert own.metrics == got.metrics and own.waypoints == got.waypoints
+    assert own.legs.metrics == got.legs.metrics
+    event(f"widenings: {min(stats.widenings, 2)}")
+    row, _ = plan_many_corridor(
+        region.tile, region.cells, region.size, region.params, start, [goal], taken, options
+    )
+    expected_row = plan_many(whole, start, [goal], enveloped, options)
+    assert (row.metrics, row.expanded) == (expected_row.metrics, expected_row.expanded)
+
+
+def test_a_corridor_keeps_a_field_placed_on_its_columns():
+    """A field named by a key is placed on a kept corridor's columns once: planned again, the corridor
+    holds its placement (counted in the kept bytes), and the plan is the same."""
+    region = wall_region(gap_at=34)
+    whole = voxelise(region.heights, region.params)
+    start, goal = (4, 6, 5), (44, 6, 5)
+    nx, ny, _ = whole.shape
+    xs, ys = [0.0, (nx - 1) * 10.0], [0.0, (ny - 1) * 10.0]
+    uvw = [[[[(1.5, -0.5, 0.0), (-1.0, 1.0, 0.0)], [(0.5, 0.5, 0.0), (1.0, 0.0, 0.0)]]]]
+    field = ([0.0], [0.0], xs, ys, uvw)
+    wind, taken = _region_wind(whole, None, None, field)
+    kept = KeptCorridors(1 << 30)
+    options = PlanOptions(objective="time")
+    first, _ = region.plan(start, goal, taken, options, corridors=kept)
+    placed = [list(c.placed) for c in kept.values() if c.placed]  # the searched ones, not the endpoints'
+    assert placed and all(keys == ["w"] for keys in placed)
+    held = kept.bytes_held
+    again, stats = region.plan(start, goal, taken, options, corridors=kept)
+    assert stats.widenings == 0 and kept.bytes_held == held
+    assert_same_plan(first, again)
+    assert plan(whole, start, goal, wind, options).voxels.tobytes() == again.voxels.tobytes()
+    with pytest.raises(InvalidRequest, match="RegionField"):  # a field placed on another frame
+        region.plan(start, goal, wind, options)
