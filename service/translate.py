@@ -167,9 +167,7 @@ def wind_of(
             raise InvalidRequest(f"wind {wind.wind_id} was not resolved to its field", field="wind")
         if terrain is None:
             raise InvalidRequest(
-                "a gridded wind field needs an uploaded terrain (terrain_id): region plans take a wind "
-                "series",
-                field="wind",
+                "a gridded wind field is placed on a terrain's columns: it needs the terrain", field="wind"
             )
         grid = departing_grid(wind)
         nx, ny, _ = terrain.shape

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import redis
 
-from core import PlanOptions, plan
+from core import HeightProfile, PlanOptions, WindGrid, plan
+from core.geo import place_wind_grid
 from core.region import open_region
 from core.terrain import voxelise_banded
 from core.wind import WindSeries, wind_vector_from
@@ -332,3 +333,69 @@ async def test_the_python_client_plans_on_the_region(region_app, region_tif, flu
         assert (await dw.region())["shape"] == {"nx": NX, "ny": NY}
         plan = await dw.plan(None, lonlat_point(*start, 30), lonlat_point(*goal, 30), wind="0:4@250;40:6@280")
     assert plan["terrain_id"] is None and plan["search"]["corridor"]["tiles"] > 0
+
+
+def _lonlat_field(bounds_lonlat) -> dict:
+    """A field in longitude and latitude over the region: a westerly at 10 m above the ground that
+    turns and grows with height and changes from west to east."""
+    w, s, e, n = bounds_lonlat
+    xs, ys, levels = [w - 0.01, (w + e) / 2, e + 0.01], [s - 0.01, n + 0.01], [0.0, 60.0, 150.0]
+    u = [[[[1.0 + 0.5 * x + 0.5 * lz for x in range(3)] for _ in ys] for lz in range(3)]]
+    v = [[[[0.4 * (lz - 1) - 0.3 * y for _ in xs] for y in range(2)] for lz in range(3)]]
+    return {"crs": "EPSG:4326", "x": xs, "y": ys, "levels_m": levels, "times_s": [0.0], "u": u, "v": v}
+
+
+async def test_region_plans_in_a_shear_and_in_a_field_equal_the_whole_region_s(
+    region_app, region_tif, flushed
+):
+    """A region plan takes a shear and a wind_id (model.md "Wind on a region"): each answers the plan
+    on the whole region voxelised in one piece, as an uploaded terrain of the region's heights and
+    georeference plans it (the field placed on every column through the CRS); a sheared headwind
+    keeps the plan lower than the same wind at every height."""
+    app = await region_app()
+    with open_region(str(region_tif)) as region:
+        start, goal = _lonlat(region, 10, 20), _lonlat(region, 140, 40)
+        params = RegionConfig.from_settings(_settings(region_tif, "redis")).params(region)
+        heights = region.read_window(0, 0, NX, NY)
+        georef, bounds = region.georeference, region.bounds_lonlat
+    field = _lonlat_field(bounds)
+    stored = await app.client.post("/v1/winds", json=field)
+    assert stored.status_code in (200, 201), stored.text
+    headwind = [{"t_s": 0, "vector_mps": [-2.5, 0.0, 0.0]}]
+    shear = {"law": "power", "alpha": 0.3}
+    body = {
+        "start": {"lonlat": start, "alt_m": 60, "alt_ref": "agl"},
+        "goal": {"lonlat": goal, "alt_m": 60, "alt_ref": "agl"},
+        "objective": "time",
+        "path": "voxels",
+    }
+    uvw = np.stack([np.array(field["u"]), np.array(field["v"]), np.zeros(np.shape(field["u"]))], axis=-1)
+    grid = WindGrid(*(np.array(field[k]) for k in ("times_s", "levels_m", "x", "y")), uvw, "EPSG:4326")
+    uniform = WindSeries.from_samples([(0.0, (-2.5, 0.0, 0.0))])
+    cases = {
+        "shear": ({"samples": headwind, "shear": shear}, uniform.with_profile(HeightProfile("power", 0.3))),
+        "uniform": ({"samples": headwind}, uniform),
+        "field": (
+            {"wind_id": stored.json()["wind_id"]},
+            WindSeries.from_field(place_wind_grid(grid, (NX, NY), CELL, georef)),
+        ),
+    }
+    whole = voxelise_banded(heights, params)
+    agl = {}
+    for name, (wind_in, wind) in cases.items():
+        r = await app.client.post("/v1/plans", json={**body, "wind": wind_in})
+        assert r.status_code == 200, (name, r.text)
+        out = r.json()
+        expected = plan(
+            whole,
+            tuple(out["start"]["index"]),
+            tuple(out["goal"]["index"]),
+            wind,
+            PlanOptions(objective="time"),
+            keep_all_voxels=True,
+        )
+        assert [w["index"] for w in out["waypoints"]] == expected.voxels.tolist(), name
+        assert out["metrics"]["flight_time_s"] == expected.metrics.flight_time_s, name
+        assert [w["wind_mps"] for w in out["waypoints"]] == [list(w.wind_mps) for w in expected.waypoints]
+        agl[name] = np.mean([w["alt_agl_m"] for w in out["waypoints"]])
+    assert agl["shear"] < agl["uniform"] - 10.0, agl
