@@ -468,6 +468,10 @@ class WindEnvelope:
         return blended_bounds(field, self.field_low, self.field_high, self.field_top)
 
 
+#: Relative widening of a field's envelope (see :func:`field_envelope`).
+ENVELOPE_SLACK = 1e-9
+
+
 def profile_envelope(profile: tuple[int, float, float], max_agl_m: float) -> tuple[float, float]:
     """The least and largest scale of a profile (its :attr:`HeightProfile.code`) over every voxel at
     most ``max_agl_m`` above the ground of its column.
@@ -476,9 +480,10 @@ def profile_envelope(profile: tuple[int, float, float], max_agl_m: float) -> tup
     held at ``MIN_HEIGHT_M`` or more, so the range is the scale at ``MIN_HEIGHT_M`` to that at
     ``max_agl_m``: it holds on any terrain whose bands end ``max_agl_m`` above the ground."""
     law, parameter, ref = profile
+    # Widened as a field's envelope is: a voxel's k*dz - ground may pass max_agl_m by an ulp.
     return (
-        float(profile_scale(law, parameter, ref, MIN_HEIGHT_M)),
-        float(profile_scale(law, parameter, ref, max(max_agl_m, MIN_HEIGHT_M))),
+        float(profile_scale(law, parameter, ref, MIN_HEIGHT_M)) * (1.0 - ENVELOPE_SLACK),
+        float(profile_scale(law, parameter, ref, max(max_agl_m, MIN_HEIGHT_M))) * (1.0 + ENVELOPE_SLACK),
     )
 
 
@@ -506,4 +511,7 @@ def field_envelope(
     box = grid.uvw[:, : top_level + 1, span(col_y, gy), span(col_x, gx), :]
     nt = box.shape[0]
     flat = box.reshape(nt, -1, 3)
-    return flat.min(axis=1), flat.max(axis=1), np.sqrt((flat**2).sum(axis=-1)).max(axis=1)
+    # A blend's rounding can land an ulp beyond its points' box: widen it by far more than that.
+    slack = ENVELOPE_SLACK * max(1.0, float(np.abs(flat).max()))
+    top = np.sqrt((flat**2).sum(axis=-1)).max(axis=1)
+    return flat.min(axis=1) - slack, flat.max(axis=1) + slack, top * (1.0 + ENVELOPE_SLACK) + slack

@@ -42,7 +42,14 @@ from core.matrix import plan_many
 from core.nofly import nofly_mask
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
-from core.windfield import WindEnvelope, field_envelope, profile_envelope
+from core.windfield import (
+    WindEnvelope,
+    field_envelope,
+    field_extremes,
+    free_voxels,
+    profile_envelope,
+    stored_scales,
+)
 from tests.core.test_bands import assert_same_error, assert_same_plan, options_any, volume
 from tests.core.test_optimality import winds
 from tests.core.test_windfield import fields, gentle_winds, profiles
@@ -396,6 +403,22 @@ def _envelope(whole, wind):
     return WindEnvelope(field_low=low, field_high=high, field_top=top)
 
 
+def _assert_holds(envelope, whole, wind):
+    """The envelope holds every free voxel's scale, or every free voxel's wind at each field time."""
+    free = whole.stored_free() != 0
+    if wind.field is None:
+        scales = stored_scales(whole, wind.profile_code)[free]
+        low, high = envelope.scale_range
+        assert low <= scales.min() and scales.max() <= high
+        return
+    arrays = wind.field_arrays(whole.heights_m, whole.params.dz_m)
+    nt = arrays.uvw.shape[0]
+    at_times = arrays._replace(seg_sample=np.arange(nt), seg_weight=np.zeros(nt))
+    low, high, top = field_extremes(at_times, free_voxels(whole))
+    assert (envelope.field_low <= low).all() and (high <= envelope.field_high).all()
+    assert (top <= envelope.field_top * (1 + 1e-12)).all()
+
+
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
@@ -415,7 +438,9 @@ def test_corridor_plans_in_a_shear_or_a_field_are_the_whole_region_s(case, data,
     profile = data.draw(profiles) if sheared else None
     field = None if sheared else data.draw(fields(whole))
     wind, taken = _region_wind(whole, samples, profile, field)
-    enveloped = wind.with_envelope(_envelope(whole, wind))
+    envelope = _envelope(whole, wind)
+    _assert_holds(envelope, whole, wind)
+    enveloped = wind.with_envelope(envelope)
     try:
         expected = plan(whole, start, goal, enveloped, options)
     except PlanningError as exc:

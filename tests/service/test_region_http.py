@@ -354,7 +354,7 @@ async def test_region_plans_in_a_shear_and_in_a_field_equal_the_whole_region_s(
     keeps the plan lower than the same wind at every height."""
     app = await region_app()
     with open_region(str(region_tif)) as region:
-        start, goal = _lonlat(region, 10, 20), _lonlat(region, 140, 40)
+        start, goal = _lonlat(region, 10, 20), _lonlat(region, 100, 40)
         params = RegionConfig.from_settings(_settings(region_tif, "redis")).params(region)
         heights = region.read_window(0, 0, NX, NY)
         georef, bounds = region.georeference, region.bounds_lonlat
@@ -399,3 +399,10 @@ async def test_region_plans_in_a_shear_and_in_a_field_equal_the_whole_region_s(
         assert [w["wind_mps"] for w in out["waypoints"]] == [list(w.wind_mps) for w in expected.waypoints]
         agl[name] = np.mean([w["alt_agl_m"] for w in out["waypoints"]])
     assert agl["shear"] < agl["uniform"] - 10.0, agl
+    # A matrix on the region takes the wind_id too: its cell is the lattice path's time.
+    points = [body["start"], body["goal"]]
+    matrix = await app.client.post(
+        "/v1/matrix", json={"points": points, "wind": cases["field"][0], "objective": "time"}
+    )
+    assert matrix.status_code == 200, matrix.text
+    assert matrix.json()["flight_time_s"][0][1] == expected.metrics.flight_time_s
