@@ -36,6 +36,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
 from functools import partial
 from typing import Any
 
@@ -138,6 +139,22 @@ class RegionField:
     grid: WindGrid
     interpolation: Interpolation = "step"
     key: Hashable | None = None
+    #: The field's envelope over a region, by the region's frame (one region: one entry).
+    _envelopes: dict[Hashable, WindEnvelope] = dataclass_field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+
+    def envelope(
+        self, region_cells: tuple[int, int], params: VoxelParams, georef: Georeference | None
+    ) -> WindEnvelope:
+        """The field's :class:`~core.windfield.WindEnvelope` over a region (computed once per region)."""
+        placed_by = None if georef is None else (georef.crs, tuple(georef.origin_xy))
+        frame = (region_cells, params.cell_m, params.max_agl_m, placed_by)
+        envelope = self._envelopes.get(frame)
+        if envelope is None:
+            low, high, top = _region_field_envelope(self.grid, region_cells, params, georef)
+            envelope = self._envelopes[frame] = WindEnvelope(field_low=low, field_high=high, field_top=top)
+        return envelope
 
 
 def _tiles_of_segment(a: Index, b: Index, tile_size: int) -> set[TileIndex]:
@@ -450,8 +467,7 @@ class _RegionWind:
         self.field = wind if isinstance(wind, RegionField) else None
         self._on: dict[int, WindSeries] = {}  # by corridor, for this call
         if isinstance(wind, RegionField):
-            low, high, top = _region_field_envelope(wind.grid, region_cells, params, georef)
-            self.envelope = WindEnvelope(field_low=low, field_high=high, field_top=top)
+            self.envelope = wind.envelope(region_cells, params, georef)
             self.series = None
             return
         series = wind or WindSeries.constant()
