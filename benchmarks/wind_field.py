@@ -12,7 +12,12 @@ table gives the flight time and energy of each, the saving of (a) over (b), each
 above the ground, and the search time and expansions of each search (the uniform wind's Zermelo
 bound against the field's relaxed one, model.md "The time heuristic in a gridded field").
 
-    taskset -c 0 python benchmarks/wind_field.py
+With ``--objective energy`` the table is instead (a) the least-energy plan in the field against (b)
+the time-optimal plan in the field, both measured in the field: energy, flight time, the saving in
+energy, and each search's time and expansions (model.md "The energy objective": ``P_min`` times the
+field's relaxed time bound).
+
+    taskset -c 0 python benchmarks/wind_field.py [--objective energy]
 """
 
 from __future__ import annotations
@@ -87,8 +92,55 @@ def cases() -> list[tuple[str, core.Terrain, tuple[int, int, int], tuple[int, in
     return out
 
 
+def _fields(terrain: core.Terrain, start, goal) -> dict[str, core.WindSeries]:
+    """The three fields along the transit, placed on the terrain."""
+    offset = np.subtract(goal, start)[:2].astype(float)
+    along = offset / np.linalg.norm(offset)
+    grids = {
+        "sheared headwind": sheared(terrain, -along),
+        "sheared tailwind": sheared(terrain, along),
+        "valley/ridge": valley_ridge(terrain, along),
+    }
+    nx, ny, _ = terrain.shape
+    return {
+        name: core.WindSeries.from_field(core.place_on_terrain_frame(grid, (nx, ny), terrain.params.cell_m))
+        for name, grid in grids.items()
+    }
+
+
+def energy_table(aircraft: core.Aircraft) -> None:
+    """The least-energy plan in each field against the time-optimal plan in the same field."""
+    print(
+        "| terrain | field | energy plan Wh | time plan Wh | energy saved | energy plan s | time plan s "
+        "| energy search ms | time search ms | energy expanded | time expanded |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, terrain, start, goal in cases():
+        for field_name, wind in _fields(terrain, start, goal).items():
+            row = []
+            for objective in ("energy", "time"):
+                options = core.PlanOptions(objective=objective, aircraft=aircraft)
+                result = core.plan(terrain, start, goal, wind, options, keep_all_voxels=True)
+                row.append((result.metrics, result.search.elapsed_ms, result.search.expanded))
+            (e, e_ms, e_n), (t, t_ms, t_n) = row
+            print(
+                f"| {name} | {field_name} | {e.energy_wh:.1f} | {t.energy_wh:.1f} "
+                f"| {100 * (1 - e.energy_wh / t.energy_wh):.1f} % | {e.flight_time_s:.1f} "
+                f"| {t.flight_time_s:.1f} | {e_ms:.0f} | {t_ms:.0f} | {e_n} | {t_n} |",
+                flush=True,
+            )
+
+
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--objective",
+        choices=["time", "energy"],
+        default="time",
+        help="time: plans in the field against plans in its mean vector; energy: the least-energy "
+        "plan against the time-optimal plan, both in the field",
+    )
+    args = parser.parse_args()
     hexa = PROFILES["spraying_hex_40kg"]
     aircraft = core.Aircraft(
         airspeed_mps=hexa.airspeed_mps,
@@ -97,6 +149,9 @@ def main() -> None:
         max_climb_mps=hexa.max_climb_mps,
         max_descent_mps=hexa.max_descent_mps,
     )
+    if args.objective == "energy":
+        energy_table(aircraft)
+        return
     options = core.PlanOptions(objective="time", aircraft=aircraft)
     print(
         "| terrain | field | (a) s | (b) s | time saved | (a) Wh | (b) Wh | energy saved | (a) mean AGL m "

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, vertical_time_bound, zermelo_time
-from core.power import G_MPS2, step_energy_j
+from core.power import G_MPS2, CurveArrays, leg_energy_j, step_energy_j
 from core.windfield import FieldArrays
 
 OBJ_WEIGHTED = 0
@@ -108,7 +108,10 @@ class WindTables(NamedTuple):
     metrics use.  Empty: the same wind everywhere, and the speed table holds.  ``heuristic_wind``
     is the per-segment wind the time heuristic assumes (the segments' own without a profile).
     A gridded ``field`` (:class:`core.windfield.FieldArrays`, empty ``uvw`` for none) takes the
-    place of both: a step then feels the field's wind at the centre of the voxel it leaves."""
+    place of both: a step then feels the field's wind at the centre of the voxel it leaves.  Under
+    either the energy objective computes each step's power from that wind with the power ``curve``
+    (:class:`core.power.CurveArrays`, :data:`core.power.NO_CURVE` for the other objectives):
+    :func:`core.power.leg_energy_j`, the arithmetic of the path metrics."""
 
     seg_start_s: np.ndarray
     seg_wind: np.ndarray
@@ -120,6 +123,7 @@ class WindTables(NamedTuple):
     flight: np.ndarray
     heuristic_wind: np.ndarray
     field: FieldArrays
+    curve: CurveArrays
 
 
 class Cost(NamedTuple):
@@ -398,7 +402,7 @@ def pack_params(
     """The kernel's float parameters, in the order of the ``P_*`` slots (the lattice's diagonal
     step lengths, m, are derived from the cell and level sizes).
 
-    ``mass_kg`` and ``least_power_w`` (W, the least power any step of the search draws) serve the
+    ``mass_kg`` and ``least_power_w`` (W, at most the least power any step of the search draws) serve the
     energy objective; ``max_climb_mps`` and ``max_descent_mps`` (m/s, ``inf`` for none) the time
     bounds' vertical floor, taken only where some limit is finite (``P_VERTICAL``).  ``any_tie``:
     the search may return any of the paths of least cost (:func:`search`, "Any tie").
@@ -536,9 +540,10 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
 def _cost_to_go(objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
     """The search's heuristic in its objective's unit: :func:`_heuristic`, and for the energy
     objective ``P_min x (time bound) + m g x max(z_goal - z, 0)`` (J).  Every step draws at least
-    ``P_min`` (the least entry of the power table) for at least the time bound's share of the time
-    and climbs at least its share of the height, so this is admissible and consistent when the time
-    bound is (model.md "Energy and battery")."""
+    ``P_min`` (the least entry of the power table, or in a wind that varies with height or place the
+    curve's least over the airspeeds any wind lets a step fly) for at least the time bound's share
+    of the time and climbs at least its share of the height, so this is admissible and consistent
+    when the time bound is (model.md "The energy objective")."""
     bound = _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
     if objective != OBJ_ENERGY:
         return bound
@@ -638,7 +643,20 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     nx, ny, nz, band = grid
     dense = band.shape[0] == 0
     move_di, move_dj, move_dk, move_len, move_energy = moves
-    seg_start, seg_wind, speed_tab, wcost_tab, power_tab, voxel_scale, delta_m, flight, h_wind, field = wind
+    (
+        seg_start,
+        seg_wind,
+        speed_tab,
+        wcost_tab,
+        power_tab,
+        voxel_scale,
+        delta_m,
+        flight,
+        h_wind,
+        field,
+        curve,
+    ) = wind
+    p_kind, p_rotary, p_table_v, p_table_w = curve
     scaled = voxel_scale.shape[0] != 0
     fielded = field.uvw.shape[0] != 0
     airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
@@ -659,6 +677,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     step_cost = np.empty((nseg, nmoves))
     move_climb = np.empty(nmoves)  # m
     speeds = np.empty(nseg)  # scratch for leg_time
+    powers = np.empty(nseg)  # scratch for leg_energy_j
+    step_j = 0.0  # a step's energy where the wind varies (J), from leg_energy_j
     for m in range(nmoves):
         move_climb[m] = move_dk[m] * params[P_DZ]
         for s in range(nseg):
@@ -809,7 +829,32 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
                 continue  # blocked by the terrain, or already closed
-            if fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
+            if fielded and objective == OBJ_ENERGY:  # model.md "The energy objective"
+                dt, step_j = leg_energy_j(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    powers,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    p_kind,
+                    p_rotary,
+                    p_table_v,
+                    p_table_w,
+                    mass,
+                    1.0,
+                    field,
+                    i,
+                    j,
+                    k,
+                )
+            elif fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
                 dt = leg_time(
                     seg_start,
                     seg_wind,
@@ -827,6 +872,27 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                     i,
                     j,
                     k,
+                )
+            elif scaled and objective == OBJ_ENERGY:
+                dt, step_j = leg_energy_j(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    powers,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    p_kind,
+                    p_rotary,
+                    p_table_v,
+                    p_table_w,
+                    mass,
+                    voxel_scale[at],
                 )
             elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
                 dt = leg_time(
@@ -859,6 +925,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 g1 = t1
             elif objective == OBJ_DISTANCE:
                 g1 = l1
+            elif fielded or scaled:
+                g1 = g0 + step_j  # P x dt per segment flown in the voxel's wind + m g x climb
             elif step_tab[segment, m] > window:
                 # Energy across a wind change: P x dt per segment flown (as travel_time integrates dt).
                 g1 = g0 + step_energy_j(

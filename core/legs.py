@@ -30,7 +30,7 @@ from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import grown
-from core.power import step_energy_j, step_speeds_powers
+from core.power import leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
@@ -302,44 +302,83 @@ def leg_substeps(points: np.ndarray, cell_m: float, dz_m: float) -> tuple[np.nda
 
 @njit(cache=True)
 def _field_leg(
-    m: LegModel, speeds: np.ndarray, ai: int, aj: int, ak: int, di: int, dj: int, dk: int, t0_s: float
-) -> tuple[float, float]:
-    """``(arrival s, Eq. 8 wind cost)`` of a leg in a wind that varies with height: its
-    :func:`leg_substeps`, each in the wind of its voxel and from the time the one before ends
-    (the arithmetic of :func:`core.flight.fly_field_path` over them); ``inf`` where infeasible."""
+    m: LegModel,
+    speeds: np.ndarray,
+    powers: np.ndarray,
+    ai: int,
+    aj: int,
+    ak: int,
+    di: int,
+    dj: int,
+    dk: int,
+    t0_s: float,
+) -> tuple[float, float, float]:
+    """``(arrival s, Eq. 8 wind cost, energy J)`` of a leg in a wind that varies with height or
+    place: its :func:`leg_substeps`, each in the wind of its voxel and from the time the one before
+    ends (the arithmetic of :func:`core.flight.fly_field_path` over them, and for ``LEG_ENERGY``
+    of :func:`core.power.path_field_energy_j`; the energy is 0 for the other objectives); ``inf``
+    where infeasible."""
     steps = max(abs(di), abs(dj), abs(dk))
     dx, dy, dz = di * m.cell_m / steps, dj * m.cell_m / steps, dk * m.dz_m / steps
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     t = t0_s
     wind = 0.0
+    energy = 0.0
     fielded = m.field.uvw.shape[0] != 0
     for q in range(steps):
         vi = substep_voxel(ai, di, q, steps)
         vj = substep_voxel(aj, dj, q, steps)
         vk = substep_voxel(ak, dk, q, steps)
         s = segment_at(m.seg_start_s, t)
+        step_j = 0.0
         if fielded:
             wx, wy, wz = field_wind(m.field, vi, vj, vk, s)
             w = wind_cost_term(wx, wy, wz, dx / length, dy / length, dz / length)
             wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
-            dt = leg_time(
-                m.seg_start_s,
-                m.seg_wind,
-                speeds,
-                dx,
-                dy,
-                dz,
-                t,
-                m.airspeed,
-                m.model,
-                m.max_climb_mps,
-                m.max_descent_mps,
-                1.0,
-                m.field,
-                vi,
-                vj,
-                vk,
-            )
+            if m.objective == LEG_ENERGY:
+                dt, step_j = leg_energy_j(
+                    m.seg_start_s,
+                    m.seg_wind,
+                    speeds,
+                    powers,
+                    dx,
+                    dy,
+                    dz,
+                    t,
+                    m.airspeed,
+                    m.model,
+                    m.max_climb_mps,
+                    m.max_descent_mps,
+                    m.power_kind,
+                    m.power_rotary,
+                    m.power_table_v,
+                    m.power_table_w,
+                    m.mass_kg,
+                    1.0,
+                    m.field,
+                    vi,
+                    vj,
+                    vk,
+                )
+            else:
+                dt = leg_time(
+                    m.seg_start_s,
+                    m.seg_wind,
+                    speeds,
+                    dx,
+                    dy,
+                    dz,
+                    t,
+                    m.airspeed,
+                    m.model,
+                    m.max_climb_mps,
+                    m.max_descent_mps,
+                    1.0,
+                    m.field,
+                    vi,
+                    vj,
+                    vk,
+                )
         else:
             scale = voxel_scale(
                 m.profile_law, m.profile_parameter, m.profile_ref_m, m.heights_m, m.dz_m, vi, vj, vk
@@ -348,24 +387,47 @@ def _field_leg(
                 m.seg_wind[s, 0], m.seg_wind[s, 1], m.seg_wind[s, 2], dx / length, dy / length, dz / length
             )
             wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
-            dt = leg_time(
-                m.seg_start_s,
-                m.seg_wind,
-                speeds,
-                dx,
-                dy,
-                dz,
-                t,
-                m.airspeed,
-                m.model,
-                m.max_climb_mps,
-                m.max_descent_mps,
-                scale,
-            )
+            if m.objective == LEG_ENERGY:
+                dt, step_j = leg_energy_j(
+                    m.seg_start_s,
+                    m.seg_wind,
+                    speeds,
+                    powers,
+                    dx,
+                    dy,
+                    dz,
+                    t,
+                    m.airspeed,
+                    m.model,
+                    m.max_climb_mps,
+                    m.max_descent_mps,
+                    m.power_kind,
+                    m.power_rotary,
+                    m.power_table_v,
+                    m.power_table_w,
+                    m.mass_kg,
+                    scale,
+                )
+            else:
+                dt = leg_time(
+                    m.seg_start_s,
+                    m.seg_wind,
+                    speeds,
+                    dx,
+                    dy,
+                    dz,
+                    t,
+                    m.airspeed,
+                    m.model,
+                    m.max_climb_mps,
+                    m.max_descent_mps,
+                    scale,
+                )
         t = t + dt
+        energy += step_j
         if t == np.inf:
-            return np.inf, np.inf
-    return t, wind
+            return np.inf, np.inf, np.inf
+    return t, wind, energy
 
 
 @njit(cache=True)
@@ -376,9 +438,11 @@ def _leg_cost(
     under the objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible.  ``speeds``
     and ``powers`` are scratch space of one float per wind segment."""
     if m.profile_law != LAW_NONE or m.field.uvw.shape[0] != 0:
-        t1, wind = _field_leg(m, speeds, a[0], a[1], a[2], di, dj, dk, t0_s)
-        if t1 == np.inf or m.objective == LEG_ENERGY:  # the planner refuses energy here
+        t1, wind, leg_j = _field_leg(m, speeds, powers, a[0], a[1], a[2], di, dj, dk, t0_s)
+        if t1 == np.inf:
             return np.inf, np.inf
+        if m.objective == LEG_ENERGY:
+            return t1 - t0_s, leg_j
         dx, dy, dz = di * m.cell_m, dj * m.cell_m, dk * m.dz_m
         if m.objective == LEG_TIME:
             return t1 - t0_s, t1 - t0_s
@@ -413,6 +477,28 @@ def _leg_cost(
         _field,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
+    if objective == LEG_ENERGY:
+        # model.md "Energy and battery": P at the airspeed flown x dt per wind segment + m g x climb,
+        # the arithmetic of core.power.path_energy_j, so a leg predicts its measured energy.
+        return leg_energy_j(
+            seg_start_s,
+            seg_wind,
+            speeds,
+            powers,
+            dx,
+            dy,
+            dz,
+            t0_s,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            power_kind,
+            power_rotary,
+            power_table_v,
+            power_table_w,
+            mass_kg,
+        )
     dt = leg_time(
         seg_start_s, seg_wind, speeds, dx, dy, dz, t0_s, airspeed, model, max_climb_mps, max_descent_mps
     )
@@ -422,29 +508,6 @@ def _leg_cost(
         return dt, dt
     if objective == LEG_DISTANCE:
         return dt, math.sqrt(dx * dx + dy * dy + dz * dz)
-    if objective == LEG_ENERGY:
-        # model.md "Energy and battery": P at the airspeed flown x dt per wind segment + m g x climb,
-        # the arithmetic of core.power.path_energy_j, so a leg predicts its measured energy.
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        segment = segment_at(seg_start_s, t0_s)
-        step_speeds_powers(
-            seg_wind,
-            dx / length,
-            dy / length,
-            dz / length,
-            airspeed,
-            model,
-            max_climb_mps,
-            max_descent_mps,
-            power_kind,
-            power_rotary,
-            power_table_v,
-            power_table_w,
-            segment,
-            speeds,
-            powers,
-        )
-        return dt, step_energy_j(seg_start_s, speeds, powers, segment, t0_s, length, dz, mass_kg)
     energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
     wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
     return dt, lambda1 * energy + lambda2 * wind

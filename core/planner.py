@@ -22,7 +22,15 @@ import numpy as np
 
 from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
-from core.flight import FLIGHT_MODELS, fly_field_path, leg_time, segment_at, speed_table, wind_cost_table
+from core.flight import (
+    FLIGHT_MODELS,
+    WIND_TRIANGLE,
+    fly_field_path,
+    leg_time,
+    segment_at,
+    speed_table,
+    wind_cost_table,
+)
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
@@ -36,7 +44,15 @@ from core.legs import (
     shorten,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
-from core.power import BatteryCheck, PowerCurve, battery_check, path_field_energy_j, power_table
+from core.power import (
+    NO_CURVE,
+    BatteryCheck,
+    PowerCurve,
+    battery_check,
+    least_power_w,
+    path_field_energy_j,
+    power_table,
+)
 from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 from core.windfield import (
@@ -775,24 +791,34 @@ KERNEL_OBJECTIVES = {
 
 
 def _power_tables(
-    options: PlanOptions, seg_wind: np.ndarray, moves: Moves, speeds: np.ndarray
+    options: PlanOptions, seg_wind: np.ndarray, moves: Moves, speeds: np.ndarray, varies: bool
 ) -> tuple[np.ndarray, float]:
     """The energy objective's power per (move, wind segment) (W, :func:`core.power.power_table`)
-    and its least feasible entry (W), the ``P_min`` of its heuristic; zeros for the other
-    objectives.
+    and the ``P_min`` of its heuristic (W); zeros for the other objectives.
 
-    ``P_min`` is the least power of any step the search may fly, in any segment: a step that a climb
-    or descent limit slows is flown below ``Va`` and may draw more or less than at ``Va``, and the
-    table holds exactly what it draws.  (``least_power_w`` over ``[0, Va]`` is a lower bound too,
-    every flown airspeed being at most ``Va``, but it is sampled and looser.)
+    In a wind that is the same everywhere ``P_min`` is the table's least feasible entry: a step
+    that a climb or descent limit slows is flown below ``Va`` and may draw more or less than at
+    ``Va``, and the table holds exactly what it draws.  In a wind that ``varies`` with height or
+    place the search computes each step's power from its voxel's wind (model.md "The energy
+    objective") and the table is not read; ``P_min`` is then the curve's least over the airspeeds a
+    step can fly in any wind (:func:`core.power.least_power_w`): ``Va`` itself under the paper's
+    flight model, ``|V_g u - W| = Va`` to rounding under the wind triangle, and anything in
+    ``[0, Va]`` where a limit slows the step.
     """
     if options.objective != "energy":
         return np.zeros((len(moves.unit), len(seg_wind))), 0.0
     a = options.aircraft
     assert a.power is not None  # PlanOptions.validate
-    powers = power_table(
-        seg_wind, moves.unit, speeds, a.airspeed_mps, FLIGHT_MODELS[options.flight_model], a.power
-    )
+    model = FLIGHT_MODELS[options.flight_model]
+    if varies:
+        if model != WIND_TRIANGLE:
+            lowest = a.airspeed_mps  # flown_airspeed: the airspeed itself
+        elif math.isinf(a.limits_mps[0]) and math.isinf(a.limits_mps[1]):
+            lowest = a.airspeed_mps * (1.0 - 1e-9)  # |V_g u - W| is Va but for rounding
+        else:
+            lowest = 0.0
+        return np.zeros((len(moves.unit), len(seg_wind))), least_power_w(a.power, a.airspeed_mps, lowest)
+    powers = power_table(seg_wind, moves.unit, speeds, a.airspeed_mps, model, a.power)
     feasible = powers[speeds > 0.0]
     return powers, float(feasible.min()) if feasible.size else 0.0
 
@@ -826,12 +852,6 @@ def prepare_search(
     if options.wind_cost == "energy_scaled":
         wcost = wcost * (a.r1_j_per_m * moves.length_m)[:, None]
     varies = wind.profile_code[0] != LAW_NONE or wind.field is not None
-    if varies and options.objective == "energy":
-        # The energy objective's power table is per move and segment, for one wind everywhere.
-        raise InvalidRequest(
-            "the energy objective needs a wind that is the same everywhere (no shear, no gridded field)",
-            field="wind",
-        )
     scales = np.zeros(0)
     scale_range = (1.0, 1.0)
     if wind.profile_code[0] != LAW_NONE:
@@ -859,7 +879,7 @@ def prepare_search(
         else:
             lattice = tables
     objective = KERNEL_OBJECTIVES[options.objective]
-    powers, least_power = _power_tables(options, seg_wind, moves, speeds)
+    powers, least_power = _power_tables(options, seg_wind, moves, speeds, varies)
     params = kernel.pack_params(
         cell_m=p.cell_m,
         dz_m=p.dz_m,
@@ -899,6 +919,7 @@ def prepare_search(
             np.array([a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps], dtype=np.float64),
             h_wind,
             field_arrays,
+            a.power.arrays() if options.objective == "energy" and a.power is not None else NO_CURVE,
         ),
         cost=kernel.Cost(objective, h_kind, strong_wind, params, free_kind, lattice),
         max_expansions=terrain.stored_voxels if options.max_expansions is None else options.max_expansions,
@@ -1188,9 +1209,7 @@ def leg_model(
     ground = np.zeros((1, 1)) if heights_m is None else np.ascontiguousarray(heights_m, dtype=np.float64)
     field_arrays = wind.field_arrays(heights_m, params.dz_m)
     # The power curve serves the energy objective only; the others carry placeholders.
-    kind, rotary, table_v, table_w = (
-        a.power.arrays() if a.power is not None else (0, np.zeros(8), np.zeros(1), np.zeros(1))
-    )
+    kind, rotary, table_v, table_w = a.power.arrays() if a.power is not None else NO_CURVE
     return LegModel(
         params.cell_m,
         params.dz_m,

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from core.errors import InvalidRequest
-from core.flight import WIND_TRIANGLE, limited_speed, segment_at
+from core.flight import WIND_TRIANGLE, limited_speed, segment_at, travel_time
 from core.windfield import field_wind
 
 #: Standard gravity, m/s^2.
@@ -34,6 +35,21 @@ J_PER_WH = 3600.0
 
 ROTARY = 0
 TABLE = 1
+
+
+class CurveArrays(NamedTuple):
+    """A power curve as the compiled functions read it (:meth:`PowerCurve.arrays`): ``kind``
+    (``ROTARY`` or ``TABLE``), the rotary-wing parameters (:meth:`RotaryWing.as_array`), and the
+    table's airspeeds (m/s) and powers (W); placeholders for the part the kind does not use."""
+
+    kind: int
+    rotary: np.ndarray
+    table_v: np.ndarray
+    table_w: np.ndarray
+
+
+#: No power curve: the arrays of an objective that draws no power (the same types as a curve's).
+NO_CURVE = CurveArrays(ROTARY, np.zeros(8), np.zeros(1), np.zeros(1))
 
 
 @dataclass(frozen=True)
@@ -143,13 +159,13 @@ class PowerCurve:
                 field="power",
             )
 
-    def arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(self) -> CurveArrays:
         """``(kind, rotary parameters, table airspeeds, table powers)`` for the numba functions."""
         if self.rotary is not None:
-            return ROTARY, self.rotary.as_array(), np.zeros(1), np.zeros(1)
+            return CurveArrays(ROTARY, self.rotary.as_array(), np.zeros(1), np.zeros(1))
         v = np.array([p[0] for p in self.table], dtype=np.float64)
         w = np.array([p[1] for p in self.table], dtype=np.float64)
-        return TABLE, np.zeros(8), v, w
+        return CurveArrays(TABLE, np.zeros(8), v, w)
 
     def covers(self, airspeed_mps: float) -> bool:
         """Whether the curve gives a power at this airspeed (m/s): always for the model, within the
@@ -254,8 +270,9 @@ def step_energy_j(
 
 
 @njit(cache=True)
-def step_speeds_powers(
+def _speed_power(
     seg_wind: np.ndarray,
+    s: int,
     ux: float,
     uy: float,
     uz: float,
@@ -267,33 +284,105 @@ def step_speeds_powers(
     rotary: np.ndarray,
     table_v: np.ndarray,
     table_w: np.ndarray,
-    first: int,
+    scale: float,
+    field,
+    vi: int,
+    vj: int,
+    vk: int,
+) -> tuple[float, float]:
+    """The limited ground speed (m/s, 0 = infeasible) along ``u`` in wind segment ``s`` and the
+    power (W) at the airspeed flown: the segment's wind times ``scale``, or a gridded ``field``'s
+    at the centre of voxel ``(vi, vj, vk)`` (model.md "Wind")."""
+    if field is not None:
+        wx, wy, wz = field_wind(field, vi, vj, vk, s)
+    else:
+        wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
+    v = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
+    if v <= 0.0:
+        return v, 0.0
+    flown = flown_airspeed(wx, wy, wz, ux, uy, uz, v, airspeed, model)
+    return v, level_power_w(kind, rotary, table_v, table_w, flown)
+
+
+@njit(cache=True)
+def leg_energy_j(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
     speeds: np.ndarray,
     powers: np.ndarray,
+    dx: float,
+    dy: float,
+    dz: float,
+    t0_s: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    kind: int,
+    rotary: np.ndarray,
+    table_v: np.ndarray,
+    table_w: np.ndarray,
+    mass_kg: float,
     scale: float = 1.0,
     field=None,
     vi: int = 0,
     vj: int = 0,
     vk: int = 0,
-) -> None:
-    """Fill ``speeds[s]`` (m/s) and ``powers[s]`` (W) for the wind segments ``s >= first`` of a step
-    along ``u``: the limited ground speed and the power at the airspeed flown, in each segment's
-    wind times ``scale`` (a height profile's, model.md "Wind"), or given a gridded ``field``
-    (:class:`core.windfield.FieldArrays`) in its wind at the centre of voxel ``(vi, vj, vk)``."""
-    for s in range(first, seg_wind.shape[0]):
-        if field is not None:
-            wx, wy, wz = field_wind(field, vi, vj, vk, s)
-        else:
-            wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
-        v = limited_speed(wx, wy, wz, ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps)
-        speeds[s] = v
-        powers[s] = (
-            level_power_w(
-                kind, rotary, table_v, table_w, flown_airspeed(wx, wy, wz, ux, uy, uz, v, airspeed, model)
-            )
-            if v > 0.0
-            else 0.0
+) -> tuple[float, float]:
+    """``(time s, energy J)`` of the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``: the time
+    of :func:`core.flight.leg_time` (the same speeds, the same :func:`core.flight.travel_time`) and
+    :func:`step_energy_j` over the speeds and powers at the airspeed flown of the wind segments the
+    leg flies through; ``(inf, inf)`` where it is infeasible.  The wind is every segment's times
+    ``scale`` (a height profile's, model.md "Wind"), or a gridded ``field``'s
+    (:class:`core.windfield.FieldArrays`) at the centre of voxel ``(vi, vj, vk)``, the voxel the
+    leg leaves.  ``speeds`` and ``powers`` are scratch space of one float per wind segment.
+
+    This is the energy objective's step cost in a wind that varies with height or place, and the
+    step energy of every path and leg metric, so that the search predicts the measured
+    ``energy_wh`` to the bit (model.md "Energy and battery").
+    """
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = dx / length, dy / length, dz / length
+    segment = segment_at(seg_start_s, t0_s)
+    n = seg_start_s.shape[0]
+    # The segments the leg reaches, walked as leg_time walks them (a long linear wind has
+    # thousands of segments, and a step flies through a few).
+    t = t0_s
+    remaining = length
+    for s in range(segment, n):
+        v, p = _speed_power(
+            seg_wind,
+            s,
+            ux,
+            uy,
+            uz,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            kind,
+            rotary,
+            table_v,
+            table_w,
+            scale,
+            field,
+            vi,
+            vj,
+            vk,
         )
+        speeds[s] = v
+        powers[s] = p
+        if v <= 0.0 or s + 1 >= n:
+            break
+        reach = v * (seg_start_s[s + 1] - t)
+        if reach >= remaining:
+            break
+        remaining -= reach
+        t = seg_start_s[s + 1]
+    dt = travel_time(seg_start_s, speeds, segment, t0_s, length)
+    if dt == math.inf:
+        return math.inf, math.inf
+    return dt, step_energy_j(seg_start_s, speeds, powers, segment, t0_s, length, dz, mass_kg)
 
 
 @njit(cache=True)
@@ -363,18 +452,18 @@ def path_field_energy_j(
     speeds = np.zeros(nseg)
     powers = np.zeros(nseg)
     for step in range(n):
-        dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        t0 = arrival_s[step]
-        segment = segment_at(seg_start_s, t0)
         vi = vj = vk = 0
         if field is not None:
             vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
-        step_speeds_powers(
+        _, energy = leg_energy_j(
+            seg_start_s,
             seg_wind,
-            dx / length,
-            dy / length,
-            dz / length,
+            speeds,
+            powers,
+            deltas_m[step, 0],
+            deltas_m[step, 1],
+            deltas_m[step, 2],
+            arrival_s[step],
             airspeed,
             model,
             max_climb_mps,
@@ -383,16 +472,14 @@ def path_field_energy_j(
             rotary,
             table_v,
             table_w,
-            segment,
-            speeds,
-            powers,
+            mass_kg,
             step_scale[step],
             field,
             vi,
             vj,
             vk,
         )
-        out[step] = step_energy_j(seg_start_s, speeds, powers, segment, t0, length, dz, mass_kg)
+        out[step] = energy
     return out
 
 
@@ -526,12 +613,76 @@ def power_table(
     return out
 
 
-def least_power_w(power: PowerCurve, airspeed_mps: float) -> float:
-    """The least level-flight power (W) at any airspeed from 0 to ``airspeed_mps`` (m/s): a UAV
-    that never flies faster than that never draws less, so ``least_power_w * zermelo_time`` plus
-    ``m g`` times the climb left bounds the energy to go from below (the energy objective's
-    heuristic).  Sampled every 1 cm/s and at the table's rows."""
-    grid = np.linspace(0.0, airspeed_mps, max(2, int(airspeed_mps * 100) + 1))
+#: The rotary model's least power is bracketed to this relative width (:func:`least_power_w`).
+LEAST_POWER_RTOL = 1e-7
+
+
+@njit(cache=True)
+def _least_rotary_w(rotary: np.ndarray, lo: float, hi: float) -> float:
+    """A lower bound (W) of Zeng et al.'s P(V) over ``[lo, hi]`` (m/s, ``0 <= lo <= hi``), within
+    :data:`LEAST_POWER_RTOL` of the least value: branch and bound on sub-intervals ``[a, b]``,
+    each bounded by ``rising(a) + falling(b)``.  The blade-profile and parasite terms rise with
+    V >= 0 and the induced term falls (``1 / (sqrt(1 + x^2) + x)`` falls as ``x = V^2/(2 v0^2)``
+    grows), so no V in ``[a, b]`` draws less; each part is :func:`level_power_w` with the other
+    parts' coefficients set to 0, the same arithmetic as the search's powers."""
+    rising = rotary.copy()
+    rising[1] = 0.0  # no induced power
+    falling = rotary.copy()
+    falling[0] = 0.0  # no blade profile power
+    falling[4] = 0.0  # no parasite power (d0)
+    upper = min(
+        level_power_w(ROTARY, rotary, rotary, rotary, lo), level_power_w(ROTARY, rotary, rotary, rotary, hi)
+    )
+    pieces = 64
+    edges_a = np.empty(pieces)
+    edges_b = np.empty(pieces)
+    for q in range(pieces):
+        edges_a[q] = lo + (hi - lo) * q / pieces
+        edges_b[q] = hi if q == pieces - 1 else lo + (hi - lo) * (q + 1) / pieces
+    count = pieces
+    for _ in range(60):
+        tol = LEAST_POWER_RTOL * upper
+        kept_a = np.empty(2 * count)
+        kept_b = np.empty(2 * count)
+        kept = 0
+        lower = math.inf  # the least bound of the intervals kept
+        for q in range(count):
+            a, b = edges_a[q], edges_b[q]
+            bound = level_power_w(ROTARY, rising, rising, rising, a) + level_power_w(
+                ROTARY, falling, falling, falling, b
+            )
+            middle = 0.5 * (a + b)
+            upper = min(upper, level_power_w(ROTARY, rotary, rotary, rotary, middle))
+            if bound >= upper - tol:
+                continue  # no V in [a, b] draws less than upper - tol
+            lower = min(lower, bound)
+            kept_a[kept], kept_b[kept] = a, middle
+            kept_a[kept + 1], kept_b[kept + 1] = middle, b
+            kept += 2
+        # Every interval dropped, now or before, bounds at least upper - tol of its time, and
+        # upper only fell since.
+        lower = min(lower, upper - LEAST_POWER_RTOL * upper)
+        if kept == 0:
+            break
+        edges_a, edges_b, count = kept_a, kept_b, kept
+    return lower
+
+
+def least_power_w(power: PowerCurve, airspeed_mps: float, lowest_mps: float = 0.0) -> float:
+    """A lower bound (W) of the level-flight power at every airspeed from ``lowest_mps`` to
+    ``airspeed_mps`` (m/s): a UAV that flies no slower and no faster never draws less, so
+    ``least_power_w`` times a time bound plus ``m g`` times the climb left bounds the energy to go
+    from below (the energy objective's heuristic, model.md "The energy objective").
+
+    A table's is exact (its interpolation is least at a row or at an end); the rotary model's is
+    within :data:`LEAST_POWER_RTOL` of the least (:func:`_least_rotary_w`).  Both are lowered by
+    1e-12 of themselves, more than the rounding of any power the search computes.
+    """
+    lo, hi = min(lowest_mps, airspeed_mps), airspeed_mps
     if power.table:
-        grid = np.concatenate([grid, [v for v, _ in power.table if v <= airspeed_mps]])
-    return min(power.power_w(float(v)) for v in grid)
+        inside = [w for v, w in power.table if lo < v < hi]
+        least = min([power.power_w(lo), power.power_w(hi), *inside])
+    else:
+        assert power.rotary is not None
+        least = float(_least_rotary_w(power.rotary.as_array(), float(lo), float(hi)))
+    return least * (1.0 - 1e-12)

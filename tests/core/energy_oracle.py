@@ -1,6 +1,9 @@
 """An independent least-energy planner for the tests (model.md "Energy and battery"): a
 time-dependent Dijkstra over voxels, heapq over dicts, with the rotary-wing power model written
-from Zeng, Xu and Zhang (2019) as printed.  It shares no code with ``core``."""
+from Zeng, Xu and Zhang (2019) as printed.  It shares no code with ``core``.  The wind is one series
+of samples, or a function of the voxel a step leaves giving the samples that step feels (a wind
+that varies with height or place, model.md "Wind"; field_oracle.py's ``scaled`` and
+``grid_samples`` build them)."""
 
 from __future__ import annotations
 
@@ -64,6 +67,11 @@ def step_energy(samples, t0, delta_m, airspeed, power_w, mass_kg, max_climb=math
         return energy + power * remaining / v, (t - t0) + remaining / v
 
 
+def _wind_of(samples):
+    """The samples a step leaving a voxel feels: ``samples`` itself, or its value at that voxel."""
+    return samples if callable(samples) else (lambda node: samples)
+
+
 def least_energy(
     free,
     start,
@@ -82,6 +90,7 @@ def least_energy(
     with the wind at the step's own times; labels (energy, arrival time), ties to the earlier.
     Label-setting on voxels, as the kernel: under a changing wind it keeps one label per voxel."""
     nx, ny, nz = free.shape
+    wind_of = _wind_of(samples)
     best = {start: (0.0, 0.0)}
     heap = [(0.0, 0.0, start)]
     done = set()
@@ -93,12 +102,13 @@ def least_energy(
         done.add(n)
         if n == goal:
             return e, t
+        here = wind_of(n)
         for d in steps:
             m = (n[0] + d[0], n[1] + d[1], n[2] + d[2])
             if not (0 <= m[0] < nx and 0 <= m[1] < ny and 0 <= m[2] < nz) or not free[m] or m in done:
                 continue
             de, dt = step_energy(
-                samples,
+                here,
                 t,
                 (d[0] * cell, d[1] * cell, d[2] * dz),
                 airspeed,
@@ -119,10 +129,17 @@ def least_energy(
 def path_energy(voxels, samples, airspeed, power_w, mass_kg, cell=10.0, dz=10.0, **limits):
     """(energy J, time s) of a given voxel path, leaving at t = 0, as :func:`least_energy` counts it."""
     e, t = 0.0, 0.0
+    wind_of = _wind_of(samples)
     for a, b in zip(voxels[:-1], voxels[1:], strict=True):
         d = [int(q) - int(p) for p, q in zip(a, b, strict=True)]
         de, dt = step_energy(
-            samples, t, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, power_w, mass_kg, **limits
+            wind_of(tuple(int(c) for c in a)),
+            t,
+            (d[0] * cell, d[1] * cell, d[2] * dz),
+            airspeed,
+            power_w,
+            mass_kg,
+            **limits,
         )
         e, t = e + de, t + dt
     return e, t

@@ -1,7 +1,7 @@
 """Wind that varies with height and place (model.md "Wind"): the profile's scale and a gridded field's
-interpolation by hand, the time-optimal search and its heuristic against an independent Dijkstra
-(field_oracle.py), the straight legs' rule, and what a sheared wind does to the altitude of the
-time-optimal plan."""
+interpolation by hand, the time-optimal and the least-energy search and their heuristics against
+independent Dijkstras (field_oracle.py, energy_oracle.py), the straight legs' rule, and what a
+sheared wind does to the altitude of the time-optimal plan."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from core import (
 from core.planner import legs_objective, measure_legs, path_metrics, prepare_search
 from core.power import PROFILES
 from core.windfield import field_wind
-from tests.core import field_oracle, oracle
+from tests.core import energy_oracle, field_oracle, oracle
 from tests.core.test_optimality import terrains
 
 CELL, DZ = 10.0, 10.0
@@ -428,14 +428,229 @@ def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high():
     assert inconsistent > 0 and inadmissible > 0
 
 
-def test_the_weighted_and_energy_objectives_refuse_what_their_tables_cannot_hold():
+def test_the_weighted_objective_refuses_a_field():
     terrain = _open_terrain()
     field = _grid_series(_valley_ridge_field(), terrain)
     with pytest.raises(InvalidRequest):
         plan(terrain, (0, 1, 3), (11, 1, 4), field, PlanOptions())
-    hexa = PROFILES["spraying_hex_40kg"]
-    aircraft = Aircraft(airspeed_mps=hexa.airspeed_mps, mass_kg=hexa.mass_kg, power=hexa.power)
-    sheared = WindSeries.constant((1.0, 0.0, 0.0)).with_profile(HeightProfile())
-    for wind in (field, sheared):
-        with pytest.raises(InvalidRequest):
-            plan(terrain, (0, 1, 3), (11, 1, 4), wind, PlanOptions(objective="energy", aircraft=aircraft))
+
+
+# ------------------------------------------------------------------- the energy objective (model.md
+# "The energy objective"): each step's power from the wind of the voxel it leaves
+
+ZENG = PROFILES["zeng2019_quad"]
+CLIMB, DESCENT = 1.0, 0.8
+
+
+def _zeng_w(v):
+    """Zeng et al.'s P(V) as printed (energy_oracle.py), with the quadcopter's Table I figures."""
+    r = ZENG.power.rotary
+    return energy_oracle.zeng_power_w(
+        v,
+        r.blade_profile_w,
+        r.induced_w,
+        r.tip_speed_mps,
+        r.induced_velocity_mps,
+        r.fuselage_drag_ratio,
+        r.air_density_kg_m3,
+        r.rotor_solidity,
+        r.rotor_area_m2,
+    )
+
+
+def _energy_options(limited, neighborhood="full26", objective="energy"):
+    aircraft = Aircraft(
+        airspeed_mps=AIRSPEED,
+        mass_kg=ZENG.mass_kg,
+        power=ZENG.power,
+        max_climb_mps=CLIMB if limited else None,
+        max_descent_mps=DESCENT if limited else None,
+    )
+    return PlanOptions(objective=objective, neighborhood=neighborhood, aircraft=aircraft)
+
+
+def _limits(limited):
+    return {"max_climb": CLIMB, "max_descent": DESCENT} if limited else {}
+
+
+def _profile_wind_of(terrain, samples, profile):
+    law, parameter, ref = profile
+    return lambda node: field_oracle.scaled(
+        samples, field_oracle.voxel_factor(terrain.heights_m, DZ, law, parameter, ref, node)
+    )
+
+
+def _field_wind_of(terrain, field):
+    return lambda node: field_oracle.grid_samples(field, terrain.heights_m, node)
+
+
+def _check_energy_plan(terrain, start, goal, wind, wind_of, limited, neighborhood):
+    """The energy plan against the oracle: the least energy, the oracle's energy along the plan's
+    path, the plan's measured energy, and legs that draw no more than the lattice path."""
+    options = _energy_options(limited, neighborhood)
+    expected, _ = energy_oracle.least_energy(
+        terrain.free.astype(bool),
+        start,
+        goal,
+        wind_of,
+        AIRSPEED,
+        _zeng_w,
+        ZENG.mass_kg,
+        neighborhood=neighborhood,
+        **_limits(limited),
+    )
+    try:
+        result = plan(terrain, start, goal, wind, options)
+    except NoPath:
+        assert expected == math.inf, "the kernel found no path where the oracle did"
+        return
+    assert expected < math.inf, "the kernel found a path where the oracle did not"
+    along, _ = energy_oracle.path_energy(
+        result.voxels.tolist(), wind_of, AIRSPEED, _zeng_w, ZENG.mass_kg, **_limits(limited)
+    )
+    assert along == pytest.approx(expected, rel=RTOL)
+    assert result.metrics.energy_wh * 3600.0 == pytest.approx(expected, rel=RTOL)
+    legs = result.legs
+    assert legs.metrics.energy_wh <= result.metrics.energy_wh * (1 + 1e-12)
+    chosen = legs_objective(terrain.params, legs.points, wind, options, terrain.heights_m)
+    assert legs.metrics.energy_wh * 3600.0 == pytest.approx(chosen, rel=1e-12)
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), samples=gentle_winds(), profile=profiles, limited=st.booleans(), full=st.booleans())
+def test_energy_objective_in_a_profile_equals_the_oracle(case, samples, profile, limited, full):
+    terrain, start, goal = case
+    wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+    wind_of = _profile_wind_of(terrain, samples, profile)
+    _check_energy_plan(terrain, start, goal, wind, wind_of, limited, "full26" if full else "forward17")
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), data=st.data(), limited=st.booleans(), full=st.booleans())
+def test_energy_objective_in_a_field_equals_the_oracle(case, data, limited, full):
+    terrain, start, goal = case
+    field = data.draw(fields(terrain))
+    wind_of = _field_wind_of(terrain, field)
+    neighborhood = "full26" if full else "forward17"
+    _check_energy_plan(terrain, start, goal, _grid_series(field, terrain), wind_of, limited, neighborhood)
+
+
+def _energy_bound(terrain, start, goal, wind, options):
+    """The kernel's energy heuristic as ``h(node, t)`` (J)."""
+    prep = prepare_search(terrain, start, goal, wind, options)
+    cost, tables = prep.cost, prep.wind_tables
+
+    def h(node, t):
+        e = np.subtract(goal, node)
+        return kernel._cost_to_go(
+            cost.objective,
+            cost.heuristic,
+            int(e[0]),
+            int(e[1]),
+            int(e[2]),
+            float(t),
+            cost.params,
+            tables.seg_start_s,
+            tables.heuristic_wind,
+            cost.strong_wind,
+            cost.free_kind,
+            cost.lattice,
+        )
+
+    return h, prep
+
+
+def _energy_violations(terrain, start, goal, wind, wind_of, limited, factor=1.0):
+    """Steps between free voxels where ``factor*h(n, t) > step energy + factor*h(n', t')`` (the
+    oracle's step energy in the wind of the voxel left), and voxels where ``factor*h`` at t = 0
+    exceeds the oracle's least energy to the goal."""
+    h, prep = _energy_bound(terrain, start, goal, wind, _energy_options(limited))
+    free = terrain.free.astype(bool)
+    nx, ny, nz = free.shape
+    inconsistent = inadmissible = 0
+    for node in map(tuple, np.argwhere(free)):
+        here_wind = wind_of(node)
+        for t in (0.0, 5.0, 19.0):
+            here = factor * h(node, t)
+            for d in map(tuple, prep.moves.delta):
+                nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
+                if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
+                    continue
+                step, dt = energy_oracle.step_energy(
+                    here_wind,
+                    t,
+                    (d[0] * CELL, d[1] * CELL, d[2] * DZ),
+                    AIRSPEED,
+                    _zeng_w,
+                    ZENG.mass_kg,
+                    **_limits(limited),
+                )
+                if math.isinf(step):
+                    continue
+                there = step + factor * h(nb, t + dt)
+                if here > there + RTOL * max(1.0, there):
+                    inconsistent += 1
+        best, _ = energy_oracle.least_energy(
+            free, node, goal, wind_of, AIRSPEED, _zeng_w, ZENG.mass_kg, **_limits(limited)
+        )
+        if best < math.inf and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-9:
+            inadmissible += 1
+    return inconsistent, inadmissible
+
+
+@settings(
+    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), samples=gentle_winds(), profile=profiles, limited=st.booleans())
+def test_energy_heuristic_is_admissible_and_consistent_in_a_profile(case, samples, profile, limited):
+    terrain, start, goal = case
+    assume(terrain.free.sum() <= 120)
+    wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+    wind_of = _profile_wind_of(terrain, samples, profile)
+    assert _energy_violations(terrain, start, goal, wind, wind_of, limited) == (0, 0)
+
+
+@settings(
+    max_examples=8, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(case=terrains(), data=st.data(), limited=st.booleans())
+def test_energy_heuristic_is_admissible_and_consistent_in_a_field(case, data, limited):
+    terrain, start, goal = case
+    assume(terrain.free.sum() <= 120)
+    field = data.draw(fields(terrain))
+    wind_of = _field_wind_of(terrain, field)
+    assert _energy_violations(terrain, start, goal, _grid_series(field, terrain), wind_of, limited) == (0, 0)
+
+
+def _light_field():
+    """Over _open_terrain: a light tailwind, a little weaker and turned from 30 m above the ground
+    up.  Its winds spread little, so the relaxed aircraft's time bound is tight along level flight
+    (the field bound's spread is 5.6 % of the airspeed in _valley_ridge_field, which a climb-limited
+    search, whose fast climbs are gone, would leave untested at 1.05)."""
+    xs, ys, levels = [0.0, 110.0], [0.0, 20.0], [10.0, 30.0]
+    uvw = [[[[(0.4, 0.0, 0.0) if lz == 0 else (0.38, 0.02, 0.0) for _ in xs] for _ in ys] for lz in range(2)]]
+    return [0.0], levels, xs, ys, uvw
+
+
+@pytest.mark.parametrize("limited", [False, True], ids=["no limits", "climb limits"])
+@pytest.mark.parametrize("kind", ["profile", "field"])
+def test_energy_heuristic_checks_catch_a_bound_five_per_cent_too_high(kind, limited):
+    """Mutation check: over the open step terrain the bound is tight along some path, so scaled by
+    1.05 both checks must fail."""
+    terrain = _open_terrain()
+    if kind == "profile":
+        samples = [(0.0, (0.3, 0.0, 0.0)), (10.0, (0.2, 0.1, 0.0))]
+        profile = ("power", 0.1, 10.0)
+        wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+        wind_of = _profile_wind_of(terrain, samples, profile)
+    else:
+        field = _light_field()
+        wind, wind_of = _grid_series(field, terrain), _field_wind_of(terrain, field)
+    start, goal = (0, 1, 3), (11, 1, 4)
+    assert _energy_violations(terrain, start, goal, wind, wind_of, limited) == (0, 0)
+    inconsistent, inadmissible = _energy_violations(terrain, start, goal, wind, wind_of, limited, factor=1.05)
+    assert inconsistent > 0 and inadmissible > 0

@@ -116,15 +116,27 @@ async def test_unknown_and_malformed_fields_have_their_codes(app):
     problem(await app.client.post("/v1/winds", json=unsorted), 422, "invalid_wind_field")
     files = {"file": ("wind.nc", b"not a wind file at all", "application/octet-stream")}
     problem(await app.client.post("/v1/winds", files=files), 422, "invalid_wind_field")
-    wind_id = (await app.client.post("/v1/winds", json=FIELD)).json()["wind_id"]
-    energy = {**plan_body, "objective": "energy", "aircraft": {"profile": "spraying_hex_40kg"}}
-    problem(
-        await app.client.post("/v1/plans", json={**energy, "wind": {"wind_id": wind_id}}),
-        422,
-        "invalid_request",
-    )
     both = {"wind_id": "w_000000000000000000000000", "samples": [{"t_s": 0, "vector_mps": [1, 0, 0]}]}
     problem(await app.client.post("/v1/plans", json={**plan_body, "wind": both}), 422, "invalid_request")
+
+
+async def test_an_energy_plan_flies_a_field_and_a_shear(app):
+    """model.md "The energy objective": each step's power in the wind of the voxel it leaves; in a
+    constant wind its lattice path draws no more than the time plan's over the same lattice."""
+    wind_id = (await app.client.post("/v1/winds", json=FIELD)).json()["wind_id"]
+    terrain_id = await _terrain(app)
+    base = {"terrain_id": terrain_id, "start": START, "goal": GOAL, "aircraft": {"profile": "zeng2019_quad"}}
+    sheared = {
+        "samples": [{"t_s": 0, "vector_mps": [-2.0, 0.0, 0.0]}],
+        "shear": {"law": "power", "alpha": 0.3},
+    }
+    for wind in ({"wind_id": wind_id}, sheared):
+        plans = {}
+        for objective in ("energy", "time"):
+            r = await app.client.post("/v1/plans", json={**base, "objective": objective, "wind": wind})
+            assert r.status_code == 200, r.text
+            plans[objective] = r.json()["metrics"]
+        assert plans["energy"]["energy_wh"] <= plans["time"]["energy_wh"] * (1 + 1e-9)
 
 
 async def test_depart_at_picks_the_window_of_a_field_with_absolute_times(app):
