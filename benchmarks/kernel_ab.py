@@ -9,6 +9,9 @@ the same path (length and expansions).  A benchmark, not a test.
 
     git archive <commit> core benchmarks | tar -x -C /tmp/a   # the version to compare against
     taskset -c 0 python benchmarks/kernel_ab.py --a /tmp/a --b . --rounds 5
+
+``--energy`` adds the energy objective (the 40 kg spraying hexacopter, its climb limits) to the
+configurations, and ``--only`` keeps the configurations whose label starts with one of its words.
 """
 
 from __future__ import annotations
@@ -33,11 +36,27 @@ NEIGHBORHOODS = ("forward17", "full26")
 TRANSITS = ("400x400x60 open", "400x400x60 hills")
 
 
-def worker(root: str, repeat: int) -> None:
+ENERGY_CONFIG = ("energy (hexacopter)", "energy", 1.0, 0.0, "paper")
+
+
+def worker(root: str, repeat: int, energy: bool, only: list[str]) -> None:
     sys.path[:0] = [str(Path(root).resolve()), str(HERE)]
     from _terrains import TERRAINS
 
     import core
+    from core.power import PROFILES
+
+    hexa = PROFILES["spraying_hex_40kg"]
+    aircraft = core.Aircraft(
+        airspeed_mps=hexa.airspeed_mps,
+        mass_kg=hexa.mass_kg,
+        power=hexa.power,
+        max_climb_mps=hexa.max_climb_mps,
+        max_descent_mps=hexa.max_descent_mps,
+    )
+    configs = [
+        c for c in CONFIGS + ([ENERGY_CONFIG] if energy else []) if not only or c[0].split()[0] in only
+    ]
 
     wind = core.WindSeries.from_samples(WIND_SAMPLES)
     rows = {}
@@ -46,9 +65,10 @@ def worker(root: str, repeat: int) -> None:
         spec = TERRAINS[name]
         terrain = terrain or spec.build()  # both transits fly over the same terrain
         for nb in NEIGHBORHOODS:
-            for label, objective, l1, l2, heuristic in CONFIGS:
+            for label, objective, l1, l2, heuristic in configs:
+                extra = {"aircraft": aircraft} if objective == "energy" else {}
                 options = core.PlanOptions(
-                    objective=objective, lambda1=l1, lambda2=l2, heuristic=heuristic, neighborhood=nb
+                    objective=objective, lambda1=l1, lambda2=l2, heuristic=heuristic, neighborhood=nb, **extra
                 )
                 w = None if objective == "distance" else wind
                 core.plan(terrain, spec.start, spec.goal, w, options)  # compile, page faults
@@ -64,9 +84,10 @@ def worker(root: str, repeat: int) -> None:
     print("RESULT " + json.dumps(rows))
 
 
-def run(root: str, repeat: int) -> dict:
+def run(root: str, repeat: int, energy: bool, only: list[str]) -> dict:
+    flags = (["--energy"] if energy else []) + [arg for word in only for arg in ("--only", word)]
     proc = subprocess.run(
-        [sys.executable, __file__, "--worker", root, "--repeat", str(repeat)],
+        [sys.executable, __file__, "--worker", root, "--repeat", str(repeat), *flags],
         capture_output=True,
         text=True,
         check=False,
@@ -83,15 +104,19 @@ def main() -> None:
     parser.add_argument("--b", help="source root of version B")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--repeat", type=int, default=5, help="searches per configuration and child")
+    parser.add_argument("--energy", action="store_true", help="also the energy objective")
+    parser.add_argument(
+        "--only", action="append", default=[], help="only configurations whose label starts with this word"
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(args.worker, args.repeat)
+        worker(args.worker, args.repeat, args.energy, args.only)
         return
     runs: dict[str, list[dict]] = {"a": [], "b": []}
     for r in range(args.rounds):
         for version in ("a", "b") if r % 2 == 0 else ("b", "a"):
-            runs[version].append(run(getattr(args, version), args.repeat))
+            runs[version].append(run(getattr(args, version), args.repeat, args.energy, args.only))
             print(f"round {r + 1}/{args.rounds}: {version} done", file=sys.stderr)
     print(
         f"\nA = {args.a}, B = {args.b}; {args.rounds} rounds (ABBA...), median of {args.repeat} "
