@@ -564,18 +564,19 @@ def _energy_bound(terrain, start, goal, wind, options):
     return h, prep
 
 
-def _energy_violations(terrain, start, goal, wind, wind_of, limited, factor=1.0):
-    """Steps between free voxels where ``factor*h(n, t) > step energy + factor*h(n', t')`` (the
-    oracle's step energy in the wind of the voxel left), and voxels where ``factor*h`` at t = 0
-    exceeds the oracle's least energy to the goal."""
+def _energy_violations(terrain, start, goal, wind, wind_of, limited, factors=(1.0,), judged=None):
+    """Per factor of ``factors``: (the steps between free voxels where ``factor*h(n, t) > step
+    energy + factor*h(n', t')``, the oracle's step energy in the wind of the voxel left; the voxels
+    where ``factor*h`` at t = 0 exceeds the oracle's least energy to the goal).  ``judged`` picks
+    the voxels whose least energy the oracle finds (all free voxels by default): a search each."""
     h, prep = _energy_bound(terrain, start, goal, wind, _energy_options(limited))
     free = terrain.free.astype(bool)
     nx, ny, nz = free.shape
-    inconsistent = inadmissible = 0
+    inconsistent = [0] * len(factors)
+    inadmissible = [0] * len(factors)
     for node in map(tuple, np.argwhere(free)):
         here_wind = wind_of(node)
         for t in (0.0, 5.0, 19.0):
-            here = factor * h(node, t)
             for d in map(tuple, prep.moves.delta):
                 nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
                 if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
@@ -591,15 +592,19 @@ def _energy_violations(terrain, start, goal, wind, wind_of, limited, factor=1.0)
                 )
                 if math.isinf(step):
                     continue
-                there = step + factor * h(nb, t + dt)
-                if here > there + RTOL * max(1.0, there):
-                    inconsistent += 1
+                for n, factor in enumerate(factors):
+                    here, there = factor * h(node, t), step + factor * h(nb, t + dt)
+                    if here > there + RTOL * max(1.0, there):
+                        inconsistent[n] += 1
+        if judged is not None and node not in judged:
+            continue
         best, _ = energy_oracle.least_energy(
             free, node, goal, wind_of, AIRSPEED, _zeng_w, ZENG.mass_kg, **_limits(limited)
         )
-        if best < math.inf and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-9:
-            inadmissible += 1
-    return inconsistent, inadmissible
+        for n, factor in enumerate(factors):
+            if best < math.inf and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-9:
+                inadmissible[n] += 1
+    return list(zip(inconsistent, inadmissible, strict=True))
 
 
 @settings(
@@ -611,7 +616,7 @@ def test_energy_heuristic_is_admissible_and_consistent_in_a_profile(case, sample
     assume(terrain.free.sum() <= 120)
     wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
     wind_of = _profile_wind_of(terrain, samples, profile)
-    assert _energy_violations(terrain, start, goal, wind, wind_of, limited) == (0, 0)
+    assert _energy_violations(terrain, start, goal, wind, wind_of, limited) == [(0, 0)]
 
 
 @settings(
@@ -623,7 +628,9 @@ def test_energy_heuristic_is_admissible_and_consistent_in_a_field(case, data, li
     assume(terrain.free.sum() <= 120)
     field = data.draw(fields(terrain))
     wind_of = _field_wind_of(terrain, field)
-    assert _energy_violations(terrain, start, goal, _grid_series(field, terrain), wind_of, limited) == (0, 0)
+    assert _energy_violations(terrain, start, goal, _grid_series(field, terrain), wind_of, limited) == [
+        (0, 0)
+    ]
 
 
 def _light_field():
@@ -651,6 +658,8 @@ def test_energy_heuristic_checks_catch_a_bound_five_per_cent_too_high(kind, limi
         field = _light_field()
         wind, wind_of = _grid_series(field, terrain), _field_wind_of(terrain, field)
     start, goal = (0, 1, 3), (11, 1, 4)
-    assert _energy_violations(terrain, start, goal, wind, wind_of, limited) == (0, 0)
-    inconsistent, inadmissible = _energy_violations(terrain, start, goal, wind, wind_of, limited, factor=1.05)
-    assert inconsistent > 0 and inadmissible > 0
+    # The oracle judges the goal's row at its level, where the bound is tight: a search per voxel.
+    judged = {(i, goal[1], goal[2]) for i in range(terrain.free.shape[0])}
+    as_is, raised = _energy_violations(terrain, start, goal, wind, wind_of, limited, (1.0, 1.05), judged)
+    assert as_is == (0, 0)
+    assert raised[0] > 0 and raised[1] > 0
