@@ -428,6 +428,18 @@ def pack_params(
     )
 
 
+@njit(cache=True, inline="always")
+def _param_values(p):
+    """The float parameters (:func:`pack_params`) as a tuple, indexed by the ``P_*`` slots like the
+    array.  A tuple's fields are values, not memory: the search keeps them in registers, where
+    loads from the array would be repeated after every store to the labels or the heap (numba
+    cannot tell the compiler that those arrays do not overlap)."""
+    return (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
+        p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17],
+    )  # fmt: skip
+
+
 class LatticeBound(NamedTuple):
     """The lattice time bound's tables (model.md "The lattice time bound"), from
     :func:`core.planner.lattice_time_tables`: ``duals`` ``(V, 3)`` s/m, the vertices of the dual of
@@ -642,7 +654,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     scaled = voxel_scale.shape[0] != 0
     fielded = field.uvw.shape[0] != 0
     airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
-    objective, kind, strong_wind, params, free_kind, lattice = cost
+    objective, kind, strong_wind, param_array, free_kind, lattice = cost
+    params = _param_values(param_array)
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
