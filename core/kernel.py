@@ -241,7 +241,18 @@ HEAP_COLUMNS_BANDED = 5
 def new_heap(capacity: int, banded: bool) -> np.ndarray:
     """An empty open list with room for ``capacity`` entries: rows of :data:`HEAP_COLUMNS_DENSE` or,
     for a banded grid, :data:`HEAP_COLUMNS_BANDED` float64 (node indices are exact in a float64)."""
-    return np.empty((capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE), dtype=np.float64)
+    return aligned_rows(capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE)
+
+
+@njit(cache=True)
+def aligned_rows(capacity, columns):
+    """An uninitialised float64 array of ``capacity`` rows of ``columns``, placed so that row 1
+    starts a 64-byte cache line.  With 4 columns (32 bytes) the two children ``2i + 1, 2i + 2`` of
+    every heap row then share one line, so that a step of the sift-down reads one line, not two;
+    numpy only aligns to 16 bytes."""
+    flat = np.empty(capacity * columns + 8, dtype=np.float64)
+    skip = ((32 - flat.ctypes.data) % 64) // 8  # in float64s: row 0 at 32 bytes before a line
+    return flat[skip : skip + capacity * columns].reshape((capacity, columns))
 
 
 @njit(cache=True, inline="always")
@@ -352,6 +363,17 @@ def grown(rows, size):
     for r in range(size):
         for c in range(rows.shape[1]):
             bigger[r, c] = rows[r, c]
+    return bigger
+
+
+@njit(cache=True)
+def grown_heap(heap, size):
+    """The open list ``heap`` with twice the room (:func:`grown`), its rows placed as
+    :func:`aligned_rows` places them."""
+    bigger = aligned_rows(2 * size, heap.shape[1])
+    for r in range(size):
+        for c in range(heap.shape[1]):
+            bigger[r, c] = heap[r, c]
     return bigger
 
 
@@ -903,7 +925,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 objective, kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice
             )
             if size == heap.shape[0]:
-                heap = grown(heap, size)
+                heap = grown_heap(heap, size)
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, ei, ej, ek, params, any_tie), s_grid)
             size = _push(heap, size, f1, second, -l1 if any_tie else l1, nb, nb_at)

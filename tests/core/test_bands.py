@@ -427,3 +427,18 @@ def test_the_heap_grows_keeping_its_entries():
         popped.append(int(bigger[0, 3]))
         size = kernel._heap_pop(bigger, size)
     assert popped == [9, 3, 2, 1, 0]
+
+
+@pytest.mark.parametrize("capacity", [4, 5, 1000])
+def test_the_heap_rows_pair_in_cache_lines(capacity):
+    """Row 1 starts a 64-byte line, so that the children of a dense heap's row (32 bytes each)
+    share one, also after the heap grows; the entries survive the growth."""
+    heap = kernel.new_heap(capacity, False)
+    assert heap.flags.c_contiguous and (heap.ctypes.data + heap.strides[0]) % 64 == 0
+    size = 0
+    for e in range(capacity):
+        size = kernel._heap_push(heap, size, float(capacity - e), 0.0, 0.0, e, e)
+    bigger = kernel.grown_heap(heap, size)
+    assert bigger.shape == (2 * capacity, kernel.HEAP_COLUMNS_DENSE)
+    assert (bigger.ctypes.data + bigger.strides[0]) % 64 == 0
+    assert np.array_equal(bigger[:size], heap[:size])
