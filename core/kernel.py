@@ -245,7 +245,18 @@ HEAP_COLUMNS_BANDED = 5
 def new_heap(capacity: int, banded: bool) -> np.ndarray:
     """An empty open list with room for ``capacity`` entries: rows of :data:`HEAP_COLUMNS_DENSE` or,
     for a banded grid, :data:`HEAP_COLUMNS_BANDED` float64 (node indices are exact in a float64)."""
-    return np.empty((capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE), dtype=np.float64)
+    return aligned_rows(capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE)
+
+
+@njit(cache=True)
+def aligned_rows(capacity, columns):
+    """An uninitialised float64 array of ``capacity`` rows of ``columns``, placed so that row 1
+    starts a 64-byte cache line.  With 4 columns (32 bytes) the two children ``2i + 1, 2i + 2`` of
+    every heap row then share one line, so that a step of the sift-down reads one line, not two;
+    numpy only aligns to 16 bytes."""
+    flat = np.empty(capacity * columns + 8, dtype=np.float64)
+    skip = ((32 - flat.ctypes.data) % 64) // 8  # in float64s: row 0 at 32 bytes before a line
+    return flat[skip : skip + capacity * columns].reshape((capacity, columns))
 
 
 @njit(cache=True, inline="always")
@@ -359,6 +370,17 @@ def grown(rows, size):
     return bigger
 
 
+@njit(cache=True)
+def grown_heap(heap, size):
+    """The open list ``heap`` with twice the room (:func:`grown`), its rows placed as
+    :func:`aligned_rows` places them."""
+    bigger = aligned_rows(2 * size, heap.shape[1])
+    for r in range(size):
+        for c in range(heap.shape[1]):
+            bigger[r, c] = heap[r, c]
+    return bigger
+
+
 # Slots of the kernel's float parameter vector.
 (
     P_CELL,
@@ -430,6 +452,18 @@ def pack_params(
         ],
         dtype=np.float64,
     )
+
+
+@njit(cache=True, inline="always")
+def _param_values(p):
+    """The float parameters (:func:`pack_params`) as a tuple, indexed by the ``P_*`` slots like the
+    array.  A tuple's fields are values, not memory: the search keeps them in registers, where
+    loads from the array would be repeated after every store to the labels or the heap (numba
+    cannot tell the compiler that those arrays do not overlap)."""
+    return (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
+        p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16], p[17],
+    )  # fmt: skip
 
 
 class LatticeBound(NamedTuple):
@@ -660,7 +694,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     scaled = voxel_scale.shape[0] != 0
     fielded = field.uvw.shape[0] != 0
     airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
-    objective, kind, strong_wind, params, free_kind, lattice = cost
+    objective, kind, strong_wind, param_array, free_kind, lattice = cost
+    params = _param_values(param_array)
     label, columns, meta, generation = labels
     size, resume, carry, expanded, infeasible = resume_from
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
@@ -958,7 +993,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 objective, kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice
             )
             if size == heap.shape[0]:
-                heap = grown(heap, size)
+                heap = grown_heap(heap, size)
             f1 = _snap(g1 + h, f_grid)
             second = _snap(_second_key(objective, l1, ei, ej, ek, params, any_tie), s_grid)
             size = _push(heap, size, f1, second, -l1 if any_tie else l1, nb, nb_at)
