@@ -446,6 +446,8 @@ def _leg_cost(
         )
         return dt, step_energy_j(seg_start_s, speeds, powers, segment, t0_s, length, dz, mass_kg)
     energy = r1_j_per_m * (abs(dx) + abs(dy)) + r2_j_per_m * abs(dz)  # Eq. 7
+    if lambda2 == 0.0:  # the classic A*: the wind cost (a walk over the leg's steps) weighs nothing
+        return dt, lambda1 * energy
     wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
     return dt, lambda1 * energy + lambda2 * wind
 
@@ -477,6 +479,168 @@ def path_objective(points: np.ndarray, m: LegModel) -> float:
     return total
 
 
+#: Above this many candidates :func:`shorten` decides each leg's visibility anew rather than keep a
+#: candidate-by-candidate table (its bytes: the square of this).
+VISIBILITY_TABLE_MAX = 2048
+
+
+@njit(cache=True)
+def lifted_candidates(
+    points: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    lifts: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points a leg may end at (model.md "Straight legs"): each of ``points`` (``(n, 3)``
+    voxel indices, the lattice's turning points) and the free voxels up to ``lifts[s]`` levels
+    above point ``s``, stopping at the first that is not free.  Returns their ``(N, 3)`` indices,
+    the turning point each stands on and how many levels above it it lies, in path order."""
+    n = points.shape[0]
+    size = n
+    for s in range(n):
+        size += lifts[s]
+    out = np.empty((size, 3), dtype=np.int64)
+    along = np.empty(size, dtype=np.int64)
+    up = np.empty(size, dtype=np.int64)
+    size = 0
+    for s in range(n):
+        for d in range(lifts[s] + 1):
+            if d > 0 and not _free(base, lo, count, free, ny, points[s, 0], points[s, 1], points[s, 2] + d):
+                break
+            out[size, 0], out[size, 1], out[size, 2] = points[s, 0], points[s, 1], points[s, 2] + d
+            along[size], up[size] = s, d
+            size += 1
+    return out[:size], along[:size], up[:size]
+
+
+@njit(cache=True)
+def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
+    """Whether the label ``(c, t)`` beats ``(c_ref, t_ref)``: a lower cost, or within
+    :data:`COST_TIE_RTOL` (sums of one path's steps in another order) the earlier arrival."""
+    if c_ref == np.inf:
+        return c < np.inf
+    tie = COST_TIE_RTOL * max(1.0, abs(c_ref))
+    return c < c_ref - tie or (abs(c - c_ref) <= tie and t < t_ref)
+
+
+@njit(cache=True)
+def _fewest_legs(
+    cand: np.ndarray,
+    along: np.ndarray,
+    up: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    m: LegModel,
+    slack: float,
+    bound: float,
+    prior: np.ndarray,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
+    cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
+    where no round's goal label qualifies) and the visibility table (0 undecided, 1 clear, 2 not).
+    ``prior`` is an earlier pass's table over the turning points alone (or empty): what it decided
+    between two turning points is not walked again.  The rounds of :func:`shorten`."""
+    n_cand = cand.shape[0]
+    goal = n_cand - 1
+    n_along = along[goal] + 1
+    speeds = np.zeros(m.seg_start_s.shape[0])
+    powers = np.zeros(m.seg_start_s.shape[0])
+    table = n_cand <= VISIBILITY_TABLE_MAX
+    seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
+    best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
+    slot = np.full(n_cand, -1, dtype=np.int64)  # each candidate's label in this round
+    # labels: (candidate, the label it came from) and (cost, arrival s)
+    ids = np.empty((64, 2), dtype=np.int64)
+    vals = np.empty((64, 2))
+    ids[0, 0], ids[0, 1], vals[0, 0], vals[0, 1] = 0, -1, 0.0, 0.0
+    size = 1
+    round_start = np.zeros(n_along + 1, dtype=np.int64)  # the label where each round starts
+    round_start[1] = 1
+    goal_label = np.full(n_along + 1, -1, dtype=np.int64)  # each round's label at the goal
+    rounds = 1
+    # Legs go forward in path order, so the lattice path's n - 1 runs are the most a chain needs.
+    while round_start[rounds] > round_start[rounds - 1] and rounds < n_along:
+        here = round_start[rounds]
+        for la in range(round_start[rounds - 1], here):
+            a = ids[la, 0]
+            for b in range(a + 1, n_cand):
+                if along[b] == along[a] or (
+                    cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
+                ):
+                    continue  # a lift of a turning point may be a later one (a vertical run)
+                dt, step_cost = _leg_cost(
+                    m,
+                    speeds,
+                    powers,
+                    cand[a],
+                    cand[b, 0] - cand[a, 0],
+                    cand[b, 1] - cand[a, 1],
+                    cand[b, 2] - cand[a, 2],
+                    vals[la, 1],
+                )
+                if dt == np.inf:
+                    continue
+                c = vals[la, 0] + step_cost
+                t = vals[la, 1] + dt
+                if best_c[b] != np.inf and c >= best_c[b] - COST_TIE_RTOL * max(1.0, abs(best_c[b])):
+                    continue  # fewer legs do as well: they win a tie whatever its arrival
+                if slot[b] >= 0 and not _better(c, t, vals[slot[b], 0], vals[slot[b], 1]):
+                    continue
+                # Visibility last: it costs a walk along the leg, the cost above a few flops.
+                if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):  # a lattice run is allowed
+                    if not table:
+                        visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                    else:
+                        if seen[a, b] == 0 and prior.shape[0] != 0 and up[a] == 0 and up[b] == 0:
+                            seen[a, b] = prior[along[a], along[b]]
+                        if seen[a, b] == 0:
+                            clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                            seen[a, b] = 1 if clear else 2
+                        visible = seen[a, b] == 1
+                    if not visible:
+                        continue
+                if slot[b] < 0:
+                    if size == ids.shape[0]:
+                        ids = grown(ids, size)
+                        vals = grown(vals, size)
+                    slot[b] = size
+                    size += 1
+                ids[slot[b], 0], ids[slot[b], 1] = b, la
+                vals[slot[b], 0], vals[slot[b], 1] = c, t
+        for la in range(here, size):
+            b = ids[la, 0]
+            slot[b] = -1
+            best_c[b] = vals[la, 0]
+            if b == goal:
+                goal_label[rounds] = la
+        rounds += 1
+        round_start[rounds] = size
+    least = np.inf
+    for r in range(rounds):
+        if goal_label[r] >= 0:
+            least = min(least, vals[goal_label[r], 0])
+    chosen = -1
+    for r in range(rounds):
+        if goal_label[r] >= 0 and vals[goal_label[r], 0] <= min(least + slack * abs(least), bound):
+            chosen = goal_label[r]
+            break
+    if chosen < 0:
+        return np.zeros(0, dtype=np.int64), np.inf, seen
+    chain = [chosen]
+    while ids[chain[-1], 1] >= 0:
+        chain.append(ids[chain[-1], 1])
+    out = np.empty(len(chain), dtype=np.int64)
+    for q in range(len(chain)):
+        out[q] = ids[chain[len(chain) - 1 - q], 0]
+    return out, vals[chosen, 0], seen
+
+
 @njit(cache=True)
 def shorten(
     points: np.ndarray,
@@ -486,68 +650,57 @@ def shorten(
     free: np.ndarray,
     ny: int,
     m: LegModel,
-    patience: int,
+    lift: int,
+    window: int,
+    slack: float,
 ) -> np.ndarray:
-    """The points of ``points`` (``(n, 3)`` voxel indices: a lattice path's turning points, the
-    legs between neighbours being its runs of identical moves) that the best straight legs join.
+    """The straight legs' ends that replace a lattice path with turning points ``points`` (``(n,
+    3)`` voxel indices; the legs between neighbours are its runs of identical moves): the fewest
+    legs whose objective is within ``slack`` (relative) of the least found and never above the
+    lattice path's (model.md "Straight legs").
 
-    Labels are set in path order: each point keeps its least cost (``objective``: ``LEG_TIME``
-    the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D + l2 W1``,
-    ``LEG_ENERGY`` the energy in J) and
-    the arrival time it came with, and offers a leg to every later point it sees (a clear
-    :func:`segment_clear`), stopping at the first it does not.  Between neighbours the leg is the
-    lattice's own run, always allowed.  Under the time objective, where every leg is FIFO, the
-    result is the earliest arrival over all these legs; for any objective it is never worse than
-    the lattice path, which is among them (its cost ties go to the earlier arrival).
+    A leg joins two candidates that lie in path order and see each other (:func:`segment_clear`);
+    a lattice run between neighbouring turning points is always allowed.  Labels are set in
+    rounds, round ``c`` holding each candidate's least cost over ``c`` legs (``objective``:
+    ``LEG_TIME`` the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D +
+    l2 W1``, ``LEG_ENERGY`` the energy in J) with the arrival time it came with, each leg costed
+    from that arrival; a label no better than one with fewer legs is dropped, and a leg's
+    visibility is decided only for a label it would set.  The rounds end when none sets a label.
+    The first pass's candidates are the turning points; the second adds the free voxels up to
+    ``lift`` levels above the turning points within ``window`` of the first pass's waypoints,
+    where a leg can see over what stopped the first, and is kept where it needs fewer legs (or as
+    many at a lower cost).  Under the time objective, where every leg is FIFO, round ``c``'s goal
+    label is the earliest arrival over ``c`` legs; the lattice path is among the legs, so the
+    least found is never worse than the lattice's unless a label it needed was dropped for one
+    with fewer legs that arrived later, which the caller checks.
 
     Returns
     -------
     numpy.ndarray
-        Indices into ``points``, first 0 and last ``n - 1``.
+        The legs' ends, ``(k, 3)`` voxel indices from ``points[0]`` to ``points[-1]``; all of
+        ``points`` where no leg is feasible (the caller measures the lattice).
     """
     n = points.shape[0]
-    cost = np.full(n, np.inf)
-    arrival = np.full(n, np.inf)
-    pred = np.full(n, -1, dtype=np.int64)
-    speeds = np.zeros(m.seg_start_s.shape[0])
-    powers = np.zeros(m.seg_start_s.shape[0])
-    cost[0] = 0.0
-    arrival[0] = 0.0
-    for i in range(n - 1):
-        if cost[i] == np.inf:
-            continue
-        misses = 0
-        for j in range(i + 1, n):
-            if j > i + 1 and not segment_clear(points[i], points[j], base, lo, count, free, ny):
-                misses += 1
-                if misses > patience:
-                    break
-                continue
-            misses = 0
-            dt, step_cost = _leg_cost(
-                m,
-                speeds,
-                powers,
-                points[i],
-                points[j, 0] - points[i, 0],
-                points[j, 1] - points[i, 1],
-                points[j, 2] - points[i, 2],
-                arrival[i],
-            )
-            if dt == np.inf:
-                continue
-            c = cost[i] + step_cost
-            t = arrival[i] + dt
-            # Costs within COST_TIE_RTOL are equal (sums of one path's steps in another order):
-            # the earlier arrival, and so the shorter leg, wins the tie.
-            tie = COST_TIE_RTOL * max(1.0, abs(cost[j])) if cost[j] != np.inf else 0.0
-            if c < cost[j] - tie or (abs(c - cost[j]) <= tie and t < arrival[j]):
-                cost[j] = c
-                arrival[j] = t
-                pred[j] = i
-    if cost[n - 1] == np.inf:  # no leg is feasible: keep every point (the caller measures the lattice)
-        return np.arange(n)
-    chain = [n - 1]
-    while chain[-1] != 0:
-        chain.append(pred[chain[-1]])
-    return np.array(chain[::-1], dtype=np.int64)
+    lattice = path_objective(points, m)
+    bound = lattice + COST_TIE_RTOL * max(1.0, abs(lattice))
+    lifts = np.zeros(n, dtype=np.int64)
+    cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
+    none = np.zeros((0, 0), dtype=np.int8)
+    chain, cost, seen = _fewest_legs(cand, along, up, base, lo, count, free, ny, m, slack, bound, none)
+    if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
+        return points.copy()
+    out = cand[chain]
+    if lift > 0 and chain.shape[0] > 2:
+        for q in range(1, chain.shape[0] - 1):
+            s = along[chain[q]]
+            for r in range(max(1, s - window), min(n - 1, s + window + 1)):
+                lifts[r] = lift
+        cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
+        lifted, lifted_cost, _ = _fewest_legs(
+            cand, along, up, base, lo, count, free, ny, m, slack, bound, seen
+        )
+        if lifted.shape[0] != 0 and (
+            lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)
+        ):
+            out = cand[lifted]
+    return out

@@ -1171,8 +1171,12 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
 
 
 _LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_ENERGY}
-#: How many hidden turning points in a row a point looks past for one it sees again.
-LEG_PATIENCE = 1_000_000
+#: How many free levels above each turning point a leg may also end at (model.md "Straight legs").
+LEG_LIFT = 4
+#: ... above the turning points within this many of a waypoint that the turning points alone leave.
+LEG_LIFT_WINDOW = 2
+#: A leg saved is worth this much of the objective, relative (model.md "Straight legs").
+LEG_SLACK = 0.01
 
 
 def leg_model(
@@ -1352,7 +1356,7 @@ def straight_legs(
     turns = voxels[turning_points(voxels)]
     base, lo, count = terrain.stored_columns()
     seg_start, seg_wind = wind.segments()
-    keep = shorten(
+    points = shorten(
         np.ascontiguousarray(turns, dtype=np.int64),
         base,
         lo,
@@ -1360,9 +1364,10 @@ def straight_legs(
         terrain.stored_free(),
         terrain.shape[1],
         leg_model(p, wind, options, terrain.heights_m),
-        LEG_PATIENCE,
+        LEG_LIFT,
+        LEG_LIFT_WINDOW,
+        LEG_SLACK,
     )
-    points = turns[keep]
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
     lattice = legs_objective(p, voxels, wind, options, terrain.heights_m)
     if legs_objective(p, points, wind, options, terrain.heights_m) > lattice + COST_TIE_RTOL * max(

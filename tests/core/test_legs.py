@@ -149,6 +149,8 @@ def assert_legs_free(terrain, result) -> None:
 
 def _lattice_run(result, a, b) -> bool:
     voxels = result.voxels.tolist()
+    if a not in voxels or b not in voxels:
+        return False  # a leg's end above the lattice path
     i, j = voxels.index(a), voxels.index(b)
     steps = np.diff(result.voxels[i : j + 1], axis=0)
     return j > i and bool(np.all(steps == steps[0]))
