@@ -18,7 +18,9 @@ reports PASS/FAIL and never asserts.
     taskset -c 0 python benchmarks/flyable.py --objective energy
 
 Search and shortening are timed in the same run, one after the other, so their
-ratio holds on a shared machine whose absolute speed moves.
+ratio holds on a shared machine whose absolute speed moves.  An energy plan's
+legs compete with the time plan's (model.md "Straight legs"): its search time
+counts that second search, its shortening time the three shortenings.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 
 import core
 from benchmarks._terrains import TERRAINS
-from core.planner import legs_objective, straight_legs
+from core.planner import legs_objective
 from core.power import PROFILES
 from core.scenarios import (
     PAPER_FIXED_GOAL,
@@ -136,10 +138,11 @@ def main() -> None:
         search_ms, legs_ms = [], []
         for _ in range(args.repeat):
             result = core.plan(terrain, start, goal, wind, options)
-            search_ms.append(result.search.elapsed_ms)
-            legs_ms.append(straight_legs(terrain, result.voxels, wind, options).elapsed_ms)
-        legs = result.legs
-        assert legs is not None
+            legs = result.legs
+            assert legs is not None
+            # an energy plan's legs also search with the time objective: a search, not shortening
+            search_ms.append(result.search.elapsed_ms + legs.searched_ms)
+            legs_ms.append(legs.elapsed_ms - legs.searched_ms)
         lattice, flown = result.metrics, legs.metrics
         ratio = statistics.median(legs_ms) / statistics.median(search_ms)
         # to rounding: the lattice's turning points sum its steps leg by leg, in another order

@@ -299,7 +299,8 @@ class Legs:
     ``points`` are the legs' ends (``(m, 3)`` voxel indices, start to goal) and ``arrival_s`` the
     predicted arrival at each; ``leg_energy_wh`` each leg's energy (none without an energy model).
     ``metrics`` are measured on the legs; ``lattice_turning_points`` counts the lattice path's
-    waypoints, ``elapsed_ms`` the time the shortening took.
+    waypoints, ``elapsed_ms`` the time the legs took, of which ``searched_ms`` the time objective's
+    search whose legs an energy plan's compete with (:func:`least_energy_legs`).
     """
 
     points: np.ndarray
@@ -310,6 +311,7 @@ class Legs:
     battery: BatteryCheck | None
     lattice_turning_points: int
     elapsed_ms: float
+    searched_ms: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1091,7 +1093,10 @@ def plan(
         keep_all_voxels,
         heights_m=terrain.heights_m,
     )
-    return replace(result, legs=straight_legs(terrain, result.voxels, wind, options))
+    legs = straight_legs(terrain, result.voxels, wind, options)
+    if options.objective == "energy":
+        legs = least_energy_legs(terrain, start, goal, wind, options, legs)
+    return replace(result, legs=legs)
 
 
 def classic_of(options: PlanOptions) -> PlanOptions:
@@ -1401,6 +1406,41 @@ def straight_legs(
         battery=_battery(metrics, a),
         lattice_turning_points=len(turns),
         elapsed_ms=(time.perf_counter() - began) * 1000.0,
+    )
+
+
+def least_energy_legs(
+    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions, legs: Legs
+) -> Legs:
+    """The legs of least energy among an energy plan's own ``legs``, the time objective's plan's
+    legs and its lattice path shortened under the energy objective (model.md "Straight legs").
+
+    The lattice energy optimum is exact on the lattice, but its legs may draw more than the
+    time plan's (a path that straightens better): so an operator asking for the least energy
+    never gets more than the time plan gives, and never more than the energy lattice path
+    (``legs`` are never above it).  The time search runs with the same options but the
+    objective; where it finds no path the plan's own legs stand.  The legs' ``elapsed_ms`` then
+    counts the time search (its part in ``searched_ms``) and its two shortenings.
+    """
+    began = time.perf_counter()
+    timed = replace(options, objective="time")
+    try:
+        voxels, _ = search_path(terrain, start, goal, wind, timed)
+    except (NoPath, SearchLimit):
+        return legs
+    searched_ms = (time.perf_counter() - began) * 1000.0
+    candidates = (
+        legs,
+        straight_legs(terrain, voxels, wind, timed),
+        straight_legs(terrain, voxels, wind, options),
+    )
+    # min keeps the first of equals: the plan's own legs win a tie
+    best = min(candidates, key=lambda c: math.inf if c.metrics.energy_wh is None else c.metrics.energy_wh)
+    return replace(
+        best,
+        lattice_turning_points=legs.lattice_turning_points,
+        elapsed_ms=legs.elapsed_ms + (time.perf_counter() - began) * 1000.0,
+        searched_ms=searched_ms,
     )
 
 

@@ -10,7 +10,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from core import Aircraft, NoPath, PlanningError, PlanOptions, VoxelParams, WindSeries, plan, voxelise
@@ -139,12 +139,23 @@ def test_legs_never_cross_a_no_fly_volume_corner():
 
 def assert_legs_free(terrain, result) -> None:
     """Every voxel a shortcut touches is free (by the brute force); a leg that is one of the
-    lattice's own runs is what the search flies and is kept as it is."""
+    lattice's own runs is what the search flies and is kept as it is (an energy plan's legs may
+    be the time plan's, whose runs are of its own lattice path: a run of one move over free voxels)."""
     for a, b in itertools.pairwise(result.legs.points.tolist()):
-        if _lattice_run(result, a, b):
+        if _lattice_run(result, a, b) or _free_run(terrain, a, b):
             continue
         for c in touched_by_brute_force(tuple(a), tuple(b)):
             assert terrain.is_free(c), (a, b, c)
+
+
+def _free_run(terrain, a, b) -> bool:
+    """Whether ``a`` to ``b`` is ``k`` identical lattice moves whose voxels are all free."""
+    delta = np.subtract(b, a)
+    k = int(np.abs(delta).max())
+    if k == 0 or np.any(delta % k != 0):
+        return False
+    move = delta // k
+    return all(terrain.is_free(tuple(int(v) for v in np.add(a, q * move))) for q in range(k + 1))
 
 
 def _lattice_run(result, a, b) -> bool:
@@ -210,6 +221,42 @@ def test_legs_are_free_and_never_worse_than_the_lattice(seed, samples, objective
             measured_j, rel=1e-12
         )
     assert len(legs.points) <= len(result.waypoints)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000))
+@example(seed=57)  # the energy lattice path's legs draw 25.5 Wh, the time plan's 23.3 Wh
+@example(seed=56)
+def test_an_energy_plan_s_legs_never_draw_more_than_the_time_plan_s(seed):
+    rng = np.random.default_rng(seed)
+    terrain = voxelise(
+        hilly_heights(12, 12, float(rng.uniform(20, 60)), hills=3, seed=seed), VoxelParams(z_max_m=90)
+    )
+    free = np.argwhere(terrain.free)
+    a, b = tuple(free[rng.integers(len(free))]), tuple(free[rng.integers(len(free))])
+    w = rng.uniform(-5, 5, 2)
+    wind = WindSeries.from_samples([(0.0, (w[0], w[1], 0.0)), (20.0, (-w[1], w[0], 0.0))])
+    hexa = PROFILES["spraying_hex_40kg"]
+    aircraft = Aircraft(
+        airspeed_mps=hexa.airspeed_mps,
+        mass_kg=hexa.mass_kg,
+        power=hexa.power,
+        max_climb_mps=hexa.max_climb_mps,
+        max_descent_mps=hexa.max_descent_mps,
+    )
+    options = PlanOptions(objective="energy", aircraft=aircraft, neighborhood="full26")
+    try:
+        energy = plan(terrain, a, b, wind, options)
+        timed = plan(terrain, a, b, wind, replace(options, objective="time"))
+    except NoPath:
+        return
+    assert energy.legs.metrics.energy_wh <= timed.legs.metrics.energy_wh
+    # ... and never above its own lattice path, as measured on the points it reports
+    assert energy.legs.metrics.energy_wh <= energy.metrics.energy_wh * (1 + 1e-12)
+    assert legs_objective(terrain.params, energy.legs.points, wind, options) == pytest.approx(
+        energy.legs.metrics.energy_wh * 3600.0, rel=1e-12
+    )
+    assert_legs_free(terrain, energy)
 
 
 def test_a_leg_time_is_the_wind_triangle_across_wind_changes():
