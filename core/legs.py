@@ -11,10 +11,14 @@ the plan's objective does not get worse.
   touch in integer arithmetic: voxel centres are integers in index units and
   box faces half-integers, so every crossing parameter is a ratio of integers
   and no rounding can let a graze through.
-- **The objective.**  A shortest-path pass over the turning points in path
-  order (a DAG), with each leg's cost from the time the UAV reaches its first
-  point: the wind triangle along the leg, integrated across wind changes.
-  The lattice path is one of the DAG's paths, so the result is never worse.
+- **The objective.**  Rounds of labels over the candidates in path order (a
+  DAG): round ``c`` holds each one's least cost over ``c`` legs, each leg's cost
+  from the time the UAV reaches its first point (the wind triangle along it,
+  integrated across wind changes).  The legs are the fewest within a slack of
+  the least found and never above the lattice path, which is among them.
+- **The candidates.**  The turning points, then again with the free voxels a
+  few levels above those near the waypoints they leave: from there a leg sees
+  over the terrain the lattice path hugs.
 
 The functions are numba-compiled and use :mod:`core.flight`'s arithmetic, so a
 leg's predicted time here equals its measured time to the bit.

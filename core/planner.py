@@ -1353,8 +1353,9 @@ def straight_legs(
     Returns
     -------
     Legs
-        Legs between some of the path's turning points, each in free space (an exact traversal),
-        chosen so that the objective is least among such legs and never above the lattice path's.
+        Legs between some of the path's turning points and free voxels above them, each in free
+        space (an exact traversal): the fewest whose objective is within ``LEG_SLACK`` of the least
+        found and never above the lattice path's (:func:`core.legs.shorten`).
     """
     began = time.perf_counter()
     p, a = terrain.params, options.aircraft
