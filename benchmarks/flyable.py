@@ -16,6 +16,7 @@ reports PASS/FAIL and never asserts.
     taskset -c 0 python benchmarks/flyable.py              # every terrain
     taskset -c 0 python benchmarks/flyable.py --repeat 5   # median of 5 runs each
     taskset -c 0 python benchmarks/flyable.py --objective energy
+    taskset -c 0 python benchmarks/flyable.py --only "real DEM"
 
 Search and shortening are timed in the same run, one after the other, so their
 ratio holds on a shared machine whose absolute speed moves.  An energy plan's
@@ -112,6 +113,7 @@ def main() -> None:
         choices=OBJECTIVES,
         help="an objective to run (repeatable); default all of them",
     )
+    parser.add_argument("--only", help="run only the transits whose name contains this")
     args = parser.parse_args()
     hexa = PROFILES["spraying_hex_40kg"]
     aircraft = core.Aircraft(
@@ -126,7 +128,8 @@ def main() -> None:
         "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-    for (name, terrain, start, goal), objective in itertools.product(cases(), args.objective or OBJECTIVES):
+    chosen = [c for c in cases() if args.only is None or args.only in c[0]]
+    for (name, terrain, start, goal), objective in itertools.product(chosen, args.objective or OBJECTIVES):
         # weighted: the paper's classic A* (lambda = (1, 0)), whose Eq. 7 ties make the zig-zags
         options = core.PlanOptions(objective=objective, aircraft=aircraft)
         p = terrain.params
