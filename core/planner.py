@@ -1361,7 +1361,7 @@ def straight_legs(
     p, a = terrain.params, options.aircraft
     turns = voxels[turning_points(voxels)]
     base, lo, count = terrain.stored_columns()
-    seg_start, seg_wind = wind.segments()
+    model = leg_model(p, wind, options, terrain.heights_m)  # once: it is what legs_objective builds
     points = shorten(
         np.ascontiguousarray(turns, dtype=np.int64),
         base,
@@ -1369,16 +1369,14 @@ def straight_legs(
         count,
         terrain.stored_free(),
         terrain.shape[1],
-        leg_model(p, wind, options, terrain.heights_m),
+        model,
         LEG_LIFT,
         LEG_LIFT_WINDOW,
         LEG_SLACK,
     )
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
-    lattice = legs_objective(p, voxels, wind, options, terrain.heights_m)
-    if legs_objective(p, points, wind, options, terrain.heights_m) > lattice + COST_TIE_RTOL * max(
-        1.0, abs(lattice)
-    ):
+    lattice = float(path_objective(np.ascontiguousarray(voxels, dtype=np.int64), model))
+    if float(path_objective(points, model)) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
         points = turns
     # Measured in the terrain's frame (its ground heights), reported in the caller's.
     metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
