@@ -543,13 +543,16 @@ def _fewest_legs(
     m: LegModel,
     slack: float,
     bound: float,
+    first_within: bool,
     prior: np.ndarray,
-) -> tuple[np.ndarray, float, np.ndarray]:
+) -> tuple[np.ndarray, float, float, np.ndarray]:
     """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
     cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
-    where no round's goal label qualifies) and the visibility table (0 undecided, 1 clear, 2 not).
-    ``prior`` is an earlier pass's table over the turning points alone (or empty): what it decided
-    between two turning points is not walked again.  The rounds of :func:`shorten`."""
+    where no round's goal label qualifies), the least found and the visibility table (0
+    undecided, 1 clear, 2 not).  With ``first_within`` the rounds end at the first whose goal
+    label is within ``bound``: that round's legs are the fewest within it.  ``prior`` is an
+    earlier pass's table over the turning points alone (or empty): what it decided between two
+    turning points is not walked again.  The rounds of :func:`shorten`."""
     n_cand = cand.shape[0]
     goal = n_cand - 1
     n_along = along[goal] + 1
@@ -625,6 +628,8 @@ def _fewest_legs(
                 goal_label[rounds] = la
         rounds += 1
         round_start[rounds] = size
+        if first_within and goal_label[rounds - 1] >= 0 and vals[goal_label[rounds - 1], 0] <= bound:
+            break
     least = np.inf
     for r in range(rounds):
         if goal_label[r] >= 0:
@@ -635,14 +640,14 @@ def _fewest_legs(
             chosen = goal_label[r]
             break
     if chosen < 0:
-        return np.zeros(0, dtype=np.int64), np.inf, seen
+        return np.zeros(0, dtype=np.int64), np.inf, least, seen
     chain = [chosen]
     while ids[chain[-1], 1] >= 0:
         chain.append(ids[chain[-1], 1])
     out = np.empty(len(chain), dtype=np.int64)
     for q in range(len(chain)):
         out[q] = ids[chain[len(chain) - 1 - q], 0]
-    return out, vals[chosen, 0], seen
+    return out, vals[chosen, 0], least, seen
 
 
 @njit(cache=True)
@@ -672,11 +677,12 @@ def shorten(
     visibility is decided only for a label it would set.  The rounds end when none sets a label.
     The first pass's candidates are the turning points; the second adds the free voxels up to
     ``lift`` levels above the turning points within ``window`` of the first pass's waypoints,
-    where a leg can see over what stopped the first, and is kept where it needs fewer legs (or as
-    many at a lower cost).  Under the time objective, where every leg is FIFO, round ``c``'s goal
-    label is the earliest arrival over ``c`` legs; the lattice path is among the legs, so the
-    least found is never worse than the lattice's unless a label it needed was dropped for one
-    with fewer legs that arrived later, which the caller checks.
+    where a leg can see over what stopped the first, ends at the first round whose goal label is
+    within ``slack`` of the first pass's least (and the lattice's), and is kept where it needs
+    fewer legs (or as many at a lower cost).  Under the time objective, where every leg is FIFO,
+    round ``c``'s goal label is the earliest arrival over ``c`` legs; the lattice path is among
+    the legs, so the least found is never worse than the lattice's unless a label it needed was
+    dropped for one with fewer legs that arrived later, which the caller checks.
 
     Returns
     -------
@@ -690,7 +696,9 @@ def shorten(
     lifts = np.zeros(n, dtype=np.int64)
     cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
     none = np.zeros((0, 0), dtype=np.int8)
-    chain, cost, seen = _fewest_legs(cand, along, up, base, lo, count, free, ny, m, slack, bound, none)
+    chain, cost, least, seen = _fewest_legs(
+        cand, along, up, base, lo, count, free, ny, m, slack, bound, False, none
+    )
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
         return points.copy()
     out = cand[chain]
@@ -700,8 +708,10 @@ def shorten(
             for r in range(max(1, s - window), min(n - 1, s + window + 1)):
                 lifts[r] = lift
         cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
-        lifted, lifted_cost, _ = _fewest_legs(
-            cand, along, up, base, lo, count, free, ny, m, slack, bound, seen
+        # within slack of the first pass's least: the first round that gets there has the fewest legs
+        within = min(bound, least + slack * abs(least))
+        lifted, lifted_cost, _, _ = _fewest_legs(
+            cand, along, up, base, lo, count, free, ny, m, slack, within, True, seen
         )
         if lifted.shape[0] != 0 and (
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)
