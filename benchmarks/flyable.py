@@ -16,9 +16,12 @@ reports PASS/FAIL and never asserts.
     taskset -c 0 python benchmarks/flyable.py              # every terrain
     taskset -c 0 python benchmarks/flyable.py --repeat 5   # median of 5 runs each
     taskset -c 0 python benchmarks/flyable.py --objective energy
+    taskset -c 0 python benchmarks/flyable.py --only "real DEM"
 
 Search and shortening are timed in the same run, one after the other, so their
-ratio holds on a shared machine whose absolute speed moves.
+ratio holds on a shared machine whose absolute speed moves.  An energy plan's
+legs compete with the time plan's (model.md "Straight legs"): its search time
+counts that second search, its shortening time the three shortenings.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy as np
 
 import core
 from benchmarks._terrains import TERRAINS
-from core.planner import legs_objective, straight_legs
+from core.planner import legs_objective
 from core.power import PROFILES
 from core.scenarios import (
     PAPER_FIXED_GOAL,
@@ -110,6 +113,7 @@ def main() -> None:
         choices=OBJECTIVES,
         help="an objective to run (repeatable); default all of them",
     )
+    parser.add_argument("--only", help="run only the transits whose name contains this")
     args = parser.parse_args()
     hexa = PROFILES["spraying_hex_40kg"]
     aircraft = core.Aircraft(
@@ -124,7 +128,8 @@ def main() -> None:
         "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-    for (name, terrain, start, goal), objective in itertools.product(cases(), args.objective or OBJECTIVES):
+    chosen = [c for c in cases() if args.only is None or args.only in c[0]]
+    for (name, terrain, start, goal), objective in itertools.product(chosen, args.objective or OBJECTIVES):
         # weighted: the paper's classic A* (lambda = (1, 0)), whose Eq. 7 ties make the zig-zags
         options = core.PlanOptions(objective=objective, aircraft=aircraft)
         p = terrain.params
@@ -136,10 +141,11 @@ def main() -> None:
         search_ms, legs_ms = [], []
         for _ in range(args.repeat):
             result = core.plan(terrain, start, goal, wind, options)
-            search_ms.append(result.search.elapsed_ms)
-            legs_ms.append(straight_legs(terrain, result.voxels, wind, options).elapsed_ms)
-        legs = result.legs
-        assert legs is not None
+            legs = result.legs
+            assert legs is not None
+            # an energy plan's legs also search with the time objective: a search, not shortening
+            search_ms.append(result.search.elapsed_ms + legs.searched_ms)
+            legs_ms.append(legs.elapsed_ms - legs.searched_ms)
         lattice, flown = result.metrics, legs.metrics
         ratio = statistics.median(legs_ms) / statistics.median(search_ms)
         # to rounding: the lattice's turning points sum its steps leg by leg, in another order

@@ -315,7 +315,8 @@ class Legs:
     ``points`` are the legs' ends (``(m, 3)`` voxel indices, start to goal) and ``arrival_s`` the
     predicted arrival at each; ``leg_energy_wh`` each leg's energy (none without an energy model).
     ``metrics`` are measured on the legs; ``lattice_turning_points`` counts the lattice path's
-    waypoints, ``elapsed_ms`` the time the shortening took.
+    waypoints, ``elapsed_ms`` the time the legs took, of which ``searched_ms`` the time objective's
+    search whose legs an energy plan's compete with (:func:`least_energy_legs`).
     """
 
     points: np.ndarray
@@ -326,6 +327,7 @@ class Legs:
     battery: BatteryCheck | None
     lattice_turning_points: int
     elapsed_ms: float
+    searched_ms: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1119,7 +1121,10 @@ def plan(
         keep_all_voxels,
         heights_m=terrain.heights_m,
     )
-    return replace(result, legs=straight_legs(terrain, result.voxels, wind, options))
+    legs = straight_legs(terrain, result.voxels, wind, options)
+    if options.objective == "energy":
+        legs = least_energy_legs(terrain, start, goal, wind, options, legs)
+    return replace(result, legs=legs)
 
 
 def classic_of(options: PlanOptions) -> PlanOptions:
@@ -1199,8 +1204,12 @@ def _battery(metrics: PathMetrics, aircraft: Aircraft) -> BatteryCheck | None:
 
 
 _LEG_OBJECTIVES = {"weighted": LEG_WEIGHTED, "time": LEG_TIME, "distance": LEG_DISTANCE, "energy": LEG_ENERGY}
-#: How many hidden turning points in a row a point looks past for one it sees again.
-LEG_PATIENCE = 1_000_000
+#: How many free levels above each turning point a leg may also end at (model.md "Straight legs").
+LEG_LIFT = 4
+#: ... above the turning points within this many of a waypoint that the turning points alone leave.
+LEG_LIFT_WINDOW = 2
+#: A leg saved is worth this much of the objective, relative (model.md "Straight legs").
+LEG_SLACK = 0.01
 
 
 def leg_model(
@@ -1370,30 +1379,30 @@ def straight_legs(
     Returns
     -------
     Legs
-        Legs between some of the path's turning points, each in free space (an exact traversal),
-        chosen so that the objective is least among such legs and never above the lattice path's.
+        Legs between some of the path's turning points and free voxels above them, each in free
+        space (an exact traversal): the fewest whose objective is within ``LEG_SLACK`` of the least
+        found and never above the lattice path's (:func:`core.legs.shorten`).
     """
     began = time.perf_counter()
     p, a = terrain.params, options.aircraft
     turns = voxels[turning_points(voxels)]
     base, lo, count = terrain.stored_columns()
-    seg_start, seg_wind = wind.segments()
-    keep = shorten(
+    model = leg_model(p, wind, options, terrain.heights_m)  # once: it is what legs_objective builds
+    points = shorten(
         np.ascontiguousarray(turns, dtype=np.int64),
         base,
         lo,
         count,
         terrain.stored_free(),
         terrain.shape[1],
-        leg_model(p, wind, options, terrain.heights_m),
-        LEG_PATIENCE,
+        model,
+        LEG_LIFT,
+        LEG_LIFT_WINDOW,
+        LEG_SLACK,
     )
-    points = turns[keep]
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
-    lattice = legs_objective(p, voxels, wind, options, terrain.heights_m)
-    if legs_objective(p, points, wind, options, terrain.heights_m) > lattice + COST_TIE_RTOL * max(
-        1.0, abs(lattice)
-    ):
+    lattice = float(path_objective(np.ascontiguousarray(voxels, dtype=np.int64), model))
+    if float(path_objective(points, model)) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
         points = turns
     # Measured in the terrain's frame (its ground heights), reported in the caller's.
     metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
@@ -1422,6 +1431,41 @@ def straight_legs(
         battery=_battery(metrics, a),
         lattice_turning_points=len(turns),
         elapsed_ms=(time.perf_counter() - began) * 1000.0,
+    )
+
+
+def least_energy_legs(
+    terrain: Terrain, start: Index, goal: Index, wind: WindSeries, options: PlanOptions, legs: Legs
+) -> Legs:
+    """The legs of least energy among an energy plan's own ``legs``, the time objective's plan's
+    legs and its lattice path shortened under the energy objective (model.md "Straight legs").
+
+    The lattice energy optimum is exact on the lattice, but its legs may draw more than the
+    time plan's (a path that straightens better): so an operator asking for the least energy
+    never gets more than the time plan gives, and never more than the energy lattice path
+    (``legs`` are never above it).  The time search runs with the same options but the
+    objective; where it finds no path the plan's own legs stand.  The legs' ``elapsed_ms`` then
+    counts the time search (its part in ``searched_ms``) and its two shortenings.
+    """
+    began = time.perf_counter()
+    timed = replace(options, objective="time")
+    try:
+        voxels, _ = search_path(terrain, start, goal, wind, timed)
+    except (NoPath, SearchLimit):
+        return legs
+    searched_ms = (time.perf_counter() - began) * 1000.0
+    candidates = (
+        legs,
+        straight_legs(terrain, voxels, wind, timed),
+        straight_legs(terrain, voxels, wind, options),
+    )
+    # min keeps the first of equals: the plan's own legs win a tie
+    best = min(candidates, key=lambda c: math.inf if c.metrics.energy_wh is None else c.metrics.energy_wh)
+    return replace(
+        best,
+        lattice_turning_points=legs.lattice_turning_points,
+        elapsed_ms=legs.elapsed_ms + (time.perf_counter() - began) * 1000.0,
+        searched_ms=searched_ms,
     )
 
 
