@@ -5,11 +5,13 @@ On the 400 x 400 benchmark terrain and on a window of the real DEM, three fields
 and a sheared tailwind along the transit (the power law, alpha 0.2: 2.5 m/s at 10 m above the
 ground, 5.7 m/s at 640 m), and a valley/ridge field (2.5 m/s of tailwind over the valleys turning
 into as much headwind over the ridges, on a coarse grid that follows the ground).  For each, (a)
-the time-optimal plan in the field and (b) the time-optimal plan in the field's mean vector (over
-its grid points) as a uniform wind; both lattice paths are flown in the field
+the time-optimal plan in the field and (b) the time-optimal plan in the field's mean vector as a
+uniform wind, the mean of the winds the terrain's free voxels feel (the field at every voxel the
+search may fly, not at its grid points, which weight the heights above the terrain's ceiling as much
+as those flown); both lattice paths are flown in the field
 (:func:`core.path_metrics`, the kernel's own arithmetic) with the 40 kg spraying hexacopter.  The
 table gives the flight time and energy of each, the saving of (a) over (b), each path's mean height
-above the ground, and the search time and expansions of each search (the uniform wind's Zermelo
+above the ground, and the search time and expansions of each search (the uniform wind's lattice time
 bound against the field's relaxed one, model.md "The time heuristic in a gridded field").
 
     taskset -c 0 python benchmarks/wind_field.py
@@ -21,11 +23,13 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 import core
 from benchmarks._terrains import TERRAINS
 from core.power import PROFILES
 from core.scenarios import read_dem_south_up
+from core.windfield import FieldArrays, field_wind, free_voxels
 
 DEM = Path(__file__).resolve().parent.parent / "data" / "whitebox_DEM.tif"
 LEVELS_M = np.array([0.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0])
@@ -63,6 +67,18 @@ def valley_ridge(terrain: core.Terrain, along: np.ndarray, points: int = 21) -> 
         uvw[0, level, :, :, 0] = signed * along[0]
         uvw[0, level, :, :, 1] = signed * along[1]
     return core.WindGrid(np.zeros(1), np.array([10.0, 100.0]), x, y, uvw)
+
+
+@njit(cache=True)
+def _mean_wind(field: FieldArrays, voxels: np.ndarray) -> np.ndarray:
+    """The mean of the field's wind (m/s) at the centres of ``voxels`` (``(n, 3)``) in segment 0."""
+    total = np.zeros(3)
+    for n in range(voxels.shape[0]):
+        wx, wy, wz = field_wind(field, voxels[n, 0], voxels[n, 1], voxels[n, 2], 0)
+        total[0] += wx
+        total[1] += wy
+        total[2] += wz
+    return total / max(voxels.shape[0], 1)
 
 
 def mean_agl(terrain: core.Terrain, voxels: np.ndarray) -> float:
@@ -116,7 +132,8 @@ def main() -> None:
             in_field = core.WindSeries.from_field(
                 core.place_on_terrain_frame(grid, (nx, ny), terrain.params.cell_m)
             )
-            mean = grid.uvw.reshape(-1, 3).mean(axis=0)
+            arrays = in_field.field_arrays(terrain.heights_m, terrain.params.dz_m)
+            mean = _mean_wind(arrays, free_voxels(terrain))
             uniform = core.WindSeries.constant((float(mean[0]), float(mean[1]), float(mean[2])))
             row = []
             for wind in (in_field, uniform):

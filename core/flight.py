@@ -234,6 +234,78 @@ def speed_table(
     return out
 
 
+#: Relative margin of :func:`relaxed_speed_table` over the bound it computes: a voxel's speed and the
+#: table's are each rounded, and a wind on the ball's surface may round a few ulps past it.
+RELAXED_SPEED_SLACK = 1e-12
+
+
+@njit(cache=True)
+def relaxed_speed(
+    cx: float,
+    cy: float,
+    cz: float,
+    radius: float,
+    ux: float,
+    uy: float,
+    uz: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> float:
+    """An upper bound in m/s on :func:`limited_speed` along the unit direction ``u`` over every wind
+    within ``radius`` (m/s) of ``c`` (m/s); 0.0 only where every such wind makes the step
+    infeasible.
+
+    model.md "The lattice time bound in a wind that varies": under the wind triangle it is the
+    limited speed in the wind ``c`` at the airspeed ``Va + radius`` (the ground velocities of every
+    such wind lie in that relaxed aircraft's sphere); under the paper's model ``|Va u + c| + radius``
+    slowed to the same limits.
+    """
+    if model == WIND_TRIANGLE:
+        return limited_speed(cx, cy, cz, ux, uy, uz, airspeed + radius, model, max_climb_mps, max_descent_mps)
+    # |Va u + w| <= |Va u + c| + |w - c| (the triangle inequality), attained by w on the ray from c
+    # along Va u + c.
+    c_par = cx * ux + cy * uy + cz * uz
+    c2 = cx * cx + cy * cy + cz * cz
+    v = math.sqrt(max(airspeed * airspeed + c2 + 2.0 * airspeed * c_par, 0.0)) + radius
+    if v <= MIN_GROUND_SPEED_MPS:
+        return 0.0
+    if uz > 0.0:
+        cap = max_climb_mps / uz
+    elif uz < 0.0:
+        cap = max_descent_mps / -uz
+    else:
+        return v
+    if v <= cap:
+        return v
+    if cap <= MIN_GROUND_SPEED_MPS:
+        return 0.0
+    return cap
+
+
+def relaxed_speed_table(
+    centre_wind: np.ndarray,
+    radius_mps: np.ndarray,
+    unit_dirs: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float = math.inf,
+    max_descent_mps: float = math.inf,
+) -> np.ndarray:
+    """Per (direction, wind segment) a ground speed (m/s) that no step along the direction beats in
+    any wind within ``radius_mps[s]`` of ``centre_wind[s]`` (``(nseg, 3)`` m/s): ``(ndirs, nseg)``,
+    :func:`relaxed_speed` widened by ``RELAXED_SPEED_SLACK``, 0 where every such wind rules the step
+    out.  With a zero radius it is :func:`speed_table`, but for that margin."""
+    out = np.empty((len(unit_dirs), len(centre_wind)))
+    for m, (ux, uy, uz) in enumerate(unit_dirs):
+        for s, (cx, cy, cz) in enumerate(centre_wind):
+            out[m, s] = relaxed_speed(
+                cx, cy, cz, radius_mps[s], ux, uy, uz, airspeed, model, max_climb_mps, max_descent_mps
+            )
+    return out * (1.0 + RELAXED_SPEED_SLACK)
+
+
 def wind_cost_table(seg_wind: np.ndarray, unit_dirs: np.ndarray) -> np.ndarray:
     """Eq. 8's ``|cos(Omega) - 1|`` for every (direction, wind segment)."""
     out = np.empty((len(unit_dirs), len(seg_wind)))

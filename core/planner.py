@@ -22,7 +22,15 @@ import numpy as np
 
 from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
-from core.flight import FLIGHT_MODELS, fly_field_path, leg_time, segment_at, speed_table, wind_cost_table
+from core.flight import (
+    FLIGHT_MODELS,
+    fly_field_path,
+    leg_time,
+    relaxed_speed_table,
+    segment_at,
+    speed_table,
+    wind_cost_table,
+)
 from core.legs import (
     COST_TIE_RTOL,
     LEG_DISTANCE,
@@ -576,8 +584,8 @@ def _heuristic_setup(
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
     # The time objective's bounds, and the energy objective's, which scales them (kernel._cost_to_go).
-    # The move-count LP of the lattice bound assumes one wind for every voxel.
-    lattice = kernel.H_LATTICE_TIME if bound == "lattice" and low == high == 1.0 and bounds is None else None
+    # In a wind that varies the lattice bound's speeds are the relaxed aircraft's (_lattice_speeds).
+    lattice = kernel.H_LATTICE_TIME if bound == "lattice" else None
     if options.flight_model != "wind_triangle":
         return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
     # A voxel's wind c*W with c in [low, high] is the middle wind plus at most half the range's spread.
@@ -591,6 +599,35 @@ def _heuristic_setup(
     strong = middle_wind >= relaxed_va
     zermelo_va = 1.000001 * middle_wind if strong else relaxed_va
     return lattice or kernel.H_ZERMELO, kernel.H_ZERMELO, 1.0, straight_speed, zermelo_va, strong
+
+
+def _lattice_speeds(
+    options: PlanOptions,
+    moves: Moves,
+    speeds: np.ndarray,
+    seg_wind: np.ndarray,
+    h_wind: np.ndarray,
+    scale_range: tuple[float, float],
+    bounds: tuple[np.ndarray, float, float] | None,
+) -> np.ndarray:
+    """The ground speeds (m/s) per (move, wind segment) the lattice time bound takes: the search's
+    own ``speeds`` in one wind everywhere, and in a wind that varies, speeds no voxel's step beats
+    (model.md "The lattice time bound in a wind that varies").
+
+    Every voxel's wind in segment ``s`` lies within ``r_s`` of the heuristic's wind ``h_wind[s]``:
+    ``r_s = |W_s| (c_hi - c_lo) / 2`` under a height profile of scales ``scale_range``, ``bounds[1]``
+    (the boxes' largest half-diagonal, :func:`core.windfield.field_bounds`) in a gridded field.
+    """
+    if bounds is None and scale_range[0] == scale_range[1] == 1.0:
+        return speeds
+    if bounds is not None:
+        radius = np.full(len(h_wind), bounds[1])
+    else:
+        radius = np.linalg.norm(seg_wind, axis=1) * (scale_range[1] - scale_range[0]) / 2.0
+    a = options.aircraft
+    return relaxed_speed_table(
+        h_wind, radius, moves.unit, a.airspeed_mps, FLIGHT_MODELS[options.flight_model], *a.limits_mps
+    )
 
 
 def lattice_duals(delta_m: np.ndarray, step_s: np.ndarray) -> np.ndarray:
@@ -860,7 +897,8 @@ def prepare_search(
     lattice = kernel.NO_LATTICE
     if h_kind == kernel.H_LATTICE_TIME:
         delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
-        tables = lattice_time_tables(delta_m, moves.length_m, seg_start, speeds)
+        bound_speeds = _lattice_speeds(options, moves, speeds, seg_wind, h_wind, scale_range, bounds)
+        tables = lattice_time_tables(delta_m, moves.length_m, seg_start, bound_speeds)
         if tables is None:
             h_kind = free_kind
         else:

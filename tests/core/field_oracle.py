@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from tests.core import oracle
+from tests.core import energy_oracle, oracle
 
 
 def profile_factor(law, parameter, ref_m, height_m):
@@ -112,8 +112,30 @@ def grid_samples(field, heights, node, *, dz=10.0, cell=10.0):
     ]
 
 
-def dijkstra_field_time(free, heights, start, goal, field, *, dz=10.0, cell=10.0, airspeed=6.0, moves):
-    """The least flight time from start to goal in a gridded field (time-dependent Dijkstra), or None."""
+def step_time(wind, t0, delta_m, airspeed, max_climb=math.inf, max_descent=math.inf):
+    """A step's time in the step-wind samples ``wind``: oracle.py's wind triangle, or under climb
+    and descent limits (m/s) energy_oracle.py's limited ground speed; inf if infeasible."""
+    if max_climb == max_descent == math.inf:
+        return oracle.step_time(wind, t0, delta_m, airspeed, "wind_triangle")
+    return energy_oracle.step_energy(wind, t0, delta_m, airspeed, 0.0, 0.0, max_climb, max_descent)[1]
+
+
+def dijkstra_field_time(
+    free,
+    heights,
+    start,
+    goal,
+    field,
+    *,
+    dz=10.0,
+    cell=10.0,
+    airspeed=6.0,
+    moves,
+    max_climb=math.inf,
+    max_descent=math.inf,
+):
+    """The least flight time from start to goal in a gridded field (time-dependent Dijkstra), or None;
+    under the climb and descent limits (m/s) given."""
     nx, ny, nz = free.shape
     best = {start: 0.0}
     heap = [(0.0, start)]
@@ -130,7 +152,7 @@ def dijkstra_field_time(free, heights, start, goal, field, *, dz=10.0, cell=10.0
             nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
             if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
                 continue
-            dt = oracle.step_time(wind, t0, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, "wind_triangle")
+            dt = step_time(wind, t0, (d[0] * cell, d[1] * cell, d[2] * dz), airspeed, max_climb, max_descent)
             if math.isinf(dt):
                 continue
             if nb not in best or t0 + dt < best[nb]:

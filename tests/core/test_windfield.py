@@ -5,6 +5,7 @@ time-optimal plan."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -27,10 +28,11 @@ from core import (
     plan,
     voxelise,
 )
+from core.flight import FLIGHT_MODELS, RELAXED_SPEED_SLACK, relaxed_speed_table, speed_table
 from core.planner import legs_objective, measure_legs, path_metrics, prepare_search
 from core.power import PROFILES
 from core.windfield import field_wind
-from tests.core import field_oracle, oracle
+from tests.core import energy_oracle, field_oracle, oracle
 from tests.core.test_optimality import terrains
 
 CELL, DZ = 10.0, 10.0
@@ -206,6 +208,9 @@ def test_heuristic_checks_catch_a_bound_five_per_cent_too_high():
     terrain = _open_terrain()
     samples = [(0.0, (0.3, 0.0, 0.0)), (10.0, (0.2, 0.1, 0.0))]
     profile = ("power", 0.1, 10.0)
+    wind = WindSeries.from_samples(samples).with_profile(_profile(*profile))
+    prep = prepare_search(terrain, (0, 1, 3), (11, 1, 4), wind, PlanOptions(objective="time"))
+    assert prep.cost.heuristic == kernel.H_LATTICE_TIME  # the relaxed aircraft's lattice time bound
     assert _violations(terrain, (0, 1, 3), (11, 1, 4), samples, profile) == (0, 0)
     inconsistent, inadmissible = _violations(terrain, (0, 1, 3), (11, 1, 4), samples, profile, factor=1.05)
     assert inconsistent > 0 and inadmissible > 0
@@ -372,10 +377,21 @@ def test_time_objective_in_a_field_equals_the_field_oracle(case, data, full):
     assert legs.metrics.flight_time_s == pytest.approx(chosen, rel=1e-12)
 
 
-def _field_violations(terrain, start, goal, field, factor=1.0):
-    """As :func:`_violations`, in a gridded field."""
+#: Climb and descent limits (m/s) some field checks fly under: slower than the 6 m/s airspeed's
+#: vertical moves, so that the lattice bound's capped speeds are tested.
+CLIMB, DESCENT = 1.0, 1.5
+
+
+def _field_violations(terrain, start, goal, field, factor=1.0, limited=False):
+    """As :func:`_violations`, in a gridded field, under the climb and descent limits if ``limited``."""
     wind = _grid_series(field, terrain)
-    options = PlanOptions(objective="time", neighborhood="full26")
+    climb, descent = (CLIMB, DESCENT) if limited else (math.inf, math.inf)
+    aircraft = Aircraft(
+        airspeed_mps=AIRSPEED,
+        max_climb_mps=CLIMB if limited else None,
+        max_descent_mps=DESCENT if limited else None,
+    )
+    options = PlanOptions(objective="time", neighborhood="full26", aircraft=aircraft)
     h, prep = _bound(terrain, start, goal, wind, options)
     free = terrain.free.astype(bool)
     nx, ny, nz = free.shape
@@ -388,15 +404,22 @@ def _field_violations(terrain, start, goal, field, factor=1.0):
                 nb = (node[0] + d[0], node[1] + d[1], node[2] + d[2])
                 if not (0 <= nb[0] < nx and 0 <= nb[1] < ny and 0 <= nb[2] < nz) or not free[nb]:
                     continue
-                dt = oracle.step_time(
-                    step_wind, t, (d[0] * CELL, d[1] * CELL, d[2] * DZ), AIRSPEED, "wind_triangle"
+                dt = field_oracle.step_time(
+                    step_wind, t, (d[0] * CELL, d[1] * CELL, d[2] * DZ), AIRSPEED, climb, descent
                 )
                 if math.isinf(dt):
                     continue
                 if here > dt + factor * h(nb, t + dt) + RTOL * max(1.0, here):
                     inconsistent += 1
         best = field_oracle.dijkstra_field_time(
-            free, terrain.heights_m, node, goal, field, moves=oracle.moves("full26", node, goal)
+            free,
+            terrain.heights_m,
+            node,
+            goal,
+            field,
+            moves=oracle.moves("full26", node, goal),
+            max_climb=climb,
+            max_descent=descent,
         )
         if best is not None and factor * h(node, 0.0) > best * (1 + RTOL) + 1e-12:
             inadmissible += 1
@@ -406,11 +429,59 @@ def _field_violations(terrain, start, goal, field, factor=1.0):
 @settings(
     max_examples=12, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
-@given(case=terrains(), data=st.data())
-def test_heuristic_is_admissible_and_consistent_in_a_field(case, data):
+@given(case=terrains(), data=st.data(), limited=st.booleans())
+def test_heuristic_is_admissible_and_consistent_in_a_field(case, data, limited):
     terrain, start, goal = case
     assume(terrain.free.sum() <= 120)
-    assert _field_violations(terrain, start, goal, data.draw(fields(terrain))) == (0, 0)
+    assert _field_violations(terrain, start, goal, data.draw(fields(terrain)), limited=limited) == (0, 0)
+
+
+def _unit(d):
+    """The unit direction of move ``d`` on a lattice of 10 m cells and 5 m levels."""
+    delta = np.array([d[0] * CELL, d[1] * CELL, d[2] * DZ / 2.0])
+    return delta / np.linalg.norm(delta)
+
+
+MOVES_26 = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
+unit_moves = st.sampled_from(MOVES_26).map(_unit)
+limits = st.sampled_from([math.inf, 0.5, 1.0, 3.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    centre=st.tuples(*[st.floats(-8.0, 8.0)] * 3),
+    radius=st.floats(0.0, 4.0),
+    direction=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    reach=st.one_of(st.just(1.0), st.floats(0.0, 1.0)),
+    u=unit_moves,
+    airspeed=st.floats(1.0, 12.0),
+    model=st.sampled_from(["wind_triangle", "paper"]),
+    climb=limits,
+    descent=limits,
+)
+def test_no_wind_within_the_radius_flies_a_step_faster_than_the_relaxed_speed(
+    centre, radius, direction, reach, u, airspeed, model, climb, descent
+):
+    """model.md "The lattice time bound in a wind that varies": the relaxed speed bounds the
+    oracles' limited ground speed in every wind of the ball, on its surface too."""
+    norm = float(np.linalg.norm(direction))
+    assume(norm > 1e-6)
+    wind = np.add(centre, np.multiply(direction, reach * radius / norm))
+    if climb == descent == math.inf or model == "paper":
+        true = oracle.ground_speed(wind, u, airspeed, model)
+        if model == "paper" and true > 0.0 and u[2] != 0.0:
+            cap = (climb if u[2] > 0 else descent) / abs(u[2])
+            true = true if true <= cap else (cap if cap > 0.1 else 0.0)
+    else:
+        true = energy_oracle.limited_ground_speed(wind, u, airspeed, climb, descent)
+    relaxed = relaxed_speed_table(
+        np.array([centre]), np.array([radius]), u[None, :], airspeed, FLIGHT_MODELS[model], climb, descent
+    )[0, 0]
+    assert true <= relaxed
+    if radius == 0.0:
+        code = FLIGHT_MODELS[model]
+        exact = speed_table(np.array([centre]), u[None, :], airspeed, code, climb, descent)[0, 0]
+        assert relaxed == exact * (1.0 + RELAXED_SPEED_SLACK)
 
 
 def _valley_ridge_field():
@@ -420,11 +491,19 @@ def _valley_ridge_field():
     return [0.0], levels, xs, ys, uvw
 
 
-def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high():
+@pytest.mark.parametrize("limited", [False, True], ids=["free", "limited"])
+def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high(limited):
     terrain = _open_terrain()
     field = _valley_ridge_field()
-    assert _field_violations(terrain, (0, 1, 3), (11, 1, 4), field) == (0, 0)
-    inconsistent, inadmissible = _field_violations(terrain, (0, 1, 3), (11, 1, 4), field, factor=1.05)
+    # The bound checked is the relaxed aircraft's lattice time bound.
+    prep = prepare_search(
+        terrain, (0, 1, 3), (11, 1, 4), _grid_series(field, terrain), PlanOptions(objective="time")
+    )
+    assert prep.cost.heuristic == kernel.H_LATTICE_TIME
+    assert _field_violations(terrain, (0, 1, 3), (11, 1, 4), field, limited=limited) == (0, 0)
+    inconsistent, inadmissible = _field_violations(
+        terrain, (0, 1, 3), (11, 1, 4), field, factor=1.05, limited=limited
+    )
     assert inconsistent > 0 and inadmissible > 0
 
 
