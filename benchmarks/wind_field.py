@@ -11,8 +11,9 @@ search may fly, not at its grid points, which weight the heights above the terra
 as those flown); both lattice paths are flown in the field
 (:func:`core.path_metrics`, the kernel's own arithmetic) with the 40 kg spraying hexacopter.  The
 table gives the flight time and energy of each, the saving of (a) over (b), each path's mean height
-above the ground, and the search time and expansions of each search (the uniform wind's lattice time
-bound against the field's relaxed one, model.md "The time heuristic in a gridded field").
+above the ground, and the search time and expansions of each search (the lattice time bound of the
+uniform wind against that of the field's relaxed aircraft, model.md "The lattice time bound in a wind
+that varies").
 
     taskset -c 0 python benchmarks/wind_field.py
 """

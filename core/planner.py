@@ -568,7 +568,9 @@ def _heuristic_setup(
     Zermelo bound is then that of the wind times the range's middle, flown at the airspeed plus
     the most the wind can differ from it (the kernel's ``heuristic_wind``).  ``bounds``, for a
     gridded field, are :func:`core.windfield.field_bounds`: the heuristic's wind per segment, the
-    most any voxel's wind differs from it and the field's largest speed (m/s).
+    most any voxel's wind differs from it and the field's largest speed (m/s).  In either, the
+    lattice time bound takes the same relaxation, per move and segment (:func:`_lattice_speeds`),
+    with that Zermelo bound as its free-space floor.
     """
     va = options.aircraft.airspeed_mps
     low, high = scale_range

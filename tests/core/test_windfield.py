@@ -130,8 +130,8 @@ def test_time_objective_equals_the_field_oracle(case, samples, profile, full):
     assert legs.metrics.flight_time_s == pytest.approx(chosen, rel=1e-12)
 
 
-def _bound(terrain, start, goal, wind, options):
-    prep = prepare_search(terrain, start, goal, wind, options)
+def _bound(terrain, start, goal, wind, options, bound="lattice"):
+    prep = prepare_search(terrain, start, goal, wind, options, bound=bound)
     cost, tables = prep.cost, prep.wind_tables
 
     def h(node, t):
@@ -505,6 +505,24 @@ def test_field_heuristic_checks_catch_a_bound_five_per_cent_too_high(limited):
         terrain, (0, 1, 3), (11, 1, 4), field, factor=1.05, limited=limited
     )
     assert inconsistent > 0 and inadmissible > 0
+
+
+@pytest.mark.parametrize("varies", ["profile", "field"])
+def test_the_lattice_bound_in_a_wind_that_varies_is_above_its_free_space_floor(varies):
+    """Never below the relaxed aircraft's Zermelo bound, and above it where the lattice's detours
+    show (model.md "The lattice time bound in a wind that varies")."""
+    terrain = _open_terrain()
+    start, goal = (0, 1, 3), (11, 1, 4)
+    if varies == "profile":
+        wind = WindSeries.constant((0.3, 0.2, 0.0)).with_profile(_profile("power", 0.1, 10.0))
+    else:
+        wind = _grid_series(_valley_ridge_field(), terrain)
+    options = PlanOptions(objective="time", neighborhood="full26")
+    lattice, _ = _bound(terrain, start, goal, wind, options)
+    free, _ = _bound(terrain, start, goal, wind, options, bound="free_space")
+    nodes = list(map(tuple, np.argwhere(terrain.free.astype(bool))))
+    gaps = np.array([lattice(n, t) - free(n, t) for n in nodes for t in (0.0, 7.0)])
+    assert (gaps >= 0.0).all() and (gaps > 1e-6).sum() > len(gaps) // 2
 
 
 def test_the_weighted_and_energy_objectives_refuse_what_their_tables_cannot_hold():
