@@ -4,6 +4,9 @@ moved into a function to dodge a cycle is the cycle still there)."""
 from __future__ import annotations
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,3 +98,33 @@ def test_the_core_imports_no_web_store_or_schema_library() -> None:
                     path.name,
                     name,
                 )
+
+
+#: What a planner process must not load to serve plans on uploaded terrains: the web framework, the
+#: settings, Redis and the GeoTIFF stack are the API's (or a region's) and cost a second of start-up.
+PLANNER_FORBIDDEN = (
+    "fastapi",
+    "starlette",
+    "uvicorn",
+    "pydantic_settings",
+    "redis",
+    "rasterio",
+    "pyproj",
+    "boto3",
+)
+
+
+def test_a_planner_process_imports_only_the_core_and_the_task_types() -> None:
+    """``service.execution.process`` (what a spawned planner imports: its initializer, its probe, its
+    runner) loads the core, numpy, numba and the task types, not the API's libraries."""
+    code = (
+        "import sys, service.execution.process; "
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *sys.path])
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert "numba" in loaded and "core" in loaded
+    assert sorted(set(loaded) & set(PLANNER_FORBIDDEN)) == []

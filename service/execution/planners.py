@@ -5,7 +5,7 @@ response body, and a matrix row's points into metrics.  :class:`TerrainPlanner`
 runs :func:`core.plan` on a terrain held in the process;
 :class:`service.region.RegionRuntime` runs the corridor search on the region's
 tiles.  Core errors are raised as they are (they pickle): the API maps them
-to problems in one place (:func:`service.errors.from_core`).
+to problems in one place (:func:`service.problems.from_core`).
 """
 
 from __future__ import annotations

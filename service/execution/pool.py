@@ -49,13 +49,6 @@ def kernel_cached() -> bool:
     return all(process.compiled_on_disk(d) for _, marks in process.COMPILE_PARTS for d in marks)
 
 
-def _run_in_process(
-    ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
-) -> PlanOutcome | UnitOutcome:
-    """:func:`service.execution.process.run`, by one signature (an executor takes no overloads)."""
-    return process.run(ref, task)
-
-
 class Overloaded(Exception):
     """Every worker is busy and the queue is full."""
 
@@ -254,12 +247,12 @@ class PlannerPool:
             if slot.dead():  # died while idle: no task was lost with it, and this one goes to its successor
                 self._replace(slot)
             try:
-                future = slot.executor.submit(_run_in_process, ref, task)
+                future = slot.executor.submit(process.run_any, ref, task)
             except (BrokenProcessPool, RuntimeError):
                 # Died between the look above and the submit: still before this task was sent.
                 self._replace(slot)
                 try:
-                    future = slot.executor.submit(_run_in_process, ref, task)
+                    future = slot.executor.submit(process.run_any, ref, task)
                 except (BrokenProcessPool, RuntimeError):
                     raise WorkerDied("the planner process could not be restarted") from None
             try:

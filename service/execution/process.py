@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing import shared_memory
-from typing import Any, overload
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -33,7 +33,11 @@ from service.execution.planners import Planner, TerrainPlanner
 from service.execution.runner import PlanOutcome, UnitOutcome
 from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
 from service.lru import LRU
-from service.region import RegionConfig, RegionRuntime
+
+if TYPE_CHECKING:
+    # Only a process of a service with a region opens one: the region's modules (rasterio, Redis)
+    # are imported then, by unpickling its RegionConfig, and are no start-up cost of the others.
+    from service.region import RegionConfig, RegionRuntime
 
 log = logging.getLogger("service.execution.process")
 
@@ -120,7 +124,12 @@ def init(terrain_bytes: int, region: RegionConfig | None = None, compile_part: i
     global _attached, _region
     die_with_parent()
     _attached = LRU(terrain_bytes, getsizeof=lambda a: a.nbytes, on_evict=_detach)
-    _region = None if region is None else RegionRuntime(region)
+    if region is not None:
+        from service.region import RegionRuntime  # rasterio and Redis: a region's process only
+
+        _region = RegionRuntime(region)
+    else:
+        _region = None
     if compile_part is not None:
         compile_share(compile_part)
     warm()
@@ -241,6 +250,13 @@ def _planner(ref: TerrainRef | None) -> Planner:
     if _region is None:  # the pool was built without the region: a bug in the caller
         raise RuntimeError("this planner process has no region")
     return _region
+
+
+def run_any(
+    ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
+) -> PlanOutcome | UnitOutcome:
+    """:func:`run`, by one signature (an executor takes no overloads)."""
+    return run(ref, task)
 
 
 @overload

@@ -18,9 +18,9 @@ from typing import Any, overload
 
 from core import PlanningError
 from service import formatter
-from service.errors import from_core
 from service.execution.planners import Planner
 from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
+from service.problems import from_core
 from service.translate import plan_options, snap
 
 
