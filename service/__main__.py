@@ -6,14 +6,14 @@ import logging
 
 import uvicorn
 
-from service.app import create_app
-from service.header_timeout import protocol_with_header_timeout
-from service.middleware import RequestIdFilter
+from service.execution.pool import PlannerPool
 from service.settings import Settings
 
 
 def configure_logging(level: str) -> None:
     """Log lines carry the request id (``rid=``)."""
+    from service.middleware import RequestIdFilter  # the web framework: after the planners' spawn (main)
+
     handler = logging.StreamHandler()
     handler.addFilter(RequestIdFilter())
     handler.setFormatter(
@@ -28,11 +28,25 @@ def configure_logging(level: str) -> None:
 def main() -> None:
     """Serve on DOWNWIND_HOST:DOWNWIND_PORT (default 127.0.0.1:8000)."""
     settings = Settings()
+    # The planner processes start first, from this thread (the event loop's: process.die_with_parent):
+    # they import the core and load the kernel (a fresh install: compile it) while this process
+    # imports the web framework and the routes, which is why those are imported only now.
+    region = None
+    if settings.dem:  # the region's modules (rasterio, Redis) only for a service with a region
+        from service.region import RegionConfig
+
+        region = RegionConfig.from_settings(settings)
+    pool = PlannerPool(settings.workers, settings.queue_size, settings.worker_terrain_bytes, region=region)
+    pool.spawn()
+    from service.app import create_app
+    from service.header_timeout import protocol_with_header_timeout
+
     configure_logging(settings.log_level)
+
     # One uvicorn process: the parallelism is the planner pool (DOWNWIND_WORKERS).  uvicorn's own
     # SIGTERM handling lets in-flight requests finish before the lifespan stops the pool.
     uvicorn.run(
-        create_app(settings),
+        create_app(settings, pool=pool, own_pool=True),
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,

@@ -87,12 +87,17 @@ async def _resync_store(store, plans: PlanService, terrains: TerrainService, eve
             log.exception("store resync failed")
 
 
-def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None, *, pool: PlannerPool | None = None, own_pool: bool = False
+) -> FastAPI:
     """Build the app.  Nothing connects or starts here: the store, the pool and
     the terrain cache are created in the lifespan and closed on shutdown.
 
     ``pool`` injects an already started pool, which the app then uses but
-    neither starts nor stops (tests share one across many apps).
+    neither starts nor stops (tests share one across many apps).  With
+    ``own_pool`` the app launches and closes it as if it had built it:
+    ``python -m service`` spawns its planner processes before importing the app
+    (:meth:`PlannerPool.spawn`), so that they load the kernel meanwhile.
     """
     settings = settings or Settings()
     metrics = Metrics()
@@ -110,8 +115,8 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
 
         region_config = RegionConfig.from_settings(settings)
         region = None if region_config is None else await asyncio.to_thread(region_config.open)
-        if pool is None:
-            planner = PlannerPool(
+        if pool is None or own_pool:
+            planner = pool or PlannerPool(
                 settings.workers, settings.queue_size, settings.worker_terrain_bytes, region=region_config
             )
             # Requests are served while the workers load the kernel (/readyz answers 503 "warming";
@@ -162,7 +167,7 @@ def create_app(settings: Settings | None = None, *, pool: PlannerPool | None = N
             limiter_slot.limiter = None
             await limiter.close()
             await jobs.close()
-            if pool is None:
+            if pool is None or own_pool:
                 await planner.close()
             terrains.close()
             if region is not None:

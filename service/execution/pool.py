@@ -22,14 +22,16 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import overload
+from typing import TYPE_CHECKING, overload
 
 from service.execution import process
 from service.execution.process import TerrainRef
 from service.execution.runner import PlanOutcome, UnitOutcome
 from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
-from service.region import RegionConfig
 from service.segments import SegmentOwner
+
+if TYPE_CHECKING:  # the region's modules (rasterio, Redis): imported by a service that has one
+    from service.region import RegionConfig
 
 log = logging.getLogger("service.execution.pool")
 
@@ -47,6 +49,16 @@ COMPILE_ESTIMATE_S = 35
 def kernel_cached() -> bool:
     """Whether numba's on-disk cache holds the whole first compile (:data:`process.COMPILE_PARTS`)."""
     return all(process.compiled_on_disk(d) for _, marks in process.COMPILE_PARTS for d in marks)
+
+
+#: How often the API looks at numba's cache for the parts of a first compile (s).
+COMPILE_POLL_S = 0.5
+
+
+def _summary(part: Callable[[], None]) -> str:
+    """The first sentence of a compile part's docstring, lower-cased: what it compiles."""
+    doc = (part.__doc__ or part.__name__).strip().split(" (")[0].rstrip(".")
+    return doc[:1].lower() + doc[1:]
 
 
 class Overloaded(Exception):
@@ -114,6 +126,9 @@ class PlannerPool:
         self._pending = 0
         self._closed = False
         self._warming: asyncio.Task | None = None
+        self._loaded = 0  # workers of the launch that have loaded the kernel
+        self._began = 0.0
+        self._compiling = False
 
     @property
     def pending(self) -> int:
@@ -135,37 +150,82 @@ class PlannerPool:
         """Start the workers and wait until each has loaded the kernel (:meth:`launch`, then wait)."""
         await self.launch()
 
-    def launch(self) -> asyncio.Task:
-        """Start the workers; returns the task that finishes once each has loaded the kernel, saying
-        what it is doing: the first start of an install compiles the kernel (tens of seconds, once),
-        later ones load it.  Plans may be submitted at once: they wait for the kernel in the workers,
-        and :attr:`warming` says so meanwhile."""
-        began = time.perf_counter()
+    def spawn(self) -> None:
+        """Start the planner processes now, without an event loop: each imports the core and loads
+        (or, on a fresh install, compiles its part of) the kernel while the caller goes on, which is
+        how ``python -m service`` has them start while the API imports the web framework.  Call it
+        from the thread that runs the event loop afterwards (:func:`process.die_with_parent`);
+        :meth:`launch` calls it if nobody has."""
+        if self._slots:
+            return
+        self._began = time.perf_counter()
         parts: list[int | None] = [None] * self.size
-        if kernel_cached():
-            log.info("loading the compiled planner kernel into %d workers", self.size)
-        else:
+        self._compiling = not kernel_cached()
+        if self._compiling and self.size > 1:  # the parts of the compile side by side, a process each
+            parts = list(range(self.size))
+        self._slots = [_Slot(self._new_executor, part) for part in parts]
+
+    def launch(self) -> asyncio.Task:
+        """Start the workers (:meth:`spawn`, unless done); returns the task that finishes once each
+        has loaded the kernel, saying what it is doing: the first start of an install compiles the
+        kernel (tens of seconds, once), later ones load it.  Plans may be submitted at once: they go to
+        a worker that has loaded the kernel, or wait for one, and :attr:`warming` says so until the
+        first has."""
+        self.spawn()
+        if self._compiling:
             log.info(
                 "compiling the planner kernel, once for this install: about %d s on 2 cores (the compiled "
                 "code is cached beside the sources; later starts load it in about a second)",
                 COMPILE_ESTIMATE_S,
             )
-            if self.size > 1:  # the parts of the compile side by side, a process each
-                parts = list(range(self.size))
-        self._slots = [_Slot(self._new_executor, part) for part in parts]
+        else:
+            log.info("loading the compiled planner kernel into %d workers", self.size)
+        began = self._began
+
+        async def report_parts() -> None:
+            """Log each part of a first compile as it reaches numba's cache (a few lines in tens of s)."""
+            pending = dict(enumerate(process.COMPILE_PARTS, start=1))
+            for i, (part, _) in pending.items():
+                log.info("compiling part %d of %d: %s", i, len(pending), _summary(part))
+            while pending:
+                await asyncio.sleep(COMPILE_POLL_S)
+                for i, (part, marks) in list(pending.items()):
+                    if all(process.compiled_on_disk(d) for d in marks):
+                        log.info(
+                            "compiled part %d (%s) after %.1f s",
+                            i,
+                            _summary(part),
+                            time.perf_counter() - began,
+                        )
+                        del pending[i]
 
         async def warm(slots: list[_Slot]) -> None:
-            await asyncio.gather(*(asyncio.wrap_future(slot.ready) for slot in slots))
-            elapsed_s = time.perf_counter() - began
-            log.info("planner kernel ready in %d workers after %.1f s", self.size, elapsed_s)
+            reporting = asyncio.get_running_loop().create_task(report_parts()) if self._compiling else None
+            try:
+                await _loaded_in_turn(slots)
+            finally:
+                if reporting is not None:
+                    reporting.cancel()
+
+        async def _loaded_in_turn(slots: list[_Slot]) -> None:
+            for ready in asyncio.as_completed([asyncio.wrap_future(slot.ready) for slot in slots]):
+                await ready
+                self._loaded += 1
+                if self._loaded == 1 < self.size:  # one worker plans: ready; the others join as they finish
+                    log.info(
+                        "planner kernel loaded in a first worker after %.1f s", time.perf_counter() - began
+                    )
+            log.info(
+                "planner kernel ready in %d workers after %.1f s", self.size, time.perf_counter() - began
+            )
 
         self._warming = asyncio.get_running_loop().create_task(warm(list(self._slots)))
         return self._warming
 
     @property
     def warming(self) -> bool:
-        """Whether the workers are still loading (or compiling) the kernel after :meth:`launch`."""
-        return self._warming is not None and not self._warming.done()
+        """Whether no worker has loaded (or compiled) the kernel yet after :meth:`launch`."""
+        return self._warming is not None and not self._warming.done() and self._loaded == 0
 
     def _replace(self, slot: _Slot) -> None:
         """Put a new process in the slot of one that died; the others go on as they are."""
@@ -200,7 +260,9 @@ class PlannerPool:
     async def _acquire(self) -> _Slot:
         """An idle slot, marked busy; waits in turn when every process is busy."""
         if not any(not waiter.done() for waiter in self._waiters):  # nobody is before this task
-            for slot in self._slots:
+            # A process that has loaded the kernel first: one still loading it would hold the task
+            # until it has.
+            for slot in sorted(self._slots, key=lambda s: not s.ready.done()):
                 if not slot.busy:
                     slot.busy = True
                     return slot
