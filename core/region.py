@@ -33,16 +33,10 @@ import warnings
 import zlib
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from xml.sax.saxutils import escape
 
 import numpy as np
-import rasterio
-from rasterio.enums import Resampling
-from rasterio.errors import NotGeoreferencedWarning
-from rasterio.io import DatasetReader, MemoryFile
-from rasterio.vrt import WarpedVRT
-from rasterio.windows import Window
 
 from core.errors import InvalidRequest, InvalidTerrain, OutOfBounds
 from core.geo import (
@@ -56,6 +50,13 @@ from core.geo import (
     without_paths,
 )
 from core.terrain import MAX_ABS_HEIGHT_M, MAX_LEVELS, SIDE_RULES, VoxelParams, column_bands
+
+if TYPE_CHECKING:
+    from rasterio.io import DatasetReader, MemoryFile
+    from rasterio.vrt import WarpedVRT
+
+# rasterio (GDAL, 0.1 s) is imported by the functions that open or read a DEM, as core.geo does: a
+# process that plans on uploaded terrains never loads it.
 
 __all__ = [
     "REGION_MAX_AGL_M",
@@ -109,6 +110,8 @@ class _TileFile:
 
 
 def _inspect_tile(path: str) -> _TileFile:
+    import rasterio
+
     with rasterio.open(path) as ds:
         if ds.count < 1:
             raise InvalidRaster(f"{os.path.basename(path)} has no band")
@@ -251,6 +254,10 @@ class RegionDEM:
         root = Path(path)
         if not root.exists():
             raise InvalidRaster(f"no such file or folder: {root}")
+        import rasterio
+        from rasterio.errors import NotGeoreferencedWarning
+        from rasterio.io import MemoryFile
+
         try:
             with warnings.catch_warnings(), rasterio.Env(**_READ_OPTIONS):
                 # A raster without a geotransform is a legal local grid (given cell_m).
@@ -303,6 +310,9 @@ class RegionDEM:
         return self._ds
 
     def _warp(self, grid: PlanningGrid, resampling: str) -> WarpedVRT:
+        from rasterio.enums import Resampling
+        from rasterio.vrt import WarpedVRT
+
         src_crs, dst_crs = grid.warp_crs()
         src = self._source()
         return WarpedVRT(
@@ -363,6 +373,9 @@ class RegionDEM:
         if ia >= ib or ja >= jb:
             return out  # wholly outside: nothing to read
         # Rows of the dataset run north to south: planning row j is row ny-1-j.
+        import rasterio
+        from rasterio.windows import Window
+
         window = Window(ia, self.ny - jb, ib - ia, jb - ja)
         with self._lock:
             if self._closed:
@@ -451,6 +464,8 @@ class RegionDEM:
             return None
         f = max(factors)
         shape = (math.ceil(src.height / f), math.ceil(src.width / f))
+        import rasterio
+
         with rasterio.Env(**_READ_OPTIONS):
             band = src.read(1, out_shape=shape, masked=True)  # GDAL serves it from the overview
         self.windows_read += 1

@@ -58,7 +58,7 @@ async def readyz(
     store: StoreDep, pool: PoolDep, jobs: JobsDep, plans: PlansDep, terrains: TerrainsDep
 ) -> JSONResponse:
     """200 when the store (and the job broker, if any) answers and the worker pool is alive,
-    503 with the reason otherwise: ``warming`` while the workers load or compile the kernel."""
+    503 with the reason otherwise: ``warming`` until a first worker has loaded (or compiled) the kernel."""
     try:
         await store.ping()
         store_state = "up"
