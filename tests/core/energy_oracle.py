@@ -88,7 +88,8 @@ def least_energy(
 ):
     """Least energy (J) from start to goal over free voxels, the step cost P dt + m g climb
     with the wind at the step's own times; labels (energy, arrival time), ties to the earlier.
-    Label-setting on voxels, as the kernel: under a changing wind it keeps one label per voxel."""
+    Label-setting on voxels, as the kernel: under a changing wind it keeps one label per voxel, the
+    kernel's own when the kernel's heuristic does not depend on the time (model.md "When it is exact")."""
     nx, ny, nz = free.shape
     wind_of = _wind_of(samples)
     best = {start: (0.0, 0.0)}

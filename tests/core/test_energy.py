@@ -56,6 +56,47 @@ def _oracle_optimum(terrain, start, goal, samples, limited, neighborhood):
     return energy
 
 
+def _time_free(cost):
+    """``cost`` with its time bound replaced by 0: the heuristic is then ``m g x max(z_goal - z, 0)``
+    alone, consistent and independent of the time, so the A* keeps the Dijkstra's labels under any
+    wind (model.md "The energy objective", "When it is exact")."""
+    params = cost.params.copy()
+    params[kernel.P_H_WEIGHT] = 0.0
+    return cost._replace(heuristic=kernel.H_WEIGHTED, params=params)
+
+
+def _check_against_the_oracle(terrain, start, goal, samples, limited, neighborhood):
+    """The plan's path is legal and draws, by the oracle's measure, the energy the plan reports; in a
+    wind constant in time that is the oracle's least.  Under any wind the search with the time-free
+    heuristic (:func:`_time_free`) keeps the oracle's label at every voxel and so ends at its energy."""
+    options = PlanOptions(objective="energy", neighborhood=neighborhood, aircraft=_aircraft(limited))
+    wind = WindSeries.from_samples(samples)
+    expected = _oracle_optimum(terrain, start, goal, samples, limited, neighborhood)
+    try:
+        got = plan(terrain, start, goal, wind, options)
+    except NoPath:
+        assert expected == math.inf, "the kernel found no path where the oracle did"
+        return
+    assert expected < math.inf, "the kernel found a path where the oracle did not"
+    assert tuple(got.voxels[0]) == start and tuple(got.voxels[-1]) == goal
+    assert all(terrain.free[tuple(v)] for v in got.voxels)
+    allowed = set(oracle.moves(neighborhood, start, goal))
+    assert all(tuple(int(c) for c in s) in allowed for s in np.diff(got.voxels, axis=0))
+
+    def along(voxels):
+        energy, _ = energy_oracle.path_energy(
+            voxels.tolist(), samples, AIRSPEED, ZENG.power.power_w, ZENG.mass_kg, **_limits(limited)
+        )
+        return energy
+
+    assert got.metrics.energy_wh * 3600.0 == pytest.approx(along(got.voxels), rel=RTOL)
+    if len(samples) == 1:
+        assert along(got.voxels) == pytest.approx(expected, rel=RTOL)
+    prep = prepare_search(terrain, start, goal, wind, options)
+    _, labelled = _expansions(terrain, prep, _time_free(prep.cost), start, goal)
+    assert along(labelled) == pytest.approx(expected, rel=RTOL)
+
+
 @settings(
     max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
 )
@@ -66,27 +107,31 @@ def _oracle_optimum(terrain, start, goal, samples, limited, neighborhood):
     neighborhood=st.sampled_from(["forward17", "full26"]),
 )
 def test_the_energy_objective_equals_the_oracle(case, samples, limited, neighborhood):
-    """Least energy as the oracle finds it, strong and changing winds included (both are
-    label-setting searches on voxels, so a changing wind gives them the same one label per voxel),
-    and the plan's measured energy is the oracle's along the kernel's path."""
+    """Least energy as the oracle finds it in a wind constant in time; under a changing wind (strong
+    ones included) the plan's measured energy is the oracle's along its path, and with a heuristic
+    that does not depend on the time the search keeps the oracle's one label per voxel."""
     terrain, start, goal = case
-    options = PlanOptions(objective="energy", neighborhood=neighborhood, aircraft=_aircraft(limited))
-    expected = _oracle_optimum(terrain, start, goal, samples, limited, neighborhood)
-    try:
-        got = plan(terrain, start, goal, WindSeries.from_samples(samples), options)
-    except NoPath:
-        assert expected == math.inf, "the kernel found no path where the oracle did"
-        return
-    assert expected < math.inf, "the kernel found a path where the oracle did not"
-    assert tuple(got.voxels[0]) == start and tuple(got.voxels[-1]) == goal
-    assert all(terrain.free[tuple(v)] for v in got.voxels)
-    allowed = set(oracle.moves(neighborhood, start, goal))
-    assert all(tuple(int(c) for c in s) in allowed for s in np.diff(got.voxels, axis=0))
-    along, _ = energy_oracle.path_energy(
-        got.voxels.tolist(), samples, AIRSPEED, ZENG.power.power_w, ZENG.mass_kg, **_limits(limited)
+    _check_against_the_oracle(terrain, start, goal, samples, limited, neighborhood)
+
+
+def test_a_later_arrival_in_a_changing_wind_can_draw_less():
+    """Energy is not FIFO, and the time bound depends on the time: here the kernel closes (0, 2, 1)
+    with the label that arrives after the vertical gust (more energy so far, less to go) where the
+    Dijkstra keeps the one that arrives in it (model.md "When it is exact").  The two searches then
+    differ, and each path's energy is what its search reports."""
+    terrain = voxelise(np.zeros((7, 5)), VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=2 * DZ, clearance_m=0.0))
+    samples = [(0.0, (0.0, 0.0, 0.0)), (3.0, (0.0, -3.0, -5.0)), (8.0, (0.0, 0.0, 0.0))]
+    start, goal = (0, 0, 1), (0, 3, 1)
+    _check_against_the_oracle(terrain, start, goal, samples, False, "forward17")
+    got = plan(
+        terrain,
+        start,
+        goal,
+        WindSeries.from_samples(samples),
+        PlanOptions(objective="energy", neighborhood="forward17", aircraft=_aircraft(False)),
     )
-    assert along == pytest.approx(expected, rel=RTOL)
-    assert got.metrics.energy_wh * 3600.0 == pytest.approx(expected, rel=RTOL)
+    expected = _oracle_optimum(terrain, start, goal, samples, False, "forward17")
+    assert got.metrics.energy_wh * 3600.0 < expected * (1.0 - 1e-3)
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
