@@ -186,7 +186,7 @@ def run_case(
         for l1 in lambdas if method in (PAPER, SCALED) else (None,):
             if l1 == 1.0:
                 continue  # λ1 = 1 is the classic A*
-            p = plan(terrain, start, goal, series, _options(method, l1, flight_model))
+            p = plan(terrain, start, goal, series, _options(method, l1, flight_model), legs=False)
             rows.append(
                 {
                     "method": method,
@@ -512,7 +512,7 @@ def exactness_gaps(kind: str, n: int = 39) -> list[float]:
         options = PlanOptions(
             lambda1=l1, lambda2=round(1.0 - l1, 10), heuristic="admissible", wind_cost=wind_cost
         )
-        p = plan(terrain, start, goal, series, options)
+        p = plan(terrain, start, goal, series, options, legs=False)
         g = cost_g(p, series, l1, wind_cost, options)
         best = paper_oracles.exhaustive_weighted(
             terrain.free.astype(bool), start, goal, series, l1, wind_cost=wind_cost

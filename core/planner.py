@@ -1099,6 +1099,7 @@ def plan(
     options: PlanOptions = CLASSIC,
     compare_classic: bool = False,
     keep_all_voxels: bool = False,
+    legs: bool = True,
 ) -> Plan:
     """Plan a transit from ``start`` to ``goal`` (voxel indices ``[i, j, k]``).
 
@@ -1118,6 +1119,9 @@ def plan(
         Also plan with the classic A* and report the savings against it.
     keep_all_voxels:
         Return every voxel of the path as waypoints, not only turning points.
+    legs:
+        Also replace the path by straight legs (``Plan.legs``, model.md "Straight legs"); a caller
+        that reads the lattice path's figures only (the paper's reproduction) saves their time.
 
     Returns
     -------
@@ -1154,10 +1158,12 @@ def plan(
         keep_all_voxels,
         heights_m=terrain.heights_m,
     )
-    legs = straight_legs(terrain, result.voxels, wind, options)
+    if not legs:
+        return result
+    shortened = straight_legs(terrain, result.voxels, wind, options)
     if options.objective == "energy":
-        legs = least_energy_legs(terrain, start, goal, wind, options, legs)
-    return replace(result, legs=legs)
+        shortened = least_energy_legs(terrain, start, goal, wind, options, shortened)
+    return replace(result, legs=shortened)
 
 
 def classic_of(options: PlanOptions) -> PlanOptions:

@@ -350,7 +350,7 @@ def calibrate_terrain(
         if not all(terrain.is_free(e) for e in ends):
             continue
         try:
-            length = plan(terrain, start, goal, None, shortest).metrics.length_m
+            length = plan(terrain, start, goal, None, shortest, legs=False).metrics.length_m
         except NoPath:
             continue
         if best is None or abs(length - target) < abs(best.shortest_track_m - target):
