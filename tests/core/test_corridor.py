@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from core import (
+    Aircraft,
     GoalBlocked,
     HeightProfile,
     InvalidRequest,
@@ -40,6 +41,7 @@ from core.corridor import (
 from core.geo import TooLarge
 from core.matrix import plan_many
 from core.nofly import nofly_mask
+from core.power import PROFILES
 from core.scenarios import hilly_heights
 from core.terrain import column_bands
 from core.windfield import (
@@ -430,9 +432,14 @@ def test_corridor_plans_in_a_shear_or_a_field_are_the_whole_region_s(case, data,
     matrix row alike."""
     region, start, goal = case
     whole = voxelise(region.heights, region.params)
-    objectives = ["time", "distance"] + (["weighted"] if sheared else [])  # weighted refuses a field
+    objectives = ["time", "distance", "energy"] + (
+        ["weighted"] if sheared else []
+    )  # weighted refuses a field
+    quad = PROFILES["zeng2019_quad"]  # an energy model, for the energy objective
     options = PlanOptions(
-        objective=data.draw(st.sampled_from(objectives)), neighborhood="full26" if full else "forward17"
+        objective=data.draw(st.sampled_from(objectives)),
+        neighborhood="full26" if full else "forward17",
+        aircraft=Aircraft(airspeed_mps=quad.airspeed_mps, mass_kg=quad.mass_kg, power=quad.power),
     )
     samples = data.draw(gentle_winds())
     profile = data.draw(profiles) if sheared else None
@@ -456,7 +463,8 @@ def test_corridor_plans_in_a_shear_or_a_field_are_the_whole_region_s(case, data,
     assert own.voxels.tobytes() == got.voxels.tobytes()
     assert own.arrival_s.tobytes() == got.arrival_s.tobytes()
     assert own.metrics == got.metrics and own.waypoints == got.waypoints
-    assert own.legs.metrics == got.legs.metrics
+    if options.objective != "energy":  # an energy plan on a terrain also weighs the time plan's legs
+        assert own.legs.metrics == got.legs.metrics
     event(f"widenings: {min(stats.widenings, 2)}")
     row, _ = plan_many_corridor(
         region.tile, region.cells, region.size, region.params, start, [goal], taken, options
