@@ -7,7 +7,9 @@ one search per pair (pairwise).  Either way each destination's path is the
 one :func:`core.planner.plan` returns for that pair.  The ``bounded`` accuracy
 gives up that last point for speed: each pair's search may return any path of
 least time, and the cell carries a proven lower bound beside the time of the
-path flown (docs/fleet.md "Bounded accuracy").
+path flown (docs/fleet.md "Bounded accuracy").  ``path="legs"`` measures each cell on
+the straight legs the single plan flies instead of its lattice path
+(:func:`core.planner.plan_legs`), as a single plan with ``path: legs`` reports.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from core.planner import (
     PlanOptions,
     checked_endpoint,
     path_metrics,
+    plan_legs,
     prepare_search,
     search_path,
     searching,
@@ -59,6 +62,9 @@ class ManyResult:
 #: a path of least time (not always the single plan's among equal ones) with a proven lower bound.
 ACCURACIES = ("exact", "bounded")
 
+#: What a cell measures: ``waypoints``, the lattice path; ``legs``, the straight legs flown instead.
+PATHS = ("waypoints", "legs")
+
 #: The bounded cells' lower bound is the time found times (1 - this).  A* with a consistent heuristic
 #: closes the goal at the least cost but for two roundings (model.md "Ties"): the heap keys' grid,
 #: 2**-34 of the search's scale, and the tie tolerance of a relaxation, 1e-12 of the cost per step;
@@ -88,6 +94,7 @@ def plan_many(
     method: str = "auto",
     searched: Callable[[], None] | None = None,
     accuracy: str = "exact",
+    path: str = "waypoints",
 ) -> ManyResult:
     """Measure the transits from ``start`` to each of ``goals`` (voxel indices).
 
@@ -101,6 +108,10 @@ def plan_many(
     ``accuracy`` is ``exact`` (every cell the single plan's) or ``bounded`` (the time objective only:
     one search per pair that may return any path of least time, far fewer expansions in open air;
     ``time_lower_s`` then holds each cell's proven lower bound, see :data:`BOUND_RTOL`).
+
+    ``path`` is ``waypoints`` (each cell the lattice path's metrics) or ``legs`` (the metrics of the
+    straight legs :func:`core.planner.plan` returns for that pair, ``Plan.legs.metrics``; exact
+    accuracy only: the bounded path is not always the single plan's, nor then its legs).
     """
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
@@ -111,10 +122,16 @@ def plan_many(
             f"accuracy bounded bounds the flight time: it needs objective time, got {options.objective!r}",
             field="accuracy",
         )
+    if path not in PATHS:
+        raise InvalidRequest(f"path must be one of {PATHS}, got {path!r}", field="path")
+    if path == "legs" and accuracy == "bounded":
+        raise InvalidRequest(
+            "path legs measures the single plan's legs: it needs accuracy exact, got 'bounded'", field="path"
+        )
     options.validate()
     wind = wind or WindSeries.constant()
     start = checked_endpoint(terrain, start, "start")
-    result = _Row(len(goals), searched)
+    result = _Row(len(goals), searched, legs=path == "legs")
     valid: list[tuple[int, Index]] = []
     for n, goal in enumerate(goals):
         try:
@@ -125,25 +142,29 @@ def plan_many(
         result.time_lower_s = [None] * len(goals)
         for n, goal in valid:
             result.bounded(terrain, start, n, goal, wind, options)
-        return result.done("pairwise")
+        return result.done("pairwise", terrain, start, wind, options)
     if method == "pairwise" or not one_to_many_exact(options):
         for n, goal in valid:
             result.pairwise(terrain, start, n, goal, wind, options)
-        return result.done("pairwise")
+        return result.done("pairwise", terrain, start, wind, options)
     # forward17's moves depend on the main axis toward the goal: one search per axis.
     groups: dict[tuple | None, list[tuple[int, Index]]] = {}
     for n, goal in valid:
         axis = main_axis(start, goal) if options.neighborhood == "forward17" else None
         groups.setdefault(axis, []).append((n, goal))
     searched_many = [_one_to_many(terrain, start, group, wind, options, result) for group in groups.values()]
-    return result.done("one_to_many" if any(searched_many) else "pairwise")
+    method = "one_to_many" if any(searched_many) else "pairwise"
+    return result.done(method, terrain, start, wind, options)
 
 
 class _Row:
     """The results of one source, filled in destination by destination."""
 
-    def __init__(self, n: int, searched: Callable[[], None] | None = None) -> None:
+    def __init__(self, n: int, searched: Callable[[], None] | None = None, legs: bool = False) -> None:
         self.metrics: list[PathMetrics | None] = [None] * n
+        #: With ``legs``, each destination's lattice path, for :meth:`done` to shorten once the
+        #: searches are over (the energy objective's legs search the terrain themselves).
+        self.paths: dict[int, np.ndarray] | None = {} if legs else None
         self.errors: list[PlanningError | None] = [None] * n
         self.searches = 0
         self.expanded = 0
@@ -155,6 +176,8 @@ class _Row:
             self.searched()
 
     def measure(self, terrain: Terrain, n: int, voxels, wind: WindSeries, options: PlanOptions) -> None:
+        if self.paths is not None:
+            self.paths[n] = np.array(voxels)  # a copy: the workspace's next search reuses its buffers
         self.metrics[n], _ = path_metrics(terrain, voxels, wind, options.aircraft, options.flight_model)
 
     def pairwise(self, terrain, start, n, goal, wind, options) -> None:
@@ -206,7 +229,13 @@ class _Row:
         assert upper is not None and self.time_lower_s is not None
         self.time_lower_s[n] = min(found_s, upper.flight_time_s) * (1.0 - BOUND_RTOL)
 
-    def done(self, method: str) -> ManyResult:
+    def done(
+        self, method: str, terrain: Terrain, start: Index, wind: WindSeries, options: PlanOptions
+    ) -> ManyResult:
+        """The row's result; with ``legs``, each cell measured on the single plan's straight legs."""
+        for n, voxels in (self.paths or {}).items():
+            goal = cast(Index, tuple(int(v) for v in voxels[-1]))
+            self.metrics[n] = plan_legs(terrain, start, goal, voxels, wind, options).metrics
         return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded, self.time_lower_s)
 
 

@@ -1160,10 +1160,21 @@ def plan(
     )
     if not legs:
         return result
-    shortened = straight_legs(terrain, result.voxels, wind, options)
+    return replace(result, legs=plan_legs(terrain, start, goal, result.voxels, wind, options))
+
+
+def plan_legs(
+    terrain: Terrain, start: Index, goal: Index, voxels: np.ndarray, wind: WindSeries, options: PlanOptions
+) -> Legs:
+    """The straight legs :func:`plan` flies instead of the lattice path ``voxels`` from ``start`` to
+    ``goal`` (model.md "Straight legs"): the path shortened and, for the energy objective, the least
+    energy of those and the time plan's (:func:`least_energy_legs`, which runs a search of its own:
+    never call it while a search holds the terrain's workspace).  A matrix's ``path: legs`` cells
+    are these legs' metrics (docs/fleet.md)."""
+    shortened = straight_legs(terrain, voxels, wind, options)
     if options.objective == "energy":
         shortened = least_energy_legs(terrain, start, goal, wind, options, shortened)
-    return replace(result, legs=shortened)
+    return shortened
 
 
 def classic_of(options: PlanOptions) -> PlanOptions:

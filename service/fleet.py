@@ -155,6 +155,7 @@ class FleetService:
                 search=search,
                 method=req.method,
                 accuracy=req.accuracy,
+                path=req.path,
             )
             for row, p in enumerate(sources)
         ]

@@ -441,7 +441,13 @@ class RegionRuntime(Planner):
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
+        path: str = "waypoints",
     ) -> ManyResult:
+        if path != "waypoints":
+            # The corridors' searches run in frames of their own; the legs would need the same frame.
+            raise InvalidRequest(
+                "path legs is for uploaded terrains; a region's matrix measures the waypoints", field="path"
+            )
         if accuracy != "exact":
             # A region's rows run on corridors that grow where a search fails; they run exact only.
             raise InvalidRequest(

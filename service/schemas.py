@@ -1082,6 +1082,13 @@ class MatrixRequest(SearchFields):
         "fast paths than the single plan's, with a proven lower bound in `flight_time_lower_s`; one "
         "search per pair, far fewer expansions in open air (docs/fleet.md).",
     )
+    path: Literal["waypoints", "legs"] = Field(
+        "waypoints",
+        description="What each cell measures: `waypoints`, the lattice path (what POST /v1/plans returns "
+        "with `path: waypoints`); `legs`, the straight legs the aircraft flies instead (what POST "
+        "/v1/plans returns with `path: legs`). `legs` needs accuracy `exact` and an uploaded terrain "
+        "(docs/fleet.md).",
+    )
     run_async: bool = Field(
         False, alias="async", description="Answer 202 with a job at once instead of waiting for the matrix."
     )
@@ -1090,6 +1097,8 @@ class MatrixRequest(SearchFields):
     def _one_airspeed(self) -> MatrixRequest:
         if isinstance(self.aircraft.airspeed_mps, list | AirspeedRangeIn):
             raise ValueError("a matrix plans at one airspeed: give aircraft.airspeed_mps as a number")
+        if self.path == "legs" and self.accuracy == "bounded":
+            raise ValueError("path legs measures the single plan's legs: it needs accuracy exact")
         return self
 
 
@@ -1110,6 +1119,9 @@ class MatrixOut(_Model):
         description="How the rows ran: one-to-many searches (where exact), or one search per pair."
     )
     accuracy: Literal["exact", "bounded"] = Field(description="The request's accuracy.")
+    path: Literal["waypoints", "legs"] = Field(
+        "waypoints", description="The request's path: what the cells measure, the lattice path or the legs."
+    )
     searches: int = Field(description="Kernel searches run.")
     sources: list[PointOut | None] = Field(description="Each source as snapped; null off the grid.")
     destinations: list[PointOut | None] = Field(description="Each destination as snapped; null off the grid.")
@@ -1120,6 +1132,11 @@ class MatrixOut(_Model):
         None,
         description="`bounded` accuracy only: per pair a proven lower bound of the least flight time "
         "(s), within a relative 1e-8 of `flight_time_s` (its upper bound, the time of the path found).",
+    )
+    energy_wh: list[list[float | None]] | None = Field(
+        None,
+        description="Where the aircraft has an energy model (mass and power curve): per pair the energy "
+        "of the path measured (Wh), as a single plan's `energy_wh`; absent otherwise.",
     )
     unreachable: list[UnreachableOut]
     expanded: int = Field(description="Expansions of all searches.")

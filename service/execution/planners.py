@@ -69,6 +69,7 @@ class Planner:
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
+        path: str = "waypoints",
     ) -> ManyResult:
         """One source to many goals (a matrix row), as :func:`core.matrix.plan_many`."""
         raise NotImplementedError
@@ -141,6 +142,7 @@ class TerrainPlanner(Planner):
         options: PlanOptions,
         method: str,
         accuracy: str = "exact",
+        path: str = "waypoints",
     ) -> ManyResult:
         assert not isinstance(wind, RegionField)
-        return plan_many(self.frame, start, goals, wind, options, method=method, accuracy=accuracy)
+        return plan_many(self.frame, start, goals, wind, options, method=method, accuracy=accuracy, path=path)

@@ -94,6 +94,7 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         "unreachable": [],
         "method": "pairwise",
         "accuracy": unit.accuracy,
+        "path": unit.path,
         "searches": 0,
         "expanded": 0,
     }
@@ -119,8 +120,10 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         start, asked = snap(terrain, georef, unit.source, "start")
         row["source"] = formatter.point(terrain, start, asked, georef)
         options = plan_options(unit.search)
+        if options.aircraft.has_energy_model:  # as a single plan's energy_wh (api.md "Plans")
+            row["energy_wh"] = [None] * n
         wind = planner.wind_series(unit.search.wind)
-        many = planner.plan_many(start, goals, wind, options, unit.method, unit.accuracy)
+        many = planner.plan_many(start, goals, wind, options, unit.method, unit.accuracy, unit.path)
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
         reason = _reason(exc)
         row["unreachable"] = [{"destination": j, **reason} for j in range(n)]
@@ -136,6 +139,8 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         row["flight_time_s"][j] = m["flight_time_s"]
         row["distance_energy_j"][j] = m["distance_energy_j"]
         row["length_m"][j] = m["length_m"]
+        if "energy_wh" in row:
+            row["energy_wh"][j] = m["energy_wh"]
     if many.time_lower_s is not None:
         for j, lower in zip(columns, many.time_lower_s, strict=True):
             row["flight_time_lower_s"][j] = lower
@@ -169,10 +174,14 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
         bounds = {}
         if accuracy == "bounded":
             bounds["flight_time_lower_s"] = [r["flight_time_lower_s"] for r in results]
+        if any("energy_wh" in r for r in results):  # every row has the same aircraft
+            n = len(results[0]["flight_time_s"])
+            bounds["energy_wh"] = [r.get("energy_wh", [None] * n) for r in results]
         return {
             "terrain_id": context["terrain_id"],
             "method": method,
             "accuracy": accuracy,
+            "path": results[0].get("path", "waypoints") if results else "waypoints",
             "searches": sum(r["searches"] for r in results),
             "sources": [r["source"] for r in results],
             "destinations": results[0]["destinations"] if results else [],

@@ -49,6 +49,7 @@ class MatrixRowUnit(_Task):
     search: SearchFields
     method: Literal["auto", "pairwise"]
     accuracy: Literal["exact", "bounded"] = "exact"
+    path: Literal["waypoints", "legs"] = "waypoints"
 
 
 #: A unit of a batch or matrix job.

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 import core.matrix as matrix_module
 from core import (
     GoalBlocked,
+    InvalidRequest,
     NoPath,
     OutOfBounds,
     PlanningError,
@@ -23,7 +24,8 @@ from core import (
     voxelise,
 )
 from core.matrix import feasibility_is_fixed, one_to_many_exact, plan_many
-from core.planner import prepare_search
+from core.planner import Aircraft, prepare_search
+from core.power import PROFILES
 from core.scenarios import hilly_heights
 from tests.core import oracle
 from tests.core.test_optimality import winds
@@ -306,3 +308,65 @@ def test_feasibility_is_fixed(samples, fixed):
     terrain, start, goals, _, options = _east_spell_row()
     prep = prepare_search(terrain, start, goals[2], WindSeries.from_samples(samples), options)
     assert feasibility_is_fixed(prep.wind_tables.speed) is fixed
+
+
+ZENG = PROFILES["zeng2019_quad"]
+ENERGY_AIRCRAFT = Aircraft(airspeed_mps=ZENG.airspeed_mps, mass_kg=ZENG.mass_kg, power=ZENG.power)
+
+legs_options = st.one_of(
+    st.builds(
+        PlanOptions,
+        objective=st.sampled_from(["time", "distance"]),
+        neighborhood=st.sampled_from(["forward17", "full26"]),
+    ),
+    st.builds(
+        PlanOptions,
+        objective=st.sampled_from(["time", "energy"]),
+        neighborhood=st.just("full26"),
+        aircraft=st.just(ENERGY_AIRCRAFT),
+    ),
+)
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(
+    case=terrains_with_points(),
+    samples=winds(),
+    options=legs_options,
+    method=st.sampled_from(["auto", "pairwise"]),
+)
+def test_legs_cells_are_the_single_plans_legs(case, samples, options, method):
+    """With path legs every cell is `plan(...).legs.metrics` for that pair (time, length and, with an
+    energy model, energy_wh, to the last bit), one-to-many rows included; the default stays the
+    lattice path's figures."""
+    terrain, points = case
+    wind = WindSeries.from_samples(samples)
+    start = points[0]
+    row = plan_many(terrain, start, points, wind, options, method=method, path="legs")
+    lattice = plan_many(terrain, start, points, wind, options, method=method)
+    for goal, metrics, error, lattice_metrics in zip(
+        points, row.metrics, row.errors, lattice.metrics, strict=True
+    ):
+        try:
+            single = plan(terrain, start, goal, wind, options)
+        except PlanningError as exc:
+            assert type(error) is type(exc)
+            continue
+        assert single.legs is not None
+        assert metrics == single.legs.metrics, f"{start} -> {goal}: the cell is not the single plan's legs"
+        assert lattice_metrics == single.metrics
+        if options.aircraft.has_energy_model:
+            assert metrics is not None and metrics.energy_wh == single.legs.metrics.energy_wh is not None
+
+
+def test_legs_refuse_the_bounded_accuracy_and_unknown_paths(paper_terrain):
+    start, goal = _free_points(paper_terrain, 2, seed=3)
+    time_options = PlanOptions(objective="time")
+    with pytest.raises(InvalidRequest) as bounded:
+        plan_many(paper_terrain, start, [goal], None, time_options, accuracy="bounded", path="legs")
+    assert bounded.value.figures["field"] == "path"
+    with pytest.raises(InvalidRequest) as unknown:
+        plan_many(paper_terrain, start, [goal], None, time_options, path="voxels")
+    assert unknown.value.figures["field"] == "path"

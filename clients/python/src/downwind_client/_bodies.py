@@ -381,6 +381,7 @@ def matrix_body(
     method: str = "auto",
     async_: bool = False,
     accuracy: str = "exact",
+    path: str = "waypoints",
     **fields: Any,
 ) -> dict[str, Any]:
     """The ``POST /v1/matrix`` body (docs/fleet.md): ``points`` (both sources and destinations),
@@ -401,6 +402,8 @@ def matrix_body(
     body["method"] = method
     if accuracy != "exact":
         body["accuracy"] = accuracy
+    if path != "waypoints":
+        body["path"] = path
     if async_:
         body["async"] = True
     return body

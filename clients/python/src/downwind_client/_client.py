@@ -740,6 +740,7 @@ class Client(_BaseClient):
         method: str = "auto",
         async_: bool = False,
         accuracy: str = "exact",
+        path: str = "waypoints",
         **plan_fields: Any,
     ) -> Matrix | Job:
         """Flight time (s), distance energy (J) and track length (m) between every source and
@@ -750,7 +751,10 @@ class Client(_BaseClient):
         ``power_w``) or API fields (``max_expansions``, ``deadline_s``).  ``method``: ``auto``
         or ``pairwise``.  ``accuracy``: ``exact`` (every cell the single plan's) or ``bounded``
         (objective ``time``: each cell a path of least time, not always the single plan's among
-        equally fast ones, with a proven lower bound in ``flight_time_lower_s``).  Returns the
+        equally fast ones, with a proven lower bound in ``flight_time_lower_s``).  ``path``:
+        ``waypoints`` (each cell the lattice path's figures) or ``legs`` (the straight legs'
+        figures, as :meth:`plan` with ``path="legs"`` reports; accuracy ``exact``).  With an
+        aircraft's energy model ``energy_wh`` holds each cell's energy (Wh).  Returns the
         matrices (``None`` where a pair has no result, the reason in ``unreachable``), or with
         ``async_=True`` the queued job.
         """
@@ -762,6 +766,7 @@ class Client(_BaseClient):
             method=method,
             async_=async_,
             accuracy=accuracy,
+            path=path,
             **plan_fields,
         )
         return cast("Matrix | Job", self._request("POST", "/v1/matrix", json=body))
@@ -1087,6 +1092,7 @@ class AsyncClient(_BaseClient):
         method: str = "auto",
         async_: bool = False,
         accuracy: str = "exact",
+        path: str = "waypoints",
         **plan_fields: Any,
     ) -> Matrix | Job:
         """See :meth:`Client.matrix` (s, J, m)."""
@@ -1098,6 +1104,7 @@ class AsyncClient(_BaseClient):
             method=method,
             async_=async_,
             accuracy=accuracy,
+            path=path,
             **plan_fields,
         )
         return cast("Matrix | Job", await self._request("POST", "/v1/matrix", json=body))

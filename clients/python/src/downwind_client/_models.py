@@ -296,6 +296,10 @@ class Matrix(TypedDict, total=False):
     length_m: list[list[float | None]]
     #: ``accuracy: bounded`` only: a proven lower bound of each pair's least flight time (s).
     flight_time_lower_s: list[list[float | None]]
+    #: What the cells measure: ``waypoints`` (the lattice path) or ``legs`` (the straight legs).
+    path: str
+    #: With an aircraft's energy model only: each pair's energy (Wh).
+    energy_wh: list[list[float | None]]
     unreachable: list[Unreachable]
     expanded: int
     elapsed_ms: float

@@ -298,6 +298,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="auto: one-to-many searches where exact; pairwise: one search per pair (for comparison)",
     )
+    mx.add_argument(
+        "--path",
+        choices=["waypoints", "legs"],
+        help="what each pair measures: the lattice path (the default) or the straight legs flown",
+    )
     _add_fleet_flags(mx, "matrix")
 
     ex = sub.add_parser("export", help="write a plan in another tool's format (GET /v1/plans/{id}/export)")
