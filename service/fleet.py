@@ -129,6 +129,13 @@ class FleetService:
                 "a matrix needs points, or both sources and destinations",
                 errors=[{"loc": ["body", "points"], "msg": "field required"}],
             )
+        if req.terrain_id is None and req.path == "legs":
+            # A region's rows run on corridors, each a frame of its own (docs/fleet.md "Regions").
+            raise ApiError(
+                "invalid_request",
+                "path legs is for uploaded terrains; a region's matrix measures the waypoints",
+                errors=[{"loc": ["body", "path"], "msg": "legs needs a terrain_id"}],
+            )
         s = self._settings
         limit, setting = (
             (s.job_max_pairs, "DOWNWIND_JOB_MAX_PAIRS")

@@ -204,7 +204,7 @@ class FleetFake(FakeAPI):
         return result, len(items)
 
     def _matrix(self, body: dict[str, Any]) -> httpx.Response | tuple[dict[str, Any], int]:
-        keys = {"terrain_id", "points", "sources", "destinations", "method", "async"}
+        keys = {"terrain_id", "points", "sources", "destinations", "method", "async", "path"}
         unknown = sorted(set(body) - keys - MATRIX_FIELDS)
         if unknown:
             return problem(422, "invalid_request", f"unknown fields {unknown}")

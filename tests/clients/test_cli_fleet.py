@@ -365,6 +365,10 @@ def test_matrix_destinations_sync_json(
         {"lonlat": [0.03, 0.02], "alt_m": 60.0},
     ]
     assert sent["method"] == "pairwise" and [r.url.path for r in fleet_cli.requests] == ["/v1/matrix"]
+    assert "path" not in sent  # the service's default, the lattice path
+    assert cli.main([*argv, "--path", "legs", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert fleet_cli.bodies[-1]["path"] == "legs"
     body = json.loads(out.read_text())
     assert body["method"] == "pairwise" and len(body["length_m"]) == 2 and len(body["length_m"][0]) == 2
     assert body["length_m"][0][0] == pytest.approx(math.dist([0, 50, 60], [10, 20, 60]))

@@ -128,7 +128,8 @@ def test_matrix_body() -> None:
     }
     body = dw.matrix_body("t", sources=[(0, 0, 1)], destinations=[(1, 1, 1), (2, 2, 2)], method="pairwise")
     assert body["sources"] == [{"index": [0, 0, 1]}] and len(body["destinations"]) == 2
-    assert "points" not in body and body["method"] == "pairwise"
+    assert "points" not in body and body["method"] == "pairwise" and "path" not in body
+    assert dw.matrix_body("t", [(0, 0, 1)], path="legs")["path"] == "legs"
     with pytest.raises(ValueError, match="not both"):
         dw.matrix_body("t", [(0, 0, 1)], sources=[(0, 0, 1)], destinations=[(0, 0, 1)])
     with pytest.raises(ValueError, match="needs points"):

@@ -196,3 +196,51 @@ async def test_matrix_request_errors(app, paper_terrain, make_app):
         "too_large",
     )
     assert body["limit"] == 3 and body["value"] == 4
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"objective": "time", "neighborhood": "full26", "aircraft": {"profile": "zeng2019_quad"}},
+        {"objective": "energy", "aircraft": {"profile": "zeng2019_quad"}},
+        {"objective": "distance"},
+    ],
+    ids=["time-energy-aircraft", "energy", "distance-no-energy-model"],
+)
+async def test_matrix_legs_equal_single_plans_legs(app, paper_terrain, fields):
+    """With path legs each cell is what POST /v1/plans with path legs returns for the pair; energy_wh
+    is there for an aircraft with an energy model (for both paths) and absent otherwise."""
+    specs = [{"index": p} for p in _free_points(3, seed=5)]
+    body = {"terrain_id": paper_terrain, "points": specs, "wind": WIND, **fields}
+    r = await app.client.post("/v1/matrix", json={**body, "path": "legs"})
+    assert r.status_code == 200, r.text
+    m = r.json()
+    lattice = (await app.client.post("/v1/matrix", json=body)).json()
+    assert (m["path"], lattice["path"]) == ("legs", "waypoints")
+    energy = "aircraft" in fields
+    assert ("energy_wh" in m) is energy and ("energy_wh" in lattice) is energy
+    for i, a in enumerate(specs):
+        for j, b in enumerate(specs):
+            for cells, path in ((m, "legs"), (lattice, "waypoints")):
+                status, single = await _single(
+                    app, paper_terrain, start=a, goal=b, wind=WIND, path=path, **fields
+                )
+                assert status == 200, single
+                keys = ("flight_time_s", "distance_energy_j", "length_m") + (("energy_wh",) if energy else ())
+                for key in keys:
+                    assert cells[key][i][j] == single["metrics"][key], (i, j, path, key)
+                if energy:
+                    assert cells["energy_wh"][i][j] is not None
+
+
+async def test_matrix_legs_refuse_bounded_accuracy(app, paper_terrain):
+    p = [{"index": q} for q in _free_points(2, seed=6)]
+    body = {
+        "terrain_id": paper_terrain,
+        "points": p,
+        "objective": "time",
+        "accuracy": "bounded",
+        "path": "legs",
+    }
+    refused = problem(await app.client.post("/v1/matrix", json=body), 422, "invalid_request")
+    assert "path legs" in refused["detail"], refused

@@ -232,9 +232,13 @@ async def test_local_job_over_http(app, paper_terrain):
     assert again.status_code == 200 and again.json()["state"] == DONE and again.json()["result"] is not None
 
 
-async def test_local_matrix_job_equals_sync(app, paper_terrain):
+@pytest.mark.parametrize(
+    "extra", [{}, {"path": "legs", "aircraft": {"profile": "zeng2019_quad"}}], ids=["waypoints", "legs"]
+)
+async def test_local_matrix_job_equals_sync(app, paper_terrain, extra):
     c = app.client
     body = {
+        **extra,
         "terrain_id": paper_terrain,
         "points": [
             {"index": [0, 5, 6]},
@@ -250,6 +254,9 @@ async def test_local_matrix_job_equals_sync(app, paper_terrain):
     sync = (await c.post("/v1/matrix", json=body)).json()
     for key in ("flight_time_s", "distance_energy_j", "length_m", "unreachable", "sources", "destinations"):
         assert job["result"][key] == sync[key], key
+    assert job["result"]["path"] == sync["path"] == extra.get("path", "waypoints")
+    assert job["result"].get("energy_wh") == sync.get("energy_wh")
+    assert ("energy_wh" in sync) is ("aircraft" in extra)
     assert job["result"]["unreachable"], "the blocked point should make pairs unreachable"
 
 

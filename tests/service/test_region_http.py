@@ -253,6 +253,9 @@ async def test_batch_and_matrix_on_the_region_equal_single_plans(region_app, reg
         await asyncio.sleep(0.1)
     assert state["state"] == "done", state
     assert state["result"]["flight_time_s"] == m["flight_time_s"]
+    legs = await app.client.post("/v1/matrix", json={"points": points, "wind": WIND, "path": "legs"})
+    assert legs.status_code == 422 and legs.json()["code"] == "invalid_request", legs.text
+    assert "path" in legs.json()["detail"]
 
 
 async def test_a_corridor_over_the_limit_says_how_long_a_transit_fits(region_app, region_tif, flushed):
