@@ -125,6 +125,13 @@ def main() -> int:
         choices=["exact", "bounded"],
         help="matrix accuracies; bounded needs --objective time and runs with method auto",
     )
+    ap.add_argument(
+        "--path",
+        nargs="+",
+        default=["waypoints"],
+        choices=["waypoints", "legs"],
+        help="what the matrix cells measure: the lattice path, or the straight legs (exact accuracy only)",
+    )
     args = ap.parse_args()
     if shutil.which("redis-server") is None:
         raise SystemExit("redis-server is not on PATH")
@@ -190,21 +197,27 @@ def main() -> int:
                     wait_until(
                         lambda log=log: "ready for action" in log.read_text(errors="replace"), "a worker"
                     )
-                runs = [("auto" if a == "bounded" else m, a) for a in args.accuracy for m in args.methods]
+                runs = [
+                    ("auto" if a == "bounded" else m, a, p)
+                    for p in args.path
+                    for a in args.accuracy
+                    for m in args.methods
+                    if not (a == "bounded" and p == "legs")  # legs are the exact cells' only
+                ]
                 runs = list(
                     dict.fromkeys(r for r in runs if r[0] == "auto" or n_workers == max(args.workers))
                 )
-                for method, accuracy in runs:
+                for method, accuracy, path in runs:
                     wall, result = run_job(
                         dw,
-                        lambda method=method, accuracy=accuracy: dw.matrix(
-                            tid, points, method=method, accuracy=accuracy, async_=True, **fields
+                        lambda method=method, accuracy=accuracy, path=path: dw.matrix(
+                            tid, points, method=method, accuracy=accuracy, path=path, async_=True, **fields
                         ),
                     )
-                    how = f"{result['method']}, {accuracy}, {result['searches']} searches"
+                    how = f"{result['method']}, {accuracy}, {path}, {result['searches']} searches"
                     name = f"matrix {args.points}x{args.points} ({how})"
                     rows.append((name, n_workers, wall, args.points * args.points))
-                    matrices[(method, accuracy, n_workers)] = result
+                    matrices[(method, accuracy, path, n_workers)] = result
                     cells = args.points * args.points
                     print(
                         f"  {name}, {n_workers} worker(s): {wall:.1f} s, "
@@ -233,11 +246,14 @@ def main() -> int:
 
     # Exact matrices are identical whatever the method and workers; a bounded one's cells may be
     # other paths of least time, so it is held to its bounds (and those to the exact times) instead.
-    exact = [m for (_, accuracy, _), m in matrices.items() if accuracy == "exact"]
-    identical = all(
-        m[key] == exact[0][key] for m in exact for key in ("flight_time_s", "distance_energy_j", "length_m")
-    )
-    for (_, accuracy, _), m in matrices.items():
+    # Legs matrices are held to each other alike (their cells are the exact cells' legs).
+    keys = ("flight_time_s", "distance_energy_j", "length_m")
+    identical = True
+    for kind in args.path:
+        same = [m for (_, accuracy, path, _), m in matrices.items() if accuracy == "exact" and path == kind]
+        identical = identical and all(m[key] == same[0][key] for m in same for key in keys)
+    exact = [m for (_, a, p, _), m in matrices.items() if a == "exact" and p == "waypoints"]
+    for (_, accuracy, _, _), m in matrices.items():
         if accuracy == "bounded" and exact:
             identical = identical and _holds(m, exact[0]["flight_time_s"])
     print()
@@ -248,11 +264,30 @@ def main() -> int:
         speedup = f"{one / wall:.2f}x" if one is not None and n_workers == 2 else ""
         print(f"| {name} | {n_workers} | {wall:.1f} | {1000 * wall / count:.1f} | {speedup} |")
     two = max(args.workers)
-    if ("pairwise", "exact", two) in matrices and ("auto", "exact", two) in matrices:
-        auto = next(w for nm, nw, w, _ in rows if "one_to_many, exact" in nm and nw == two)
-        pair = next(w for nm, nw, w, _ in rows if "pairwise, exact" in nm and nw == two)
+    if ("pairwise", "exact", "waypoints", two) in matrices and (
+        "auto",
+        "exact",
+        "waypoints",
+        two,
+    ) in matrices:
+        auto = next(w for nm, nw, w, _ in rows if "one_to_many, exact, waypoints" in nm and nw == two)
+        pair = next(w for nm, nw, w, _ in rows if "pairwise, exact, waypoints" in nm and nw == two)
         print(
             f"\none-to-many vs one by one ({two} workers): {auto:.1f} s vs {pair:.1f} s = {pair / auto:.2f}x"
+        )
+    lattice = matrices.get(("auto", "exact", "waypoints", two))
+    legs = matrices.get(("auto", "exact", "legs", two))
+    if lattice is not None and legs is not None:
+        pairs = [
+            (a, b)
+            for ra, rb in zip(legs["flight_time_s"], lattice["flight_time_s"], strict=True)
+            for a, b in zip(ra, rb, strict=True)
+            if a is not None and b is not None and b > 0.0
+        ]
+        ratios = [a / b for a, b in pairs]
+        print(
+            f"\nlegs vs lattice flight time per pair: mean {sum(ratios) / len(ratios):.3f}, "
+            f"least {min(ratios):.3f}, greatest {max(ratios):.3f} ({len(ratios)} pairs)"
         )
     print(
         "all exact matrices identical (methods and worker counts), every exact time within the bounded "
