@@ -37,7 +37,6 @@ import numpy as np
 import core
 from benchmarks._terrains import TERRAINS
 from core.planner import legs_objective
-from core.power import PROFILES
 from core.scenarios import (
     PAPER_FIXED_GOAL,
     PAPER_FIXED_START,
@@ -115,14 +114,7 @@ def main() -> None:
     )
     parser.add_argument("--only", help="run only the transits whose name contains this")
     args = parser.parse_args()
-    hexa = PROFILES["spraying_hex_40kg"]
-    aircraft = core.Aircraft(
-        airspeed_mps=hexa.airspeed_mps,
-        mass_kg=hexa.mass_kg,
-        power=hexa.power,
-        max_climb_mps=hexa.max_climb_mps,
-        max_descent_mps=hexa.max_descent_mps,
-    )
+    aircraft = core.Aircraft.of_profile("spraying_hex_40kg")
     print(
         "| transit | objective | lattice waypoints | legs waypoints | straight m | lattice m | legs m "
         "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"

@@ -44,16 +44,8 @@ def worker(root: str, repeat: int, energy: bool, only: list[str]) -> None:
     from _terrains import TERRAINS
 
     import core
-    from core.power import PROFILES
 
-    hexa = PROFILES["spraying_hex_40kg"]
-    aircraft = core.Aircraft(
-        airspeed_mps=hexa.airspeed_mps,
-        mass_kg=hexa.mass_kg,
-        power=hexa.power,
-        max_climb_mps=hexa.max_climb_mps,
-        max_descent_mps=hexa.max_descent_mps,
-    )
+    aircraft = core.Aircraft.of_profile("spraying_hex_40kg")
     configs = [
         c for c in CONFIGS + ([ENERGY_CONFIG] if energy else []) if not only or c[0].split()[0] in only
     ]

@@ -33,7 +33,6 @@ from numba import njit
 
 import core
 from benchmarks._terrains import TERRAINS
-from core.power import PROFILES
 from core.scenarios import read_dem_south_up
 from core.windfield import FieldArrays, field_wind, free_voxels
 
@@ -158,14 +157,7 @@ def main() -> None:
         "plan against the time-optimal plan, both in the field",
     )
     args = parser.parse_args()
-    hexa = PROFILES["spraying_hex_40kg"]
-    aircraft = core.Aircraft(
-        airspeed_mps=hexa.airspeed_mps,
-        mass_kg=hexa.mass_kg,
-        power=hexa.power,
-        max_climb_mps=hexa.max_climb_mps,
-        max_descent_mps=hexa.max_descent_mps,
-    )
+    aircraft = core.Aircraft.of_profile("spraying_hex_40kg")
     if args.objective == "energy":
         energy_table(aircraft)
         return

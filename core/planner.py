@@ -47,6 +47,7 @@ from core.legs import (
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import (
     NO_CURVE,
+    PROFILES,
     BatteryCheck,
     PowerCurve,
     battery_check,
@@ -126,6 +127,19 @@ class Aircraft:
     def has_energy_model(self) -> bool:
         """Whether the energy in Wh can be computed: a mass and a power curve are given."""
         return self.mass_kg is not None and self.power is not None
+
+    @classmethod
+    def of_profile(cls, name: str) -> Aircraft:
+        """The named aircraft of :data:`core.power.PROFILES` at its cruise airspeed: its mass with
+        payload (kg), power curve and climb and descent limits (m/s); the rest the defaults."""
+        profile = PROFILES[name]
+        return cls(
+            airspeed_mps=profile.airspeed_mps,
+            mass_kg=profile.mass_kg,
+            power=profile.power,
+            max_climb_mps=profile.max_climb_mps,
+            max_descent_mps=profile.max_descent_mps,
+        )
 
 
 @dataclass(frozen=True)

@@ -236,14 +236,7 @@ def test_an_energy_plan_s_legs_never_draw_more_than_the_time_plan_s(seed):
     a, b = tuple(free[rng.integers(len(free))]), tuple(free[rng.integers(len(free))])
     w = rng.uniform(-5, 5, 2)
     wind = WindSeries.from_samples([(0.0, (w[0], w[1], 0.0)), (20.0, (-w[1], w[0], 0.0))])
-    hexa = PROFILES["spraying_hex_40kg"]
-    aircraft = Aircraft(
-        airspeed_mps=hexa.airspeed_mps,
-        mass_kg=hexa.mass_kg,
-        power=hexa.power,
-        max_climb_mps=hexa.max_climb_mps,
-        max_descent_mps=hexa.max_descent_mps,
-    )
+    aircraft = Aircraft.of_profile("spraying_hex_40kg")
     options = PlanOptions(objective="energy", aircraft=aircraft, neighborhood="full26")
     try:
         energy = plan(terrain, a, b, wind, options)
