@@ -678,9 +678,14 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     the voxel closed but not expanded (the goal found), or -1.
     """
     compiled = search_kernel(cost.objective, cost.heuristic, wind_mode(wind), grid.band.shape[0] == 0)
-    return compiled(
-        grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s
-    )
+    args = (grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s)
+    if not compiled.signatures:
+        # This mode's first search in the process loads its copy from numba's cache, or on a fresh
+        # install compiles it (seconds): that time is not the search's, so the deadline moves by it.
+        began = time.perf_counter()
+        compiled.compile(tuple(compiled.typeof_pyval(a) for a in args))
+        args = (*args[:-1], deadline_s + (time.perf_counter() - began))
+    return compiled(*args)
 
 
 WIND_UNIFORM = 0  # the same wind everywhere: the speed table holds
