@@ -154,35 +154,42 @@ WARM_SEARCHES = ((kernel.OBJ_TIME, kernel.H_LATTICE_TIME), (kernel.OBJ_WEIGHTED,
 _WARM_OBJECTIVES: tuple[Objective, ...] = ("time", "weighted")
 
 
-def _warm_search(objective: Objective) -> None:
+def _compile_objective(objective: Objective) -> None:
+    """One objective's search, trace-back, flight along a path and straight legs (no search of its own
+    for the legs), on a dense terrain in a uniform wind."""
     terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
-    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, PlanOptions(objective=objective))
-
-
-def _compile_time_search() -> None:
-    """The time search and its trace-back (the larger part of a first compile)."""
-    _warm_search("time")
-
-
-def _compile_weighted_and_measures() -> None:
-    """The weighted search, the flight along a path, its energy and its straight legs."""
-    _warm_search("weighted")
-    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
+    options = PlanOptions(objective=objective)
+    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, options)
     stats = SearchStats(neighborhood="forward17", main_axis=None, expanded=0, elapsed_ms=0.0, heap_peak=0)
-    for objective in _WARM_OBJECTIVES:
-        options = PlanOptions(objective=objective)
-        measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
-        straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
+    measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
+    straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
 
 
-def _search_copy(objective: int, heuristic: int) -> Any:
-    return kernel.search_kernel(objective, heuristic, kernel.WIND_UNIFORM, True)
+def _compile_time() -> None:
+    """The time objective's search, its straight legs and the flight along a path."""
+    _compile_objective("time")
+
+
+def _compile_weighted() -> None:
+    """The weighted objective's search, its straight legs and the flight along a path."""
+    _compile_objective("weighted")
+
+
+def _compiled_marks(objective: int, heuristic: int, leg_objective: int) -> tuple[Any, ...]:
+    """The compiled functions whose cache entries say that one objective's part is compiled."""
+    return (
+        kernel.search_kernel(objective, heuristic, kernel.WIND_UNIFORM, True),
+        legs.specialisation(leg_objective, legs.WIND_UNIFORM),
+    )
 
 
 #: The parts of a first compile, each with the compiled functions whose cache says it is done.
 COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
-    (_compile_time_search, (_search_copy(*WARM_SEARCHES[0]), kernel.trace_back)),
-    (_compile_weighted_and_measures, (_search_copy(*WARM_SEARCHES[1]), legs.shorten, flight.fly_field_path)),
+    (
+        _compile_time,
+        (*_compiled_marks(*WARM_SEARCHES[0], legs.LEG_TIME), kernel.trace_back, flight.fly_field_path),
+    ),
+    (_compile_weighted, _compiled_marks(*WARM_SEARCHES[1], legs.LEG_WEIGHTED)),
 )
 
 
