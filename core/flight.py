@@ -160,9 +160,7 @@ def travel_time(
         return (t - t0_s) + remaining / v
 
 
-# Inlined into the search, which calls it once per neighbour pushed: a call there costs 15-20 % of the
-# time objective's search.
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def zermelo_time(
     rx: float,
     ry: float,

@@ -1,11 +1,9 @@
 """The compiled A* kernel: array-based, no Python object per node.
 
-One kernel's source serves the four objectives, compiled as one copy per
-objective, heuristic, wind mode and grid kind (:func:`search_kernel`).  Per
-stored voxel it keeps the cost so far, the arrival time and the track length
-(float64 each; time and distance searches share a column, see
-:meth:`Workspace.labels`) and one int32 that packs a generation stamp with the
-move that reached the voxel: 28 bytes.
+One kernel serves the four objectives.  Per stored voxel it keeps the cost
+so far, the arrival time and the track length (float64 each; time and
+distance searches share a column, see :meth:`Workspace.labels`) and one int32
+that packs a generation stamp with the move that reached the voxel: 28 bytes.
 The stamp makes a new search on the same workspace free of any reset: a voxel
 whose stamp predates this search's generation is simply unseen.  The open list
 is a binary heap of (f, second key, track, node[, stored index]) rows with
@@ -24,10 +22,9 @@ alike.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -608,10 +605,22 @@ def astar(grid, start, goal, moves, wind, cost, labels, heap, max_expansions, de
 
     Returns ``(status, expanded, infeasible_steps, heap, heap_peak)``.
     """
-    status, expanded, infeasible, heap, _size, peak, _carry = search(
+    status, expanded, infeasible, heap, _size, peak, _carry = run_search(
         grid, start, goal, moves, wind, cost, labels, heap, NEW_SEARCH, max_expansions, deadline_s
     )
     return status, expanded, infeasible, heap, peak
+
+
+def run_search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s):
+    """:func:`search`, which the first call in a process loads from numba's cache (on a fresh install:
+    compiles) before it runs: that time, seconds, is not the search's, so ``deadline_s`` (the
+    ``time.perf_counter()`` at which the search gives up) moves by it."""
+    args = (grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s)
+    if not search.signatures:
+        began = time.perf_counter()
+        search.compile(tuple(search.typeof_pyval(a) for a in args))
+        args = (*args[:-1], deadline_s + (time.perf_counter() - began))
+    return search(*args)
 
 
 @njit(cache=True, inline="always")
@@ -630,9 +639,9 @@ def _second_key(objective, track, ei, ej, ek, params, any_tie):
     return track + math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
+@njit(cache=True)
 def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s):
-    """Run an A* search on a banded voxel grid, or go on with one toward another goal: the compiled
-    copy of :func:`search_kernel` for this search's objective, heuristic, wind and grid kind.
+    """Run an A* search on a banded voxel grid, or go on with one toward another goal.
 
     A new search passes ``resume_from=NEW_SEARCH``.  To go on toward a new
     ``goal`` with the same generation, pass a :class:`Resume` with ``resume``
@@ -677,383 +686,332 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     carry)``; the heap is returned because it may have grown, and ``carry`` is
     the voxel closed but not expanded (the goal found), or -1.
     """
-    compiled = search_kernel(cost.objective, cost.heuristic, wind_mode(wind), grid.band.shape[0] == 0)
-    args = (grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s)
-    if not compiled.signatures:
-        # This mode's first search in the process loads its copy from numba's cache, or on a fresh
-        # install compiles it (seconds): that time is not the search's, so the deadline moves by it.
-        began = time.perf_counter()
-        compiled.compile(tuple(compiled.typeof_pyval(a) for a in args))
-        args = (*args[:-1], deadline_s + (time.perf_counter() - began))
-    return compiled(*args)
-
-
-WIND_UNIFORM = 0  # the same wind everywhere: the speed table holds
-WIND_PROFILE = 1  # a wind that varies with height: WindTables.voxel_scale
-WIND_FIELD = 2  # a gridded field: WindTables.field
-
-
-def wind_mode(wind: WindTables) -> int:
-    """How the search reads the wind of :class:`WindTables` ``wind``: ``WIND_*``."""
-    if wind.field.uvw.shape[0] != 0:
-        return WIND_FIELD
-    return WIND_PROFILE if wind.voxel_scale.shape[0] != 0 else WIND_UNIFORM
-
-
-@functools.cache
-def search_kernel(objective: int, kind: int, wind_kind: int, dense: bool) -> Any:
-    """The search compiled for one objective (``OBJ_*``), heuristic (``H_*``), wind mode (``WIND_*``)
-    and grid kind (dense: no band table), each a constant of its copy.
-
-    numba prunes a branch on a constant before it types the function, so each copy compiles and
-    runs only its own arithmetic: a first plan compiles the one copy it needs (seconds, where one
-    copy for every mode took half a minute), and the inner loop carries no test of a mode it
-    cannot meet.  Each copy has its own name, and so its own entry in numba's on-disk cache.
-    """
-    fielded = wind_kind == WIND_FIELD
-    scaled = wind_kind == WIND_PROFILE
-
-    def search_copy(
-        grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s
-    ):
-        """:func:`search` in this copy's mode."""
-        nx, ny, nz, band = grid
-        move_di, move_dj, move_dk, move_len, move_energy = moves
-        (
-            seg_start,
-            seg_wind,
-            speed_tab,
-            wcost_tab,
-            power_tab,
-            voxel_scale,
-            delta_m,
-            flight,
-            h_wind,
-            field,
-            curve,
-        ) = wind
-        p_kind, p_rotary, p_table_v, p_table_w = curve
-        airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
-        _, _, strong_wind, param_array, free_kind, lattice = cost  # objective and kind: this copy's
-        params = _param_values(param_array)
-        label, columns, meta, generation = labels
-        size, resume, carry, expanded, infeasible = resume_from
-        lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
-        any_tie = params[P_ANY_TIE] != 0.0
-        nyz = ny * nz
-        nmoves = move_di.shape[0]
-        nseg = seg_start.shape[0]
-        mass = params[P_MASS]
-        # Per (segment, move), each segment's row contiguous: the step time of a step that stays in one
-        # segment (a division-free lookup in the inner loop; inf = infeasible) and the step's cost: for the
-        # weighted objective G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start), for the
-        # energy objective P x dt + m g x climb (step_energy_j's arithmetic for a step in one segment).
-        step_tab = np.empty((nseg, nmoves))
-        step_cost = np.empty((nseg, nmoves))
-        move_climb = np.empty(nmoves)  # m
-        speeds = np.empty(nseg)  # scratch for leg_time
-        powers = np.empty(nseg)  # scratch for leg_energy_j
-        step_j = 0.0  # a step's energy where the wind varies (J), from leg_energy_j
-        for m in range(nmoves):
-            move_climb[m] = move_dk[m] * params[P_DZ]
-            for s in range(nseg):
-                v = speed_tab[m, s]
-                step_tab[s, m] = move_len[m] / v if v > 0.0 else math.inf
-                if objective == OBJ_ENERGY:
-                    lift = mass * G_MPS2 * max(move_climb[m], 0.0)
-                    step_cost[s, m] = lift + power_tab[m, s] * (move_len[m] / v) if v > 0.0 else math.inf
-                else:
-                    step_cost[s, m] = lambda1 * move_energy[m] + lambda2 * wcost_tab[m, s]
-        seen = np.int32(2 * generation)
-        closed = np.int32(2 * generation + 1)
-        offsets = np.empty(nmoves, dtype=np.int64)  # flat index steps
-        column_steps = np.empty(nmoves, dtype=np.int64)  # column index steps
-        for m in range(nmoves):
-            offsets[m] = move_di[m] * nyz + move_dj[m] * nz + move_dk[m]
-            column_steps[m] = move_di[m] * ny + move_dj[m]
-        gi = goal // nyz
-        gj = (goal // nz) % ny
-        gk = goal % nz
-        cell, dz = params[P_CELL], params[P_DZ]
-
-        col_g, col_t, col_l = columns
-        # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
-        si, sj, sk = start // nyz, (start // nz) % ny, start % nz
-        h0 = _cost_to_go_once(
-            objective,
-            kind,
-            gi - si,
-            gj - sj,
-            gk - sk,
-            0.0,
-            params,
-            seg_start,
-            h_wind,
-            strong_wind,
-            free_kind,
-            lattice,
-        )
-        rx0, ry0, rz0 = (gi - si) * cell, (gj - sj) * cell, (gk - sk) * dz
-        f_grid = _grid(h0 if h0 < math.inf else 1.0)
-        s_grid = _grid(math.sqrt(rx0 * rx0 + ry0 * ry0 + rz0 * rz0))
-        if not resume:
-            at = _stored(band, nz, start)
-            label[at, col_g] = 0.0
-            label[at, col_t] = 0.0
-            label[at, col_l] = 0.0
-            meta[at] = (seen << MOVE_BITS) | NO_MOVE
-            size = _heap_push(heap, 0, h0, 0.0, 0.0, start, at)  # the start's keys are never compared
-        else:
-            if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
-                return (
-                    FOUND,
-                    expanded,
-                    infeasible,
-                    heap,
-                    size,
-                    size,
-                    carry,
-                )  # settled for an earlier goal
-            # Re-key the open list for the new goal; entries of closed voxels go.
-            kept = 0
-            for e in range(size):
-                node = np.int64(heap[e, 3])
-                at = node if dense else np.int64(heap[e, 4])
-                if (meta[at] >> MOVE_BITS) == closed:
-                    continue
-                ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
-                h = _cost_to_go_once(
-                    objective,
-                    kind,
-                    gi - ni,
-                    gj - nj,
-                    gk - nk,
-                    label[at, col_t],
-                    params,
-                    seg_start,
-                    h_wind,
-                    strong_wind,
-                    free_kind,
-                    lattice,
-                )
-                track = label[at, col_l]
-                second = _second_key(objective, track, gi - ni, gj - nj, gk - nk, params, any_tie)
-                f = _snap(label[at, col_g] + h, f_grid)
-                _heap_put(heap, kept, f, _snap(second, s_grid), -track if any_tie else track, node, at)
-                kept += 1
-            size = kept
-            for e in range(size // 2 - 1, -1, -1):
-                _sift_down(heap, size, e)
-        peak = size
-
-        while size > 0 or carry >= 0:
-            if carry >= 0:
-                node = carry  # the previous goal: closed when found, expanded now
-                carry = -1
-                at = _stored(band, nz, node)
+    nx, ny, nz, band = grid
+    dense = band.shape[0] == 0
+    move_di, move_dj, move_dk, move_len, move_energy = moves
+    (
+        seg_start,
+        seg_wind,
+        speed_tab,
+        wcost_tab,
+        power_tab,
+        voxel_scale,
+        delta_m,
+        flight,
+        h_wind,
+        field,
+        curve,
+    ) = wind
+    p_kind, p_rotary, p_table_v, p_table_w = curve
+    scaled = voxel_scale.shape[0] != 0
+    fielded = field.uvw.shape[0] != 0
+    airspeed, flight_model, max_climb, max_descent = flight[0], np.int64(flight[1]), flight[2], flight[3]
+    objective, kind, strong_wind, param_array, free_kind, lattice = cost
+    params = _param_values(param_array)
+    label, columns, meta, generation = labels
+    size, resume, carry, expanded, infeasible = resume_from
+    lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
+    any_tie = params[P_ANY_TIE] != 0.0
+    nyz = ny * nz
+    nmoves = move_di.shape[0]
+    nseg = seg_start.shape[0]
+    mass = params[P_MASS]
+    # Per (segment, move), each segment's row contiguous: the step time of a step that stays in one
+    # segment (a division-free lookup in the inner loop; inf = infeasible) and the step's cost: for the
+    # weighted objective G (Eq. 6: lambda1*D + lambda2*W1, the wind at the step's start), for the
+    # energy objective P x dt + m g x climb (step_energy_j's arithmetic for a step in one segment).
+    step_tab = np.empty((nseg, nmoves))
+    step_cost = np.empty((nseg, nmoves))
+    move_climb = np.empty(nmoves)  # m
+    speeds = np.empty(nseg)  # scratch for leg_time
+    powers = np.empty(nseg)  # scratch for leg_energy_j
+    step_j = 0.0  # a step's energy where the wind varies (J), from leg_energy_j
+    for m in range(nmoves):
+        move_climb[m] = move_dk[m] * params[P_DZ]
+        for s in range(nseg):
+            v = speed_tab[m, s]
+            step_tab[s, m] = move_len[m] / v if v > 0.0 else math.inf
+            if objective == OBJ_ENERGY:
+                lift = mass * G_MPS2 * max(move_climb[m], 0.0)
+                step_cost[s, m] = lift + power_tab[m, s] * (move_len[m] / v) if v > 0.0 else math.inf
             else:
-                node = np.int64(heap[0, 3])
-                at = node if dense else np.int64(heap[0, 4])
-                size = _pop(heap, size)
-                node_meta = meta[at]
-                if (node_meta >> MOVE_BITS) == closed:
-                    continue  # a stale entry: the node was closed from a better one
-                meta[at] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
-                if node == goal:
-                    return FOUND, expanded, infeasible, heap, size, peak, node
-            if expanded >= max_expansions:
-                return EXPANSION_LIMIT, expanded, infeasible, heap, size, peak, -1
-            expanded += 1
-            if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
-                return DEADLINE, expanded, infeasible, heap, size, peak, -1
+                step_cost[s, m] = lambda1 * move_energy[m] + lambda2 * wcost_tab[m, s]
+    seen = np.int32(2 * generation)
+    closed = np.int32(2 * generation + 1)
+    offsets = np.empty(nmoves, dtype=np.int64)  # flat index steps
+    column_steps = np.empty(nmoves, dtype=np.int64)  # column index steps
+    for m in range(nmoves):
+        offsets[m] = move_di[m] * nyz + move_dj[m] * nz + move_dk[m]
+        column_steps[m] = move_di[m] * ny + move_dj[m]
+    gi = goal // nyz
+    gj = (goal // nz) % ny
+    gk = goal % nz
+    cell, dz = params[P_CELL], params[P_DZ]
 
-            column = node // nz
-            k = node - column * nz
-            i = column // ny
-            j = column - i * ny
-            # Off the box only from its edge voxels.  In a banded grid a step up or
-            # down may leave the column's band anywhere, and the band decides.
-            interior = 0 < i < nx - 1 and 0 < j < ny - 1 and (not dense or 0 < k < nz - 1)
-            g0 = label[at, col_g]
-            t0 = label[at, col_t]
-            l0 = label[at, col_l]
-            segment = segment_at(seg_start, t0)
-            # Time left in this wind segment: a step that ends before the next
-            # change needs no integration across segments.
-            window = math.inf if segment == nseg - 1 else seg_start[segment + 1] - t0
-            ei0 = gi - i
-            ej0 = gj - j
-            ek0 = gk - k
-            for m in range(nmoves):
-                if not interior:
-                    ni = i + move_di[m]
-                    nj = j + move_dj[m]
-                    nk = k + move_dk[m]
-                    if ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz:
-                        continue
-                if dense:
-                    nb_at = node + offsets[m]  # the stored index is the flat index
-                else:
-                    nk = k + move_dk[m]
-                    nc = column + column_steps[m]
-                    levels = band[nc, 1]
-                    if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
-                        continue  # outside the column's band: blocked, and not stored
-                    nb_at = band[nc, 0] + nk
-                nb_meta = meta[nb_at]
-                nb_stamp = nb_meta >> MOVE_BITS
-                if nb_meta < 0 or nb_stamp == closed:
-                    continue  # blocked by the terrain, or already closed
-                if fielded and objective == OBJ_ENERGY:  # model.md "The energy objective"
-                    dt, step_j = leg_energy_j(
-                        seg_start,
-                        seg_wind,
-                        speeds,
-                        powers,
-                        delta_m[m, 0],
-                        delta_m[m, 1],
-                        delta_m[m, 2],
-                        t0,
-                        airspeed,
-                        flight_model,
-                        max_climb,
-                        max_descent,
-                        p_kind,
-                        p_rotary,
-                        p_table_v,
-                        p_table_w,
-                        mass,
-                        1.0,
-                        field,
-                        i,
-                        j,
-                        k,
-                    )
-                elif fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
-                    dt = leg_time(
-                        seg_start,
-                        seg_wind,
-                        speeds,
-                        delta_m[m, 0],
-                        delta_m[m, 1],
-                        delta_m[m, 2],
-                        t0,
-                        airspeed,
-                        flight_model,
-                        max_climb,
-                        max_descent,
-                        1.0,
-                        field,
-                        i,
-                        j,
-                        k,
-                    )
-                elif scaled and objective == OBJ_ENERGY:
-                    dt, step_j = leg_energy_j(
-                        seg_start,
-                        seg_wind,
-                        speeds,
-                        powers,
-                        delta_m[m, 0],
-                        delta_m[m, 1],
-                        delta_m[m, 2],
-                        t0,
-                        airspeed,
-                        flight_model,
-                        max_climb,
-                        max_descent,
-                        p_kind,
-                        p_rotary,
-                        p_table_v,
-                        p_table_w,
-                        mass,
-                        voxel_scale[at],
-                    )
-                elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
-                    dt = leg_time(
-                        seg_start,
-                        seg_wind,
-                        speeds,
-                        delta_m[m, 0],
-                        delta_m[m, 1],
-                        delta_m[m, 2],
-                        t0,
-                        airspeed,
-                        flight_model,
-                        max_climb,
-                        max_descent,
-                        voxel_scale[at],
-                    )
-                else:
-                    dt = step_tab[segment, m]  # the step's time if the wind holds throughout
-                    if dt > window:
-                        dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
-                if dt == math.inf:
-                    infeasible += 1  # the wind is too strong for this step
+    col_g, col_t, col_l = columns
+    # The key grids, from the search's scale: the heuristic and the straight line from start to goal.
+    si, sj, sk = start // nyz, (start // nz) % ny, start % nz
+    h0 = _cost_to_go_once(
+        objective,
+        kind,
+        gi - si,
+        gj - sj,
+        gk - sk,
+        0.0,
+        params,
+        seg_start,
+        h_wind,
+        strong_wind,
+        free_kind,
+        lattice,
+    )
+    rx0, ry0, rz0 = (gi - si) * cell, (gj - sj) * cell, (gk - sk) * dz
+    f_grid = _grid(h0 if h0 < math.inf else 1.0)
+    s_grid = _grid(math.sqrt(rx0 * rx0 + ry0 * ry0 + rz0 * rz0))
+    if not resume:
+        at = _stored(band, nz, start)
+        label[at, col_g] = 0.0
+        label[at, col_t] = 0.0
+        label[at, col_l] = 0.0
+        meta[at] = (seen << MOVE_BITS) | NO_MOVE
+        size = _heap_push(heap, 0, h0, 0.0, 0.0, start, at)  # the start's keys are never compared
+    else:
+        if (meta[_stored(band, nz, goal)] >> MOVE_BITS) == closed:
+            return (
+                FOUND,
+                expanded,
+                infeasible,
+                heap,
+                size,
+                size,
+                carry,
+            )  # settled for an earlier goal
+        # Re-key the open list for the new goal; entries of closed voxels go.
+        kept = 0
+        for e in range(size):
+            node = np.int64(heap[e, 3])
+            at = node if dense else np.int64(heap[e, 4])
+            if (meta[at] >> MOVE_BITS) == closed:
+                continue
+            ni, nj, nk = node // nyz, (node // nz) % ny, node % nz
+            h = _cost_to_go_once(
+                objective,
+                kind,
+                gi - ni,
+                gj - nj,
+                gk - nk,
+                label[at, col_t],
+                params,
+                seg_start,
+                h_wind,
+                strong_wind,
+                free_kind,
+                lattice,
+            )
+            track = label[at, col_l]
+            second = _second_key(objective, track, gi - ni, gj - nj, gk - nk, params, any_tie)
+            f = _snap(label[at, col_g] + h, f_grid)
+            _heap_put(heap, kept, f, _snap(second, s_grid), -track if any_tie else track, node, at)
+            kept += 1
+        size = kept
+        for e in range(size // 2 - 1, -1, -1):
+            _sift_down(heap, size, e)
+    peak = size
+
+    while size > 0 or carry >= 0:
+        if carry >= 0:
+            node = carry  # the previous goal: closed when found, expanded now
+            carry = -1
+            at = _stored(band, nz, node)
+        else:
+            node = np.int64(heap[0, 3])
+            at = node if dense else np.int64(heap[0, 4])
+            size = _pop(heap, size)
+            node_meta = meta[at]
+            if (node_meta >> MOVE_BITS) == closed:
+                continue  # a stale entry: the node was closed from a better one
+            meta[at] = (closed << MOVE_BITS) | (node_meta & MOVE_MASK)
+            if node == goal:
+                return FOUND, expanded, infeasible, heap, size, peak, node
+        if expanded >= max_expansions:
+            return EXPANSION_LIMIT, expanded, infeasible, heap, size, peak, -1
+        expanded += 1
+        if (expanded & (CLOCK_EVERY - 1)) == 0 and monotonic_s() > deadline_s:
+            return DEADLINE, expanded, infeasible, heap, size, peak, -1
+
+        column = node // nz
+        k = node - column * nz
+        i = column // ny
+        j = column - i * ny
+        # Off the box only from its edge voxels.  In a banded grid a step up or
+        # down may leave the column's band anywhere, and the band decides.
+        interior = 0 < i < nx - 1 and 0 < j < ny - 1 and (not dense or 0 < k < nz - 1)
+        g0 = label[at, col_g]
+        t0 = label[at, col_t]
+        l0 = label[at, col_l]
+        segment = segment_at(seg_start, t0)
+        # Time left in this wind segment: a step that ends before the next
+        # change needs no integration across segments.
+        window = math.inf if segment == nseg - 1 else seg_start[segment + 1] - t0
+        ei0 = gi - i
+        ej0 = gj - j
+        ek0 = gk - k
+        for m in range(nmoves):
+            if not interior:
+                ni = i + move_di[m]
+                nj = j + move_dj[m]
+                nk = k + move_dk[m]
+                if ni < 0 or ni >= nx or nj < 0 or nj >= ny or nk < 0 or nk >= nz:
                     continue
-                t1 = t0 + dt
-                l1 = l0 + move_len[m]
-                if objective == OBJ_WEIGHTED:
-                    # G = lambda1*D + lambda2*W1 (Eqs. 5-8), wind at the step's start time.
-                    g1 = g0 + step_cost[segment, m]
-                elif objective == OBJ_TIME:
-                    g1 = t1
-                elif objective == OBJ_DISTANCE:
-                    g1 = l1
-                elif fielded or scaled:
-                    g1 = g0 + step_j  # P x dt per segment flown in the voxel's wind + m g x climb
-                elif step_tab[segment, m] > window:
-                    # Energy across a wind change: P x dt per segment flown (as travel_time integrates dt).
-                    g1 = g0 + step_energy_j(
-                        seg_start, speed_tab[m], power_tab[m], segment, t0, move_len[m], move_climb[m], mass
-                    )
-                else:
-                    g1 = g0 + step_cost[segment, m]
-                nb = node + offsets[m]
-                if nb_stamp == seen:
-                    g_old = label[nb_at, col_g]
-                    tol = COST_TIE_RTOL * max(1.0, abs(g_old))
-                    if g1 > g_old - tol:
-                        if g1 > g_old + tol:
-                            continue
-                        # Equal cost: prefer the shorter track, then the lower parent index.
-                        l_old = label[nb_at, col_l]
-                        if l1 > l_old + TRACK_TIE_M:
-                            continue
-                        if l1 >= l_old - TRACK_TIE_M and node >= nb - offsets[nb_meta & MOVE_MASK]:
-                            continue
-                meta[nb_at] = (seen << MOVE_BITS) | m
-                label[nb_at, col_g] = g1  # where columns are shared the values are equal
-                label[nb_at, col_t] = t1
-                label[nb_at, col_l] = l1
-                ei = ei0 - move_di[m]
-                ej = ej0 - move_dj[m]
-                ek = ek0 - move_dk[m]
-                h = _cost_to_go(
-                    objective,
-                    kind,
-                    ei,
-                    ej,
-                    ek,
-                    t1,
-                    params,
+            if dense:
+                nb_at = node + offsets[m]  # the stored index is the flat index
+            else:
+                nk = k + move_dk[m]
+                nc = column + column_steps[m]
+                levels = band[nc, 1]
+                if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
+                    continue  # outside the column's band: blocked, and not stored
+                nb_at = band[nc, 0] + nk
+            nb_meta = meta[nb_at]
+            nb_stamp = nb_meta >> MOVE_BITS
+            if nb_meta < 0 or nb_stamp == closed:
+                continue  # blocked by the terrain, or already closed
+            if fielded and objective == OBJ_ENERGY:  # model.md "The energy objective"
+                dt, step_j = leg_energy_j(
                     seg_start,
-                    h_wind,
-                    strong_wind,
-                    free_kind,
-                    lattice,
+                    seg_wind,
+                    speeds,
+                    powers,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    p_kind,
+                    p_rotary,
+                    p_table_v,
+                    p_table_w,
+                    mass,
+                    1.0,
+                    field,
+                    i,
+                    j,
+                    k,
                 )
-                if size == heap.shape[0]:
-                    heap = grown_heap(heap, size)
-                f1 = _snap(g1 + h, f_grid)
-                second = _snap(_second_key(objective, l1, ei, ej, ek, params, any_tie), s_grid)
-                size = _push(heap, size, f1, second, -l1 if any_tie else l1, nb, nb_at)
-                if size > peak:
-                    peak = size
-        return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
-
-    search_copy.__qualname__ = f"search_o{objective}_h{kind}_w{wind_kind}_{'dense' if dense else 'banded'}"
-    return njit(cache=True)(search_copy)
+            elif fielded:  # the field's wind at the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    1.0,
+                    field,
+                    i,
+                    j,
+                    k,
+                )
+            elif scaled and objective == OBJ_ENERGY:
+                dt, step_j = leg_energy_j(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    powers,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    p_kind,
+                    p_rotary,
+                    p_table_v,
+                    p_table_w,
+                    mass,
+                    voxel_scale[at],
+                )
+            elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
+                dt = leg_time(
+                    seg_start,
+                    seg_wind,
+                    speeds,
+                    delta_m[m, 0],
+                    delta_m[m, 1],
+                    delta_m[m, 2],
+                    t0,
+                    airspeed,
+                    flight_model,
+                    max_climb,
+                    max_descent,
+                    voxel_scale[at],
+                )
+            else:
+                dt = step_tab[segment, m]  # the step's time if the wind holds throughout
+                if dt > window:
+                    dt = travel_time(seg_start, speed_tab[m], segment, t0, move_len[m])
+            if dt == math.inf:
+                infeasible += 1  # the wind is too strong for this step
+                continue
+            t1 = t0 + dt
+            l1 = l0 + move_len[m]
+            if objective == OBJ_WEIGHTED:
+                # G = lambda1*D + lambda2*W1 (Eqs. 5-8), wind at the step's start time.
+                g1 = g0 + step_cost[segment, m]
+            elif objective == OBJ_TIME:
+                g1 = t1
+            elif objective == OBJ_DISTANCE:
+                g1 = l1
+            elif fielded or scaled:
+                g1 = g0 + step_j  # P x dt per segment flown in the voxel's wind + m g x climb
+            elif step_tab[segment, m] > window:
+                # Energy across a wind change: P x dt per segment flown (as travel_time integrates dt).
+                g1 = g0 + step_energy_j(
+                    seg_start, speed_tab[m], power_tab[m], segment, t0, move_len[m], move_climb[m], mass
+                )
+            else:
+                g1 = g0 + step_cost[segment, m]
+            nb = node + offsets[m]
+            if nb_stamp == seen:
+                g_old = label[nb_at, col_g]
+                tol = COST_TIE_RTOL * max(1.0, abs(g_old))
+                if g1 > g_old - tol:
+                    if g1 > g_old + tol:
+                        continue
+                    # Equal cost: prefer the shorter track, then the lower parent index.
+                    l_old = label[nb_at, col_l]
+                    if l1 > l_old + TRACK_TIE_M:
+                        continue
+                    if l1 >= l_old - TRACK_TIE_M and node >= nb - offsets[nb_meta & MOVE_MASK]:
+                        continue
+            meta[nb_at] = (seen << MOVE_BITS) | m
+            label[nb_at, col_g] = g1  # where columns are shared the values are equal
+            label[nb_at, col_t] = t1
+            label[nb_at, col_l] = l1
+            ei = ei0 - move_di[m]
+            ej = ej0 - move_dj[m]
+            ek = ek0 - move_dk[m]
+            h = _cost_to_go(
+                objective, kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice
+            )
+            if size == heap.shape[0]:
+                heap = grown_heap(heap, size)
+            f1 = _snap(g1 + h, f_grid)
+            second = _snap(_second_key(objective, l1, ei, ej, ek, params, any_tie), s_grid)
+            size = _push(heap, size, f1, second, -l1 if any_tie else l1, nb, nb_at)
+            if size > peak:
+                peak = size
+    return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
 
 
 @njit(cache=True)

@@ -21,17 +21,13 @@ the plan's objective does not get worse.
   over the terrain the lattice path hugs.
 
 The functions are numba-compiled and use :mod:`core.flight`'s arithmetic, so a
-leg's predicted time here equals its measured time to the bit.  :func:`shorten`
-and :func:`path_objective` run a copy compiled for the objective and the wind
-mode (:func:`specialisation`): one copy for all would compile every objective's
-and every wind's branches on a first plan that takes one of each.
+leg's predicted time here equals its measured time to the bit.
 """
 
 from __future__ import annotations
 
-import functools
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -46,12 +42,6 @@ LEG_WEIGHTED = 0
 LEG_TIME = 1
 LEG_DISTANCE = 2
 LEG_ENERGY = 3
-
-#: How the wind varies along a leg (:func:`wind_mode_of`): one wind everywhere, a height profile
-#: (model.md "Wind"), a gridded field.
-WIND_UNIFORM = 0
-WIND_PROFILE = 1
-WIND_FIELD = 2
 
 #: Two costs within this relative distance count as equal (the kernel's rule, model.md "Ties").
 COST_TIE_RTOL = 1e-12
@@ -272,17 +262,6 @@ class LegModel(NamedTuple):
     field: FieldArrays
 
 
-def wind_mode_of(m: LegModel) -> int:
-    """How the wind of ``m`` varies along a leg: ``WIND_FIELD`` with a gridded field (which wins
-    over a height profile, as in :func:`core.flight.fly_field_path`), ``WIND_PROFILE`` with a
-    height profile alone, else ``WIND_UNIFORM``."""
-    if m.field.uvw.shape[0] != 0:
-        return WIND_FIELD
-    if m.profile_law != LAW_NONE:
-        return WIND_PROFILE
-    return WIND_UNIFORM
-
-
 @njit(cache=True)
 def substep_voxel(a: int, d: int, q: int, n: int) -> int:
     """Along one axis, the voxel nearest the start of sub-step ``q`` of ``n`` of a leg from voxel
@@ -325,7 +304,7 @@ def leg_substeps(points: np.ndarray, cell_m: float, dz_m: float) -> tuple[np.nda
     return deltas, voxels, ends
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _field_leg(
     m: LegModel,
     speeds: np.ndarray,
@@ -337,32 +316,30 @@ def _field_leg(
     dj: int,
     dk: int,
     t0_s: float,
-    objective: int,
-    wind_mode: int,
 ) -> tuple[float, float, float]:
     """``(arrival s, Eq. 8 wind cost, energy J)`` of a leg in a wind that varies with height or
     place: its :func:`leg_substeps`, each in the wind of its voxel and from the time the one before
     ends (the arithmetic of :func:`core.flight.fly_field_path` over them, and for ``LEG_ENERGY``
     of :func:`core.power.path_field_energy_j`; the energy is 0 for the other objectives); ``inf``
-    where infeasible.  ``objective`` and ``wind_mode`` are ``m``'s, constants of a specialisation
-    (:func:`specialisation`)."""
+    where infeasible."""
     steps = max(abs(di), abs(dj), abs(dk))
     dx, dy, dz = di * m.cell_m / steps, dj * m.cell_m / steps, dk * m.dz_m / steps
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     t = t0_s
     wind = 0.0
     energy = 0.0
+    fielded = m.field.uvw.shape[0] != 0
     for q in range(steps):
         vi = substep_voxel(ai, di, q, steps)
         vj = substep_voxel(aj, dj, q, steps)
         vk = substep_voxel(ak, dk, q, steps)
         s = segment_at(m.seg_start_s, t)
         step_j = 0.0
-        if wind_mode == WIND_FIELD:
+        if fielded:
             wx, wy, wz = field_wind(m.field, vi, vj, vk, s)
             w = wind_cost_term(wx, wy, wz, dx / length, dy / length, dz / length)
             wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
-            if objective == LEG_ENERGY:
+            if m.objective == LEG_ENERGY:
                 dt, step_j = leg_energy_j(
                     m.seg_start_s,
                     m.seg_wind,
@@ -414,7 +391,7 @@ def _field_leg(
                 m.seg_wind[s, 0], m.seg_wind[s, 1], m.seg_wind[s, 2], dx / length, dy / length, dz / length
             )
             wind += w * m.wind_per_metre_j * length if m.wind_per_metre_j > 0.0 else w
-            if objective == LEG_ENERGY:
+            if m.objective == LEG_ENERGY:
                 dt, step_j = leg_energy_j(
                     m.seg_start_s,
                     m.seg_wind,
@@ -457,35 +434,23 @@ def _field_leg(
     return t, wind, energy
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _leg_cost(
-    m: LegModel,
-    speeds: np.ndarray,
-    powers: np.ndarray,
-    a: np.ndarray,
-    di: int,
-    dj: int,
-    dk: int,
-    t0_s: float,
-    objective: int,
-    wind_mode: int,
+    m: LegModel, speeds: np.ndarray, powers: np.ndarray, a: np.ndarray, di: int, dj: int, dk: int, t0_s: float
 ) -> tuple[float, float]:
     """``(time s, cost)`` of the leg of ``(di, dj, dk)`` voxels from voxel ``a`` leaving at ``t0_s``
     under the objective (see :func:`shorten`); ``(inf, inf)`` where it is infeasible.  ``speeds``
-    and ``powers`` are scratch space of one float per wind segment; ``objective`` and ``wind_mode``
-    are ``m``'s, constants of a specialisation (:func:`specialisation`)."""
-    if wind_mode != WIND_UNIFORM:
-        t1, wind, leg_j = _field_leg(
-            m, speeds, powers, a[0], a[1], a[2], di, dj, dk, t0_s, objective, wind_mode
-        )
+    and ``powers`` are scratch space of one float per wind segment."""
+    if m.profile_law != LAW_NONE or m.field.uvw.shape[0] != 0:
+        t1, wind, leg_j = _field_leg(m, speeds, powers, a[0], a[1], a[2], di, dj, dk, t0_s)
         if t1 == np.inf:
             return np.inf, np.inf
-        if objective == LEG_ENERGY:
+        if m.objective == LEG_ENERGY:
             return t1 - t0_s, leg_j
         dx, dy, dz = di * m.cell_m, dj * m.cell_m, dk * m.dz_m
-        if objective == LEG_TIME:
+        if m.objective == LEG_TIME:
             return t1 - t0_s, t1 - t0_s
-        if objective == LEG_DISTANCE:
+        if m.objective == LEG_DISTANCE:
             return t1 - t0_s, math.sqrt(dx * dx + dy * dy + dz * dz)
         energy = m.r1_j_per_m * (abs(dx) + abs(dy)) + m.r2_j_per_m * abs(dz)  # Eq. 7
         return t1 - t0_s, m.lambda1 * energy + m.lambda2 * wind
@@ -498,7 +463,7 @@ def _leg_cost(
         model,
         max_climb_mps,
         max_descent_mps,
-        _objective,
+        objective,
         lambda1,
         lambda2,
         r1_j_per_m,
@@ -554,6 +519,33 @@ def _leg_cost(
     return dt, lambda1 * energy + lambda2 * wind
 
 
+@njit(cache=True)
+def path_objective(points: np.ndarray, m: LegModel) -> float:
+    """The objective of straight legs between the voxel centres ``points`` (``(m, 3)``), leaving
+    at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
+    search measures it.  ``inf`` where a leg is infeasible."""
+    speeds = np.zeros(m.seg_start_s.shape[0])
+    powers = np.zeros(m.seg_start_s.shape[0])
+    t = 0.0
+    total = 0.0
+    for n in range(points.shape[0] - 1):
+        dt, c = _leg_cost(
+            m,
+            speeds,
+            powers,
+            points[n],
+            points[n + 1, 0] - points[n, 0],
+            points[n + 1, 1] - points[n, 1],
+            points[n + 1, 2] - points[n, 2],
+            t,
+        )
+        if dt == np.inf:
+            return np.inf  # the legs after an infeasible one have no departure time
+        t += dt
+        total += c
+    return total
+
+
 #: Above this many candidates :func:`shorten` decides each leg's visibility anew rather than keep a
 #: candidate-by-candidate table (its bytes: the square of this).
 VISIBILITY_TABLE_MAX = 2048
@@ -601,214 +593,127 @@ def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
     return c < c_ref - tie or (abs(c - c_ref) <= tie and t < t_ref)
 
 
-class Specialisation(NamedTuple):
-    """The compiled rounds of :func:`shorten` and :func:`path_objective` of one objective and
-    wind mode (:func:`_specialised`)."""
-
-    fewest_legs: Any
-    path_objective: Any
-
-
-_OBJECTIVE_NAMES = {
-    LEG_WEIGHTED: "weighted",
-    LEG_TIME: "time",
-    LEG_DISTANCE: "distance",
-    LEG_ENERGY: "energy",
-}
-_WIND_NAMES = {WIND_UNIFORM: "uniform", WIND_PROFILE: "profile", WIND_FIELD: "field"}
-
-
-@functools.cache
-def _specialised(objective: int, wind_mode: int) -> Specialisation:
-    """Compile-on-first-call copies of :func:`shorten`'s rounds and of :func:`path_objective` for
-    one objective (``LEG_*``) and wind mode (``WIND_*``).
-
-    One compiled copy serving every objective and wind would have numba type and compile every
-    branch of the leg's cost (the energy model and its power curve, the field's interpolation,
-    the height profile) on a first plan that needs one of them: most of the CPU seconds a fresh
-    install's first plan spends compiling the legs.  Here the two are closure constants, so
-    numba prunes the other branches before type inference, in these bodies and in the
-    ``inline="always"`` leg cost they pass them to.  The bodies are written here rather than
-    inlined from module level: inlining one of this size costs numba seconds per copy.  numba's
-    cache keys a closure by its cells' contents (plain ints here: a compiled function in a cell
-    pickles with a random id, so no other process would find it, which is why :func:`shorten`
-    calls the rounds from Python rather than from a compiled copy of its own), and each copy
-    gets a ``__qualname__`` of its own and with it an index file of its own, so that processes
-    compiling different copies at once do not overwrite one index.
-    """
-    objective, wind_mode = int(objective), int(wind_mode)
-    if objective not in _OBJECTIVE_NAMES or wind_mode not in _WIND_NAMES:
-        raise ValueError(f"no straight legs for objective {objective} and wind mode {wind_mode}")
-
-    def fewest_legs(
-        cand: np.ndarray,
-        along: np.ndarray,
-        up: np.ndarray,
-        base: np.ndarray,
-        lo: np.ndarray,
-        count: np.ndarray,
-        free: np.ndarray,
-        ny: int,
-        m: LegModel,
-        slack: float,
-        bound: float,
-        first_within: bool,
-        prior: np.ndarray,
-    ) -> tuple[np.ndarray, float, float, np.ndarray]:
-        """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
-        cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
-        where no round's goal label qualifies), the least found and the visibility table (0
-        undecided, 1 clear, 2 not).  With ``first_within`` the rounds end at the first whose goal
-        label is within ``bound``: that round's legs are the fewest within it.  ``prior`` is an
-        earlier pass's table over the turning points alone (or empty): what it decided between two
-        turning points is not walked again.  The rounds of :func:`shorten`."""
-        n_cand = cand.shape[0]
-        goal = n_cand - 1
-        n_along = along[goal] + 1
-        speeds = np.zeros(m.seg_start_s.shape[0])
-        powers = np.zeros(m.seg_start_s.shape[0])
-        table = n_cand <= VISIBILITY_TABLE_MAX
-        seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
-        best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
-        slot = np.full(n_cand, -1, dtype=np.int64)  # each candidate's label in this round
-        # labels: (candidate, the label it came from) and (cost, arrival s)
-        ids = np.empty((64, 2), dtype=np.int64)
-        vals = np.empty((64, 2))
-        ids[0, 0], ids[0, 1], vals[0, 0], vals[0, 1] = 0, -1, 0.0, 0.0
-        size = 1
-        round_start = np.zeros(n_along + 1, dtype=np.int64)  # the label where each round starts
-        round_start[1] = 1
-        goal_label = np.full(n_along + 1, -1, dtype=np.int64)  # each round's label at the goal
-        rounds = 1
-        # Legs go forward in path order, so the lattice path's n - 1 runs are the most a chain needs.
-        while round_start[rounds] > round_start[rounds - 1] and rounds < n_along:
-            here = round_start[rounds]
-            for la in range(round_start[rounds - 1], here):
-                a = ids[la, 0]
-                for b in range(a + 1, n_cand):
-                    if along[b] == along[a] or (
-                        cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
-                    ):
-                        continue  # a lift of a turning point may be a later one (a vertical run)
-                    dt, step_cost = _leg_cost(
-                        m,
-                        speeds,
-                        powers,
-                        cand[a],
-                        cand[b, 0] - cand[a, 0],
-                        cand[b, 1] - cand[a, 1],
-                        cand[b, 2] - cand[a, 2],
-                        vals[la, 1],
-                        objective,
-                        wind_mode,
-                    )
-                    if dt == np.inf:
+@njit(cache=True)
+def _fewest_legs(
+    cand: np.ndarray,
+    along: np.ndarray,
+    up: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    m: LegModel,
+    slack: float,
+    bound: float,
+    first_within: bool,
+    prior: np.ndarray,
+) -> tuple[np.ndarray, float, float, np.ndarray]:
+    """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
+    cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
+    where no round's goal label qualifies), the least found and the visibility table (0
+    undecided, 1 clear, 2 not).  With ``first_within`` the rounds end at the first whose goal
+    label is within ``bound``: that round's legs are the fewest within it.  ``prior`` is an
+    earlier pass's table over the turning points alone (or empty): what it decided between two
+    turning points is not walked again.  The rounds of :func:`shorten`."""
+    n_cand = cand.shape[0]
+    goal = n_cand - 1
+    n_along = along[goal] + 1
+    speeds = np.zeros(m.seg_start_s.shape[0])
+    powers = np.zeros(m.seg_start_s.shape[0])
+    table = n_cand <= VISIBILITY_TABLE_MAX
+    seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
+    best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
+    slot = np.full(n_cand, -1, dtype=np.int64)  # each candidate's label in this round
+    # labels: (candidate, the label it came from) and (cost, arrival s)
+    ids = np.empty((64, 2), dtype=np.int64)
+    vals = np.empty((64, 2))
+    ids[0, 0], ids[0, 1], vals[0, 0], vals[0, 1] = 0, -1, 0.0, 0.0
+    size = 1
+    round_start = np.zeros(n_along + 1, dtype=np.int64)  # the label where each round starts
+    round_start[1] = 1
+    goal_label = np.full(n_along + 1, -1, dtype=np.int64)  # each round's label at the goal
+    rounds = 1
+    # Legs go forward in path order, so the lattice path's n - 1 runs are the most a chain needs.
+    while round_start[rounds] > round_start[rounds - 1] and rounds < n_along:
+        here = round_start[rounds]
+        for la in range(round_start[rounds - 1], here):
+            a = ids[la, 0]
+            for b in range(a + 1, n_cand):
+                if along[b] == along[a] or (
+                    cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
+                ):
+                    continue  # a lift of a turning point may be a later one (a vertical run)
+                dt, step_cost = _leg_cost(
+                    m,
+                    speeds,
+                    powers,
+                    cand[a],
+                    cand[b, 0] - cand[a, 0],
+                    cand[b, 1] - cand[a, 1],
+                    cand[b, 2] - cand[a, 2],
+                    vals[la, 1],
+                )
+                if dt == np.inf:
+                    continue
+                c = vals[la, 0] + step_cost
+                t = vals[la, 1] + dt
+                if best_c[b] != np.inf and c >= best_c[b] - COST_TIE_RTOL * max(1.0, abs(best_c[b])):
+                    continue  # fewer legs do as well: they win a tie whatever its arrival
+                if slot[b] >= 0 and not _better(c, t, vals[slot[b], 0], vals[slot[b], 1]):
+                    continue
+                # Visibility last: it costs a walk along the leg, the cost above a few flops.
+                if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):  # a lattice run is allowed
+                    if not table:
+                        visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                    else:
+                        if seen[a, b] == 0 and prior.shape[0] != 0 and up[a] == 0 and up[b] == 0:
+                            seen[a, b] = prior[along[a], along[b]]
+                        if seen[a, b] == 0:
+                            clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                            seen[a, b] = 1 if clear else 2
+                        visible = seen[a, b] == 1
+                    if not visible:
                         continue
-                    c = vals[la, 0] + step_cost
-                    t = vals[la, 1] + dt
-                    if best_c[b] != np.inf and c >= best_c[b] - COST_TIE_RTOL * max(1.0, abs(best_c[b])):
-                        continue  # fewer legs do as well: they win a tie whatever its arrival
-                    if slot[b] >= 0 and not _better(c, t, vals[slot[b], 0], vals[slot[b], 1]):
-                        continue
-                    # Visibility last: it costs a walk along the leg, the cost above a few flops.
-                    if not (
-                        up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1
-                    ):  # a lattice run is allowed
-                        if not table:
-                            visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
-                        else:
-                            if seen[a, b] == 0 and prior.shape[0] != 0 and up[a] == 0 and up[b] == 0:
-                                seen[a, b] = prior[along[a], along[b]]
-                            if seen[a, b] == 0:
-                                clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
-                                seen[a, b] = 1 if clear else 2
-                            visible = seen[a, b] == 1
-                        if not visible:
-                            continue
-                    if slot[b] < 0:
-                        if size == ids.shape[0]:
-                            ids = grown(ids, size)
-                            vals = grown(vals, size)
-                        slot[b] = size
-                        size += 1
-                    ids[slot[b], 0], ids[slot[b], 1] = b, la
-                    vals[slot[b], 0], vals[slot[b], 1] = c, t
-            for la in range(here, size):
-                b = ids[la, 0]
-                slot[b] = -1
-                best_c[b] = vals[la, 0]
-                if b == goal:
-                    goal_label[rounds] = la
-            rounds += 1
-            round_start[rounds] = size
-            if first_within and goal_label[rounds - 1] >= 0 and vals[goal_label[rounds - 1], 0] <= bound:
-                break
-        least = np.inf
-        for r in range(rounds):
-            if goal_label[r] >= 0:
-                least = min(least, vals[goal_label[r], 0])
-        chosen = -1
-        for r in range(rounds):
-            if goal_label[r] >= 0 and vals[goal_label[r], 0] <= min(least + slack * abs(least), bound):
-                chosen = goal_label[r]
-                break
-        if chosen < 0:
-            return np.zeros(0, dtype=np.int64), np.inf, least, seen
-        chain = [chosen]
-        while ids[chain[-1], 1] >= 0:
-            chain.append(ids[chain[-1], 1])
-        out = np.empty(len(chain), dtype=np.int64)
-        for q in range(len(chain)):
-            out[q] = ids[chain[len(chain) - 1 - q], 0]
-        return out, vals[chosen, 0], least, seen
-
-    def path_objective(points: np.ndarray, m: LegModel) -> float:
-        """:func:`path_objective` under this copy's objective and wind mode."""
-        speeds = np.zeros(m.seg_start_s.shape[0])
-        powers = np.zeros(m.seg_start_s.shape[0])
-        t = 0.0
-        total = 0.0
-        for n in range(points.shape[0] - 1):
-            dt, c = _leg_cost(
-                m,
-                speeds,
-                powers,
-                points[n],
-                points[n + 1, 0] - points[n, 0],
-                points[n + 1, 1] - points[n, 1],
-                points[n + 1, 2] - points[n, 2],
-                t,
-                objective,
-                wind_mode,
-            )
-            if dt == np.inf:
-                return np.inf  # the legs after an infeasible one have no departure time
-            t += dt
-            total += c
-        return total
-
-    suffix = f"{_OBJECTIVE_NAMES[objective]}_{_WIND_NAMES[wind_mode]}"
-    for fn in (fewest_legs, path_objective):
-        fn.__qualname__ = fn.__name__ = f"{fn.__name__}_{suffix}"
-    return Specialisation(njit(cache=True)(fewest_legs), njit(cache=True)(path_objective))
+                if slot[b] < 0:
+                    if size == ids.shape[0]:
+                        ids = grown(ids, size)
+                        vals = grown(vals, size)
+                    slot[b] = size
+                    size += 1
+                ids[slot[b], 0], ids[slot[b], 1] = b, la
+                vals[slot[b], 0], vals[slot[b], 1] = c, t
+        for la in range(here, size):
+            b = ids[la, 0]
+            slot[b] = -1
+            best_c[b] = vals[la, 0]
+            if b == goal:
+                goal_label[rounds] = la
+        rounds += 1
+        round_start[rounds] = size
+        if first_within and goal_label[rounds - 1] >= 0 and vals[goal_label[rounds - 1], 0] <= bound:
+            break
+    least = np.inf
+    for r in range(rounds):
+        if goal_label[r] >= 0:
+            least = min(least, vals[goal_label[r], 0])
+    chosen = -1
+    for r in range(rounds):
+        if goal_label[r] >= 0 and vals[goal_label[r], 0] <= min(least + slack * abs(least), bound):
+            chosen = goal_label[r]
+            break
+    if chosen < 0:
+        return np.zeros(0, dtype=np.int64), np.inf, least, seen
+    chain = [chosen]
+    while ids[chain[-1], 1] >= 0:
+        chain.append(ids[chain[-1], 1])
+    out = np.empty(len(chain), dtype=np.int64)
+    for q in range(len(chain)):
+        out[q] = ids[chain[len(chain) - 1 - q], 0]
+    return out, vals[chosen, 0], least, seen
 
 
-def specialisation(objective: int, wind_mode: int) -> Any:
-    """The numba dispatcher of :func:`shorten`'s rounds for ``objective`` (``LEG_*``) and
-    ``wind_mode`` (``WIND_*``, :func:`wind_mode_of`), compiled on its first call and cached on disk
-    (``cache=True``: its ``_cache._cache_file._index_path`` exists once it is).  :func:`shorten`
-    calls the same mode's :func:`path_objective` before it, so its index on disk means both are."""
-    return _specialised(objective, wind_mode).fewest_legs
-
-
-def path_objective(points: np.ndarray, m: LegModel) -> float:
-    """The objective of straight legs between the voxel centres ``points`` (``(m, 3)``), leaving
-    at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
-    search measures it (s, m, Eq. 6's units or J, as the objective).  ``inf`` where a leg is
-    infeasible.  Runs the copy compiled for ``m``'s objective and wind mode (:func:`specialisation`)."""
-    return float(_specialised(m.objective, wind_mode_of(m)).path_objective(points, m))
-
-
+@njit(cache=True)
 def shorten(
     points: np.ndarray,
     base: np.ndarray,
@@ -847,18 +752,14 @@ def shorten(
     numpy.ndarray
         The legs' ends, ``(k, 3)`` voxel indices from ``points[0]`` to ``points[-1]``; all of
         ``points`` where no leg is feasible (the caller measures the lattice).
-
-    Runs the copies compiled for ``m``'s objective and wind mode (:func:`specialisation`): a
-    first plan compiles only the branches it takes.
     """
-    fewest_legs = specialisation(m.objective, wind_mode_of(m))
     n = points.shape[0]
     lattice = path_objective(points, m)
     bound = lattice + COST_TIE_RTOL * max(1.0, abs(lattice))
     lifts = np.zeros(n, dtype=np.int64)
     cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
     none = np.zeros((0, 0), dtype=np.int8)
-    chain, cost, least, seen = fewest_legs(
+    chain, cost, least, seen = _fewest_legs(
         cand, along, up, base, lo, count, free, ny, m, slack, bound, False, none
     )
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
@@ -866,12 +767,13 @@ def shorten(
     out = cand[chain]
     if lift > 0 and chain.shape[0] > 2:
         for q in range(1, chain.shape[0] - 1):
-            s = int(along[chain[q]])
-            lifts[max(1, s - window) : min(n - 1, s + window + 1)] = lift
+            s = along[chain[q]]
+            for r in range(max(1, s - window), min(n - 1, s + window + 1)):
+                lifts[r] = lift
         cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
         # within slack of the first pass's least: the first round that gets there has the fewest legs
         within = min(bound, least + slack * abs(least))
-        lifted, lifted_cost, _, _ = fewest_legs(
+        lifted, lifted_cost, _, _ = _fewest_legs(
             cand, along, up, base, lo, count, free, ny, m, slack, within, True, seen
         )
         if lifted.shape[0] != 0 and (

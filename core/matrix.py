@@ -317,7 +317,7 @@ def _one_to_many(
                 began = time.perf_counter()
                 row.searches += 1
             flat_goal = prep.flat(goal)
-            status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.search(
+            status, expanded, infeasible, ws.heap, size, _peak, carry = kernel.run_search(
                 ws.grid,
                 prep.flat(start),
                 flat_goal,

@@ -128,7 +128,7 @@ def test_kernel_cache_is_where_the_service_looks() -> None:
     # numba's own cache locator for this checkout (no NUMBA_CACHE_DIR) and kernel_cached's folder.
     if os.environ.get("NUMBA_CACHE_DIR"):
         pytest.skip("NUMBA_CACHE_DIR is set in this environment")
-    numba_dir = Path(kernel.trace_back._cache._cache_path)
+    numba_dir = Path(kernel.search._cache._cache_path)
     assert numba_dir == Path(kernel.__file__).parent / "__pycache__"
     for _, marks in process.COMPILE_PARTS:
         for dispatcher in marks:

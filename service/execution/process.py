@@ -26,7 +26,8 @@ import numpy as np
 from core import PlanOptions, VoxelParams, VoxelTerrain, WindSeries, flight, kernel, legs, plan, voxelise
 from core.geo import Georeference
 from core.matrix import plan_many
-from core.planner import Objective, SearchStats, measured_plan, search_path, straight_legs
+from core.planner import SearchStats, measured_plan, search_path, straight_legs
+from core.terrain import voxelise_banded
 from service.execution import runner
 from service.execution.planners import Planner, TerrainPlanner
 from service.execution.runner import PlanOutcome, UnitOutcome
@@ -145,51 +146,25 @@ _WARM_WIND = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0
 _WARM_PATH = np.array([[0, 0, 3], [1, 1, 3], [2, 2, 4], [2, 2, 3]])
 
 
-#: The searches a worker compiles (a fresh install) or loads before it takes work, as ``(objective,
-#: heuristic)`` of :func:`core.kernel.search_kernel` on a dense terrain in a uniform wind: the
-#: service's default objective (time) and the weighted search of the README's first plan and of the
-#: classic comparison.  Each other mode's copy is loaded, or on a fresh install compiled, by the first
-#: plan that needs it.
-WARM_SEARCHES = ((kernel.OBJ_TIME, kernel.H_LATTICE_TIME), (kernel.OBJ_WEIGHTED, kernel.H_WEIGHTED))
-_WARM_OBJECTIVES: tuple[Objective, ...] = ("time", "weighted")
-
-
-def _compile_objective(objective: Objective) -> None:
-    """One objective's search, trace-back, flight along a path and straight legs (no search of its own
-    for the legs), on a dense terrain in a uniform wind."""
+def _compile_search() -> None:
+    """The search kernel and its trace-back (the larger part of a first compile)."""
     terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
-    options = PlanOptions(objective=objective)
-    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, options)
+    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, PlanOptions(objective="time"))
+
+
+def _compile_measures() -> None:
+    """The flight along a path, its energy and its straight legs (no search)."""
+    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
+    options = PlanOptions(objective="time")
     stats = SearchStats(neighborhood="forward17", main_axis=None, expanded=0, elapsed_ms=0.0, heap_peak=0)
     measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
     straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
 
 
-def _compile_time() -> None:
-    """The time objective's search, its straight legs and the flight along a path."""
-    _compile_objective("time")
-
-
-def _compile_weighted() -> None:
-    """The weighted objective's search, its straight legs and the flight along a path."""
-    _compile_objective("weighted")
-
-
-def _compiled_marks(objective: int, heuristic: int, leg_objective: int) -> tuple[Any, ...]:
-    """The compiled functions whose cache entries say that one objective's part is compiled."""
-    return (
-        kernel.search_kernel(objective, heuristic, kernel.WIND_UNIFORM, True),
-        legs.specialisation(leg_objective, legs.WIND_UNIFORM),
-    )
-
-
 #: The parts of a first compile, each with the compiled functions whose cache says it is done.
 COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
-    (
-        _compile_time,
-        (*_compiled_marks(*WARM_SEARCHES[0], legs.LEG_TIME), kernel.trace_back, flight.fly_field_path),
-    ),
-    (_compile_weighted, _compiled_marks(*WARM_SEARCHES[1], legs.LEG_WEIGHTED)),
+    (_compile_search, (kernel.search, kernel.trace_back)),
+    (_compile_measures, (legs.shorten, flight.fly_field_path)),
 )
 
 
@@ -213,18 +188,25 @@ def compile_share(part: int) -> None:
 
 
 def warm() -> None:
-    """Run tiny plans with the objectives of :data:`WARM_SEARCHES`, so that their kernels are loaded
-    (on a fresh install: compiled) before the first request; a region's process warms its banded
-    search on the region itself (:meth:`service.region.RegionRuntime.warm`)."""
+    """Run tiny plans with each objective, on a dense and on a banded terrain (a region's corridor),
+    so every kernel specialisation is loaded before the first request."""
     # The search reads the clock (an object-mode block, compiled on its first call) every
     # CLOCK_EVERY expansions, which no tiny plan reaches: without this the first real plan compiles it.
     kernel.monotonic_s()
-    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
-    for objective in _WARM_OBJECTIVES:
-        plan(
-            terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, PlanOptions(objective=objective), compare_classic=True
-        )
-    plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], _WARM_WIND, PlanOptions(objective="time"))
+    for terrain in (
+        voxelise(np.zeros((3, 3)), _WARM_PARAMS),
+        voxelise_banded(np.zeros((3, 3)), _WARM_PARAMS),
+    ):
+        for objective in ("weighted", "time", "distance"):
+            plan(
+                terrain,
+                (0, 0, 3),
+                (2, 2, 3),
+                _WARM_WIND,
+                PlanOptions(objective=objective),
+                compare_classic=True,
+            )
+        plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], _WARM_WIND, PlanOptions(objective="time"))
 
 
 def ping() -> int:
