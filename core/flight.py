@@ -160,7 +160,9 @@ def travel_time(
         return (t - t0_s) + remaining / v
 
 
-@njit(cache=True)
+# Inlined where the search calls it, once per neighbour pushed: a call there cost 10-20 % of the
+# time objective's search.
+@njit(cache=True, inline="always")
 def zermelo_time(
     rx: float,
     ry: float,

@@ -510,8 +510,9 @@ def _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wi
 
 
 @njit(cache=True, inline="always")
-def _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
-    """The lattice time bound (s), model.md "The lattice time bound"."""
+def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
+    """The lattice time bound (s), model.md "The lattice time bound", with ``free`` the free-space
+    bound (s) from the same offset and time."""
     duals, rate, ahead = lattice
     last = seg_start.shape[0] - 1
     t_last = seg_start[last]
@@ -519,7 +520,6 @@ def _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_
     # voxel behind the goal on forward17's main axis, a direction the wind rules out) its dual's
     # vertices give less than the free-space bound, and a switch from one to the other along a step
     # would not be consistent.
-    free = _free_space_time(free_kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
     if t >= t_last:  # the last wind holds from here on: the move-count LP, max over its dual's vertices
         best = free
         for v in range(duals.shape[0]):
@@ -559,12 +559,14 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     rx = ei * cell
     ry = ej * cell
     rz = ek * dz
-    if kind == H_LATTICE_TIME:
-        bound = _lattice_time(rx, ry, rz, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice)
-    elif kind == H_EUCLIDEAN:
+    if kind == H_EUCLIDEAN:
         return math.sqrt(rx * rx + ry * ry + rz * rz)
-    else:
-        bound = _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
+    # One call site of the free-space bound (zermelo_time is inlined at each).
+    lattice_kind = kind == H_LATTICE_TIME
+    free_bound = free_kind if lattice_kind else kind
+    bound = _free_space_time(free_bound, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind)
+    if lattice_kind:
+        bound = _lattice_time(rx, ry, rz, t, seg_start, bound, lattice)
     if params[P_VERTICAL] != 0.0:
         bound = max(bound, vertical_time_bound(rz, params[P_MAX_CLIMB], params[P_MAX_DESCENT]))
     return bound
