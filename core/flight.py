@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from core.windfield import field_wind
+from core.windfield import NO_FIELD, FieldArrays, field_wind
 
 WIND_TRIANGLE = 0
 PAPER = 1
@@ -330,20 +330,23 @@ def leg_time(
     model: int,
     max_climb_mps: float,
     max_descent_mps: float,
-    scale: float = 1.0,
-    field=None,
-    vi: int = 0,
-    vj: int = 0,
-    vk: int = 0,
+    scale: float,
+    field: FieldArrays,
+    vi: int,
+    vj: int,
+    vk: int,
 ) -> float:
     """Seconds to fly the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``, the wind triangle
     along it integrated across wind changes (:func:`travel_time`, the arithmetic of
     :func:`fly_path`); ``inf`` where it is infeasible.  The leg feels every segment's wind times
     ``scale`` (a height profile's, model.md "Wind"; 1 for none), or, given a gridded ``field``
-    (:class:`core.windfield.FieldArrays`), the field's wind at the centre of voxel ``(vi, vj,
-    vk)``, the voxel it leaves.  ``speeds`` is scratch space of
-    one float per wind segment; it is left holding the leg's ground speed in every segment it
-    flies through (the only ones :func:`travel_time` reads)."""
+    (:class:`core.windfield.FieldArrays`; an empty one, :data:`core.windfield.NO_FIELD`, for
+    none), the field's wind at the centre of voxel ``(vi, vj, vk)``, the voxel it leaves.
+    ``speeds`` is scratch space of one float per wind segment; it is left holding the leg's
+    ground speed in every segment it flies through (the only ones :func:`travel_time` reads).
+
+    Every argument is required, of one type whatever the wind: numba compiles a function once per
+    combination of argument types, and omitted defaults or a ``None`` field would each be one."""
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     ux, uy, uz = dx / length, dy / length, dz / length
     segment = segment_at(seg_start_s, t0_s)
@@ -352,8 +355,9 @@ def leg_time(
     # linear wind has thousands of segments, and a leg flies through a few).
     t = t0_s
     remaining = length
+    fielded = field.uvw.shape[0] != 0
     for s in range(segment, n):
-        if field is not None:
+        if fielded:
             wx, wy, wz = field_wind(field, vi, vj, vk, s)
         else:
             wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
@@ -380,7 +384,6 @@ def leg_time(
     return travel_time(seg_start_s, speeds, segment, t0_s, length)
 
 
-@njit(cache=True)
 def fly_path(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -397,15 +400,19 @@ def fly_path(
     return fly_field_path(
         seg_start_s,
         seg_wind,
-        deltas_m,
-        np.ones(deltas_m.shape[0]),
+        np.ascontiguousarray(deltas_m, dtype=np.float64),
+        np.ones(len(deltas_m)),
         airspeed,
         model,
         max_climb_mps,
         max_descent_mps,
-        None,
-        None,
+        NO_FIELD,
+        NO_STEP_VOXELS,
     )
+
+
+#: The ``step_voxels`` of a path flown without a gridded field.
+NO_STEP_VOXELS = np.zeros((0, 3), dtype=np.int64)
 
 
 @njit(cache=True)
@@ -418,67 +425,50 @@ def fly_field_path(
     model: int,
     max_climb_mps: float,
     max_descent_mps: float,
-    field,
-    step_voxels,
+    field: FieldArrays,
+    step_voxels: np.ndarray,
 ) -> tuple[np.ndarray, float]:
     """:func:`fly_path` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
     profile's scale at the voxel it leaves, model.md "Wind").  Eq. 8's wind cost depends on the
     wind's direction only, which a scale keeps, so it reads the unscaled wind.  Given a gridded
-    ``field`` (:class:`core.windfield.FieldArrays`, else None), step ``n`` feels the field's wind
-    at the centre of voxel ``step_voxels[n]`` instead, in its time and its cost."""
+    ``field`` (:class:`core.windfield.FieldArrays`; :data:`core.windfield.NO_FIELD` and
+    :data:`NO_STEP_VOXELS` for none), step ``n`` feels the field's wind at the centre of voxel
+    ``step_voxels[n]`` instead, in its time and its cost."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     arrival = np.zeros(n + 1)
     speeds = np.empty(nseg)
     wind_cost = 0.0
+    fielded = field.uvw.shape[0] != 0
     for step in range(n):
         dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
         t0 = arrival[step]
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         segment = segment_at(seg_start_s, t0)
-        if field is not None:
+        vi = vj = vk = 0
+        if fielded:
             vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
-            arrival[step + 1] = t0 + leg_time(
-                seg_start_s,
-                seg_wind,
-                speeds,
-                dx,
-                dy,
-                dz,
-                t0,
-                airspeed,
-                model,
-                max_climb_mps,
-                max_descent_mps,
-                1.0,
-                field,
-                vi,
-                vj,
-                vk,
-            )
+        arrival[step + 1] = t0 + leg_time(
+            seg_start_s,
+            seg_wind,
+            speeds,
+            dx,
+            dy,
+            dz,
+            t0,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            1.0 if fielded else step_scale[step],
+            field,
+            vi,
+            vj,
+            vk,
+        )
+        if fielded:
             wx, wy, wz = field_wind(field, vi, vj, vk, segment)
         else:
-            arrival[step + 1] = t0 + leg_time(
-                seg_start_s,
-                seg_wind,
-                speeds,
-                dx,
-                dy,
-                dz,
-                t0,
-                airspeed,
-                model,
-                max_climb_mps,
-                max_descent_mps,
-                step_scale[step],
-            )
             wx, wy, wz = seg_wind[segment, 0], seg_wind[segment, 1], seg_wind[segment, 2]
-        wind_cost += wind_cost_term(
-            wx,
-            wy,
-            wz,
-            dx / length,
-            dy / length,
-            dz / length,
-        )
+        wind_cost += wind_cost_term(wx, wy, wz, dx / length, dy / length, dz / length)
     return arrival, wind_cost

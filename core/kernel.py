@@ -789,7 +789,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 carry,
             )  # settled for an earlier goal
         # Re-key the open list for the new goal; entries of closed voxels go.
-        kept = 0
+        kept = np.int64(0)  # not the literal 0: numba would compile _sift_down for it too
         for e in range(size):
             node = np.int64(heap[e, 3])
             at = node if dense else np.int64(heap[e, 4])
@@ -942,6 +942,10 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                     p_table_w,
                     mass,
                     voxel_scale[at],
+                    field,
+                    i,
+                    j,
+                    k,
                 )
             elif scaled:  # the wind of the voxel left, held along the step (model.md "Wind")
                 dt = leg_time(
@@ -957,6 +961,10 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                     max_climb,
                     max_descent,
                     voxel_scale[at],
+                    field,
+                    i,
+                    j,
+                    k,
                 )
             else:
                 dt = step_tab[segment, m]  # the step's time if the wind holds throughout

@@ -411,6 +411,10 @@ def _field_leg(
                     m.power_table_w,
                     m.mass_kg,
                     scale,
+                    m.field,
+                    vi,
+                    vj,
+                    vk,
                 )
             else:
                 dt = leg_time(
@@ -426,6 +430,10 @@ def _field_leg(
                     m.max_climb_mps,
                     m.max_descent_mps,
                     scale,
+                    m.field,
+                    vi,
+                    vj,
+                    vk,
                 )
         t = t + dt
         energy += step_j
@@ -478,7 +486,7 @@ def _leg_cost(
         _parameter,
         _ref,
         _heights,
-        _field,
+        field,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     if objective == LEG_ENERGY:
@@ -502,9 +510,29 @@ def _leg_cost(
             power_table_v,
             power_table_w,
             mass_kg,
+            1.0,
+            field,
+            a[0],
+            a[1],
+            a[2],
         )
     dt = leg_time(
-        seg_start_s, seg_wind, speeds, dx, dy, dz, t0_s, airspeed, model, max_climb_mps, max_descent_mps
+        seg_start_s,
+        seg_wind,
+        speeds,
+        dx,
+        dy,
+        dz,
+        t0_s,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        1.0,
+        field,
+        a[0],
+        a[1],
+        a[2],
     )
     if dt == np.inf:
         return np.inf, np.inf
@@ -606,16 +634,18 @@ def _fewest_legs(
     m: LegModel,
     slack: float,
     bound: float,
-    first_within: bool,
+    stop_within: float,
     prior: np.ndarray,
 ) -> tuple[np.ndarray, float, float, np.ndarray]:
     """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
     cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
     where no round's goal label qualifies), the least found and the visibility table (0
-    undecided, 1 clear, 2 not).  With ``first_within`` the rounds end at the first whose goal
-    label is within ``bound``: that round's legs are the fewest within it.  ``prior`` is an
-    earlier pass's table over the turning points alone (or empty): what it decided between two
-    turning points is not walked again.  The rounds of :func:`shorten`."""
+    undecided, 1 clear, 2 not).  The rounds end at the first whose goal label costs at most
+    ``stop_within`` (``-inf``: never early): that round's legs are the fewest within it.  (A
+    float, not a flag: numba compiles a function again for each literal value of a constant
+    argument.)  ``prior`` is an earlier pass's table over the turning points alone (or empty):
+    what it decided between two turning points is not walked again.  The rounds of
+    :func:`shorten`."""
     n_cand = cand.shape[0]
     goal = n_cand - 1
     n_along = along[goal] + 1
@@ -691,7 +721,7 @@ def _fewest_legs(
                 goal_label[rounds] = la
         rounds += 1
         round_start[rounds] = size
-        if first_within and goal_label[rounds - 1] >= 0 and vals[goal_label[rounds - 1], 0] <= bound:
+        if goal_label[rounds - 1] >= 0 and vals[goal_label[rounds - 1], 0] <= stop_within:
             break
     least = np.inf
     for r in range(rounds):
@@ -760,7 +790,7 @@ def shorten(
     cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
     none = np.zeros((0, 0), dtype=np.int8)
     chain, cost, least, seen = _fewest_legs(
-        cand, along, up, base, lo, count, free, ny, m, slack, bound, False, none
+        cand, along, up, base, lo, count, free, ny, m, slack, bound, -np.inf, none
     )
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
         return points.copy()
@@ -774,7 +804,7 @@ def shorten(
         # within slack of the first pass's least: the first round that gets there has the fewest legs
         within = min(bound, least + slack * abs(least))
         lifted, lifted_cost, _, _ = _fewest_legs(
-            cand, along, up, base, lo, count, free, ny, m, slack, within, True, seen
+            cand, along, up, base, lo, count, free, ny, m, slack, within, within, seen
         )
         if lifted.shape[0] != 0 and (
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)

@@ -24,6 +24,7 @@ from core import kernel
 from core.errors import GoalBlocked, InvalidRequest, NoPath, PlanningError, SearchLimit, StartBlocked
 from core.flight import (
     FLIGHT_MODELS,
+    NO_STEP_VOXELS,
     WIND_TRIANGLE,
     fly_field_path,
     leg_time,
@@ -59,6 +60,7 @@ from core.terrain import Terrain, VoxelParams, voxel_centre_m
 from core.wind import WindSeries
 from core.windfield import (
     LAW_NONE,
+    NO_FIELD,
     FieldArrays,
     field_bounds,
     field_wind,
@@ -424,9 +426,9 @@ def measure_path(
     )
 
 
-def _placed(params: VoxelParams, wind: WindSeries, heights_m: np.ndarray | None) -> FieldArrays | None:
-    """The wind's gridded field for the compiled code (none without one)."""
-    return None if wind.field is None else wind.field_arrays(heights_m, params.dz_m)
+def _placed(params: VoxelParams, wind: WindSeries, heights_m: np.ndarray | None) -> FieldArrays:
+    """The wind's gridded field for the compiled code (:data:`core.windfield.NO_FIELD` without one)."""
+    return NO_FIELD if wind.field is None else wind.field_arrays(heights_m, params.dz_m)
 
 
 def _measure_steps(
@@ -435,8 +437,8 @@ def _measure_steps(
     wind: WindSeries,
     aircraft: Aircraft,
     flight_model: str,
-    field_arrays: FieldArrays | None = None,
-    step_voxels: np.ndarray | None = None,
+    field_arrays: FieldArrays = NO_FIELD,
+    step_voxels: np.ndarray = NO_STEP_VOXELS,
 ) -> tuple[PathMetrics, np.ndarray]:
     """:func:`measure_path` of straight steps ``deltas_m`` (``(n, 3)`` m), step ``n`` feeling the
     wind times ``scales[n]``, or in a gridded field the field's wind at ``step_voxels[n]``."""
@@ -480,8 +482,8 @@ def step_energies_j(
     aircraft: Aircraft,
     flight_model: str,
     scales: np.ndarray | None = None,
-    field_arrays: FieldArrays | None = None,
-    step_voxels: np.ndarray | None = None,
+    field_arrays: FieldArrays = NO_FIELD,
+    step_voxels: np.ndarray = NO_STEP_VOXELS,
 ) -> np.ndarray | None:
     """Each straight step's energy in J (model.md "Energy and battery"): the power at the airspeed
     flown times the step's time, plus ``m g`` times its climb; none without an energy model.
@@ -553,7 +555,7 @@ def _waypoints(
         segment = segment_at(seg_start, arrival[n])
         w = (
             scales[n] * seg_wind[segment]
-            if field_arrays is None
+            if wind.field is None
             else np.array(field_wind(field_arrays, i, j, k, segment))
         )
         speed = None
@@ -1373,6 +1375,11 @@ def measure_legs(
             aircraft.airspeed_mps,
             model,
             *aircraft.limits_mps,
+            1.0,
+            NO_FIELD,
+            0,
+            0,
+            0,
         )
         wind_cost += leg_wind_cost(
             seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, arrival[n], 0.0

@@ -25,8 +25,8 @@ import numpy as np
 from numba import njit
 
 from core.errors import InvalidRequest
-from core.flight import WIND_TRIANGLE, limited_speed, segment_at, travel_time
-from core.windfield import field_wind
+from core.flight import NO_STEP_VOXELS, WIND_TRIANGLE, limited_speed, segment_at, travel_time
+from core.windfield import NO_FIELD, FieldArrays, field_wind
 
 #: Standard gravity, m/s^2.
 G_MPS2 = 9.80665
@@ -181,10 +181,28 @@ class PowerCurve:
 
 
 @njit(cache=True)
+def _interpolated(xs: np.ndarray, ys: np.ndarray, x: float) -> float:
+    """``np.interp(x, xs, ys)`` for a scalar ``x`` and a short increasing table, by its arithmetic
+    (held at the ends, the slope between the two neighbours otherwise).  numba's ``np.interp``
+    serves arrays of any kind and took 0.6-0.9 s of every first compile of the kernel."""
+    n = xs.shape[0]
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[n - 1]:
+        return ys[n - 1]
+    j = 0
+    while xs[j + 1] <= x:
+        j += 1
+    if xs[j] == x:
+        return ys[j]
+    return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (x - xs[j]) + ys[j]
+
+
+@njit(cache=True)
 def level_power_w(kind: int, rotary: np.ndarray, table_v: np.ndarray, table_w: np.ndarray, v: float) -> float:
     """Level-flight power in W at airspeed ``v`` (m/s): Zeng et al.'s Eq. 12, or the table interpolated."""
     if kind == TABLE:
-        return np.interp(v, table_v, table_w)
+        return _interpolated(table_v, table_w, v)
     p0, pi, u_tip, v0, d0, rho, s, area = (
         rotary[0],
         rotary[1],
@@ -285,15 +303,15 @@ def _speed_power(
     table_v: np.ndarray,
     table_w: np.ndarray,
     scale: float,
-    field,
+    field: FieldArrays,
     vi: int,
     vj: int,
     vk: int,
 ) -> tuple[float, float]:
     """The limited ground speed (m/s, 0 = infeasible) along ``u`` in wind segment ``s`` and the
     power (W) at the airspeed flown: the segment's wind times ``scale``, or a gridded ``field``'s
-    at the centre of voxel ``(vi, vj, vk)`` (model.md "Wind")."""
-    if field is not None:
+    at the centre of voxel ``(vi, vj, vk)`` (model.md "Wind"; an empty field for none)."""
+    if field.uvw.shape[0] != 0:
         wx, wy, wz = field_wind(field, vi, vj, vk, s)
     else:
         wx, wy, wz = scale * seg_wind[s, 0], scale * seg_wind[s, 1], scale * seg_wind[s, 2]
@@ -323,19 +341,21 @@ def leg_energy_j(
     table_v: np.ndarray,
     table_w: np.ndarray,
     mass_kg: float,
-    scale: float = 1.0,
-    field=None,
-    vi: int = 0,
-    vj: int = 0,
-    vk: int = 0,
+    scale: float,
+    field: FieldArrays,
+    vi: int,
+    vj: int,
+    vk: int,
 ) -> tuple[float, float]:
     """``(time s, energy J)`` of the straight leg ``(dx, dy, dz)`` (m) leaving at ``t0_s``: the time
     of :func:`core.flight.leg_time` (the same speeds, the same :func:`core.flight.travel_time`) and
     :func:`step_energy_j` over the speeds and powers at the airspeed flown of the wind segments the
     leg flies through; ``(inf, inf)`` where it is infeasible.  The wind is every segment's times
-    ``scale`` (a height profile's, model.md "Wind"), or a gridded ``field``'s
-    (:class:`core.windfield.FieldArrays`) at the centre of voxel ``(vi, vj, vk)``, the voxel the
-    leg leaves.  ``speeds`` and ``powers`` are scratch space of one float per wind segment.
+    ``scale`` (a height profile's, model.md "Wind"; 1 for none), or a gridded ``field``'s
+    (:class:`core.windfield.FieldArrays`; :data:`core.windfield.NO_FIELD` for none) at the centre
+    of voxel ``(vi, vj, vk)``, the voxel the leg leaves; every argument is required, as
+    :func:`core.flight.leg_time`'s.  ``speeds`` and ``powers`` are scratch space of one float per
+    wind segment.
 
     This is the energy objective's step cost in a wind that varies with height or place, and the
     step energy of every path and leg metric, so that the search predicts the measured
@@ -385,7 +405,6 @@ def leg_energy_j(
     return dt, step_energy_j(seg_start_s, speeds, powers, segment, t0_s, length, dz, mass_kg)
 
 
-@njit(cache=True)
 def path_energy_j(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -417,9 +436,9 @@ def path_energy_j(
         table_v,
         table_w,
         mass_kg,
-        np.ones(deltas_m.shape[0]),
-        None,
-        None,
+        np.ones(len(deltas_m)),
+        NO_FIELD,
+        NO_STEP_VOXELS,
     )
 
 
@@ -439,21 +458,23 @@ def path_field_energy_j(
     table_w: np.ndarray,
     mass_kg: float,
     step_scale: np.ndarray,
-    field,
-    step_voxels,
+    field: FieldArrays,
+    step_voxels: np.ndarray,
 ) -> np.ndarray:
     """:func:`path_energy_j` in a wind that step ``n`` feels times ``step_scale[n]`` (the height
     profile's scale at the voxel it leaves, model.md "Wind"), or given a gridded ``field``
-    (:class:`core.windfield.FieldArrays`, else None) the field's wind at the centre of voxel
+    (:class:`core.windfield.FieldArrays`; :data:`core.windfield.NO_FIELD` and
+    :data:`core.flight.NO_STEP_VOXELS` for none) the field's wind at the centre of voxel
     ``step_voxels[n]``."""
     n = deltas_m.shape[0]
     nseg = seg_start_s.shape[0]
     out = np.zeros(n)
     speeds = np.zeros(nseg)
     powers = np.zeros(nseg)
+    fielded = field.uvw.shape[0] != 0
     for step in range(n):
         vi = vj = vk = 0
-        if field is not None:
+        if fielded:
             vi, vj, vk = step_voxels[step, 0], step_voxels[step, 1], step_voxels[step, 2]
         _, energy = leg_energy_j(
             seg_start_s,

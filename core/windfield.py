@@ -201,6 +201,11 @@ def no_field() -> FieldArrays:
     )
 
 
+#: The :class:`FieldArrays` of a wind without a gridded field, for the compiled code's calls (never
+#: written to).
+NO_FIELD = no_field()
+
+
 @njit(cache=True)
 def _bracket(x: float, size: int) -> tuple[int, float]:
     """``(lower index, weight of the upper)`` of the fractional index ``x`` in ``[0, size - 1]``."""

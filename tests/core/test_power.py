@@ -62,6 +62,21 @@ def test_a_measured_table_interpolates_and_refuses_airspeeds_outside_it():
         PlanOptions(aircraft=aircraft).validate()
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    table=st.lists(
+        st.tuples(st.floats(0, 40), st.floats(10, 3000)), min_size=2, max_size=10, unique_by=lambda r: r[0]
+    ),
+    at=st.lists(st.floats(-5, 45), min_size=1, max_size=10),
+)
+def test_a_measured_table_s_power_is_numpy_s_interpolation(table, at):
+    rows = sorted(table)
+    curve = PowerCurve(table=tuple(rows))
+    xs, ys = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    for v in at + list(xs):  # between the rows, outside them and on them
+        assert curve.power_w(v) == np.interp(v, xs, ys)
+
+
 winds = st.lists(st.tuples(st.floats(0.5, 30), st.tuples(*[st.floats(-3, 3)] * 3)), min_size=0, max_size=3)
 
 
