@@ -4,11 +4,6 @@ from __future__ import annotations
 
 import logging
 
-import uvicorn
-
-from service.execution.pool import PlannerPool
-from service.settings import Settings
-
 
 def configure_logging(level: str) -> None:
     """Log lines carry the request id (``rid=``)."""
@@ -27,6 +22,11 @@ def configure_logging(level: str) -> None:
 
 def main() -> None:
     """Serve on DOWNWIND_HOST:DOWNWIND_PORT (default 127.0.0.1:8000)."""
+    # Imported here, not above: a planner process (spawned) runs this module's top level as its main
+    # before it starts, and needs none of them.
+    from service.execution.pool import PlannerPool
+    from service.settings import Settings
+
     settings = Settings()
     # The planner processes start first, from this thread (the event loop's: process.die_with_parent):
     # they import the core and load the kernel (a fresh install: compile it) while this process
@@ -38,6 +38,8 @@ def main() -> None:
         region = RegionConfig.from_settings(settings)
     pool = PlannerPool(settings.workers, settings.queue_size, settings.worker_terrain_bytes, region=region)
     pool.spawn()
+    import uvicorn
+
     from service.app import create_app
     from service.header_timeout import protocol_with_header_timeout
 

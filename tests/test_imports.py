@@ -114,17 +114,27 @@ PLANNER_FORBIDDEN = (
 )
 
 
+def _top_packages_loaded_by(statement: str) -> list[str]:
+    """The top-level packages a fresh interpreter has loaded after running ``statement``."""
+    code = f"import sys; {statement}; print(' '.join(sorted({{m.split('.')[0] for m in sys.modules}})))"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *sys.path])
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+
+
 def test_a_planner_process_imports_only_the_core_and_the_task_types() -> None:
     """``service.execution.process`` (what a spawned planner imports: its initializer, its probe, its
     runner) loads the core, numpy, numba and the task types, not the API's libraries."""
-    code = (
-        "import sys, service.execution.process; "
-        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
-    )
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *sys.path])
-    loaded = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True
-    ).stdout.split()
+    loaded = _top_packages_loaded_by("import service.execution.process")
     assert "numba" in loaded and "core" in loaded
     assert sorted(set(loaded) & set(PLANNER_FORBIDDEN)) == []
+
+
+def test_the_pool_spawns_its_first_planner_before_the_core_is_imported() -> None:
+    """``python -m service`` (whose top level a spawned planner runs too) and the pool load neither the
+    core nor numba, so the first planner process starts before the API imports them."""
+    loaded = _top_packages_loaded_by("import service.__main__, service.execution.pool")
+    assert "service" in loaded
+    assert sorted(set(loaded) & {"core", "numba", "numpy", "uvicorn", "fastapi"}) == []

@@ -22,16 +22,17 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import TYPE_CHECKING, overload
+from typing import TYPE_CHECKING, Any, overload
 
-from service.execution import process
-from service.execution.process import TerrainRef
-from service.execution.runner import PlanOutcome, UnitOutcome
-from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
 from service.segments import SegmentOwner
 
-if TYPE_CHECKING:  # the region's modules (rasterio, Redis): imported by a service that has one
-    from service.region import RegionConfig
+if TYPE_CHECKING:
+    # The planner process's module imports the core, numpy and numba (0.3 s): the pool imports it
+    # after spawning its first process (spawn), so that process starts that much sooner.
+    from service.execution.process import TerrainRef
+    from service.execution.runner import PlanOutcome, UnitOutcome
+    from service.execution.tasks import BatchItemUnit, MatrixRowUnit, PlanTask
+    from service.region import RegionConfig  # the region's modules (rasterio, Redis): a region's service
 
 log = logging.getLogger("service.execution.pool")
 
@@ -41,14 +42,29 @@ def _log_warm_failure(ready: Future) -> None:
         log.error("warming a replacement planner process failed: %s", ready.exception())
 
 
-#: What a first compile of every kernel specialisation took on this project's shared 2-core machine, from
-#: a fresh clone (s; README "Set up", measured with benchmarks/startup.py).
-COMPILE_ESTIMATE_S = 35
+#: About what a first compile takes on this project's shared 2-core machine, the two parts side by side
+#: (s; README "Set up", measured with benchmarks/startup.py: 10-11 s quiet, twice that under load).
+COMPILE_ESTIMATE_S = 15
 
 
 def kernel_cached() -> bool:
     """Whether numba's on-disk cache holds the whole first compile (:data:`process.COMPILE_PARTS`)."""
+    from service.execution import process
+
     return all(process.compiled_on_disk(d) for _, marks in process.COMPILE_PARTS for d in marks)
+
+
+class _InProcess:
+    """A function of :mod:`service.execution.process`, by name: pickled without importing that module
+    (and the core) here, called where it is unpickled, in a planner process."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __call__(self, *args: Any) -> Any:
+        from service.execution import process
+
+        return getattr(process, self.name)(*args)
 
 
 #: How often the API looks at numba's cache for the parts of a first compile (s).
@@ -73,18 +89,30 @@ class _Slot:
     """One planner process in an executor of its own; ``busy`` while a task of the pool holds it."""
 
     def __init__(
-        self, new_executor: Callable[[int | None], ProcessPoolExecutor], compile_part: int | None = None
+        self,
+        new_executor: Callable[[int | None], ProcessPoolExecutor],
+        compile_part: int | None = None,
+        deferred: bool = False,
     ) -> None:
         self._new_executor = new_executor
         self.busy = False
-        self.start(compile_part)
+        self.start(compile_part, deferred)
 
-    def start(self, compile_part: int | None = None) -> None:
+    def start(self, compile_part: int | None = None, deferred: bool = False) -> None:
         """Put a new process in the slot; :attr:`ready` is done once it has loaded the kernel (after
-        compiling its ``compile_part`` of a first compile, if given: :func:`process.init`)."""
+        compiling its ``compile_part`` of a first compile, if given: :func:`process.init`).  A
+        ``deferred`` slot's process starts at :meth:`spawn_now`, or with the first task sent to it."""
         self.executor = self._new_executor(compile_part)
+        self.deferred = deferred
+        self.ready: Future[int] = Future()  # replaced by the probe's at spawn_now
+        if not deferred:
+            self.spawn_now()
+
+    def spawn_now(self) -> None:
+        """Start the process, if no task has, and have :attr:`ready` follow it (once per start)."""
+        self.deferred = False
         # The first submit spawns the process, which runs process.init before this probe.
-        self.ready: Future[int] = self.executor.submit(process.ping)
+        self.ready = self.executor.submit(_InProcess("ping"))
 
     def dead(self) -> bool:
         """Whether the process has died (the executor is broken, or its process has exited)."""
@@ -142,7 +170,7 @@ class PlannerPool:
             return ProcessPoolExecutor(
                 max_workers=1,
                 mp_context=self._context,
-                initializer=process.init,
+                initializer=_InProcess("init"),
                 initargs=(self._terrain_bytes, self.region, compile_part),
             )
 
@@ -153,17 +181,25 @@ class PlannerPool:
     def spawn(self) -> None:
         """Start the planner processes now, without an event loop: each imports the core and loads
         (or, on a fresh install, compiles its part of) the kernel while the caller goes on, which is
-        how ``python -m service`` has them start while the API imports the web framework.  Call it
+        how ``python -m service`` has them start while the API imports the web framework.  Where the
+        kernel is compiled already only the first starts now, and :meth:`launch` starts the others
+        once it has loaded the kernel.  Call it
         from the thread that runs the event loop afterwards (:func:`process.die_with_parent`);
         :meth:`launch` calls it if nobody has."""
         if self._slots:
             return
         self._began = time.perf_counter()
-        parts: list[int | None] = [None] * self.size
+        # The first process starts before this one imports the core (kernel_cached): on a fresh install
+        # it compiles the first part, and with the kernel compiled that part only loads it.
+        self._slots = [_Slot(self._new_executor, 0 if self.size > 1 else None)]
         self._compiling = not kernel_cached()
-        if self._compiling and self.size > 1:  # the parts of the compile side by side, a process each
-            parts = list(range(self.size))
-        self._slots = [_Slot(self._new_executor, part) for part in parts]
+        # A first compile's parts go side by side, a process each.  Loading a compiled kernel, the
+        # first process loads it alone and the others start once it has (launch): every process
+        # loading at once beside the API's imports, on 2 cores, made the first plan wait for all.
+        self._slots += [
+            _Slot(self._new_executor, n if self._compiling else None, deferred=not self._compiling)
+            for n in range(1, self.size)
+        ]
 
     def launch(self) -> asyncio.Task:
         """Start the workers (:meth:`spawn`, unless done); returns the task that finishes once each
@@ -184,6 +220,8 @@ class PlannerPool:
 
         async def report_parts() -> None:
             """Log each part of a first compile as it reaches numba's cache (a few lines in tens of s)."""
+            from service.execution import process
+
             pending = dict(enumerate(process.COMPILE_PARTS, start=1))
             for i, (part, _) in pending.items():
                 log.info("compiling part %d of %d: %s", i, len(pending), _summary(part))
@@ -208,13 +246,23 @@ class PlannerPool:
                     reporting.cancel()
 
         async def _loaded_in_turn(slots: list[_Slot]) -> None:
-            for ready in asyncio.as_completed([asyncio.wrap_future(slot.ready) for slot in slots]):
-                await ready
-                self._loaded += 1
-                if self._loaded == 1 < self.size:  # one worker plans: ready; the others join as they finish
-                    log.info(
-                        "planner kernel loaded in a first worker after %.1f s", time.perf_counter() - began
-                    )
+            loading = {asyncio.wrap_future(slot.ready) for slot in slots if not slot.deferred}
+            while loading:
+                done, loading = await asyncio.wait(loading, return_when=asyncio.FIRST_COMPLETED)
+                for ready in done:
+                    ready.result()
+                    self._loaded += 1
+                    if (
+                        self._loaded == 1 < self.size
+                    ):  # one worker plans: ready; the others join as they finish
+                        log.info(
+                            "planner kernel loaded in a first worker after %.1f s",
+                            time.perf_counter() - began,
+                        )
+                for slot in slots:
+                    if slot.deferred and not self._closed:  # a first worker has loaded: the others start
+                        slot.spawn_now()
+                        loading.add(asyncio.wrap_future(slot.ready))
             log.info(
                 "planner kernel ready in %d workers after %.1f s", self.size, time.perf_counter() - began
             )
@@ -304,6 +352,8 @@ class PlannerPool:
         self, slot: _Slot, ref: TerrainRef | None, task: PlanTask | BatchItemUnit | MatrixRowUnit
     ) -> PlanOutcome | UnitOutcome:
         """Run the task in the slot's process, then release the slot."""
+        from service.execution import process
+
         released_later = False
         try:
             if slot.dead():  # died while idle: no task was lost with it, and this one goes to its successor

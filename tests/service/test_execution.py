@@ -130,3 +130,21 @@ async def test_a_corrupt_stored_terrain_is_mended_from_the_copy_a_process_holds(
     await terrains.ensure_stored(await terrains.acquire(tid), verify=True)
     mended = await app.state.store.get_terrain(tid)
     assert mended is not None and mended.meta["terrain_id"] == tid
+
+
+async def test_with_the_kernel_compiled_the_first_worker_loads_it_alone_and_the_others_follow():
+    from service.execution import process
+    from service.execution.pool import PlannerPool, kernel_cached
+
+    for part, _ in process.COMPILE_PARTS:  # compiled in this process, or loaded: on disk either way
+        part()
+    assert kernel_cached()
+    pool = PlannerPool(3, 4)
+    try:
+        pool.spawn()
+        assert len(pool.worker_pids()) == 1  # the others wait until it has loaded the kernel
+        await pool.launch()
+        assert len(set(pool.worker_pids())) == 3
+        assert all(slot.ready.result() > 0 for slot in pool._slots)  # each has loaded it
+    finally:
+        await pool.close()
