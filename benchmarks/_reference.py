@@ -52,7 +52,7 @@ class Case:
     lambda1: float
     lambda2: float
     heuristic: str  # Downwind's weighted heuristic (``paper`` elsewhere: unused)
-    bound: str  # Downwind's time/distance bound: ``lattice`` or ``free_space``
+    bound: str  # Downwind's time, distance and admissible weighted bound: ``lattice`` or ``free_space``
     reference: tuple[str, ...]
 
 
@@ -92,7 +92,8 @@ CASES = [
 #: The same searches with Downwind's lattice bounds, against the reference's free-space ones.
 LATTICE_CASES = [
     Case(
-        c.label.replace("Zermelo", "lattice bound") + (" (lattice)" if c.objective == "distance" else ""),
+        c.label.replace("Zermelo", "lattice bound").replace("admissible", "lattice bound")
+        + (" (lattice)" if c.objective == "distance" else ""),
         c.objective,
         c.neighborhood,
         c.lambda1,
@@ -102,7 +103,6 @@ LATTICE_CASES = [
         c.reference,
     )
     for c in CASES
-    if c.objective != "weighted"
 ]
 
 

@@ -45,6 +45,9 @@ H_ZERMELO = 2  # model.md's free-space earliest arrival
 H_EUCLIDEAN = 3  # straight-line metres
 H_LATTICE = 4  # model.md's lattice distance: the shortest lattice path in free space (metres)
 H_LATTICE_TIME = 5  # model.md's lattice time bound: the least time of a lattice path in free space
+H_LATTICE_WEIGHTED = (
+    6  # model.md's lattice weighted bound: the least Eq. 6 cost of a lattice path, cheapest wind
+)
 
 FOUND = 0
 EXHAUSTED = 1
@@ -130,7 +133,8 @@ class Cost(NamedTuple):
     """What the search minimises and how it estimates the rest: ``OBJ_*``, ``H_*``, whether some wind
     is as fast as the aircraft (the Zermelo bound then needs the straight-line floor), the floats
     named ``P_*``, and for ``H_LATTICE_TIME`` its free-space floor (``H_ZERMELO`` or
-    ``H_EUCLIDEAN_TIME``) and tables (:class:`LatticeBound`)."""
+    ``H_EUCLIDEAN_TIME``) and tables (:class:`LatticeBound`); ``H_LATTICE_WEIGHTED`` reads the
+    tables' ``duals`` only."""
 
     objective: int
     heuristic: int
@@ -551,9 +555,19 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     "Climb and descent limits"); the larger of two consistent bounds is consistent.
     """
     cell, dz = params[P_CELL], params[P_DZ]
-    if kind == H_WEIGHTED:
+    if kind == H_WEIGHTED or kind == H_LATTICE_WEIGHTED:
         # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
-        return params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
+        bound = params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
+        if (
+            kind == H_LATTICE_WEIGHTED
+        ):  # model.md "The lattice weighted bound": the LP's dual, max over vertices
+            duals = lattice.duals
+            rx, ry, rz = ei * cell, ej * cell, ek * dz
+            for v in range(duals.shape[0]):
+                x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
+                if x > bound:
+                    bound = x
+        return bound
     if kind == H_LATTICE:
         return _lattice_distance(abs(ei), abs(ej), abs(ek), params)
     rx = ei * cell

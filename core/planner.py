@@ -607,8 +607,10 @@ def _heuristic_setup(
         max_wind = bounds[2]
     straight_speed = va + max_wind  # no step is ever faster (either flight model)
     if options.objective == "weighted":
-        scale = 1.0 if options.heuristic == "paper" else options.lambda1
-        return kernel.H_WEIGHTED, kernel.H_WEIGHTED, scale, straight_speed, va, False
+        if options.heuristic == "paper":  # Eq. 9 as printed
+            return kernel.H_WEIGHTED, kernel.H_WEIGHTED, 1.0, straight_speed, va, False
+        kind = kernel.H_LATTICE_WEIGHTED if bound == "lattice" else kernel.H_WEIGHTED
+        return kind, kernel.H_WEIGHTED, options.lambda1, straight_speed, va, False
     if options.objective == "distance":
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN
         return kind, kind, 1.0, straight_speed, va, False
@@ -746,6 +748,21 @@ def lattice_time_tables(
     for s in range(nseg - 2, -1, -1):
         ahead[:, s] = ahead[:, s + 1] + (seg_start[s + 1] - seg_start[s]) * rate[:, s]
     return kernel.LatticeBound(duals, rate, ahead)
+
+
+def lattice_weighted_tables(delta_m: np.ndarray, least_step_cost: np.ndarray) -> kernel.LatticeBound | None:
+    """The kernel's table of the lattice weighted bound (model.md "The lattice weighted bound"), or
+    None where it does not apply: some move costs nothing, or the moves do not span space.
+
+    ``delta_m`` ``(nmoves, 3)`` m are the moves and ``least_step_cost`` each move's least Eq. 6 cost,
+    ``lambda1 D + lambda2 W1`` in the wind segment where it is cheapest (J, or the objective's unit).
+    """
+    if not (least_step_cost > 0.0).all():
+        return None
+    duals = _cached_duals(np.ascontiguousarray(delta_m).tobytes(), least_step_cost.tobytes())
+    if len(duals) == 0:
+        return None
+    return kernel.LatticeBound(duals, np.zeros((len(duals), 1)), np.zeros((len(duals), 2)))
 
 
 @functools.lru_cache(maxsize=256)
@@ -932,6 +949,15 @@ def prepare_search(
         delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
         bound_speeds = _lattice_speeds(options, moves, speeds, seg_wind, h_wind, scale_range, bounds)
         tables = lattice_time_tables(delta_m, moves.length_m, seg_start, bound_speeds)
+        if tables is None:
+            h_kind = free_kind
+        else:
+            lattice = tables
+    if h_kind == kernel.H_LATTICE_WEIGHTED:
+        tables = lattice_weighted_tables(
+            moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m]),
+            options.lambda1 * moves.energy_j + options.lambda2 * wcost.min(axis=1),
+        )
         if tables is None:
             h_kind = free_kind
         else:

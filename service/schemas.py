@@ -693,7 +693,8 @@ class SearchFields(_Model):
     )
     weights: Weights = Field(default_factory=Weights)
     heuristic: Literal["paper", "admissible"] = Field(
-        "paper", description="Eq. 9 as published, or scaled by λ1."
+        "paper",
+        description="Eq. 9 as published, or scaled by λ1 (admissible; then the lattice bound where larger).",
     )
     wind_cost: Literal["paper", "energy_scaled"] = Field(
         "paper", description="Eq. 8's wind term as published, or scaled by r1 x step length."

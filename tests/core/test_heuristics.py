@@ -1,11 +1,12 @@
-"""The lattice bounds (model.md "The lattice distance", "The lattice time bound"): admissible against
-the independent oracle (plain Dijkstra in oracle.py) and consistent step by step, on random terrains
-and winds; each check is shown to catch a bound 5 % too high."""
+"""The lattice bounds (model.md "The lattice distance", "The lattice time bound", "The lattice weighted
+bound"): admissible against the independent oracle (plain Dijkstra in oracle.py) and consistent step
+by step, on random terrains and winds; each check is shown to catch a bound 5 % too high."""
 
 from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,6 +23,9 @@ CELL, DZ = 10.0, 10.0
 AIRSPEED = 6.0
 #: Relative slack for rounding: a bound is sums of products of the step times, a path sums them.
 RTOL = 1e-9
+#: The default aircraft's Eq. 7 coefficients (J/m horizontal, vertical), as the oracle's defaults.
+R1_R2 = (106.0, 340.0)
+CALM = [(0.0, (0.0, 0.0, 0.0))]
 
 
 def _bound(terrain, start, goal, samples, options):
@@ -84,7 +88,11 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
                     step = oracle.step_time(samples, t, delta_m, AIRSPEED, options.flight_model)
                     arrive = t + step
                 if math.isinf(step):
-                    continue
+                    continue  # the kernel never takes an infeasible step, whatever its objective
+                if options.objective == "weighted":
+                    step = oracle.weighted_step_cost(
+                        d, t, samples, options.lambda1, options.lambda2, CELL, DZ, *R1_R2, scaled=False
+                    )
                 there = step + scale * h(nb, arrive)
                 if here > there + RTOL * max(1.0, there):
                     bad += 1
@@ -101,15 +109,17 @@ def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=
     bad = 0
     for node in map(tuple, nodes[:: max(1, len(nodes) // sample)]):
         for t in _times(samples) if options.objective == "time" else [0.0]:
-            wind = _shifted(samples, t) if options.objective == "time" else [(0.0, (0.0, 0.0, 0.0))]
+            wind = {"time": _shifted(samples, t), "weighted": samples}.get(options.objective, CALM)
             best = oracle.dijkstra(
                 free,
                 node,
                 goal,
-                objective="time",
+                objective="weighted" if options.objective == "weighted" else "time",
                 samples=wind,
                 neighborhood="full26",
                 model=options.flight_model,
+                lam1=options.lambda1,
+                lam2=options.lambda2,
             )
             if best is None:
                 continue
@@ -172,6 +182,34 @@ def test_the_lattice_distance_is_consistent_and_admissible(case, neighborhood):
     assert admissibility_violations(terrain, goal, calm, PlanOptions(objective="distance")) == 0
 
 
+@slow
+@given(
+    case=terrains(),
+    samples=winds(),
+    neighborhood=st.sampled_from(["forward17", "full26"]),
+    lambda2=st.sampled_from([0.2, 0.5, 0.9]),
+)
+def test_the_lattice_weighted_bound_is_consistent_and_admissible(case, samples, neighborhood, lambda2):
+    terrain, start, goal = case
+    weighted = {
+        "objective": "weighted",
+        "heuristic": "admissible",
+        "lambda1": 1 - lambda2,
+        "lambda2": lambda2,
+    }
+    options = PlanOptions(**weighted, neighborhood=neighborhood)
+    assert consistency_violations(terrain, start, goal, samples, options) == 0
+    assert (
+        admissibility_violations(terrain, goal, samples, PlanOptions(**weighted, neighborhood="full26")) == 0
+    )
+
+
+def test_the_aircraft_s_eq_7_coefficients_are_the_oracle_s():
+    from core import Aircraft
+
+    assert (Aircraft().r1_j_per_m, Aircraft().r2_j_per_m) == R1_R2
+
+
 def _open_box(nx=6, ny=5, nz=4, dz=DZ):
     params = VoxelParams(cell_m=CELL, dz_m=dz, z_max_m=(nz - 1) * dz, clearance_m=0.0)
     return voxelise(np.full((ny, nx), -50.0), params)
@@ -182,15 +220,25 @@ TURNING = [(0.0, (2.0, 1.0, 0.5)), (4.0, (-1.5, 2.0, 0.0))]
 
 @pytest.mark.parametrize(
     "objective, samples",
-    [("distance", [(0.0, (0.0, 0.0, 0.0))]), ("time", [(0.0, (2.0, -1.0, 0.3))]), ("time", TURNING)],
-    ids=["distance", "time, constant wind", "time, turning wind"],
+    [
+        ("distance", CALM),
+        ("time", [(0.0, (2.0, -1.0, 0.3))]),
+        ("time", TURNING),
+        ("weighted", [(0.0, (2.0, -1.0, 0.3))]),
+        ("weighted", TURNING),
+    ],
+    ids=["distance", "time, constant wind", "time, turning wind", "weighted, constant", "weighted, turning"],
 )
 def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
     """Mutation check: the lattice bounds are tight in open air, so scaled by 1.05 they overestimate
     and step over a step's cost, and both checks above must say so."""
     terrain = _open_box()
     start, goal = (0, 0, 0), (5, 4, 3)
-    options = PlanOptions(objective=objective, neighborhood="full26")
+    weighted = {"heuristic": "admissible", "lambda1": 0.6, "lambda2": 0.4} if objective == "weighted" else {}
+    options = PlanOptions(objective=objective, neighborhood="full26", **weighted)
+    assert options.objective != "weighted" or _bound(terrain, start, goal, samples, options)[
+        1
+    ].cost.heuristic == (kernel.H_LATTICE_WEIGHTED)
     assert consistency_violations(terrain, start, goal, samples, options) == 0
     assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
@@ -249,8 +297,9 @@ def test_the_lattice_bound_expands_fewer_voxels_for_the_same_plan():
     terrain = voxelise(hilly_heights(40, 30, 150.0, hills=6, seed=1), VoxelParams(z_max_m=200.0))
     start, goal = (1, 1, 8), (38, 27, 10)
     wind = WindSeries.from_samples(TURNING)
-    for objective in ("time", "distance"):
-        options = PlanOptions(objective=objective, neighborhood="full26")
+    weighted = PlanOptions(objective="weighted", heuristic="admissible", lambda1=0.6, lambda2=0.4)
+    for options in (PlanOptions(objective="time"), PlanOptions(objective="distance"), weighted):
+        options = replace(options, neighborhood="full26")
         lattice, lattice_stats = search_path(terrain, start, goal, wind, options, bound="lattice")
         free, free_stats = search_path(terrain, start, goal, wind, options, bound="free_space")
         assert np.array_equal(lattice, free)
