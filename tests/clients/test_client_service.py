@@ -302,9 +302,11 @@ def test_overloaded_then_retry_succeeds() -> None:
         with client(max_retries=0) as c:
             tid = c.upload_terrain(heights, z_max_m=400)["terrain_id"]
             c.plan(tid, (0, 0, 30), (3, 3, 30))  # attaches the terrain to the worker, compiles the kernel
-        # lambda = (0, 1) with the admissible heuristic is a Dijkstra over the whole grid: ~0.5 s.
+        # lambda = (0, 1) with the admissible heuristic, in a wind that blows along each horizontal axis
+        # in turn (a move along it costs nothing then, which leaves the heuristic at 0, model.md "The
+        # lattice weighted bound"), is a Dijkstra over the whole grid: ~0.5 s.
         slow = dict(
-            wind=(-1, -1, 0),
+            wind=[(0.0, (1, 0, 0)), (1.0, (-1, 0, 0)), (2.0, (0, 1, 0)), (3.0, (0, -1, 0))],
             objective="weighted",
             lambdas=(0, 1),
             heuristic="admissible",
