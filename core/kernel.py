@@ -45,9 +45,7 @@ H_ZERMELO = 2  # model.md's free-space earliest arrival
 H_EUCLIDEAN = 3  # straight-line metres
 H_LATTICE = 4  # model.md's lattice distance: the shortest lattice path in free space (metres)
 H_LATTICE_TIME = 5  # model.md's lattice time bound: the least time of a lattice path in free space
-H_LATTICE_WEIGHTED = (
-    6  # model.md's lattice weighted bound: the least Eq. 6 cost of a lattice path, cheapest wind
-)
+H_LATTICE_WEIGHTED = 6  # model.md's lattice weighted bound: the least Eq. 6 cost of a lattice path
 
 FOUND = 0
 EXHAUSTED = 1
@@ -558,9 +556,7 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     if kind == H_WEIGHTED or kind == H_LATTICE_WEIGHTED:
         # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
         bound = params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
-        if (
-            kind == H_LATTICE_WEIGHTED
-        ):  # model.md "The lattice weighted bound": the LP's dual, max over vertices
+        if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound": max over the dual's vertices
             duals = lattice.duals
             rx, ry, rz = ei * cell, ej * cell, ek * dz
             for v in range(duals.shape[0]):

@@ -183,9 +183,8 @@ class PlannerPool:
         (or, on a fresh install, compiles its part of) the kernel while the caller goes on, which is
         how ``python -m service`` has them start while the API imports the web framework.  Where the
         kernel is compiled already only the first starts now, and :meth:`launch` starts the others
-        once it has loaded the kernel.  Call it
-        from the thread that runs the event loop afterwards (:func:`process.die_with_parent`);
-        :meth:`launch` calls it if nobody has."""
+        once it has loaded the kernel.  Call it from the thread that runs the event loop afterwards
+        (:func:`process.die_with_parent`); :meth:`launch` calls it if nobody has."""
         if self._slots:
             return
         self._began = time.perf_counter()
@@ -252,9 +251,8 @@ class PlannerPool:
                 for ready in done:
                     ready.result()
                     self._loaded += 1
-                    if (
-                        self._loaded == 1 < self.size
-                    ):  # one worker plans: ready; the others join as they finish
+                    # One worker plans: ready; the others join as they finish.
+                    if self._loaded == 1 < self.size:
                         log.info(
                             "planner kernel loaded in a first worker after %.1f s",
                             time.perf_counter() - began,
