@@ -752,12 +752,14 @@ def lattice_time_tables(
 
 def lattice_weighted_tables(delta_m: np.ndarray, least_step_cost: np.ndarray) -> kernel.LatticeBound | None:
     """The kernel's table of the lattice weighted bound (model.md "The lattice weighted bound"), or
-    None where it does not apply: some move costs nothing, or the moves do not span space.
+    None where it does not apply: some move costs (next to) nothing, or the moves do not span space.
 
     ``delta_m`` ``(nmoves, 3)`` m are the moves and ``least_step_cost`` each move's least Eq. 6 cost,
     ``lambda1 D + lambda2 W1`` in the wind segment where it is cheapest (J, or the objective's unit).
     """
-    if not (least_step_cost > 0.0).all():
+    # A move that costs (next to) nothing, lambda1 = 0 and a move along the wind, leaves no useful
+    # bound in its direction, and its LP solves badly conditioned.
+    if not (least_step_cost > 1e-9 * least_step_cost.max()).all():
         return None
     duals = _cached_duals(np.ascontiguousarray(delta_m).tobytes(), least_step_cost.tobytes())
     if len(duals) == 0:
