@@ -300,9 +300,10 @@ def _heap_move(heap, to, fro):
 
 @njit(cache=True, inline="always")
 def _push(heap, size, f, second, track, node, at):
-    i = size
-    while i > 0:  # move parents down into the hole until the entry fits
-        parent = (i - 1) >> 1
+    one = np.uint64(1)
+    i = np.uint64(size)  # unsigned: see _sift
+    while i > np.uint64(0):  # move parents down into the hole until the entry fits
+        parent = (i - one) >> one
         if _before(heap, parent, f, second, track, node):
             break
         _heap_move(heap, i, parent)
@@ -315,20 +316,26 @@ def _push(heap, size, f, second, track, node, at):
 def _sift(heap, size, i):
     f, second, track, node = heap[i, 0], heap[i, 1], heap[i, 2], heap[i, 3]
     at = heap[i, 4] if heap.shape[1] != HEAP_COLUMNS_DENSE else node
+    # Unsigned positions: numba wraps a negative signed index around (a test and an add before every
+    # access), on the path from one level's comparison to the next level's loads; unsigned, the
+    # searches took 0.77-0.95x the time (the heap and the neighbour loop's voxel indices together).
+    one = np.uint64(1)
+    u = np.uint64(i)
+    usize = np.uint64(size)
     while True:
-        child = 2 * i + 1
-        if child >= size:
+        child = (u << one) + one
+        if child >= usize:
             break
-        right = child + 1
-        if right < size and _before(
+        right = child + one
+        if right < usize and _before(
             heap, right, heap[child, 0], heap[child, 1], heap[child, 2], heap[child, 3]
         ):
             child = right
         if not _before(heap, child, f, second, track, node):
             break
-        _heap_move(heap, i, child)
-        i = child
-    _heap_put(heap, i, f, second, track, node, at)
+        _heap_move(heap, u, child)
+        u = child
+    _heap_put(heap, u, f, second, track, node, at)
 
 
 @njit(cache=True, inline="always")
@@ -858,6 +865,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
         # Off the box only from its edge voxels.  In a banded grid a step up or
         # down may leave the column's band anywhere, and the band decides.
         interior = 0 < i < nx - 1 and 0 < j < ny - 1 and (not dense or 0 < k < nz - 1)
+        at = np.uint64(at)  # unsigned where it indexes: see _sift
         g0 = label[at, col_g]
         t0 = label[at, col_t]
         l0 = label[at, col_l]
@@ -884,6 +892,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                 if nk < (levels & BAND_MASK) or nk >= (levels >> BAND_BITS):
                     continue  # outside the column's band: blocked, and not stored
                 nb_at = band[nc, 0] + nk
+            nb_at = np.uint64(nb_at)  # unsigned where it indexes: see _sift
             nb_meta = meta[nb_at]
             nb_stamp = nb_meta >> MOVE_BITS
             if nb_meta < 0 or nb_stamp == closed:
