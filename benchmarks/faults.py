@@ -49,7 +49,8 @@ from _processes import free_port, start_service
 from core.scenarios import hilly_heights
 
 SHM_DIR = Path("/dev/shm")
-#: A search of about 2.5 M expansions (0.5-2 s): λ = (0, 1) with the admissible heuristic is blind.
+#: A plan of 0.1-0.5 s with its straight legs: the default time objective against a 3 m/s headwind over
+#: 250 x 250 hills, about 26,000 expansions (the weights and heuristic are the weighted objective's).
 SLOW_TERRAIN = {"heights_m": hilly_heights(250, 250, 300.0, hills=20, seed=7).tolist(), "z_max_m": 400}
 SLOW_PLAN = {
     "start": {"index": [2, 2, 12]},
@@ -66,7 +67,8 @@ QUICK_PLAN = {
     "goal": {"index": [20, 17, 17]},
     "wind": {"samples": [{"t_s": 0, "vector_mps": [1, 1, 1]}]},
 }
-#: Searches of about 0.1 s each for the job workers (λ = (0, 1) with the admissible heuristic is blind).
+#: Searches of a few milliseconds each for the job workers, with the default time objective (the weights
+#: and heuristic are the weighted objective's, unused here).
 JOB_TERRAIN = {"heights_m": hilly_heights(60, 60, 200.0, hills=8, seed=3).tolist(), "z_max_m": 260}
 JOB_DEFAULTS = {
     "weights": {"lambda1": 0, "lambda2": 1},

@@ -24,7 +24,8 @@ PAPER_FIXED = {
     "goal": {"index": [20, 17, 17]},
     "wind": {"samples": [{"t_s": 0, "vector_mps": [1, 1, 1]}]},
 }
-#: A search of about 2.5 M expansions (0.5-2 s here): λ = (0, 1) with the admissible heuristic is blind.
+#: A plan of 0.1-0.5 s with its straight legs: the default time objective against a 3 m/s headwind over
+#: 250 x 250 hills, about 26,000 expansions (the weights and heuristic are the weighted objective's).
 SLOW_TERRAIN = {"heights_m": hilly_heights(250, 250, 300.0, hills=20, seed=7).tolist(), "z_max_m": 400}
 SLOW_PLAN = {
     "start": {"index": [2, 2, 12]},
@@ -206,11 +207,13 @@ async def test_idle_worker_killed_is_replaced_silently(make_app, own_pool, paper
 async def test_deadline_is_enforced(make_app):
     app = await make_app("memory")
     tid = (await app.client.post("/v1/terrains", json=SLOW_TERRAIN)).json()["terrain_id"]
-    r = await app.client.post("/v1/plans", json={"terrain_id": tid, **SLOW_PLAN, "deadline_s": 0.02})
+    # The clock is read every 1024 expansions: a millisecond is past by the second look (the search
+    # needs about 26 of them), where 20 ms was as long as the whole search on a fast machine.
+    r = await app.client.post("/v1/plans", json={"terrain_id": tid, **SLOW_PLAN, "deadline_s": 0.001})
     assert r.status_code == 422, r.text
     body = r.json()
     assert body["code"] == "search_limit" and body["figures"]["limit"] == "deadline"
-    assert body["figures"]["deadline_s"] == 0.02
+    assert body["figures"]["deadline_s"] == 0.001
 
 
 async def test_overload_then_recovery(make_app, own_pool, paper_heights):

@@ -33,7 +33,8 @@ pytestmark = [
 REPO = Path(__file__).resolve().parents[2]
 HEARTBEAT_S = "3"
 FINISHED = ("done", "failed", "cancelled")
-#: Searches of about 0.1 s each: λ = (0, 1) with the admissible heuristic is blind.
+#: Searches of a few milliseconds each, with the default time objective (the weights and heuristic are
+#: the weighted objective's, unused here).
 TERRAIN = {"heights_m": hilly_heights(60, 60, 200.0, hills=8, seed=3).tolist(), "z_max_m": 260}
 SLOW = {
     "weights": {"lambda1": 0, "lambda2": 1},
