@@ -421,14 +421,9 @@ def measure_path(
         wind,
         aircraft,
         flight_model,
-        _placed(p, wind, heights_m),
+        wind.field_arrays(heights_m, p.dz_m),
         np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3)[:-1]),
     )
-
-
-def _placed(params: VoxelParams, wind: WindSeries, heights_m: np.ndarray | None) -> FieldArrays:
-    """The wind's gridded field for the compiled code (:data:`core.windfield.NO_FIELD` without one)."""
-    return NO_FIELD if wind.field is None else wind.field_arrays(heights_m, params.dz_m)
 
 
 def _measure_steps(
@@ -547,7 +542,7 @@ def _waypoints(
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
     scales = point_scales(params, voxels, wind, heights_m)
-    field_arrays = _placed(params, wind, heights_m)
+    field_arrays = wind.field_arrays(heights_m, params.dz_m)
     out = []
     for n in keep:
         i, j, k = (int(v) for v in voxels[n])
@@ -1429,7 +1424,7 @@ def _measure_field_legs(
     points = np.ascontiguousarray(points, dtype=np.int64)
     sub_deltas, sub_voxels, ends = leg_substeps(points, params.cell_m, params.dz_m)
     scales = point_scales(params, sub_voxels, wind, heights_m)
-    field_arrays = _placed(params, wind, heights_m)
+    field_arrays = wind.field_arrays(heights_m, params.dz_m)
     metrics, sub_arrival = _measure_steps(
         sub_deltas, scales, wind, aircraft, flight_model, field_arrays, sub_voxels
     )

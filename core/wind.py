@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from core.errors import InvalidWind
-from core.windfield import NO_PROFILE, FieldArrays, HeightProfile, PlacedField, WindEnvelope, no_field
+from core.windfield import NO_FIELD, NO_PROFILE, FieldArrays, HeightProfile, PlacedField, WindEnvelope
 
 Interpolation = Literal["step", "linear"]
 LINEAR_SUBSTEP_S = 0.5
@@ -96,7 +96,7 @@ class WindSeries:
         """The gridded field for the compiled code on a terrain of ground ``heights_m`` (``(ny,
         nx)`` m, the frame the field was placed in) and layers of ``dz_m`` m; empty without one."""
         if self.field is None:
-            return no_field()
+            return NO_FIELD
         if heights_m is None:
             raise InvalidWind("a gridded wind field needs the terrain's heights")
         sample, weight = self.segment_samples()

@@ -187,23 +187,18 @@ class FieldArrays(NamedTuple):
     seg_weight: np.ndarray
 
 
-def no_field() -> FieldArrays:
-    """The :class:`FieldArrays` of a wind without a gridded field."""
-    return FieldArrays(
-        np.zeros((0, 1, 1, 1, 3)),
-        np.zeros(1),
-        np.zeros((1, 1)),
-        np.zeros((1, 1)),
-        np.zeros((1, 1)),
-        1.0,
-        np.zeros(1, dtype=np.int64),
-        np.zeros(1),
-    )
-
-
 #: The :class:`FieldArrays` of a wind without a gridded field, for the compiled code's calls (never
 #: written to).
-NO_FIELD = no_field()
+NO_FIELD = FieldArrays(
+    np.zeros((0, 1, 1, 1, 3)),
+    np.zeros(1),
+    np.zeros((1, 1)),
+    np.zeros((1, 1)),
+    np.zeros((1, 1)),
+    1.0,
+    np.zeros(1, dtype=np.int64),
+    np.zeros(1),
+)
 
 
 @njit(cache=True)
