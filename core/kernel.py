@@ -519,6 +519,18 @@ def _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wi
 
 
 @njit(cache=True, inline="always")
+def _dual_max(duals, rx, ry, rz, floor):
+    """The larger of ``floor`` and a move-count LP's value over the offset ``(rx, ry, rz)`` (m): the
+    most ``y.R`` over the vertices ``y`` of its dual (``duals``, ``(V, 3)``)."""
+    best = floor
+    for v in range(duals.shape[0]):
+        x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
+        if x > best:
+            best = x
+    return best
+
+
+@njit(cache=True, inline="always")
 def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
     """The lattice time bound (s), model.md "The lattice time bound", with ``free`` the free-space
     bound (s) from the same offset and time."""
@@ -529,13 +541,8 @@ def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
     # voxel behind the goal on forward17's main axis, a direction the wind rules out) its dual's
     # vertices give less than the free-space bound, and a switch from one to the other along a step
     # would not be consistent.
-    if t >= t_last:  # the last wind holds from here on: the move-count LP, max over its dual's vertices
-        best = free
-        for v in range(duals.shape[0]):
-            x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
-            if x > best:
-                best = x
-        return best
+    if t >= t_last:  # the last wind holds from here on: the move-count LP
+        return _dual_max(duals, rx, ry, rz, free)
     if t + free < t_last:
         return free  # the goal may be reached before the last wind: only the free-space bound holds
     # Every path flies each earlier segment to its end: at most rate[v, s] per second gained along
@@ -563,13 +570,8 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     if kind == H_WEIGHTED or kind == H_LATTICE_WEIGHTED:
         # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
         bound = params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
-        if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound": max over the dual's vertices
-            duals = lattice.duals
-            rx, ry, rz = ei * cell, ej * cell, ek * dz
-            for v in range(duals.shape[0]):
-                x = duals[v, 0] * rx + duals[v, 1] * ry + duals[v, 2] * rz
-                if x > bound:
-                    bound = x
+        if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound"
+            bound = _dual_max(lattice.duals, ei * cell, ej * cell, ek * dz, bound)
         return bound
     if kind == H_LATTICE:
         return _lattice_distance(abs(ei), abs(ej), abs(ek), params)
