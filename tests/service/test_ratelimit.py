@@ -4,6 +4,7 @@ address, 429 with Retry-After, shared through Redis, open to nothing when Redis 
 from __future__ import annotations
 
 import asyncio
+import time
 
 import httpx
 import pydantic
@@ -68,13 +69,38 @@ async def test_operational_endpoints_and_docs_are_not_counted(make_app):
             assert await statuses(c, 3, path) == [200] * 3, path
 
 
-async def test_retry_after_is_when_the_limit_lets_one_through(make_app):
+class FrozenClock:
+    """Stands in for the ``time`` module where limits and the limiter read the wall clock, so that a
+    window passes only when the test moves the clock: a loaded machine cannot slide the window
+    between two requests."""
+
+    monotonic = staticmethod(time.monotonic)
+
+    def __init__(self, now_s: float) -> None:
+        self.now_s = now_s
+
+    def time(self) -> float:
+        return self.now_s
+
+
+@pytest.fixture(autouse=True)
+def clock(monkeypatch) -> FrozenClock:
+    """Every test here counts against a frozen wall clock: a window boundary never falls between two
+    requests of a test by chance."""
+    frozen = FrozenClock(1_000_000.25)
+    for module in ("limits.aio.storage.memory", "limits.aio.strategies", "service.ratelimit"):
+        monkeypatch.setattr(f"{module}.time", frozen)
+    return frozen
+
+
+async def test_retry_after_is_when_the_limit_lets_one_through(make_app, clock):
     app = await make_app("memory", rate_limit="2/second")
     async with client_at(app, "10.0.0.1") as c:
         assert await statuses(c, 2) == [404, 404]
         refused = await c.get(CHEAP)
         assert_rate_limited(refused, "DOWNWIND_RATE_LIMIT", "2/second", 1)
-        await asyncio.sleep(int(refused.headers["retry-after"]))
+        assert (await c.get(CHEAP)).status_code == 429
+        clock.now_s += int(refused.headers["retry-after"])
         assert (await c.get(CHEAP)).status_code == 404
 
 
