@@ -189,8 +189,24 @@ def segment_clear(
     """Whether every voxel the segment between the centres of voxels ``a`` and ``b`` touches
     (:func:`segment_voxels`) is free in the stored columns ``(base, lo, count)`` and ``free``
     mask of a terrain (``Terrain.stored_columns``, ``Terrain.stored_free``)."""
+    # A few points of the segment first, halving the spacing each round: a segment through a hill
+    # is seen blocked after a handful of lookups, where the walk would go voxel by voxel up to it.
+    # The voxel whose centre is nearest a point of the segment is one the segment touches (the
+    # point lies in its closed box), so a blocked one there is a blocked one of the walk.
+    for depth in range(1, PROBE_DEPTH + 1):
+        parts = 1 << depth
+        for p in range(1, parts, 2):  # the points t = p / parts not probed yet
+            i = (2 * parts * a[0] + 2 * p * (b[0] - a[0]) + parts) // (2 * parts)
+            j = (2 * parts * a[1] + 2 * p * (b[1] - a[1]) + parts) // (2 * parts)
+            k = (2 * parts * a[2] + 2 * p * (b[2] - a[2]) + parts) // (2 * parts)
+            if not _free(base, lo, count, free, ny, i, j, k):
+                return False
     clear, _ = _walk(a, b, base, lo, count, free, ny, False)
     return clear
+
+
+#: The probes :func:`segment_clear` makes before its walk: ``2**PROBE_DEPTH - 1`` points.
+PROBE_DEPTH = 4
 
 
 @njit(cache=True)
@@ -216,12 +232,32 @@ def leg_wind_cost(
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     ux, uy, uz = dx / length, dy / length, dz / length
     segment = segment_at(seg_start_s, t0_s)
+    last = seg_start_s.shape[0] - 1
+    # Step q starts at q * length / steps along the leg; its start time grows with q, so the steps
+    # that start in one wind segment are a run of q, and each of them adds the same term: a leg
+    # costs a binary search per wind change, not a walk over its steps.
     total = 0.0
-    for q in range(steps):
-        t = t0_s if q == 0 else t0_s + travel_time(seg_start_s, speeds, segment, t0_s, q * length / steps)
-        s = segment_at(seg_start_s, t)
-        term = wind_cost_term(seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2], ux, uy, uz)
-        total += term * per_metre_j * length / steps if per_metre_j > 0.0 else term
+    first = 0  # the first step not counted yet
+    s = segment
+    while first < steps:
+        end = steps
+        if s < last:  # the first step that starts after this segment: a binary search over q
+            below, above = first, steps
+            while below < above:
+                q = (below + above) >> 1
+                t = t0_s
+                if q > 0:
+                    t += travel_time(seg_start_s, speeds, segment, t0_s, q * length / steps)
+                if segment_at(seg_start_s, t) > s:
+                    above = q
+                else:
+                    below = q + 1
+            end = below
+        if end > first:
+            term = wind_cost_term(seg_wind[s, 0], seg_wind[s, 1], seg_wind[s, 2], ux, uy, uz)
+            total += (end - first) * (term * per_metre_j * length / steps if per_metre_j > 0.0 else term)
+        first = end
+        s += 1
     return total
 
 
@@ -654,7 +690,10 @@ def _fewest_legs(
     table = n_cand <= VISIBILITY_TABLE_MAX
     seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
     best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
-    slot = np.full(n_cand, -1, dtype=np.int64)  # each candidate's label in this round
+    # the legs to one target from the last round's labels: cost, arrival s, label
+    pending_c = np.empty(n_cand)
+    pending_t = np.empty(n_cand)
+    pending_la = np.empty(n_cand, dtype=np.int64)
     # labels: (candidate, the label it came from) and (cost, arrival s)
     ids = np.empty((64, 2), dtype=np.int64)
     vals = np.empty((64, 2))
@@ -666,13 +705,21 @@ def _fewest_legs(
     rounds = 1
     # Legs go forward in path order, so the lattice path's n - 1 runs are the most a chain needs.
     while round_start[rounds] > round_start[rounds - 1] and rounds < n_along:
-        here = round_start[rounds]
-        for la in range(round_start[rounds - 1], here):
-            a = ids[la, 0]
-            for b in range(a + 1, n_cand):
+        previous, here = round_start[rounds - 1], round_start[rounds]
+        # Target by target: the legs to ``b`` from every label of the last round are costed first
+        # (a few flops each), then walked cheapest first until one is clear, so that a leg is walked
+        # only when it would set b's label.  A round's labels are set in candidate order, so the
+        # labels before ``b`` are a run from ``previous``.
+        for b in range(1, n_cand):
+            tie_b = COST_TIE_RTOL * max(1.0, abs(best_c[b])) if best_c[b] != np.inf else 0.0
+            k = 0
+            la = previous
+            while la < here and ids[la, 0] < b:
+                a = ids[la, 0]
                 if along[b] == along[a] or (
                     cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
                 ):
+                    la += 1
                     continue  # a lift of a turning point may be a later one (a vertical run)
                 dt, step_cost = _leg_cost(
                     m,
@@ -684,16 +731,26 @@ def _fewest_legs(
                     cand[b, 2] - cand[a, 2],
                     vals[la, 1],
                 )
-                if dt == np.inf:
-                    continue
                 c = vals[la, 0] + step_cost
-                t = vals[la, 1] + dt
-                if best_c[b] != np.inf and c >= best_c[b] - COST_TIE_RTOL * max(1.0, abs(best_c[b])):
-                    continue  # fewer legs do as well: they win a tie whatever its arrival
-                if slot[b] >= 0 and not _better(c, t, vals[slot[b], 0], vals[slot[b], 1]):
-                    continue
-                # Visibility last: it costs a walk along the leg, the cost above a few flops.
-                if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):  # a lattice run is allowed
+                # An infeasible leg, or fewer legs do as well: they win a tie whatever its arrival.
+                if dt != np.inf and (best_c[b] == np.inf or c < best_c[b] - tie_b):
+                    pending_c[k], pending_t[k], pending_la[k] = c, vals[la, 1] + dt, la
+                    k += 1
+                la += 1
+            if k == 0:
+                continue
+            chosen_q = -1
+            for q in np.argsort(pending_c[:k], kind="mergesort"):  # equal costs: the earlier label
+                c, t = pending_c[q], pending_t[q]
+                if chosen_q >= 0:
+                    c_ref = pending_c[chosen_q]
+                    if c > c_ref + COST_TIE_RTOL * max(1.0, abs(c_ref)):
+                        break  # every later one costs more: none can beat the chosen
+                    if not _better(c, t, c_ref, pending_t[chosen_q]):
+                        continue
+                a = ids[pending_la[q], 0]
+                # A lattice run is allowed; any other leg must be clear.
+                if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):
                     if not table:
                         visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
                     else:
@@ -705,17 +762,17 @@ def _fewest_legs(
                         visible = seen[a, b] == 1
                     if not visible:
                         continue
-                if slot[b] < 0:
-                    if size == ids.shape[0]:
-                        ids = grown(ids, size)
-                        vals = grown(vals, size)
-                    slot[b] = size
-                    size += 1
-                ids[slot[b], 0], ids[slot[b], 1] = b, la
-                vals[slot[b], 0], vals[slot[b], 1] = c, t
+                chosen_q = q
+            if chosen_q < 0:
+                continue
+            if size == ids.shape[0]:
+                ids = grown(ids, size)
+                vals = grown(vals, size)
+            ids[size, 0], ids[size, 1] = b, pending_la[chosen_q]
+            vals[size, 0], vals[size, 1] = pending_c[chosen_q], pending_t[chosen_q]
+            size += 1
         for la in range(here, size):
             b = ids[la, 0]
-            slot[b] = -1
             best_c[b] = vals[la, 0]
             if b == goal:
                 goal_label[rounds] = la

@@ -10,7 +10,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from core import Aircraft, NoPath, PlanningError, PlanOptions, VoxelParams, WindSeries, plan, voxelise
@@ -19,7 +19,7 @@ from core.nofly import nofly_mask
 from core.planner import legs_objective
 from core.power import PROFILES
 from core.scenarios import PAPER_VARIABLE_GOAL, PAPER_VARIABLE_START, hilly_heights, paper_terrain
-from tests.core.oracle import step_time
+from tests.core.oracle import step_time, wind_at, wind_cost
 from tests.core.test_corridor import regions
 
 
@@ -320,3 +320,35 @@ def test_no_limited_step_beats_the_vertical_time_bound(delta, wind, airspeed):
     if v > 0:
         assert length / v >= vertical_time_bound(d[2], 2.5, 1.5) * (1 - 1e-12)
         assert abs(v * u[2]) <= (2.5 if u[2] > 0 else 1.5) * (1 + 1e-12) or u[2] == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    steps=st.tuples(st.integers(-40, 40), st.integers(-40, 40), st.integers(-6, 6)).filter(any),
+    changes=st.lists(st.floats(1.0, 400.0), min_size=0, max_size=4, unique=True),
+    winds=st.lists(st.tuples(*[st.floats(-4, 4)] * 3), min_size=5, max_size=5),
+    t0=st.floats(0.0, 300.0),
+    scaled=st.booleans(),
+)
+def test_a_leg_s_wind_cost_is_its_steps_each_in_the_wind_at_its_start(steps, changes, winds, t0, scaled):
+    from core.flight import WIND_TRIANGLE, leg_time
+    from core.legs import leg_wind_cost
+    from core.windfield import NO_FIELD
+
+    samples = [(0.0, winds[0])] + [(t, w) for t, w in zip(sorted(changes), winds[1:], strict=False)]
+    seg_start, seg_wind = WindSeries.from_samples(samples).segments()
+    delta = np.array(steps, dtype=float) * (10.0, 10.0, 10.0)
+    speeds = np.zeros(len(seg_start))
+    flown = (8.0, WIND_TRIANGLE, np.inf, np.inf, 1.0, NO_FIELD, 0, 0, 0)  # no climb limits, no field
+    duration = leg_time(seg_start, seg_wind, speeds, *delta, t0, *flown)
+    assert duration < np.inf
+    n = max(abs(v) for v in steps)
+    per_metre_j = 106.0 if scaled else 0.0
+    expected = 0.0
+    for q in range(n):  # the oracle: each step's start time integrated anew, its wind looked up
+        start = t0 + step_time(samples, t0, delta * q / n, 8.0, "wind_triangle") if q else t0
+        assume(all(abs(start - t) > 1e-6 for t, _ in samples[1:]))  # not on a change, to rounding
+        term = wind_cost(wind_at(samples, start), delta)
+        expected += term * per_metre_j * np.linalg.norm(delta) / n if scaled else term
+    got = leg_wind_cost(seg_start, seg_wind, speeds, *steps, 10.0, 10.0, t0, per_metre_j)
+    assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
