@@ -105,7 +105,12 @@ def turning_wind(seconds: float) -> core.WindSeries:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="runs per terrain; medians are printed")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="least runs per terrain (a small plan runs more, for 0.5 s); medians are printed",
+    )
     parser.add_argument(
         "--objective",
         action="append",
@@ -131,7 +136,10 @@ def main() -> None:
         wind = turning_wind(straight / aircraft.airspeed_mps)
         core.plan(terrain, start, goal, wind, options)  # compiled and cached before timing
         search_ms, legs_ms = [], []
-        for _ in range(args.repeat):
+        # at least --repeat runs, and more for a small plan, whose sub-millisecond times move most
+        while len(search_ms) < args.repeat or (
+            sum(search_ms) + sum(legs_ms) < 500.0 and len(search_ms) < 100
+        ):
             result = core.plan(terrain, start, goal, wind, options)
             legs = result.legs
             assert legs is not None

@@ -86,13 +86,17 @@ def _meet(
 
 @njit(cache=True)
 def _cells(a: int, d: int, lo_n: int, lo_d: int, hi_n: int, hi_d: int) -> tuple[int, int]:
-    """A range of cells along one axis that holds every cell the segment can touch for ``t`` in
-    ``[lo, hi]``: floats widened by one cell, clipped to the segment's span (the exact test follows)."""
-    y0 = a + d * (lo_n / lo_d)
-    y1 = a + d * (hi_n / hi_d)
-    first = int(math.floor(min(y0, y1) + 0.5)) - 1
-    last = int(math.floor(max(y0, y1) + 0.5)) + 1
-    return max(first, min(a, a + d)), min(last, max(a, a + d))
+    """The cells along one axis that the segment touches for ``t`` in ``[lo, hi]`` (not empty),
+    exactly: those ``c`` with ``|a + t*d - c| <= 1/2`` for some such ``t``.  The axis's position runs
+    from its least, ``y0 = a + d*n0/d0``, to its most, ``y1``, so ``c`` runs from ``ceil(y0 - 1/2)``
+    to ``floor(y1 + 1/2)``: integer divisions in half units."""
+    if d >= 0:
+        n0, d0, n1, d1 = lo_n, lo_d, hi_n, hi_d
+    else:
+        n0, d0, n1, d1 = hi_n, hi_d, lo_n, lo_d
+    first = -((d0 - 2 * (a * d0 + d * n0)) // (2 * d0))  # ceil(p / q) = -((-p) // q) for q > 0
+    last = (2 * (a * d1 + d * n1) + d1) // (2 * d1)
+    return first, last
 
 
 @njit(cache=True)
@@ -133,17 +137,21 @@ def _walk(
             yl_n, yl_d, yh_n, yh_d, ok = _meet(xl_n, xl_d, xh_n, xh_d, a[1], dy, cy)
             if not ok:
                 continue
+            # Every level of the exact range is touched: the column's run of them, in one go.
             z_first, z_last = _cells(a[2], dz, yl_n, yl_d, yh_n, yh_d)
-            for cz in range(z_first, z_last + 1):
-                _, _, _, _, ok = _meet(yl_n, yl_d, yh_n, yh_d, a[2], dz, cz)
-                if not ok:
-                    continue
-                if collect:
+            if collect:
+                for cz in range(z_first, z_last + 1):
                     if n == out.shape[0]:
                         out = grown(out, n)
                     out[n, 0], out[n, 1], out[n, 2] = cx, cy, cz
                     n += 1
-                elif not _free(base, lo, count, free, ny, cx, cy, cz):
+                continue
+            column = cx * ny + cy
+            first, last = z_first - lo[column], z_last - lo[column]
+            if first < 0 or last >= count[column]:
+                return False, out  # below or above the column's band
+            for level in range(base[column] + first, base[column] + last + 1):
+                if free[level] == 0:
                     return False, out
     return True, out[:n]
 

@@ -1478,12 +1478,19 @@ def straight_legs(
         found and never above the lattice path's (:func:`core.legs.shorten`).
     """
     began = time.perf_counter()
-    p, a = terrain.params, options.aircraft
-    turns = voxels[turning_points(voxels)]
+    turns = turning_points(voxels)
+    points = _shortened(terrain, voxels, turns, leg_model(terrain.params, wind, options, terrain.heights_m))
+    return _legs_along(terrain, points, wind, options, origin, len(turns), began)
+
+
+def _shortened(terrain: Terrain, voxels: np.ndarray, turns: np.ndarray, model: LegModel) -> np.ndarray:
+    """The ends of the straight legs that replace the lattice path ``voxels`` (its turning points
+    ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`), or its
+    turning points where the legs would come out worse than the lattice, to rounding."""
+    turn_points = np.ascontiguousarray(voxels[turns], dtype=np.int64)
     base, lo, count = terrain.stored_columns()
-    model = leg_model(p, wind, options, terrain.heights_m)  # once: it is what legs_objective builds
     points = shorten(
-        np.ascontiguousarray(turns, dtype=np.int64),
+        turn_points,
         base,
         lo,
         count,
@@ -1497,8 +1504,23 @@ def straight_legs(
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
     lattice = float(path_objective(np.ascontiguousarray(voxels, dtype=np.int64), model))
     if float(path_objective(points, model)) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
-        points = turns
-    # Measured in the terrain's frame (its ground heights), reported in the caller's.
+        return turn_points
+    return points
+
+
+def _legs_along(
+    terrain: Terrain,
+    points: np.ndarray,
+    wind: WindSeries,
+    options: PlanOptions,
+    origin: tuple[int, int, int],
+    lattice_turning_points: int,
+    began: float,
+) -> Legs:
+    """The :class:`Legs` between ``points`` (voxel indices of ``terrain``), measured in its frame
+    (its ground heights) and reported in the caller's, ``origin`` away; ``began`` is when the
+    work on them began (``time.perf_counter``, s)."""
+    p, a = terrain.params, options.aircraft
     metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
     waypoints = _waypoints(
         p,
@@ -1523,7 +1545,7 @@ def straight_legs(
         metrics=metrics,
         leg_energy_wh=None if leg_j is None else leg_j / 3600.0,
         battery=_battery(metrics, a),
-        lattice_turning_points=len(turns),
+        lattice_turning_points=lattice_turning_points,
         elapsed_ms=(time.perf_counter() - began) * 1000.0,
     )
 
@@ -1538,8 +1560,10 @@ def least_energy_legs(
     time plan's (a path that straightens better): so an operator asking for the least energy
     never gets more than the time plan gives, and never more than the energy lattice path
     (``legs`` are never above it).  The time search runs with the same options but the
-    objective; where it finds no path the plan's own legs stand.  The legs' ``elapsed_ms`` then
-    counts the time search (its part in ``searched_ms``) and its two shortenings.
+    objective; where it finds no path the plan's own legs stand.  The three are compared on the
+    energy their legs predict (:func:`core.legs.path_objective`), and only the one kept is
+    measured.  The legs' ``elapsed_ms`` then counts the time search (its part in
+    ``searched_ms``) and its two shortenings.
     """
     began = time.perf_counter()
     timed = replace(options, objective="time")
@@ -1548,15 +1572,19 @@ def least_energy_legs(
     except (NoPath, SearchLimit):
         return legs
     searched_ms = (time.perf_counter() - began) * 1000.0
+    p, heights = terrain.params, terrain.heights_m
+    turns = turning_points(voxels)
+    energy = leg_model(p, wind, options, heights)
     candidates = (
-        legs,
-        straight_legs(terrain, voxels, wind, timed),
-        straight_legs(terrain, voxels, wind, options),
+        np.ascontiguousarray(legs.points, dtype=np.int64),
+        _shortened(terrain, voxels, turns, leg_model(p, wind, timed, heights)),
+        _shortened(terrain, voxels, turns, energy),
     )
-    # min keeps the first of equals: the plan's own legs win a tie
-    best = min(candidates, key=lambda c: math.inf if c.metrics.energy_wh is None else c.metrics.energy_wh)
+    drawn = [float(path_objective(points, energy)) for points in candidates]
+    best = drawn.index(min(drawn))  # the first of equals: the plan's own legs win a tie
+    kept = legs if best == 0 else _legs_along(terrain, candidates[best], wind, options, (0, 0, 0), 0, began)
     return replace(
-        best,
+        kept,
         lattice_turning_points=legs.lattice_turning_points,
         elapsed_ms=legs.elapsed_ms + (time.perf_counter() - began) * 1000.0,
         searched_ms=searched_ms,
