@@ -1023,7 +1023,15 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
                     l_old = label[nb_at, col_l]
                     if l1 > l_old + TRACK_TIE_M:
                         continue
-                    if l1 >= l_old - TRACK_TIE_M and node >= nb - offsets[nb_meta & MOVE_MASK]:
+                    if l1 >= l_old - TRACK_TIE_M:
+                        if node >= nb - offsets[nb_meta & MOVE_MASK]:
+                            continue
+                        # The lower parent index wins a tie in cost and track: a new parent, the
+                        # same keys, so the voxel's entry in the open list stands for it.
+                        meta[nb_at] = (seen << MOVE_BITS) | m
+                        label[nb_at, col_g] = g1
+                        label[nb_at, col_t] = t1
+                        label[nb_at, col_l] = l1
                         continue
             meta[nb_at] = (seen << MOVE_BITS) | m
             label[nb_at, col_g] = g1  # where columns are shared the values are equal
