@@ -411,6 +411,55 @@ def fly_path(
     )
 
 
+@njit(cache=True)
+def departure_winds(
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    voxels: np.ndarray,
+    keep: np.ndarray,
+    arrival_s: np.ndarray,
+    scales: np.ndarray,
+    field: FieldArrays,
+    cell_m: float,
+    dz_m: float,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The wind (m/s, ``(len(keep), 3)``) at each kept point ``voxels[keep[n]]`` on arrival
+    (``arrival_s``, s) and the ground speed (m/s) of the step that leaves it toward the next voxel
+    (:func:`limited_speed`; NaN at the path's last voxel): the point's voxel feels the wind times
+    ``scales`` (its height profile's factor), or in a gridded ``field`` the field's wind there."""
+    fielded = field.uvw.shape[0] != 0
+    winds = np.empty((keep.shape[0], 3))
+    speeds = np.full(keep.shape[0], np.nan)
+    last = voxels.shape[0] - 1
+    for n in range(keep.shape[0]):
+        at = keep[n]
+        i, j, k = voxels[at, 0], voxels[at, 1], voxels[at, 2]
+        segment = segment_at(seg_start_s, arrival_s[at])
+        if fielded:
+            wx, wy, wz = field_wind(field, i, j, k, segment)
+        else:
+            scale = scales[at]
+            wx, wy, wz = (
+                scale * seg_wind[segment, 0],
+                scale * seg_wind[segment, 1],
+                scale * seg_wind[segment, 2],
+            )
+        winds[n, 0], winds[n, 1], winds[n, 2] = wx, wy, wz
+        if at < last:
+            dx = (voxels[at + 1, 0] - i) * cell_m
+            dy = (voxels[at + 1, 1] - j) * cell_m
+            dz = (voxels[at + 1, 2] - k) * dz_m
+            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            speeds[n] = limited_speed(
+                wx, wy, wz, dx / norm, dy / norm, dz / norm, airspeed, model, max_climb_mps, max_descent_mps
+            )
+    return winds, speeds
+
+
 #: The ``step_voxels`` of a path flown without a gridded field.
 NO_STEP_VOXELS = np.zeros((0, 3), dtype=np.int64)
 

@@ -26,10 +26,10 @@ from core.flight import (
     FLIGHT_MODELS,
     NO_STEP_VOXELS,
     WIND_TRIANGLE,
+    departure_winds,
     fly_field_path,
     leg_time,
     relaxed_speed_table,
-    segment_at,
     speed_table,
     wind_cost_table,
 )
@@ -63,7 +63,6 @@ from core.windfield import (
     NO_FIELD,
     FieldArrays,
     field_bounds,
-    field_wind,
     free_voxels,
     path_scales,
     stored_scales,
@@ -413,6 +412,19 @@ def measure_path(
     ``heights_m`` (the terrain's ground, m), and a path then measures alike in
     any frame of voxel indices.
     """
+    metrics, arrival, _ = _measured(params, voxels, wind, aircraft, flight_model, heights_m)
+    return metrics, arrival
+
+
+def _measured(
+    params: VoxelParams,
+    voxels: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    heights_m: np.ndarray | None,
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None]:
+    """:func:`measure_path`, and each step's energy (J; none without an energy model)."""
     p = params
     deltas_m = np.diff(voxels, axis=0) * np.array([p.cell_m, p.cell_m, p.dz_m])
     return _measure_steps(
@@ -434,8 +446,8 @@ def _measure_steps(
     flight_model: str,
     field_arrays: FieldArrays = NO_FIELD,
     step_voxels: np.ndarray = NO_STEP_VOXELS,
-) -> tuple[PathMetrics, np.ndarray]:
-    """:func:`measure_path` of straight steps ``deltas_m`` (``(n, 3)`` m), step ``n`` feeling the
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None]:
+    """:func:`_measured` of straight steps ``deltas_m`` (``(n, 3)`` m), step ``n`` feeling the
     wind times ``scales[n]``, or in a gridded field the field's wind at ``step_voxels[n]``."""
     seg_start, seg_wind = wind.segments()
     arrival, wind_cost = fly_field_path(
@@ -453,6 +465,9 @@ def _measure_steps(
     horizontal = float(np.abs(deltas_m[:, :2]).sum())
     vertical = np.abs(deltas_m[:, 2])
     flight_time = float(arrival[-1])
+    step_j = step_energies_j(
+        deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
+    )
     metrics = PathMetrics(
         length_m=length,
         flight_time_s=flight_time,
@@ -461,13 +476,9 @@ def _measure_steps(
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
         climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
         descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,  # + 0.0: no "-0.0"
-        energy_wh=_energy_wh(
-            step_energies_j(
-                deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
-            )
-        ),
+        energy_wh=_energy_wh(step_j),
     )
-    return metrics, arrival
+    return metrics, arrival, step_j
 
 
 def step_energies_j(
@@ -538,38 +549,37 @@ def _waypoints(
     """The waypoints at ``voxels[keep]``; ``energy_used_j``, if given, is the energy used on arrival
     at every voxel (J).  A waypoint's wind is the one its voxel feels (``heights_m``: the terrain's
     ground, for a wind with a height profile)."""
-    p = params
     seg_start, seg_wind = wind.segments()
-    model = FLIGHT_MODELS[flight_model]
-    scales = point_scales(params, voxels, wind, heights_m)
-    field_arrays = wind.field_arrays(heights_m, params.dz_m)
+    points = np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3))
+    keep = np.ascontiguousarray(keep, dtype=np.int64)
+    winds, speeds = departure_winds(
+        seg_start,
+        seg_wind,
+        points,
+        keep,
+        np.ascontiguousarray(arrival, dtype=np.float64),
+        np.ascontiguousarray(point_scales(params, points, wind, heights_m), dtype=np.float64),
+        wind.field_arrays(heights_m, params.dz_m),
+        params.cell_m,
+        params.dz_m,
+        aircraft.airspeed_mps,
+        FLIGHT_MODELS[flight_model],
+        *aircraft.limits_mps,
+    )
+    used_wh = None if energy_used_j is None else (energy_used_j[keep] / 3600.0).tolist()
     out = []
-    for n in keep:
-        i, j, k = (int(v) for v in voxels[n])
+    for n, ((i, j, k), t, speed, (wx, wy, wz)) in enumerate(
+        zip(points[keep].tolist(), arrival[keep].tolist(), speeds.tolist(), winds.tolist(), strict=True)
+    ):
         index = (i, j, k)
-        segment = segment_at(seg_start, arrival[n])
-        w = (
-            scales[n] * seg_wind[segment]
-            if wind.field is None
-            else np.array(field_wind(field_arrays, i, j, k, segment))
-        )
-        speed = None
-        if n + 1 < len(voxels):
-            d = (voxels[n + 1] - voxels[n]) * np.array([p.cell_m, p.cell_m, p.dz_m])
-            unit = d / np.linalg.norm(d)
-            speed = float(
-                speed_table(w[None, :], unit[None, :], aircraft.airspeed_mps, model, *aircraft.limits_mps)[
-                    0, 0
-                ]
-            )
         out.append(
             Waypoint(
                 index=index,
                 position_m=voxel_centre_m(params, index),
-                t_s=float(arrival[n]),
-                ground_speed_mps=speed,
-                wind_mps=(float(w[0]), float(w[1]), float(w[2])),
-                energy_wh=None if energy_used_j is None else float(energy_used_j[n]) / 3600.0,
+                t_s=t,
+                ground_speed_mps=None if speed != speed else speed,  # NaN: the goal
+                wind_mps=(wx, wy, wz),
+                energy_wh=None if used_wh is None else used_wh[n],
             )
         )
     return out
@@ -1240,15 +1250,11 @@ def measured_plan(
     """The :class:`Plan` of a searched path: its metrics, waypoints and, given the classic A*'s path,
     the comparison with it.  Indices and positions are in the frame of ``voxels``, as are the
     ground heights ``heights_m`` (m) a wind with a height profile needs."""
-    metrics, arrival = measure_path(
-        params, voxels, wind, options.aircraft, options.flight_model, heights_m=heights_m
+    metrics, arrival, step_j = _measured(
+        params, voxels, wind, options.aircraft, options.flight_model, heights_m
     )
     keep = np.arange(len(voxels)) if keep_all_voxels else turning_points(voxels)
-    deltas_m = np.diff(voxels, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    scales = point_scales(params, voxels, wind, heights_m)[:-1]
-    used_j = _energy_used_j(
-        step_energies_j(deltas_m, arrival, wind, options.aircraft, options.flight_model, scales)
-    )
+    used_j = _energy_used_j(step_j)
     waypoints = _waypoints(
         params, voxels, arrival, keep, wind, options.aircraft, options.flight_model, used_j, heights_m
     )
@@ -1380,7 +1386,7 @@ def measure_legs(
     """
     if wind.profile_code[0] != LAW_NONE or wind.field is not None:
         return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
-    metrics, arrival = measure_path(params, points, wind, aircraft, flight_model)
+    metrics, arrival, leg_j = _measured(params, points, wind, aircraft, flight_model, None)
     seg_start, seg_wind = wind.segments()
     model = FLIGHT_MODELS[flight_model]
     speeds = np.zeros(len(seg_start))
@@ -1407,8 +1413,6 @@ def measure_legs(
         wind_cost += leg_wind_cost(
             seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, arrival[n], 0.0
         )
-    deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    leg_j = step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)
     return replace(metrics, wind_cost=wind_cost), arrival, leg_j
 
 
@@ -1425,11 +1429,8 @@ def _measure_field_legs(
     sub_deltas, sub_voxels, ends = leg_substeps(points, params.cell_m, params.dz_m)
     scales = point_scales(params, sub_voxels, wind, heights_m)
     field_arrays = wind.field_arrays(heights_m, params.dz_m)
-    metrics, sub_arrival = _measure_steps(
+    metrics, sub_arrival, sub_j = _measure_steps(
         sub_deltas, scales, wind, aircraft, flight_model, field_arrays, sub_voxels
-    )
-    sub_j = step_energies_j(
-        sub_deltas, sub_arrival, wind, aircraft, flight_model, scales, field_arrays, sub_voxels
     )
     leg_j = (
         None
@@ -1533,11 +1534,12 @@ def _legs_along(
         _energy_used_j(leg_j),
         terrain.heights_m,
     )
-    points = points + np.asarray(origin, dtype=np.int64)
-    waypoints = [
-        replace(w, index=voxel, position_m=voxel_centre_m(p, voxel))
-        for w, voxel in zip(waypoints, ((int(i), int(j), int(k)) for i, j, k in points), strict=True)
-    ]
+    if any(origin):
+        points = points + np.asarray(origin, dtype=np.int64)
+        waypoints = [
+            replace(w, index=voxel, position_m=voxel_centre_m(p, voxel))
+            for w, voxel in zip(waypoints, ((int(i), int(j), int(k)) for i, j, k in points), strict=True)
+        ]
     return Legs(
         points=points,
         arrival_s=arrival,

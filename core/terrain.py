@@ -210,6 +210,10 @@ class VoxelTerrain(Terrain):
     params: VoxelParams
     free: np.ndarray
     _workspace: object | None = field(default=None, repr=False)
+    #: :meth:`stored_columns` of the shape it was made for, made once (it depends on the shape only).
+    _columns: tuple[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = field(
+        default=None, repr=False
+    )
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -228,14 +232,18 @@ class VoxelTerrain(Terrain):
         return int(np.count_nonzero(self.free))
 
     def stored_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(c*nz, 0, nz)`` per column ``c``."""
-        nx, ny, nz = self.shape
-        columns = nx * ny
-        return (
-            np.arange(columns, dtype=np.int64) * nz,
-            np.zeros(columns, dtype=np.int32),
-            np.full(columns, nz, dtype=np.int32),
-        )
+        """``(c*nz, 0, nz)`` per column ``c`` (shared arrays: not to be written)."""
+        shape = self.shape
+        if self._columns is None or self._columns[0] != shape:
+            nx, ny, nz = shape
+            columns = nx * ny
+            arrays = (
+                np.arange(columns, dtype=np.int64) * nz,
+                np.zeros(columns, dtype=np.int32),
+                np.full(columns, nz, dtype=np.int32),
+            )
+            self._columns = (shape, arrays)
+        return self._columns[1]
 
     def stored_free(self) -> np.ndarray:
         """The mask itself, flattened (a view)."""
