@@ -607,6 +607,8 @@ def _check_energy_plan(terrain, start, goal, wind, wind_of, limited, neighborhoo
     )
     assert along == pytest.approx(expected, rel=RTOL)
     assert result.metrics.energy_wh * 3600.0 == pytest.approx(expected, rel=RTOL)
+    # the goal's waypoint has used what the path draws, in the wind the metrics fly
+    assert result.waypoints[-1].energy_wh == pytest.approx(result.metrics.energy_wh, rel=1e-12)
     legs = result.legs
     assert legs.metrics.energy_wh <= result.metrics.energy_wh * (1 + 1e-12)
     chosen = legs_objective(terrain.params, legs.points, wind, options, terrain.heights_m)
