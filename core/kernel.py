@@ -559,6 +559,31 @@ def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
 
 
 @njit(cache=True, inline="always")
+def _reads_no_table(kind):
+    """Whether the heuristic ``kind`` is a function of the offset alone (:func:`_tableless_bound`)."""
+    return kind == H_WEIGHTED or kind == H_LATTICE or kind == H_EUCLIDEAN
+
+
+@njit(cache=True, inline="always")
+def _tableless_bound(kind, ei, ej, ek, params):
+    """The heuristics that read no array, from the offset ``(ei, ej, ek)`` (cells, levels): Eq. 9
+    (weighted), the lattice distance or the straight line (m).  The search calls it apart from
+    :func:`_heuristic` because an array handed to an inlined function is reference-counted at
+    every call: at every push, the wind and lattice tables cost two atomic operations each (a
+    profile of the weighted search found a tenth of its time in them)."""
+    cell, dz = params[P_CELL], params[P_DZ]
+    if kind == H_WEIGHTED:
+        # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
+        return params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
+    if kind == H_LATTICE:
+        return _lattice_distance(abs(ei), abs(ej), abs(ek), params)
+    rx = ei * cell
+    ry = ej * cell
+    rz = ek * dz
+    return math.sqrt(rx * rx + ry * ry + rz * rz)
+
+
+@njit(cache=True, inline="always")
 def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
     """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s).
 
@@ -566,20 +591,14 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     or descent limits at least :func:`core.flight.vertical_time_bound` of the height left (model.md
     "Climb and descent limits"); the larger of two consistent bounds is consistent.
     """
+    if _reads_no_table(kind):
+        return _tableless_bound(kind, ei, ej, ek, params)
     cell, dz = params[P_CELL], params[P_DZ]
-    if kind == H_WEIGHTED or kind == H_LATTICE_WEIGHTED:
-        # Eq. 9 in metres, times 1 (paper) or lambda1 (admissible).
-        bound = params[P_H_WEIGHT] * (params[P_R1] * (abs(ei) + abs(ej)) * cell + params[P_R2] * abs(ek) * dz)
-        if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound"
-            bound = _dual_max(lattice.duals, ei * cell, ej * cell, ek * dz, bound)
-        return bound
-    if kind == H_LATTICE:
-        return _lattice_distance(abs(ei), abs(ej), abs(ek), params)
     rx = ei * cell
     ry = ej * cell
     rz = ek * dz
-    if kind == H_EUCLIDEAN:
-        return math.sqrt(rx * rx + ry * ry + rz * rz)
+    if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound", above Eq. 9's
+        return _dual_max(lattice.duals, rx, ry, rz, _tableless_bound(H_WEIGHTED, ei, ej, ek, params))
     # One call site of the free-space bound (zermelo_time is inlined at each).
     lattice_kind = kind == H_LATTICE_TIME
     free_bound = free_kind if lattice_kind else kind
@@ -733,6 +752,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     size, resume, carry, expanded, infeasible = resume_from
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
     any_tie = params[P_ANY_TIE] != 0.0
+    tableless = objective != OBJ_ENERGY and _reads_no_table(kind)  # _cost_to_go is the bound itself
     nyz = ny * nz
     nmoves = move_di.shape[0]
     nseg = seg_start.shape[0]
@@ -1040,9 +1060,23 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ei = ei0 - move_di[m]
             ej = ej0 - move_dj[m]
             ek = ek0 - move_dk[m]
-            h = _cost_to_go(
-                objective, kind, ei, ej, ek, t1, params, seg_start, h_wind, strong_wind, free_kind, lattice
-            )
+            if tableless:
+                h = _tableless_bound(kind, ei, ej, ek, params)
+            else:
+                h = _cost_to_go(
+                    objective,
+                    kind,
+                    ei,
+                    ej,
+                    ek,
+                    t1,
+                    params,
+                    seg_start,
+                    h_wind,
+                    strong_wind,
+                    free_kind,
+                    lattice,
+                )
             if size == heap.shape[0]:
                 heap = grown_heap(heap, size)
             f1 = _snap(g1 + h, f_grid)
