@@ -584,6 +584,14 @@ def _tableless_bound(kind, ei, ej, ek, params):
 
 
 @njit(cache=True, inline="always")
+def _lattice_weighted(duals, ei, ej, ek, params):
+    """The lattice weighted bound (model.md "The lattice weighted bound"), never below Eq. 9's, from
+    the offset ``(ei, ej, ek)`` (cells, levels) and its LP's dual vertices ``duals``."""
+    bound = _tableless_bound(H_WEIGHTED, ei, ej, ek, params)
+    return _dual_max(duals, ei * params[P_CELL], ej * params[P_CELL], ek * params[P_DZ], bound)
+
+
+@njit(cache=True, inline="always")
 def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
     """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s).
 
@@ -593,12 +601,12 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     """
     if _reads_no_table(kind):
         return _tableless_bound(kind, ei, ej, ek, params)
+    if kind == H_LATTICE_WEIGHTED:
+        return _lattice_weighted(lattice.duals, ei, ej, ek, params)
     cell, dz = params[P_CELL], params[P_DZ]
     rx = ei * cell
     ry = ej * cell
     rz = ek * dz
-    if kind == H_LATTICE_WEIGHTED:  # model.md "The lattice weighted bound", above Eq. 9's
-        return _dual_max(lattice.duals, rx, ry, rz, _tableless_bound(H_WEIGHTED, ei, ej, ek, params))
     # One call site of the free-space bound (zermelo_time is inlined at each).
     lattice_kind = kind == H_LATTICE_TIME
     free_bound = free_kind if lattice_kind else kind
@@ -752,7 +760,11 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     size, resume, carry, expanded, infeasible = resume_from
     lambda1, lambda2 = params[P_LAMBDA1], params[P_LAMBDA2]
     any_tie = params[P_ANY_TIE] != 0.0
-    tableless = objective != OBJ_ENERGY and _reads_no_table(kind)  # _cost_to_go is the bound itself
+    # Where _cost_to_go is the bound itself, the push computes it apart (see _tableless_bound), the
+    # lattice weighted bound with its one table taken out of its tuple here, once.
+    tableless = objective != OBJ_ENERGY and _reads_no_table(kind)
+    weighted_duals = objective != OBJ_ENERGY and kind == H_LATTICE_WEIGHTED
+    duals = lattice.duals
     nyz = ny * nz
     nmoves = move_di.shape[0]
     nseg = seg_start.shape[0]
@@ -1062,6 +1074,8 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
             ek = ek0 - move_dk[m]
             if tableless:
                 h = _tableless_bound(kind, ei, ej, ek, params)
+            elif weighted_duals:
+                h = _lattice_weighted(duals, ei, ej, ek, params)
             else:
                 h = _cost_to_go(
                     objective,
