@@ -614,7 +614,10 @@ def _heuristic_setup(
     if options.objective == "weighted":
         if options.heuristic == "paper":  # Eq. 9 as printed
             return kernel.H_WEIGHTED, kernel.H_WEIGHTED, 1.0, straight_speed, va, False
-        kind = kernel.H_LATTICE_WEIGHTED if bound == "lattice" else kernel.H_WEIGHTED
+        # model.md "The lattice weighted bound": with the paper's wind cost it is within a few % of
+        # lambda1 x Eq. 9 and saves fewer expansions than its dual vertices cost a push.
+        tight = bound == "lattice" and options.wind_cost == "energy_scaled"
+        kind = kernel.H_LATTICE_WEIGHTED if tight else kernel.H_WEIGHTED
         return kind, kernel.H_WEIGHTED, options.lambda1, straight_speed, va, False
     if options.objective == "distance":
         kind = kernel.H_LATTICE if bound == "lattice" else kernel.H_EUCLIDEAN

@@ -91,7 +91,15 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
                     continue  # the kernel never takes an infeasible step, whatever its objective
                 if options.objective == "weighted":
                     step = oracle.weighted_step_cost(
-                        d, t, samples, options.lambda1, options.lambda2, CELL, DZ, *R1_R2, scaled=False
+                        d,
+                        t,
+                        samples,
+                        options.lambda1,
+                        options.lambda2,
+                        CELL,
+                        DZ,
+                        *R1_R2,
+                        scaled=options.wind_cost == "energy_scaled",
                     )
                 there = step + scale * h(nb, arrive)
                 if here > there + RTOL * max(1.0, there):
@@ -120,6 +128,7 @@ def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=
                 model=options.flight_model,
                 lam1=options.lambda1,
                 lam2=options.lambda2,
+                scaled=options.wind_cost == "energy_scaled",
             )
             if best is None:
                 continue
@@ -196,6 +205,7 @@ def test_the_lattice_weighted_bound_is_consistent_and_admissible(case, samples, 
         "heuristic": "admissible",
         "lambda1": 1 - lambda2,
         "lambda2": lambda2,
+        "wind_cost": "energy_scaled",  # where the search takes it
     }
     options = PlanOptions(**weighted, neighborhood=neighborhood)
     assert consistency_violations(terrain, start, goal, samples, options) == 0
@@ -234,7 +244,11 @@ def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
     and step over a step's cost, and both checks above must say so."""
     terrain = _open_box()
     start, goal = (0, 0, 0), (5, 4, 3)
-    weighted = {"heuristic": "admissible", "lambda1": 0.6, "lambda2": 0.4} if objective == "weighted" else {}
+    weighted = (
+        {"heuristic": "admissible", "lambda1": 0.6, "lambda2": 0.4, "wind_cost": "energy_scaled"}
+        if objective == "weighted"
+        else {}
+    )
     options = PlanOptions(objective=objective, neighborhood="full26", **weighted)
     assert options.objective != "weighted" or _bound(terrain, start, goal, samples, options)[
         1
@@ -243,6 +257,17 @@ def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
     assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
     assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=25) > 0
+
+
+@pytest.mark.parametrize(
+    "wind_cost, heuristic", [("energy_scaled", kernel.H_LATTICE_WEIGHTED), ("paper", kernel.H_WEIGHTED)]
+)
+def test_the_lattice_weighted_bound_serves_the_energy_scaled_wind_cost(wind_cost, heuristic):
+    """With the paper's wind cost the lattice weighted bound is within a few % of lambda1 x Eq. 9
+    (model.md "The lattice weighted bound"): the search takes lambda1 x Eq. 9 alone there."""
+    options = PlanOptions(heuristic="admissible", lambda1=0.6, lambda2=0.4, wind_cost=wind_cost)
+    _, prep = _bound(_open_box(), (0, 0, 0), (5, 4, 3), TURNING, options)
+    assert prep.cost.heuristic == heuristic
 
 
 @pytest.mark.parametrize("dz", [10.0, 4.0, 25.0], ids=["cubic", "flat levels", "tall levels"])
@@ -297,7 +322,9 @@ def test_the_lattice_bound_expands_fewer_voxels_for_the_same_plan():
     terrain = voxelise(hilly_heights(40, 30, 150.0, hills=6, seed=1), VoxelParams(z_max_m=200.0))
     start, goal = (1, 1, 8), (38, 27, 10)
     wind = WindSeries.from_samples(TURNING)
-    weighted = PlanOptions(objective="weighted", heuristic="admissible", lambda1=0.6, lambda2=0.4)
+    weighted = PlanOptions(
+        objective="weighted", heuristic="admissible", lambda1=0.6, lambda2=0.4, wind_cost="energy_scaled"
+    )
     for options in (PlanOptions(objective="time"), PlanOptions(objective="distance"), weighted):
         options = replace(options, neighborhood="full26")
         lattice, lattice_stats = search_path(terrain, start, goal, wind, options, bound="lattice")
