@@ -1505,8 +1505,10 @@ def _shortened(terrain: Terrain, voxels: np.ndarray, turns: np.ndarray, model: L
         LEG_LIFT_WINDOW,
         LEG_SLACK,
     )
-    # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.
-    lattice = float(path_objective(np.ascontiguousarray(voxels, dtype=np.int64), model))
+    # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.  The
+    # lattice path's runs flown as legs measure as its steps do (model.md "Straight legs": a run's
+    # wind cost counts its steps, and its time integrates the same wind), in a few legs' time.
+    lattice = float(path_objective(turn_points, model))
     if float(path_objective(points, model)) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
         return turn_points
     return points
