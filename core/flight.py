@@ -428,9 +428,9 @@ def departure_winds(
     max_descent_mps: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The wind (m/s, ``(len(keep), 3)``) at each kept point ``voxels[keep[n]]`` on arrival
-    (``arrival_s``, s) and the ground speed (m/s) of the step that leaves it toward the next voxel
-    (:func:`limited_speed`; NaN at the path's last voxel): the point's voxel feels the wind times
-    ``scales`` (its height profile's factor), or in a gridded ``field`` the field's wind there."""
+    (``arrival_s``, s) and the ground speed (m/s) of the step or leg that leaves it toward the next
+    point of ``voxels`` (:func:`limited_speed`; NaN at the last): the point's voxel feels the wind
+    times ``scales`` (its height profile's factor), or in a gridded ``field`` the field's wind there."""
     fielded = field.uvw.shape[0] != 0
     winds = np.empty((keep.shape[0], 3))
     speeds = np.full(keep.shape[0], np.nan)
