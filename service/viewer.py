@@ -80,7 +80,12 @@ def hillshade(
 
 def map_stride(ny: int, nx: int, max_cells: int = MAX_MAP_CELLS) -> int:
     """The step (in cells, along both axes) that keeps a ``ny`` x ``nx`` grid within ``max_cells``."""
-    return max(1, math.ceil(math.sqrt(ny * nx / max_cells)))
+    max_cells = max(max_cells, 1)
+    stride = max(1, math.ceil(math.sqrt(ny * nx / max_cells)))
+    # Each axis keeps ceil(n / stride) cells: the square root's stride may leave one row too many.
+    while -(-ny // stride) * -(-nx // stride) > max_cells:
+        stride += 1
+    return stride
 
 
 def ground_under(heights_m: np.ndarray, cell_m: float, xy_m: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from service import viewer
@@ -136,6 +136,7 @@ def test_hillshade_of_a_plane_facing_the_light_is_one():
 
 
 @given(ny=st.integers(1, 3000), nx=st.integers(1, 3000))
+@example(ny=813, nx=1229)  # the square root's stride 2 keeps 407 x 615 cells, 305 too many
 @settings(max_examples=200, deadline=None)
 def test_map_stride_keeps_within_the_cell_budget(ny, nx):
     stride = viewer.map_stride(ny, nx)
