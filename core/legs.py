@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
-from core.kernel import grown
+from core.kernel import COST_TIE_RTOL, grown
 from core.power import leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
@@ -42,9 +42,6 @@ LEG_WEIGHTED = 0
 LEG_TIME = 1
 LEG_DISTANCE = 2
 LEG_ENERGY = 3
-
-#: Two costs within this relative distance count as equal (the kernel's rule, model.md "Ties").
-COST_TIE_RTOL = 1e-12
 
 
 @njit(cache=True)
