@@ -34,7 +34,7 @@ from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import COST_TIE_RTOL, grown
-from core.power import leg_energy_j
+from core.power import G_MPS2, leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
@@ -275,7 +275,9 @@ class LegModel(NamedTuple):
     (:meth:`core.power.PowerCurve.arrays`; placeholders otherwise), the wind's height profile
     (:attr:`core.wind.WindSeries.profile_code`, ``LAW_NONE`` for none) with the terrain's ``(ny,
     nx)`` ground heights (m), and a gridded ``field`` (:class:`core.windfield.FieldArrays`, empty
-    for none).  Built by :func:`core.planner.leg_model`."""
+    for none), and what bounds the objective to go (:func:`cost_to_go_floor`): the fastest ground
+    speed any leg flies at (m/s, ``inf`` where none is known) and the least power any leg draws (W,
+    0 where none is known).  Built by :func:`core.planner.leg_model`."""
 
     cell_m: float
     dz_m: float
@@ -301,6 +303,8 @@ class LegModel(NamedTuple):
     profile_ref_m: float
     heights_m: np.ndarray
     field: FieldArrays
+    fastest_mps: float
+    least_power_w: float
 
 
 @njit(cache=True)
@@ -528,6 +532,8 @@ def _leg_cost(
         _ref,
         _heights,
         field,
+        _fastest,
+        _least_power,
     ) = m
     dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
     if objective == LEG_ENERGY:
@@ -586,6 +592,28 @@ def _leg_cost(
         return dt, lambda1 * energy
     wind = leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, t0_s, wind_per_metre_j)
     return dt, lambda1 * energy + lambda2 * wind
+
+
+@njit(cache=True)
+def cost_to_go_floor(m: LegModel, a: np.ndarray, goal: np.ndarray) -> float:
+    """At most the objective of any legs from voxel ``a`` to voxel ``goal``, whatever their
+    departure time: the straight line's track (m) for ``LEG_DISTANCE``; λ1 times Eq. 7 of the
+    offset for ``LEG_WEIGHTED`` (a leg's Eq. 7 is linear in its offset's absolute components, and
+    Eq. 8's terms are never negative); the straight line at the fastest ground speed (s) for
+    ``LEG_TIME``; the least power over that time plus ``m g`` times the climb left (J) for
+    ``LEG_ENERGY``."""
+    dx = (goal[0] - a[0]) * m.cell_m
+    dy = (goal[1] - a[1]) * m.cell_m
+    dz = (goal[2] - a[2]) * m.dz_m
+    line = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if m.objective == LEG_DISTANCE:
+        return line
+    if m.objective == LEG_WEIGHTED:
+        return m.lambda1 * (m.r1_j_per_m * (abs(dx) + abs(dy)) + m.r2_j_per_m * abs(dz))
+    least_s = line / m.fastest_mps
+    if m.objective == LEG_TIME:
+        return least_s
+    return m.least_power_w * least_s + m.mass_kg * G_MPS2 * max(dz, 0.0)
 
 
 @njit(cache=True)
@@ -684,7 +712,8 @@ def _fewest_legs(
     undecided, 1 clear, 2 not).  The rounds end at the first whose goal label costs at most
     ``stop_within`` (``-inf``: never early): that round's legs are the fewest within it.  (A
     float, not a flag: numba compiles a function again for each literal value of a constant
-    argument.)  ``prior`` is an earlier pass's table over the turning points alone (or empty):
+    argument.)  No label is kept whose cost and :func:`cost_to_go_floor` together exceed
+    ``bound``.  ``prior`` is an earlier pass's table over the turning points alone (or empty):
     what it decided between two turning points is not walked again.  The rounds of
     :func:`shorten`."""
     n_cand = cand.shape[0]
@@ -692,6 +721,11 @@ def _fewest_legs(
     n_along = along[goal] + 1
     speeds = np.zeros(m.seg_start_s.shape[0])
     powers = np.zeros(m.seg_start_s.shape[0])
+    # A label whose cost with the least to go exceeds the bound starts no chain that can be chosen.
+    beyond = bound + COST_TIE_RTOL * max(1.0, abs(bound)) if bound != np.inf else np.inf
+    to_go = np.empty(n_cand)
+    for b in range(n_cand):
+        to_go[b] = cost_to_go_floor(m, cand[b], cand[goal])
     table = n_cand <= VISIBILITY_TABLE_MAX
     seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
     best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
@@ -738,7 +772,7 @@ def _fewest_legs(
                 )
                 c = vals[la, 0] + step_cost
                 # An infeasible leg, or fewer legs do as well: they win a tie whatever its arrival.
-                if dt != np.inf and (best_c[b] == np.inf or c < best_c[b] - tie_b):
+                if dt != np.inf and (best_c[b] == np.inf or c < best_c[b] - tie_b) and c + to_go[b] <= beyond:
                     pending_c[k], pending_t[k], pending_la[k] = c, vals[la, 1] + dt, la
                     k += 1
                 la += 1

@@ -877,10 +877,7 @@ def _power_tables(
     that a climb or descent limit slows is flown below ``Va`` and may draw more or less than at
     ``Va``, and the table holds exactly what it draws.  In a wind that ``varies`` with height or
     place the search computes each step's power from its voxel's wind (model.md "The energy
-    objective") and the table is not read; ``P_min`` is then the curve's least over the airspeeds a
-    step can fly in any wind (:func:`core.power.least_power_w`): ``Va`` itself under the paper's
-    flight model, ``|V_g u - W| = Va`` to rounding under the wind triangle, and anything in
-    ``[0, Va]`` where a limit slows the step.
+    objective") and the table is not read; ``P_min`` is then :func:`least_flown_power_w`.
     """
     if options.objective != "energy":
         return np.zeros((len(moves.unit), len(seg_wind))), 0.0
@@ -888,16 +885,26 @@ def _power_tables(
     assert a.power is not None  # PlanOptions.validate
     model = FLIGHT_MODELS[options.flight_model]
     if varies:
-        if model != WIND_TRIANGLE:
-            lowest = a.airspeed_mps  # flown_airspeed: the airspeed itself
-        elif math.isinf(a.limits_mps[0]) and math.isinf(a.limits_mps[1]):
-            lowest = a.airspeed_mps * (1.0 - 1e-9)  # |V_g u - W| is Va but for rounding
-        else:
-            lowest = 0.0
-        return np.zeros((len(moves.unit), len(seg_wind))), least_power_w(a.power, a.airspeed_mps, lowest)
+        return np.zeros((len(moves.unit), len(seg_wind))), least_flown_power_w(options)
     powers = power_table(seg_wind, moves.unit, speeds, a.airspeed_mps, model, a.power)
     feasible = powers[speeds > 0.0]
     return powers, float(feasible.min()) if feasible.size else 0.0
+
+
+def least_flown_power_w(options: PlanOptions) -> float:
+    """The least power (W) the curve of ``options.aircraft`` draws at any airspeed a step or leg
+    can fly in any wind (:func:`core.power.least_power_w`): ``Va`` itself under the paper's flight
+    model, ``|V_g u - W| = Va`` to rounding under the wind triangle, and anything in ``[0, Va]``
+    where a climb or descent limit slows it."""
+    a = options.aircraft
+    assert a.power is not None
+    if FLIGHT_MODELS[options.flight_model] != WIND_TRIANGLE:
+        lowest = a.airspeed_mps  # flown_airspeed: the airspeed itself
+    elif math.isinf(a.limits_mps[0]) and math.isinf(a.limits_mps[1]):
+        lowest = a.airspeed_mps * (1.0 - 1e-9)  # |V_g u - W| is Va but for rounding
+    else:
+        lowest = 0.0
+    return least_power_w(a.power, a.airspeed_mps, lowest)
 
 
 def prepare_search(
@@ -1324,6 +1331,10 @@ def leg_model(
     field_arrays = wind.field_arrays(heights_m, params.dz_m)
     # The power curve serves the energy objective only; the others carry placeholders.
     kind, rotary, table_v, table_w = a.power.arrays() if a.power is not None else NO_CURVE
+    # What bounds the objective to go (core.legs.cost_to_go_floor), known for one wind everywhere.
+    uniform = law == LAW_NONE and wind.field is None
+    fastest = a.airspeed_mps + float(np.linalg.norm(seg_wind, axis=1).max()) if uniform else math.inf
+    least_power = least_flown_power_w(options) if uniform and options.objective == "energy" else 0.0
     return LegModel(
         params.cell_m,
         params.dz_m,
@@ -1348,6 +1359,8 @@ def leg_model(
         ref,
         ground,
         field_arrays,
+        fastest,
+        least_power,
     )
 
 

@@ -352,3 +352,46 @@ def test_a_leg_s_wind_cost_is_its_steps_each_in_the_wind_at_its_start(steps, cha
         expected += term * per_metre_j * np.linalg.norm(delta) / n if scaled else term
     got = leg_wind_cost(seg_start, seg_wind, speeds, *steps, 10.0, 10.0, t0, per_metre_j)
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+coordinate = st.tuples(st.integers(0, 30), st.integers(0, 30), st.integers(0, 12))
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    start=coordinate,
+    goal=coordinate,
+    through=st.lists(coordinate, max_size=2),
+    samples=winds,
+    objective=st.sampled_from(["time", "distance", "weighted", "energy"]),
+    flight_model=st.sampled_from(["wind_triangle", "paper"]),
+    limits=st.sampled_from([(None, None), (2.5, 1.5)]),
+)
+# calm air, a level leg: the floor is the leg's own objective (a floor 5 % higher fails here)
+@example((0, 0, 3), (20, 7, 3), [], [(0.0, (0.0, 0.0), 0.0)], "time", "wind_triangle", (None, None))
+@example((0, 0, 3), (20, 7, 3), [], [(0.0, (0.0, 0.0), 0.0)], "weighted", "wind_triangle", (None, None))
+@example((0, 0, 3), (20, 7, 9), [], [(0.0, (0.0, 0.0), 0.0)], "distance", "paper", (None, None))
+def test_the_cost_to_go_floor_is_at_most_the_objective_of_any_legs(
+    start, goal, through, samples, objective, flight_model, limits
+):
+    from core.legs import cost_to_go_floor, path_objective
+    from core.planner import leg_model
+
+    points = np.array([start, *through, goal], dtype=np.int64)
+    assume(np.all(np.any(np.diff(points, axis=0) != 0, axis=1)))  # no leg of zero length
+    times = sorted({round(t, 3) for t, _, _ in samples})
+    wind = WindSeries.from_samples(
+        [(t, (w[0], w[1], wz)) for t, (_, w, wz) in zip(times, samples, strict=False)]
+    )
+    options = PlanOptions(
+        objective=objective,
+        lambda1=0.5 if objective == "weighted" and len(through) == 1 else 1.0,
+        lambda2=0.5 if objective == "weighted" and len(through) == 1 else 0.0,
+        flight_model=flight_model,
+        aircraft=Aircraft(
+            mass_kg=ZENG.mass_kg, power=ZENG.power, max_climb_mps=limits[0], max_descent_mps=limits[1]
+        ),
+    )
+    model = leg_model(VoxelParams(cell_m=10.0, dz_m=5.0), wind, options)
+    floor = cost_to_go_floor(model, points[0], points[-1])
+    assert floor <= path_objective(points, model) * (1 + 1e-12) + 1e-12
