@@ -35,7 +35,7 @@ from numba import njit
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j
-from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
+from core.windfield import LAW_NONE, NO_FIELD, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
 LEG_WEIGHTED = 0
@@ -263,6 +263,52 @@ def leg_wind_cost(
             total += (end - first) * (term * per_metre_j * length / steps if per_metre_j > 0.0 else term)
         first = end
         s += 1
+    return total
+
+
+@njit(cache=True)
+def legs_wind_cost(
+    points: np.ndarray,
+    arrival_s: np.ndarray,
+    cell_m: float,
+    dz_m: float,
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+) -> float:
+    """Eq. 8's wind cost of the straight legs between the voxels ``points`` (``(m, 3)``), leg ``n``
+    left at ``arrival_s[n]`` (s), each as :func:`leg_wind_cost` counts it, as printed (one wind
+    everywhere; airspeed in m/s, the flight model's code, the climb and descent limits in m/s)."""
+    speeds = np.zeros(seg_start_s.shape[0])
+    total = 0.0
+    for n in range(points.shape[0] - 1):
+        di = points[n + 1, 0] - points[n, 0]
+        dj = points[n + 1, 1] - points[n, 1]
+        dk = points[n + 1, 2] - points[n, 2]
+        dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
+        # the leg's ground speeds in the segments it flies through, which the wind cost reads
+        leg_time(
+            seg_start_s,
+            seg_wind,
+            speeds,
+            dx,
+            dy,
+            dz,
+            arrival_s[n],
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            1.0,
+            NO_FIELD,
+            0,
+            0,
+            0,
+        )
+        total += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival_s[n], 0.0)
     return total
 
 
@@ -643,9 +689,19 @@ def path_objective(points: np.ndarray, m: LegModel) -> float:
     return total
 
 
-#: Above this many candidates :func:`shorten` decides each leg's visibility anew rather than keep a
-#: candidate-by-candidate table (its bytes: the square of this).
-VISIBILITY_TABLE_MAX = 2048
+#: Above this many possible candidates (turning points times ``lift + 1``) :func:`shorten` decides
+#: each leg's visibility anew rather than keep a candidate-by-candidate table (its bytes: the square
+#: of this).
+VISIBILITY_TABLE_MAX = 4096
+
+
+def visibility_table(turning_points: int, lift: int) -> np.ndarray:
+    """The visibility table :func:`shorten` fills for a path of ``turning_points`` turning points
+    with candidates up to ``lift`` levels above them (``int8``, 0 undecided, 1 clear, 2 not; empty
+    above :data:`VISIBILITY_TABLE_MAX`): shortenings of one path under several objectives share it,
+    since what a leg touches does not depend on the objective."""
+    keys = turning_points * (lift + 1)
+    return np.zeros((keys, keys) if keys <= VISIBILITY_TABLE_MAX else (0, 0), dtype=np.int8)
 
 
 @njit(cache=True)
@@ -704,18 +760,18 @@ def _fewest_legs(
     slack: float,
     bound: float,
     stop_within: float,
-    prior: np.ndarray,
-) -> tuple[np.ndarray, float, float, np.ndarray]:
+    seen: np.ndarray,
+    stride: int,
+) -> tuple[np.ndarray, float, float]:
     """The candidates (indices into ``cand``, first 0, last the goal) the fewest legs join whose
     cost is within ``slack`` of the least found and at most ``bound``, that cost (an empty chain
-    where no round's goal label qualifies), the least found and the visibility table (0
-    undecided, 1 clear, 2 not).  The rounds end at the first whose goal label costs at most
-    ``stop_within`` (``-inf``: never early): that round's legs are the fewest within it.  (A
-    float, not a flag: numba compiles a function again for each literal value of a constant
-    argument.)  No label is kept whose cost and :func:`cost_to_go_floor` together exceed
-    ``bound``.  ``prior`` is an earlier pass's table over the turning points alone (or empty):
-    what it decided between two turning points is not walked again.  The rounds of
-    :func:`shorten`."""
+    where no round's goal label qualifies) and the least found.  The rounds end at the first
+    whose goal label costs at most ``stop_within`` (``-inf``: never early): that round's legs are
+    the fewest within it.  (A float, not a flag: numba compiles a function again for each literal
+    value of a constant argument.)  No label is kept whose cost and :func:`cost_to_go_floor` together exceed
+    ``bound``.  ``seen`` is the visibility table (:func:`visibility_table`), candidate ``c`` its
+    row ``along[c] * stride + up[c]``: what an earlier pass decided is not walked again.  The
+    rounds of :func:`shorten`."""
     n_cand = cand.shape[0]
     goal = n_cand - 1
     n_along = along[goal] + 1
@@ -726,8 +782,7 @@ def _fewest_legs(
     to_go = np.empty(n_cand)
     for b in range(n_cand):
         to_go[b] = cost_to_go_floor(m, cand[b], cand[goal])
-    table = n_cand <= VISIBILITY_TABLE_MAX
-    seen = np.zeros((n_cand if table else 0, n_cand if table else 0), dtype=np.int8)  # 0 unknown, 1, 2
+    table = seen.shape[0] != 0
     best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
     # the legs to one target from the last round's labels: cost, arrival s, label
     pending_c = np.empty(n_cand)
@@ -793,12 +848,11 @@ def _fewest_legs(
                     if not table:
                         visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
                     else:
-                        if seen[a, b] == 0 and prior.shape[0] != 0 and up[a] == 0 and up[b] == 0:
-                            seen[a, b] = prior[along[a], along[b]]
-                        if seen[a, b] == 0:
+                        ka, kb = along[a] * stride + up[a], along[b] * stride + up[b]
+                        if seen[ka, kb] == 0:
                             clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
-                            seen[a, b] = 1 if clear else 2
-                        visible = seen[a, b] == 1
+                            seen[ka, kb] = 1 if clear else 2
+                        visible = seen[ka, kb] == 1
                     if not visible:
                         continue
                 chosen_q = q
@@ -829,14 +883,14 @@ def _fewest_legs(
             chosen = goal_label[r]
             break
     if chosen < 0:
-        return np.zeros(0, dtype=np.int64), np.inf, least, seen
+        return np.zeros(0, dtype=np.int64), np.inf, least
     chain = [chosen]
     while ids[chain[-1], 1] >= 0:
         chain.append(ids[chain[-1], 1])
     out = np.empty(len(chain), dtype=np.int64)
     for q in range(len(chain)):
         out[q] = ids[chain[len(chain) - 1 - q], 0]
-    return out, vals[chosen, 0], least, seen
+    return out, vals[chosen, 0], least
 
 
 @njit(cache=True)
@@ -851,6 +905,7 @@ def shorten(
     lift: int,
     window: int,
     slack: float,
+    seen: np.ndarray,
 ) -> np.ndarray:
     """The straight legs' ends that replace a lattice path with turning points ``points`` (``(n,
     3)`` voxel indices; the legs between neighbours are its runs of identical moves): the fewest
@@ -863,7 +918,9 @@ def shorten(
     ``LEG_TIME`` the arrival time, ``LEG_DISTANCE`` the track, ``LEG_WEIGHTED`` Eq. 6's ``l1 D +
     l2 W1``, ``LEG_ENERGY`` the energy in J) with the arrival time it came with, each leg costed
     from that arrival; a label no better than one with fewer legs is dropped, and a leg's
-    visibility is decided only for a label it would set.  The rounds end when none sets a label.
+    visibility is decided only for a label it would set, and kept in ``seen``
+    (:func:`visibility_table` of ``n`` and ``lift``, filled in place: a later shortening of the same
+    path under another objective walks none of them again).  The rounds end when none sets a label.
     The first pass's candidates are the turning points; the second adds the free voxels up to
     ``lift`` levels above the turning points within ``window`` of the first pass's waypoints,
     where a leg can see over what stopped the first, ends at the first round whose goal label is
@@ -880,13 +937,14 @@ def shorten(
         ``points`` where no leg is feasible (the caller measures the lattice).
     """
     n = points.shape[0]
+    if seen.shape[0] != 0 and (seen.shape[0] != n * (lift + 1) or seen.shape[1] != seen.shape[0]):
+        raise ValueError("shorten: the visibility table is not this path's (visibility_table)")
     lattice = path_objective(points, m)
     bound = lattice + COST_TIE_RTOL * max(1.0, abs(lattice))
     lifts = np.zeros(n, dtype=np.int64)
     cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
-    none = np.zeros((0, 0), dtype=np.int8)
-    chain, cost, least, seen = _fewest_legs(
-        cand, along, up, base, lo, count, free, ny, m, slack, bound, -np.inf, none
+    chain, cost, least = _fewest_legs(
+        cand, along, up, base, lo, count, free, ny, m, slack, bound, -np.inf, seen, lift + 1
     )
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
         return points.copy()
@@ -899,8 +957,8 @@ def shorten(
         cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
         # within slack of the first pass's least: the first round that gets there has the fewest legs
         within = min(bound, least + slack * abs(least))
-        lifted, lifted_cost, _, _ = _fewest_legs(
-            cand, along, up, base, lo, count, free, ny, m, slack, within, within, seen
+        lifted, lifted_cost, _ = _fewest_legs(
+            cand, along, up, base, lo, count, free, ny, m, slack, within, within, seen, lift + 1
         )
         if lifted.shape[0] != 0 and (
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)

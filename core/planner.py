@@ -28,7 +28,6 @@ from core.flight import (
     WIND_TRIANGLE,
     departure_winds,
     fly_field_path,
-    leg_time,
     relaxed_speed_table,
     speed_table,
     wind_cost_table,
@@ -41,9 +40,10 @@ from core.legs import (
     LEG_WEIGHTED,
     LegModel,
     leg_substeps,
-    leg_wind_cost,
+    legs_wind_cost,
     path_objective,
     shorten,
+    visibility_table,
 )
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import (
@@ -1404,31 +1404,17 @@ def measure_legs(
         return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
     metrics, arrival, leg_j = _measured(params, points, wind, aircraft, flight_model, None)
     seg_start, seg_wind = wind.segments()
-    model = FLIGHT_MODELS[flight_model]
-    speeds = np.zeros(len(seg_start))
-    wind_cost = 0.0
-    for n, (di, dj, dk) in enumerate(np.diff(points, axis=0).tolist()):
-        dx, dy, dz = di * params.cell_m, dj * params.cell_m, dk * params.dz_m
-        leg_time(
-            seg_start,
-            seg_wind,
-            speeds,
-            dx,
-            dy,
-            dz,
-            arrival[n],
-            aircraft.airspeed_mps,
-            model,
-            *aircraft.limits_mps,
-            1.0,
-            NO_FIELD,
-            0,
-            0,
-            0,
-        )
-        wind_cost += leg_wind_cost(
-            seg_start, seg_wind, speeds, di, dj, dk, params.cell_m, params.dz_m, arrival[n], 0.0
-        )
+    wind_cost = legs_wind_cost(
+        np.ascontiguousarray(points, dtype=np.int64),
+        arrival,
+        params.cell_m,
+        params.dz_m,
+        seg_start,
+        seg_wind,
+        aircraft.airspeed_mps,
+        FLIGHT_MODELS[flight_model],
+        *aircraft.limits_mps,
+    )
     return replace(metrics, wind_cost=wind_cost), arrival, leg_j
 
 
@@ -1500,10 +1486,18 @@ def straight_legs(
     return _legs_along(terrain, points, wind, options, origin, len(turns), began)
 
 
-def _shortened(terrain: Terrain, voxels: np.ndarray, turns: np.ndarray, model: LegModel) -> np.ndarray:
+def _shortened(
+    terrain: Terrain,
+    voxels: np.ndarray,
+    turns: np.ndarray,
+    model: LegModel,
+    seen: np.ndarray | None = None,
+) -> np.ndarray:
     """The ends of the straight legs that replace the lattice path ``voxels`` (its turning points
     ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`), or its
-    turning points where the legs would come out worse than the lattice, to rounding."""
+    turning points where the legs would come out worse than the lattice, to rounding.  ``seen``, a
+    :func:`core.legs.visibility_table` of the path that an earlier shortening of it filled (none: a
+    new one)."""
     turn_points = np.ascontiguousarray(voxels[turns], dtype=np.int64)
     base, lo, count = terrain.stored_columns()
     points = shorten(
@@ -1517,6 +1511,7 @@ def _shortened(terrain: Terrain, voxels: np.ndarray, turns: np.ndarray, model: L
         LEG_LIFT,
         LEG_LIFT_WINDOW,
         LEG_SLACK,
+        visibility_table(len(turns), LEG_LIFT) if seen is None else seen,
     )
     # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.  The
     # lattice path's runs flown as legs measure as its steps do (model.md "Straight legs": a run's
@@ -1595,10 +1590,11 @@ def least_energy_legs(
     p, heights = terrain.params, terrain.heights_m
     turns = turning_points(voxels)
     energy = leg_model(p, wind, options, heights)
+    seen = visibility_table(len(turns), LEG_LIFT)  # one path twice: its legs' walks are walked once
     candidates = (
         np.ascontiguousarray(legs.points, dtype=np.int64),
-        _shortened(terrain, voxels, turns, leg_model(p, wind, timed, heights)),
-        _shortened(terrain, voxels, turns, energy),
+        _shortened(terrain, voxels, turns, leg_model(p, wind, timed, heights), seen),
+        _shortened(terrain, voxels, turns, energy, seen),
     )
     drawn = [float(path_objective(points, energy)) for points in candidates]
     best = drawn.index(min(drawn))  # the first of equals: the plan's own legs win a tie
