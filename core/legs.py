@@ -928,13 +928,14 @@ def shorten(
     fewer legs (or as many at a lower cost).  Under the time objective, where every leg is FIFO,
     round ``c``'s goal label is the earliest arrival over ``c`` legs; the lattice path is among
     the legs, so the least found is never worse than the lattice's unless a label it needed was
-    dropped for one with fewer legs that arrived later, which the caller checks.
+    dropped for one with fewer legs that arrived later; the legs returned never measure above the
+    lattice path, to rounding (:func:`path_objective`).
 
     Returns
     -------
     numpy.ndarray
         The legs' ends, ``(k, 3)`` voxel indices from ``points[0]`` to ``points[-1]``; all of
-        ``points`` where no leg is feasible (the caller measures the lattice).
+        ``points`` where no leg is feasible or the legs would measure above them.
     """
     n = points.shape[0]
     if seen.shape[0] != 0 and (seen.shape[0] != n * (lift + 1) or seen.shape[1] != seen.shape[0]):
@@ -964,4 +965,9 @@ def shorten(
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)
         ):
             out = cand[lifted]
+    # The bound, whatever the objective's FIFO status: a chain is chosen only at or below it, and
+    # its legs are measured here as a plan measures them (the lattice path's runs flown as legs
+    # measure as its steps do: model.md "Straight legs").
+    if path_objective(out, m) > bound:
+        return points.copy()
     return out

@@ -33,7 +33,6 @@ from core.flight import (
     wind_cost_table,
 )
 from core.legs import (
-    COST_TIE_RTOL,
     LEG_DISTANCE,
     LEG_ENERGY,
     LEG_TIME,
@@ -1494,13 +1493,12 @@ def _shortened(
     seen: np.ndarray | None = None,
 ) -> np.ndarray:
     """The ends of the straight legs that replace the lattice path ``voxels`` (its turning points
-    ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`), or its
-    turning points where the legs would come out worse than the lattice, to rounding.  ``seen``, a
+    ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`).  ``seen``, a
     :func:`core.legs.visibility_table` of the path that an earlier shortening of it filled (none: a
     new one)."""
     turn_points = np.ascontiguousarray(voxels[turns], dtype=np.int64)
     base, lo, count = terrain.stored_columns()
-    points = shorten(
+    return shorten(
         turn_points,
         base,
         lo,
@@ -1513,13 +1511,6 @@ def _shortened(
         LEG_SLACK,
         visibility_table(len(turns), LEG_LIFT) if seen is None else seen,
     )
-    # The bound, whatever the objective's FIFO status: no worse than the lattice, to rounding.  The
-    # lattice path's runs flown as legs measure as its steps do (model.md "Straight legs": a run's
-    # wind cost counts its steps, and its time integrates the same wind), in a few legs' time.
-    lattice = float(path_objective(turn_points, model))
-    if float(path_objective(points, model)) > lattice + COST_TIE_RTOL * max(1.0, abs(lattice)):
-        return turn_points
-    return points
 
 
 def _legs_along(
