@@ -6,7 +6,8 @@ each planned with the time objective in a turning wind with the spraying
 multirotor profile (mass, power curve, climb and descent limits), prints a
 markdown table: waypoints of the lattice path and of the legs, track length
 against the straight line and the lattice, flight time and energy before and
-after, and the time the shortening adds against the search's; once with the
+after, and the time the shortening adds against the search's (the kernel's, as
+``search.elapsed_ms`` reports it) and against the whole ``core.plan`` call; once with the
 time objective, once with the energy objective and once with the paper's classic A* (weighted,
 lambda = (1, 0)).  The targets:
 the legs' turning points (waypoints between the two ends) at most 1/4 of the lattice's, objective never worse,
@@ -30,6 +31,7 @@ import argparse
 import itertools
 import math
 import statistics
+import time
 from pathlib import Path
 
 import numpy as np
@@ -122,9 +124,10 @@ def main() -> None:
     aircraft = core.Aircraft.of_profile("spraying_hex_40kg")
     print(
         "| transit | objective | lattice waypoints | legs waypoints | straight m | lattice m | legs m "
-        "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | targets |"
+        "| lattice s | legs s | lattice Wh | legs Wh | search ms | legs ms | legs/search | plan ms "
+        "| legs/plan | targets |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     chosen = [c for c in cases() if args.only is None or args.only in c[0]]
     for (name, terrain, start, goal), objective in itertools.product(chosen, args.objective or OBJECTIVES):
         # weighted: the paper's classic A* (lambda = (1, 0)), whose Eq. 7 ties make the zig-zags
@@ -135,12 +138,14 @@ def main() -> None:
         )
         wind = turning_wind(straight / aircraft.airspeed_mps)
         core.plan(terrain, start, goal, wind, options)  # compiled and cached before timing
-        search_ms, legs_ms = [], []
+        search_ms, legs_ms, plan_ms = [], [], []
         # at least --repeat runs, and more for a small plan, whose sub-millisecond times move most
         while len(search_ms) < args.repeat or (
             sum(search_ms) + sum(legs_ms) < 500.0 and len(search_ms) < 100
         ):
+            began = time.perf_counter()
             result = core.plan(terrain, start, goal, wind, options)
+            plan_ms.append((time.perf_counter() - began) * 1000.0)
             legs = result.legs
             assert legs is not None
             # an energy plan's legs also search with the time objective: a search, not shortening
@@ -172,7 +177,8 @@ def main() -> None:
             f"| {lattice.length_m:.0f} | {flown.length_m:.0f} "
             f"| {lattice.flight_time_s:.1f} | {flown.flight_time_s:.1f} "
             f"| {lattice.energy_wh:.1f} | {flown.energy_wh:.1f} | {statistics.median(search_ms):.1f} "
-            f"| {statistics.median(legs_ms):.1f} | {ratio:.2f} | {verdict} |"
+            f"| {statistics.median(legs_ms):.1f} | {ratio:.2f} | {statistics.median(plan_ms):.1f} "
+            f"| {statistics.median(legs_ms) / statistics.median(plan_ms):.2f} | {verdict} |"
         )
 
 
