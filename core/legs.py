@@ -815,6 +815,12 @@ def _fewest_legs(
                 ):
                     la += 1
                     continue  # a lift of a turning point may be a later one (a vertical run)
+                # The leg's floor first (a few flops, where its cost walks the wind and power curve):
+                # a leg that could not keep its label is not costed.
+                lower = vals[la, 0] + cost_to_go_floor(m, cand[a], cand[b]) * (1.0 - COST_TIE_RTOL)
+                if lower + to_go[b] > beyond or (best_c[b] != np.inf and lower >= best_c[b] - tie_b):
+                    la += 1
+                    continue
                 dt, step_cost = _leg_cost(
                     m,
                     speeds,
