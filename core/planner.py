@@ -44,6 +44,7 @@ from core.legs import (
     shorten,
     visibility_table,
 )
+from core.movecount import start_dual
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import (
     NO_CURVE,
@@ -704,28 +705,35 @@ def lattice_duals(delta_m: np.ndarray, step_s: np.ndarray) -> np.ndarray:
     y = np.linalg.solve(a[regular], tau[triples[regular]][..., None])[..., 0]
     ratio = (y @ d.T) / tau  # per vertex and move: the share of the move's time its gain takes
     worst = ratio.max(axis=1)
-    y = y[worst <= 1.0 + 1e-9]
-    if len(y) == 0:
-        return np.zeros((0, 3))
-    worst = ((y @ d.T) / tau).max(axis=1)
-    y = y / np.maximum(worst, 1.0)[:, None]
-    # Rounding may leave a constraint over by a few ulps: scaling y down lowers every positive
-    # y.d (the only ones that can exceed a step time).  A vertex still over after that is dropped:
-    # fewer vertices give a lower bound, never a wrong one.
-    for _ in range(8):
-        over = ((y @ d.T) > tau).any(axis=1)
-        if not over.any():
-            break
-        y[over] *= 1.0 - 1e-15
-    y = y[~((y @ d.T) > tau).any(axis=1)]
+    y = _onto_polyhedron(y[worst <= 1.0 + 1e-9], d, tau)
     if len(y) == 0:
         return np.zeros((0, 3))
     _, first = np.unique(np.round(y / np.abs(y).max(), 9), axis=0, return_index=True)
     return np.ascontiguousarray(y[np.sort(first)])
 
 
+def _onto_polyhedron(y: np.ndarray, d: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The rows of ``y`` (``(V, 3)`` s/m, each within rounding of ``{y: y·d_q <= τ_q}``), scaled
+    onto that polyhedron in floating point; a row rounding still leaves out is dropped."""
+    worst = ((y @ d.T) / tau).max(axis=1)
+    y = y / np.maximum(worst, 1.0)[:, None]
+    # Rounding may leave a constraint over by a few ulps: scaling y down lowers every positive
+    # y.d (the only ones that can exceed a step time).  A row still over after that is dropped:
+    # fewer rows give a lower bound, never a wrong one.
+    for _ in range(8):
+        over = ((y @ d.T) > tau).any(axis=1)
+        if not over.any():
+            break
+        y[over] *= 1.0 - 1e-15
+    return y[~((y @ d.T) > tau).any(axis=1)]
+
+
 def lattice_time_tables(
-    delta_m: np.ndarray, length_m: np.ndarray, seg_start: np.ndarray, speeds: np.ndarray
+    delta_m: np.ndarray,
+    length_m: np.ndarray,
+    seg_start: np.ndarray,
+    speeds: np.ndarray,
+    offset_m: np.ndarray | None = None,
 ) -> kernel.LatticeBound | None:
     """The kernel's tables of the lattice time bound (model.md "The lattice time bound"), or None
     where it does not apply: the last segment's feasible moves do not span space, or some earlier
@@ -733,12 +741,21 @@ def lattice_time_tables(
 
     ``delta_m`` ``(nmoves, 3)`` m and ``length_m`` are the moves, ``seg_start`` the wind segments'
     start times (s) and ``speeds`` ``(nmoves, nseg)`` the ground speeds (m/s, 0 = infeasible).
+    Given the search's ``offset_m`` (goal minus start, m), the rows are the last segment's dual
+    vertices and the dual of the least time from the start across the changes
+    (:func:`core.movecount.start_dual`, model.md "From the start").
     """
     with np.errstate(divide="ignore"):
         step_s = np.where(speeds > 0.0, length_m[:, None] / np.where(speeds > 0.0, speeds, 1.0), np.inf)
     duals = _cached_duals(np.ascontiguousarray(delta_m).tobytes(), step_s[:, -1].tobytes())
     if len(duals) == 0:
         return None
+    if offset_m is not None and len(seg_start) > 1 and np.isfinite(step_s[:, :-1]).any(axis=0).all():
+        start = start_dual(delta_m, step_s, seg_start, offset_m)
+        if start is not None:
+            last = np.isfinite(step_s[:, -1])
+            inside = _onto_polyhedron(start[None, :], delta_m[last], step_s[last, -1])
+            duals = np.ascontiguousarray(np.vstack([duals, inside]))
     nseg = len(seg_start)
     gain = duals @ np.asarray(delta_m, dtype=np.float64).T  # (V, nmoves) m gained along each dual
     rate = np.zeros((len(duals), nseg))
@@ -964,7 +981,8 @@ def prepare_search(
     if h_kind == kernel.H_LATTICE_TIME:
         delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
         bound_speeds = _lattice_speeds(options, moves, speeds, seg_wind, h_wind, scale_range, bounds)
-        tables = lattice_time_tables(delta_m, moves.length_m, seg_start, bound_speeds)
+        offset_m = np.subtract(goal, start) * np.array([p.cell_m, p.cell_m, p.dz_m])
+        tables = lattice_time_tables(delta_m, moves.length_m, seg_start, bound_speeds, offset_m)
         if tables is None:
             h_kind = free_kind
         else:

@@ -269,11 +269,12 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
     return bad
 
 
-def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=6):
-    """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` exceeds the oracle's least
-    energy from ``n`` leaving at ``t`` (full26); about ``sample`` voxels, evenly spread, the goal's column
-    and its row at its level (where the bounds are tight: a straight climb, a level flight)."""
-    h, _ = _bound(terrain, goal, goal, samples, options)
+def admissibility_violations(terrain, start, goal, samples, options, scale=1.0, sample=6):
+    """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` of a search from ``start``
+    exceeds the oracle's least energy from ``n`` leaving at ``t`` (full26); about ``sample`` voxels,
+    evenly spread, the goal's column and its row at its level (where the bounds are tight: a straight
+    climb, a level flight)."""
+    h, _ = _bound(terrain, start, goal, samples, options)
     a = options.aircraft
     limits = {"max_climb": a.limits_mps[0], "max_descent": a.limits_mps[1]}
     free = terrain.free.astype(bool)
@@ -316,9 +317,9 @@ def test_the_heuristic_is_consistent(case, samples, limited, neighborhood, objec
 @slow
 @given(case=terrains(), samples=winds(), limited=st.booleans(), objective=st.sampled_from(["energy", "time"]))
 def test_the_heuristic_is_admissible(case, samples, limited, objective):
-    terrain, _, goal = case
+    terrain, start, goal = case
     options = PlanOptions(objective=objective, neighborhood="full26", aircraft=_aircraft(limited))
-    assert admissibility_violations(terrain, goal, samples, options) == 0
+    assert admissibility_violations(terrain, start, goal, samples, options) == 0
 
 
 def _open_box(nx=6, ny=5, nz=4):
@@ -344,9 +345,9 @@ def test_the_checks_catch_a_bound_five_per_cent_high(samples, limited, objective
     start, goal = (0, 0, 0), (5, 4, 3)
     options = PlanOptions(objective=objective, neighborhood="full26", aircraft=_aircraft(limited))
     assert consistency_violations(terrain, start, goal, samples, options) == 0
-    assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
+    assert admissibility_violations(terrain, start, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
-    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=25) > 0
+    assert admissibility_violations(terrain, start, goal, samples, options, scale=1.05, sample=25) > 0
 
 
 def test_the_least_power_is_what_the_slowest_steps_draw():

@@ -107,11 +107,11 @@ def consistency_violations(terrain, start, goal, samples, options, scale=1.0):
     return bad
 
 
-def admissibility_violations(terrain, goal, samples, options, scale=1.0, sample=6):
-    """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` exceeds the oracle's
-    least cost from ``n`` leaving at ``t`` (full26, whose moves do not depend on the start); about
-    ``sample`` voxels, evenly spread."""
-    h, _ = _bound(terrain, goal, goal, samples, options)
+def admissibility_violations(terrain, start, goal, samples, options, scale=1.0, sample=6):
+    """Free voxels ``n`` and departure times ``t`` where ``scale*h(n, t)`` of a search from ``start``
+    exceeds the oracle's least cost from ``n`` leaving at ``t`` (full26, whose moves do not depend
+    on the start; the lattice time bound's start row does); about ``sample`` voxels, evenly spread."""
+    h, _ = _bound(terrain, start, goal, samples, options)
     free = terrain.free.astype(bool)
     nodes = np.argwhere(free)
     bad = 0
@@ -176,9 +176,9 @@ def test_the_lattice_time_bound_is_consistent(case, samples, neighborhood, model
 @slow
 @given(case=terrains(), samples=winds(), model=st.sampled_from(["wind_triangle", "paper"]))
 def test_the_lattice_time_bound_is_admissible(case, samples, model):
-    terrain, _, goal = case
+    terrain, start, goal = case
     options = PlanOptions(objective="time", neighborhood="full26", flight_model=model)
-    assert admissibility_violations(terrain, goal, samples, options) == 0
+    assert admissibility_violations(terrain, start, goal, samples, options) == 0
 
 
 @slow
@@ -188,7 +188,7 @@ def test_the_lattice_distance_is_consistent_and_admissible(case, neighborhood):
     options = PlanOptions(objective="distance", neighborhood=neighborhood)
     calm = [(0.0, (0.0, 0.0, 0.0))]
     assert consistency_violations(terrain, start, goal, calm, options) == 0
-    assert admissibility_violations(terrain, goal, calm, PlanOptions(objective="distance")) == 0
+    assert admissibility_violations(terrain, goal, goal, calm, PlanOptions(objective="distance")) == 0
 
 
 @slow
@@ -210,7 +210,10 @@ def test_the_lattice_weighted_bound_is_consistent_and_admissible(case, samples, 
     options = PlanOptions(**weighted, neighborhood=neighborhood)
     assert consistency_violations(terrain, start, goal, samples, options) == 0
     assert (
-        admissibility_violations(terrain, goal, samples, PlanOptions(**weighted, neighborhood="full26")) == 0
+        admissibility_violations(
+            terrain, start, goal, samples, PlanOptions(**weighted, neighborhood="full26")
+        )
+        == 0
     )
 
 
@@ -254,9 +257,9 @@ def test_the_checks_catch_a_bound_five_per_cent_high(objective, samples):
         1
     ].cost.heuristic == (kernel.H_LATTICE_WEIGHTED)
     assert consistency_violations(terrain, start, goal, samples, options) == 0
-    assert admissibility_violations(terrain, goal, samples, options, sample=25) == 0
+    assert admissibility_violations(terrain, start, goal, samples, options, sample=25) == 0
     assert consistency_violations(terrain, start, goal, samples, options, scale=1.05) > 0
-    assert admissibility_violations(terrain, goal, samples, options, scale=1.05, sample=25) > 0
+    assert admissibility_violations(terrain, start, goal, samples, options, scale=1.05, sample=25) > 0
 
 
 @pytest.mark.parametrize(
@@ -353,3 +356,102 @@ def test_a_later_arrival_never_lowers_the_lattice_time_bounds_f(goal, neighborho
     options = PlanOptions(objective="time", neighborhood=neighborhood)
     times = list(np.linspace(0.0, 7.0, 57))
     assert later_arrival_violations(terrain, (0, 0, 1), goal, EAST_SPELL, options, times) == 0
+
+
+def _least_by_bases(a, b, c):
+    """The oracle of ``min c.x, a x = b, x >= 0`` for ``c >= 0``: every basic solution (columns
+    linearly independent, the rest 0) solved, the least feasible kept (``inf`` for none); for the
+    small programmes of the tests."""
+    m, n = a.shape
+    best = math.inf
+    for k in range(min(m, n) + 1):
+        for cols in itertools.combinations(range(n), k):
+            support = a[:, cols]
+            if k and np.linalg.matrix_rank(support) < k:
+                continue
+            x = np.linalg.lstsq(support, b, rcond=None)[0] if k else np.zeros(0)
+            if np.allclose(support @ x, b, atol=1e-9) and (x >= -1e-9).all():
+                best = min(best, float(c[list(cols)] @ x))
+    return best
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    m=st.integers(1, 4),
+    n=st.integers(1, 9),
+    seed=st.integers(0, 2**32 - 1),
+    reachable=st.booleans(),
+)
+def test_the_simplex_finds_the_least_cost_and_a_feasible_dual(m, n, seed, reachable):
+    from core.movecount import least_cost_dual
+
+    rng = np.random.default_rng(seed)
+    a = rng.integers(-3, 4, size=(m, n)).astype(float)
+    b = a @ rng.integers(0, 3, size=n) if reachable else rng.integers(-4, 5, size=m).astype(float)
+    c = rng.integers(0, 5, size=n).astype(float)
+    best = _least_by_bases(a, b, c)
+    solved = least_cost_dual(a, b, c)
+    if best == math.inf:
+        assert solved is None
+        return
+    assert solved is not None
+    value, y = solved
+    assert value == pytest.approx(best, rel=1e-9, abs=1e-9)
+    assert (y @ a <= c + 1e-9).all()  # dual feasible ...
+    assert y @ b == pytest.approx(value, rel=1e-9, abs=1e-9)  # ... and as good: optimal
+
+
+def test_the_start_row_is_exact_at_the_start_in_open_air():
+    """From the start, before the wind turns, the bound is the least time of a lattice path in free
+    space across the change (model.md "From the start"): the programme's value, which the vertices
+    alone stay below, checked against every basis of it, and never above the oracle's flight."""
+    from core.movecount import start_dual
+
+    terrain = _open_box(nx=9, ny=7, nz=4)
+    start, goal = (0, 0, 0), (8, 6, 3)
+    samples = [(0.0, (3.0, 1.0, 0.0)), (4.0, (-2.0, 3.0, 0.0))]
+    options = PlanOptions(objective="time", neighborhood="full26")
+    h, prep = _bound(terrain, start, goal, samples, options)
+    seg_start, seg_wind = WindSeries.from_samples(samples).segments()
+    delta_m = prep.moves.delta * np.array([CELL, CELL, DZ])
+    step = np.array(
+        [[oracle.step_time([(0.0, w)], 0.0, d, AIRSPEED, "wind_triangle") for w in seg_wind] for d in delta_m]
+    )
+    offset = np.subtract(goal, start) * np.array([CELL, CELL, DZ])
+    # the programme: last-segment moves, the first segment's moves within its 4 s, and idle time
+    columns = [np.r_[d, 0.0] for d in delta_m] + [
+        np.r_[d, s] for d, s in zip(delta_m, step[:, 0], strict=True)
+    ]
+    a = np.array([*columns, [0.0, 0.0, 0.0, 1.0]]).T
+    c = np.r_[step[:, 1], np.zeros(len(delta_m) + 1)]
+    least = 4.0 + _least_by_bases(a, np.r_[offset, 4.0], c)
+    assert h(start, 0.0) == pytest.approx(least, rel=1e-9)
+    assert start_dual(delta_m, step, seg_start, offset) is not None
+    vertices_only = (4.0 - 0.0) + max(
+        0.0, float((prep.cost.lattice.duals[:-1] @ offset - 4.0 * prep.cost.lattice.rate[:-1, 0]).max())
+    )
+    assert vertices_only < least - 1e-6  # the case the row is for
+    flown = oracle.dijkstra(terrain.free.astype(bool), start, goal, objective="time", samples=samples)
+    assert h(start, 0.0) <= flown * (1 + RTOL)
+
+
+def test_the_checks_catch_a_start_row_five_per_cent_high(monkeypatch):
+    """Mutation check: the start row pushed 5 % out of its polyhedron overestimates, and the checks
+    above must say so."""
+    from core import planner
+
+    terrain = _open_box(nx=9, ny=7, nz=4)
+    start, goal = (0, 0, 0), (8, 6, 3)
+    samples = [(0.0, (3.0, 1.0, 0.0)), (4.0, (-2.0, 3.0, 0.0))]
+    options = PlanOptions(objective="time", neighborhood="full26")
+    assert consistency_violations(terrain, start, goal, samples, options) == 0
+    onto = planner._onto_polyhedron
+    # the start row is the one row projected alone; the vertices are computed (and cached) in a batch
+    monkeypatch.setattr(
+        planner, "_onto_polyhedron", lambda y, d, tau: 1.05 * y if len(y) == 1 else onto(y, d, tau)
+    )
+    planner._cached_duals.cache_clear()
+    violations = consistency_violations(terrain, start, goal, samples, options)
+    violations += admissibility_violations(terrain, start, goal, samples, options, sample=60)
+    planner._cached_duals.cache_clear()
+    assert violations > 0
