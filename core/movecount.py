@@ -21,6 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
+#: The fewest steps (the offset's largest component, in voxels) of a transit whose search takes the
+#: start row: the programme costs 0.1-0.2 ms, as much as a search of a few hundred voxels.
+START_DUAL_MIN_STEPS = 32
+
 #: The most earlier wind segments :func:`start_dual` takes: a wind of many segments (a long linear
 #: one) has a programme of as many rows, and the vertices alone serve it.
 START_DUAL_MAX_SEGMENTS = 16

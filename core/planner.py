@@ -44,7 +44,7 @@ from core.legs import (
     shorten,
     visibility_table,
 )
-from core.movecount import start_dual
+from core.movecount import START_DUAL_MIN_STEPS, start_dual
 from core.neighborhoods import NEIGHBORHOODS, Moves, build_moves
 from core.power import (
     NO_CURVE,
@@ -981,7 +981,10 @@ def prepare_search(
     if h_kind == kernel.H_LATTICE_TIME:
         delta_m = moves.delta * np.array([p.cell_m, p.cell_m, p.dz_m])
         bound_speeds = _lattice_speeds(options, moves, speeds, seg_wind, h_wind, scale_range, bounds)
-        offset_m = np.subtract(goal, start) * np.array([p.cell_m, p.cell_m, p.dz_m])
+        steps = np.subtract(goal, start)
+        offset_m = steps * np.array([p.cell_m, p.cell_m, p.dz_m])
+        if np.abs(steps).max() < START_DUAL_MIN_STEPS:
+            offset_m = None  # a short search: the start row would cost more than it saves
         tables = lattice_time_tables(delta_m, moves.length_m, seg_start, bound_speeds, offset_m)
         if tables is None:
             h_kind = free_kind
