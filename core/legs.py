@@ -899,6 +899,79 @@ def _fewest_legs(
     return out, vals[chosen, 0], least
 
 
+#: How many voxels :func:`merged_corners` extends a leg beyond its end, at most.
+MERGE_REACH = 64
+
+
+@njit(cache=True)
+def _gcd(a: int, b: int) -> int:
+    a, b = abs(a), abs(b)
+    while b:
+        a, b = b, a % b
+    return a
+
+
+@njit(cache=True)
+def merged_corners(
+    ends: np.ndarray,
+    base: np.ndarray,
+    lo: np.ndarray,
+    count: np.ndarray,
+    free: np.ndarray,
+    ny: int,
+    m: LegModel,
+    within: float,
+) -> np.ndarray:
+    """``ends`` (``(k, 3)`` voxel indices, the legs' ends) with two consecutive turning points at a
+    time replaced by one on the extension of a neighbouring leg (model.md "Straight legs"): for legs
+    ``a -> w1 -> w2 -> b``, the voxel centres on the ray from ``a`` through ``w1`` beyond ``w1`` (and
+    from ``b`` through ``w2`` beyond ``w2``), nearest first, up to :data:`MERGE_REACH` voxels and until
+    the ray's leg is blocked; the first that sees the other end and keeps the legs' objective at or
+    below ``within`` takes both turning points' place.  Repeated until no pair merges."""
+    nx = base.shape[0] // ny
+    pts = ends.copy()
+    merged = True
+    while merged and pts.shape[0] > 3:
+        merged = False
+        for q in range(1, pts.shape[0] - 2):
+            for side in range(2):
+                origin = pts[q - 1] if side == 0 else pts[q + 2]
+                through = pts[q] if side == 0 else pts[q + 1]
+                target = pts[q + 2] if side == 0 else pts[q - 1]
+                di, dj, dk = through[0] - origin[0], through[1] - origin[1], through[2] - origin[2]
+                g = _gcd(_gcd(di, dj), dk)
+                step = np.array([di // g, dj // g, dk // g])
+                x = through.copy()
+                for _ in range(MERGE_REACH):
+                    x = x + step
+                    if not (0 <= x[0] < nx and 0 <= x[1] < ny) or not _free(
+                        base, lo, count, free, ny, x[0], x[1], x[2]
+                    ):
+                        break
+                    if not segment_clear(origin, x, base, lo, count, free, ny):
+                        break  # the ray's leg is blocked from here on
+                    onto = x[0] == target[0] and x[1] == target[1] and x[2] == target[2]
+                    if not onto and not segment_clear(x, target, base, lo, count, free, ny):
+                        continue
+                    # the ray reaching the other end: one leg for the three
+                    trial = np.empty((pts.shape[0] - (2 if onto else 1), 3), dtype=np.int64)
+                    trial[:q] = pts[:q]
+                    if onto:
+                        trial[q:] = pts[q + 2 :]
+                    else:
+                        trial[q] = x
+                        trial[q + 1 :] = pts[q + 2 :]
+                    if path_objective(trial, m) <= within:
+                        pts = trial
+                        merged = True
+                    break
+                if merged:
+                    break
+            if merged:
+                break
+    return pts
+
+
 @njit(cache=True)
 def shorten(
     points: np.ndarray,
@@ -971,6 +1044,8 @@ def shorten(
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)
         ):
             out = cand[lifted]
+    if out.shape[0] > 3:
+        out = merged_corners(out, base, lo, count, free, ny, m, min(bound, least + slack * abs(least)))
     # The bound, whatever the objective's FIFO status: a chain is chosen only at or below it, and
     # its legs are measured here as a plan measures them (the lattice path's runs flown as legs
     # measure as its steps do: model.md "Straight legs").
