@@ -18,7 +18,9 @@ the plan's objective does not get worse.
   the least found and never above the lattice path, which is among them.
 - **The candidates.**  The turning points, then again with the free voxels a
   few levels above those near the waypoints they leave: from there a leg sees
-  over the terrain the lattice path hugs.
+  over the terrain the lattice path hugs.  Then two turning points at a time
+  merge into one further along a leg, where a leg sees round what the lattice
+  path went along.
 
 The functions are numba-compiled and use :mod:`core.flight`'s arithmetic, so a
 leg's predicted time here equals its measured time to the bit.
@@ -950,10 +952,18 @@ def merged_corners(
                         break
                     if not segment_clear(origin, x, base, lo, count, free, ny):
                         break  # the ray's leg is blocked from here on
-                    onto = x[0] == target[0] and x[1] == target[1] and x[2] == target[2]
-                    if not onto and not segment_clear(x, target, base, lo, count, free, ny):
+                    # the ray reaching the other end, or passing through it further on: one leg
+                    # for the three (its voxels are those of its two parts, both clear)
+                    ex, ey, ez = target[0] - origin[0], target[1] - origin[1], target[2] - origin[2]
+                    onto = (
+                        ey * step[2] == ez * step[1]
+                        and ez * step[0] == ex * step[2]
+                        and ex * step[1] == ey * step[0]
+                        and ex * step[0] + ey * step[1] + ez * step[2] > 0
+                    )
+                    reached = x[0] == target[0] and x[1] == target[1] and x[2] == target[2]
+                    if not reached and not segment_clear(x, target, base, lo, count, free, ny):
                         continue
-                    # the ray reaching the other end: one leg for the three
                     trial = np.empty((pts.shape[0] - (2 if onto else 1), 3), dtype=np.int64)
                     trial[:q] = pts[:q]
                     if onto:
@@ -1004,7 +1014,9 @@ def shorten(
     ``lift`` levels above the turning points within ``window`` of the first pass's waypoints,
     where a leg can see over what stopped the first, ends at the first round whose goal label is
     within ``slack`` of the first pass's least (and the lattice's), and is kept where it needs
-    fewer legs (or as many at a lower cost).  Under the time objective, where every leg is FIFO,
+    fewer legs (or as many at a lower cost).  Last, two turning points at a time merge into one on
+    a leg's extension (:func:`merged_corners`) within the same slack and bound.  Under the time
+    objective, where every leg is FIFO,
     round ``c``'s goal label is the earliest arrival over ``c`` legs; the lattice path is among
     the legs, so the least found is never worse than the lattice's unless a label it needed was
     dropped for one with fewer legs that arrived later; the legs returned never measure above the

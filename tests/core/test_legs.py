@@ -395,3 +395,62 @@ def test_the_cost_to_go_floor_is_at_most_the_objective_of_any_legs(
     model = leg_model(VoxelParams(cell_m=10.0, dz_m=5.0), wind, options)
     floor = cost_to_go_floor(model, points[0], points[-1])
     assert floor <= path_objective(points, model) * (1 + 1e-12) + 1e-12
+
+
+def _open_columns(nx=14, ny=14, nz=3):
+    terrain = voxelise(np.full((ny, nx), -50.0), VoxelParams(cell_m=10.0, dz_m=10.0, z_max_m=(nz - 1) * 10.0))
+    base, lo, count = terrain.stored_columns()
+    return terrain, (base, lo, count, terrain.stored_free(), terrain.shape[1])
+
+
+def test_two_turning_points_merge_on_a_leg_s_extension():
+    from core.legs import merged_corners
+    from core.planner import leg_model
+
+    terrain, columns = _open_columns()
+    model = leg_model(
+        terrain.params, WindSeries.from_samples([(0.0, (0.0, 0.0, 0.0))]), PlanOptions(objective="distance")
+    )
+    ends = np.array([[0, 0, 1], [0, 5, 1], [5, 9, 1], [9, 13, 1]], dtype=np.int64)
+    # open air: the voxel of the ray beyond (0, 5) nearest to it sees the far end
+    assert merged_corners(ends, *columns, model, np.inf).tolist() == [[0, 0, 1], [0, 6, 1], [9, 13, 1]]
+    # a bound below every merge keeps the legs
+    assert merged_corners(ends, *columns, model, 0.0).tolist() == ends.tolist()
+    # a ray that reaches the far end: one leg for the three
+    straight = np.array([[0, 0, 1], [2, 2, 1], [3, 6, 1], [8, 8, 1]], dtype=np.int64)
+    assert merged_corners(straight, *columns, model, np.inf).tolist() == [[0, 0, 1], [8, 8, 1]]
+
+
+def test_a_merged_leg_never_crosses_a_blocked_voxel():
+    """Behind a pillar the merge takes the first voxel of the rays, in the documented order, whose leg
+    to the far end is clear (the rule replayed in plain Python), and every leg it leaves is clear."""
+    from core.legs import merged_corners
+    from core.planner import leg_model
+
+    heights = np.full((14, 14), -50.0)
+    heights[8:10, 0:3] = 100.0  # a block across the first leg's ray and the far leg's sight line
+    terrain = voxelise(heights, VoxelParams(cell_m=10.0, dz_m=10.0, z_max_m=20.0, clearance_m=0.0))
+    base, lo, count = terrain.stored_columns()
+    columns = (base, lo, count, terrain.stored_free(), terrain.shape[1])
+    calm = WindSeries.from_samples([(0.0, (0.0, 0.0, 0.0))])
+    model = leg_model(terrain.params, calm, PlanOptions(objective="distance"))
+    a, w1, w2, b = (np.array(v) for v in ([0, 0, 1], [0, 5, 1], [6, 7, 1], [9, 13, 1]))
+    expected = None
+    for origin, through, target in ((a, w1, b), (b, w2, a)):
+        step = (through - origin) // np.gcd.reduce(through - origin)
+        x = through
+        for _ in range(64):
+            x = x + step
+            if not (0 <= x[0] < 14 and 0 <= x[1] < 14) or not terrain.is_free(tuple(int(v) for v in x)):
+                break
+            if not segment_clear(origin, x, *columns):
+                break
+            if segment_clear(x, target, *columns):
+                expected = x
+                break
+        if expected is not None:
+            break
+    got = merged_corners(np.array([a, w1, w2, b], dtype=np.int64), *columns, model, np.inf)
+    assert expected is not None and got.tolist() == [a.tolist(), expected.tolist(), b.tolist()]
+    for p, q in itertools.pairwise(got):
+        assert segment_clear(p, q, *columns)
