@@ -928,8 +928,9 @@ def merged_corners(
     time replaced by one on the extension of a neighbouring leg (model.md "Straight legs"): for legs
     ``a -> w1 -> w2 -> b``, the voxel centres on the ray from ``a`` through ``w1`` beyond ``w1`` (and
     from ``b`` through ``w2`` beyond ``w2``), nearest first, up to :data:`MERGE_REACH` voxels and until
-    the ray's leg is blocked; the first that sees the other end and keeps the legs' objective at or
-    below ``within`` takes both turning points' place.  Repeated until no pair merges."""
+    the ray's leg is blocked; the first that sees the other end takes both turning points' place
+    if the legs' objective stays at or below ``within`` (else that ray is left).  Repeated until no
+    pair merges."""
     nx = base.shape[0] // ny
     pts = ends.copy()
     merged = True
