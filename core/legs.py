@@ -901,7 +901,7 @@ def _fewest_legs(
     return out, vals[chosen, 0], least
 
 
-#: How many voxels :func:`merged_corners` extends a leg beyond its end, at most.
+#: How many voxels :func:`ray_merge` extends a leg beyond its end, at most.
 MERGE_REACH = 64
 
 
@@ -914,73 +914,45 @@ def _gcd(a: int, b: int) -> int:
 
 
 @njit(cache=True)
-def merged_corners(
-    ends: np.ndarray,
+def ray_merge(
+    origin: np.ndarray,
+    through: np.ndarray,
+    target: np.ndarray,
     base: np.ndarray,
     lo: np.ndarray,
     count: np.ndarray,
     free: np.ndarray,
     ny: int,
-    m: LegModel,
-    within: float,
-) -> np.ndarray:
-    """``ends`` (``(k, 3)`` voxel indices, the legs' ends) with two consecutive turning points at a
-    time replaced by one on the extension of a neighbouring leg (model.md "Straight legs"): for legs
-    ``a -> w1 -> w2 -> b``, the voxel centres on the ray from ``a`` through ``w1`` beyond ``w1`` (and
-    from ``b`` through ``w2`` beyond ``w2``), nearest first, up to :data:`MERGE_REACH` voxels and until
-    the ray's leg is blocked; the first that sees the other end takes both turning points' place
-    if the legs' objective stays at or below ``within`` (else that ray is left).  Repeated until no
-    pair merges."""
+) -> tuple[np.ndarray, bool]:
+    """Where legs ``origin -> through -> w -> target`` may become two (model.md "Straight legs",
+    "Merging corners"): the first voxel centre on the ray from ``origin`` through ``through``, beyond
+    ``through`` and nearest first, up to :data:`MERGE_REACH` voxels and until the ray's leg is
+    blocked, that sees ``target``; and whether the ray runs through ``target`` itself, so that one
+    leg replaces the three (its voxels are those of its two parts, both clear).  ``x[0] == -1``
+    where none does."""
     nx = base.shape[0] // ny
-    pts = ends.copy()
-    merged = True
-    while merged and pts.shape[0] > 3:
-        merged = False
-        for q in range(1, pts.shape[0] - 2):
-            for side in range(2):
-                origin = pts[q - 1] if side == 0 else pts[q + 2]
-                through = pts[q] if side == 0 else pts[q + 1]
-                target = pts[q + 2] if side == 0 else pts[q - 1]
-                di, dj, dk = through[0] - origin[0], through[1] - origin[1], through[2] - origin[2]
-                g = _gcd(_gcd(di, dj), dk)
-                step = np.array([di // g, dj // g, dk // g])
-                x = through.copy()
-                for _ in range(MERGE_REACH):
-                    x = x + step
-                    if not (0 <= x[0] < nx and 0 <= x[1] < ny) or not _free(
-                        base, lo, count, free, ny, x[0], x[1], x[2]
-                    ):
-                        break
-                    if not segment_clear(origin, x, base, lo, count, free, ny):
-                        break  # the ray's leg is blocked from here on
-                    # the ray reaching the other end, or passing through it further on: one leg
-                    # for the three (its voxels are those of its two parts, both clear)
-                    ex, ey, ez = target[0] - origin[0], target[1] - origin[1], target[2] - origin[2]
-                    onto = (
-                        ey * step[2] == ez * step[1]
-                        and ez * step[0] == ex * step[2]
-                        and ex * step[1] == ey * step[0]
-                        and ex * step[0] + ey * step[1] + ez * step[2] > 0
-                    )
-                    reached = x[0] == target[0] and x[1] == target[1] and x[2] == target[2]
-                    if not reached and not segment_clear(x, target, base, lo, count, free, ny):
-                        continue
-                    trial = np.empty((pts.shape[0] - (2 if onto else 1), 3), dtype=np.int64)
-                    trial[:q] = pts[:q]
-                    if onto:
-                        trial[q:] = pts[q + 2 :]
-                    else:
-                        trial[q] = x
-                        trial[q + 1 :] = pts[q + 2 :]
-                    if path_objective(trial, m) <= within:
-                        pts = trial
-                        merged = True
-                    break
-                if merged:
-                    break
-            if merged:
-                break
-    return pts
+    di, dj, dk = through[0] - origin[0], through[1] - origin[1], through[2] - origin[2]
+    g = _gcd(_gcd(di, dj), dk)
+    step = np.array([di // g, dj // g, dk // g])
+    ex, ey, ez = target[0] - origin[0], target[1] - origin[1], target[2] - origin[2]
+    onto = (
+        ey * step[2] == ez * step[1]
+        and ez * step[0] == ex * step[2]
+        and ex * step[1] == ey * step[0]
+        and ex * step[0] + ey * step[1] + ez * step[2] > 0
+    )
+    x = through.copy()
+    for _ in range(MERGE_REACH):
+        x = x + step
+        if not (0 <= x[0] < nx and 0 <= x[1] < ny) or not _free(base, lo, count, free, ny, x[0], x[1], x[2]):
+            break
+        if not segment_clear(origin, x, base, lo, count, free, ny):
+            break  # the ray's leg is blocked from here on
+        reached = x[0] == target[0] and x[1] == target[1] and x[2] == target[2]
+        if reached or segment_clear(x, target, base, lo, count, free, ny):
+            return x, onto
+    x[0] = -1
+    return x, False
 
 
 @njit(cache=True)
@@ -996,7 +968,7 @@ def shorten(
     window: int,
     slack: float,
     seen: np.ndarray,
-) -> np.ndarray:
+) -> tuple[np.ndarray, float]:
     """The straight legs' ends that replace a lattice path with turning points ``points`` (``(n,
     3)`` voxel indices; the legs between neighbours are its runs of identical moves): the fewest
     legs whose objective is within ``slack`` (relative) of the least found and never above the
@@ -1015,9 +987,7 @@ def shorten(
     ``lift`` levels above the turning points within ``window`` of the first pass's waypoints,
     where a leg can see over what stopped the first, ends at the first round whose goal label is
     within ``slack`` of the first pass's least (and the lattice's), and is kept where it needs
-    fewer legs (or as many at a lower cost).  Last, two turning points at a time merge into one on
-    a leg's extension (:func:`merged_corners`) within the same slack and bound.  Under the time
-    objective, where every leg is FIFO,
+    fewer legs (or as many at a lower cost).  Under the time objective, where every leg is FIFO,
     round ``c``'s goal label is the earliest arrival over ``c`` legs; the lattice path is among
     the legs, so the least found is never worse than the lattice's unless a label it needed was
     dropped for one with fewer legs that arrived later; the legs returned never measure above the
@@ -1025,9 +995,11 @@ def shorten(
 
     Returns
     -------
-    numpy.ndarray
-        The legs' ends, ``(k, 3)`` voxel indices from ``points[0]`` to ``points[-1]``; all of
-        ``points`` where no leg is feasible or the legs would measure above them.
+    tuple
+        The legs' ends, ``(k, 3)`` voxel indices from ``points[0]`` to ``points[-1]`` (all of
+        ``points`` where no leg is feasible or the legs would measure above them), and the most a
+        merge of their corners may cost (:func:`ray_merge`): within ``slack`` of the least found and
+        not above the lattice's (``-inf`` where the legs are ``points``).
     """
     n = points.shape[0]
     if seen.shape[0] != 0 and (seen.shape[0] != n * (lift + 1) or seen.shape[1] != seen.shape[0]):
@@ -1040,7 +1012,7 @@ def shorten(
         cand, along, up, base, lo, count, free, ny, m, slack, bound, -np.inf, seen, lift + 1
     )
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
-        return points.copy()
+        return points.copy(), -np.inf
     out = cand[chain]
     if lift > 0 and chain.shape[0] > 2:
         for q in range(1, chain.shape[0] - 1):
@@ -1057,11 +1029,9 @@ def shorten(
             lifted.shape[0] < chain.shape[0] or (lifted.shape[0] == chain.shape[0] and lifted_cost < cost)
         ):
             out = cand[lifted]
-    if out.shape[0] > 3:
-        out = merged_corners(out, base, lo, count, free, ny, m, min(bound, least + slack * abs(least)))
     # The bound, whatever the objective's FIFO status: a chain is chosen only at or below it, and
     # its legs are measured here as a plan measures them (the lattice path's runs flown as legs
     # measure as its steps do: model.md "Straight legs").
     if path_objective(out, m) > bound:
-        return points.copy()
-    return out
+        return points.copy(), -np.inf
+    return out, min(bound, least + slack * abs(least))

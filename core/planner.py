@@ -41,6 +41,7 @@ from core.legs import (
     leg_substeps,
     legs_wind_cost,
     path_objective,
+    ray_merge,
     shorten,
     visibility_table,
 )
@@ -1514,24 +1515,54 @@ def _shortened(
     seen: np.ndarray | None = None,
 ) -> np.ndarray:
     """The ends of the straight legs that replace the lattice path ``voxels`` (its turning points
-    ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`).  ``seen``, a
-    :func:`core.legs.visibility_table` of the path that an earlier shortening of it filled (none: a
-    new one)."""
+    ``turns``, indices into it) under ``model``'s objective (:func:`core.legs.shorten`), with their
+    corners merged (:func:`_merged_corners`).  ``seen``, a :func:`core.legs.visibility_table` of the
+    path that an earlier shortening of it filled (none: a new one)."""
     turn_points = np.ascontiguousarray(voxels[turns], dtype=np.int64)
-    base, lo, count = terrain.stored_columns()
-    return shorten(
+    columns = (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
+    points, within = shorten(
         turn_points,
-        base,
-        lo,
-        count,
-        terrain.stored_free(),
-        terrain.shape[1],
+        *columns,
         model,
         LEG_LIFT,
         LEG_LIFT_WINDOW,
         LEG_SLACK,
         visibility_table(len(turns), LEG_LIFT) if seen is None else seen,
     )
+    return _merged_corners(points, columns, model, within)
+
+
+def _merged_corners(
+    points: np.ndarray,
+    columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
+    model: LegModel,
+    within: float,
+) -> np.ndarray:
+    """``points`` (the legs' ends) with two consecutive turning points at a time replaced by one on
+    a neighbouring leg's extension (:func:`core.legs.ray_merge`: for legs ``a -> w1 -> w2 -> b`` the
+    ray from ``a`` through ``w1``, then the one from ``b`` through ``w2``) where the legs' objective
+    stays at or below ``within``, until no pair merges (model.md "Straight legs", "Merging corners").
+    A loop here rather than in the compiled code: a compiled caller of the legs' objective costs
+    seconds of a first compile, and a plan has a few merges to try."""
+    merged = True
+    while merged and len(points) > 3:
+        merged = False
+        for q in range(1, len(points) - 2):
+            for origin, through, target in (
+                (points[q - 1], points[q], points[q + 2]),
+                (points[q + 2], points[q + 1], points[q - 1]),
+            ):
+                x, onto = ray_merge(origin, through, target, *columns)
+                if x[0] < 0:
+                    continue
+                middle = points[:0] if onto else x[None, :]
+                trial = np.ascontiguousarray(np.concatenate([points[:q], middle, points[q + 2 :]]))
+                if path_objective(trial, model) <= within:
+                    points, merged = trial, True
+                    break
+            if merged:
+                break
+    return points
 
 
 def _legs_along(

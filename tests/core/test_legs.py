@@ -404,7 +404,7 @@ def _open_columns(nx=14, ny=14, nz=3):
 
 
 def test_two_turning_points_merge_on_a_leg_s_extension():
-    from core.legs import merged_corners
+    from core.planner import _merged_corners as merged_corners
     from core.planner import leg_model
 
     terrain, columns = _open_columns()
@@ -413,18 +413,18 @@ def test_two_turning_points_merge_on_a_leg_s_extension():
     )
     ends = np.array([[0, 0, 1], [0, 5, 1], [5, 9, 1], [9, 13, 1]], dtype=np.int64)
     # open air: the voxel of the ray beyond (0, 5) nearest to it sees the far end
-    assert merged_corners(ends, *columns, model, np.inf).tolist() == [[0, 0, 1], [0, 6, 1], [9, 13, 1]]
+    assert merged_corners(ends, columns, model, np.inf).tolist() == [[0, 0, 1], [0, 6, 1], [9, 13, 1]]
     # a bound below every merge keeps the legs
-    assert merged_corners(ends, *columns, model, 0.0).tolist() == ends.tolist()
+    assert merged_corners(ends, columns, model, 0.0).tolist() == ends.tolist()
     # a ray that reaches the far end: one leg for the three
     straight = np.array([[0, 0, 1], [2, 2, 1], [3, 6, 1], [8, 8, 1]], dtype=np.int64)
-    assert merged_corners(straight, *columns, model, np.inf).tolist() == [[0, 0, 1], [8, 8, 1]]
+    assert merged_corners(straight, columns, model, np.inf).tolist() == [[0, 0, 1], [8, 8, 1]]
 
 
 def test_a_merged_leg_never_crosses_a_blocked_voxel():
     """Behind a pillar the merge takes the first voxel of the rays, in the documented order, whose leg
     to the far end is clear (the rule replayed in plain Python), and every leg it leaves is clear."""
-    from core.legs import merged_corners
+    from core.planner import _merged_corners as merged_corners
     from core.planner import leg_model
 
     heights = np.full((14, 14), -50.0)
@@ -450,7 +450,7 @@ def test_a_merged_leg_never_crosses_a_blocked_voxel():
                 break
         if expected is not None:
             break
-    got = merged_corners(np.array([a, w1, w2, b], dtype=np.int64), *columns, model, np.inf)
+    got = merged_corners(np.array([a, w1, w2, b], dtype=np.int64), columns, model, np.inf)
     assert expected is not None and got.tolist() == [a.tolist(), expected.tolist(), b.tolist()]
     for p, q in itertools.pairwise(got):
         assert segment_clear(p, q, *columns)
