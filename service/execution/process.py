@@ -27,7 +27,7 @@ from core import PlanOptions, VoxelParams, VoxelTerrain, WindSeries, flight, ker
 from core.geo import Georeference
 from core.matrix import plan_many
 from core.planner import SearchStats, measured_plan, search_path, straight_legs
-from core.terrain import voxelise_banded
+from core.terrain import Terrain, voxelise_banded
 from service.execution import runner
 from service.execution.planners import Planner, TerrainPlanner
 from service.execution.runner import PlanOutcome, UnitOutcome
@@ -159,12 +159,20 @@ def _compile_measures() -> None:
     stats = SearchStats(neighborhood="forward17", main_axis=None, expanded=0, elapsed_ms=0.0, heap_peak=0)
     measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
     straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
+    _load_ray_merge(terrain)
+
+
+def _load_ray_merge(terrain: Terrain) -> None:
+    """The corners' merge of straight legs, which a path of three legs or fewer never reaches."""
+    ends = np.ascontiguousarray(_WARM_PATH, dtype=np.int64)
+    columns = (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
+    legs.ray_merge(ends[0], ends[1], ends[3], *columns)
 
 
 #: The parts of a first compile, each with the compiled functions whose cache says it is done.
 COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
     (_compile_search, (kernel.search, kernel.trace_back)),
-    (_compile_measures, (legs.shorten, flight.fly_field_path)),
+    (_compile_measures, (legs.shorten, legs.ray_merge, flight.fly_field_path)),
 )
 
 
@@ -207,6 +215,7 @@ def warm() -> None:
                 compare_classic=True,
             )
         plan_many(terrain, (0, 0, 3), [(2, 2, 3), (2, 0, 3)], _WARM_WIND, PlanOptions(objective="time"))
+        _load_ray_merge(terrain)
 
 
 def ping() -> int:
