@@ -37,7 +37,7 @@ from numba import njit
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j
-from core.windfield import LAW_NONE, NO_FIELD, FieldArrays, field_wind, voxel_scale
+from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
 LEG_WEIGHTED = 0
@@ -280,10 +280,13 @@ def legs_wind_cost(
     model: int,
     max_climb_mps: float,
     max_descent_mps: float,
+    no_field: FieldArrays,
 ) -> float:
     """Eq. 8's wind cost of the straight legs between the voxels ``points`` (``(m, 3)``), leg ``n``
     left at ``arrival_s[n]`` (s), each as :func:`leg_wind_cost` counts it, as printed (one wind
-    everywhere; airspeed in m/s, the flight model's code, the climb and descent limits in m/s)."""
+    everywhere; airspeed in m/s, the flight model's code, the climb and descent limits in m/s).
+    ``no_field`` is :data:`core.windfield.NO_FIELD`, passed rather than read as a global: numba
+    freezes a global's arrays read-only, and :func:`core.flight.leg_time` would compile again."""
     speeds = np.zeros(seg_start_s.shape[0])
     total = 0.0
     for n in range(points.shape[0] - 1):
@@ -305,7 +308,7 @@ def legs_wind_cost(
             max_climb_mps,
             max_descent_mps,
             1.0,
-            NO_FIELD,
+            no_field,
             0,
             0,
             0,

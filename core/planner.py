@@ -1435,6 +1435,7 @@ def measure_legs(
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
+        NO_FIELD,
     )
     return replace(metrics, wind_cost=wind_cost), arrival, leg_j
 
