@@ -309,9 +309,11 @@ def legs_wind_cost(
             max_descent_mps,
             1.0,
             no_field,
-            0,
-            0,
-            0,
+            # the voxel it leaves, which no field reads: constants would be literal types here, and
+            # leg_time would compile again for them
+            points[n, 0],
+            points[n, 1],
+            points[n, 2],
         )
         total += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival_s[n], 0.0)
     return total
