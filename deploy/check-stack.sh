@@ -197,6 +197,14 @@ docker history --no-trunc "$IMAGE" | grep -q -- "-----BEGIN" && fail "a certific
 
 # -- 4. a fresh container starts warm -------------------------------------------------------------
 json() { python3 -c "import json, sys; d = json.load(sys.stdin); print($1)"; }
+retried() { # retried COMMAND...: up to 5 tries a second apart; the last one's output and status
+    for _ in 1 2 3 4; do
+        "$@" 2>>"$WORK/retried.log" && return 0
+        say "retrying after exit $?: $*" >&2
+        sleep 1
+    done
+    "$@"
+}
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 wait_ready() { # wait_ready URL SECONDS
     local deadline=$((SECONDS + $2))
@@ -330,12 +338,15 @@ say "job $JOB running: $(progress)"
 
 # Mid-job, at once: SIGKILL the downwind-worker process itself (tini's child, seen from the host) and
 # restart one API container, while the gateway keeps answering for the job through the other.
-api1="$(compose ps -q api | head -n1)"
-api1_name="$(docker inspect -f '{{.Name}}' "$api1")"
-worker="$(compose ps -q worker)"
-restarts_before="$(docker inspect -f '{{.RestartCount}}' "$worker")"
-init_pid="$(docker inspect -f '{{.State.Pid}}' "$worker")"
-worker_pid="$(pgrep -P "$init_pid" -f downwind-worker | head -n1)"
+# The engine's queries are retried, and each step names itself when it fails: under the tests' load
+# beside this check, this step once ended the script with exit 255 and no message.
+api1="$(retried compose ps -q api)" || fail "docker compose ps -q api failed"
+api1="$(head -n1 <<<"$api1")"
+api1_name="$(retried docker inspect -f '{{.Name}}' "$api1")" || fail "docker inspect $api1 failed"
+worker="$(retried compose ps -q worker)" || fail "docker compose ps -q worker failed"
+restarts_before="$(retried docker inspect -f '{{.RestartCount}}' "$worker")" || fail "docker inspect $worker failed"
+init_pid="$(retried docker inspect -f '{{.State.Pid}}' "$worker")" || fail "docker inspect $worker failed"
+worker_pid="$(pgrep -P "$init_pid" -f downwind-worker | head -n1)" || true
 [[ -n $worker_pid ]] || fail "no downwind-worker process under the worker container's init ($init_pid)"
 at_kill="$(job)"
 kill -KILL "$worker_pid"
