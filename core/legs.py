@@ -775,10 +775,10 @@ def _fewest_legs(
     where no round's goal label qualifies) and the least found.  The rounds end at the first
     whose goal label costs at most ``stop_within`` (``-inf``: never early): that round's legs are
     the fewest within it.  (A float, not a flag: numba compiles a function again for each literal
-    value of a constant argument.)  No label is kept whose cost and :func:`cost_to_go_floor` together exceed
-    ``bound``.  ``seen`` is the visibility table (:func:`visibility_table`), candidate ``c`` its
-    row ``along[c] * stride + up[c]``: what an earlier pass decided is not walked again.  The
-    rounds of :func:`shorten`."""
+    value of a constant argument.)  No label is kept whose cost and :func:`cost_to_go_floor`
+    together exceed ``bound``.  ``seen`` is the visibility table (:func:`visibility_table`),
+    candidate ``c`` its row ``along[c] * stride + up[c]``: what an earlier pass decided is not
+    walked again.  The rounds of :func:`shorten`."""
     n_cand = cand.shape[0]
     goal = n_cand - 1
     n_along = along[goal] + 1
@@ -911,14 +911,6 @@ MERGE_REACH = 64
 
 
 @njit(cache=True)
-def _gcd(a: int, b: int) -> int:
-    a, b = abs(a), abs(b)
-    while b:
-        a, b = b, a % b
-    return a
-
-
-@njit(cache=True)
 def ray_merge(
     origin: np.ndarray,
     through: np.ndarray,
@@ -937,7 +929,7 @@ def ray_merge(
     where none does."""
     nx = base.shape[0] // ny
     di, dj, dk = through[0] - origin[0], through[1] - origin[1], through[2] - origin[2]
-    g = _gcd(_gcd(di, dj), dk)
+    g = math.gcd(math.gcd(di, dj), dk)
     step = np.array([di // g, dj // g, dk // g])
     ex, ey, ez = target[0] - origin[0], target[1] - origin[1], target[2] - origin[2]
     onto = (
@@ -1019,14 +1011,15 @@ def shorten(
     if chain.shape[0] == 0:  # no leg is feasible: keep every point (the caller measures the lattice)
         return points.copy(), -np.inf
     out = cand[chain]
+    # within slack of the first pass's least: the first round of the lifted pass that gets there has
+    # the fewest legs, and a merge of the corners may cost as much
+    within = min(bound, least + slack * abs(least))
     if lift > 0 and chain.shape[0] > 2:
         for q in range(1, chain.shape[0] - 1):
             s = along[chain[q]]
             for r in range(max(1, s - window), min(n - 1, s + window + 1)):
                 lifts[r] = lift
         cand, along, up = lifted_candidates(points, base, lo, count, free, ny, lifts)
-        # within slack of the first pass's least: the first round that gets there has the fewest legs
-        within = min(bound, least + slack * abs(least))
         lifted, lifted_cost, _ = _fewest_legs(
             cand, along, up, base, lo, count, free, ny, m, slack, within, within, seen, lift + 1
         )
@@ -1039,4 +1032,4 @@ def shorten(
     # measure as its steps do: model.md "Straight legs").
     if path_objective(out, m) > bound:
         return points.copy(), -np.inf
-    return out, min(bound, least + slack * abs(least))
+    return out, within

@@ -1545,24 +1545,24 @@ def _merged_corners(
     stays at or below ``within``, until no pair merges (model.md "Straight legs", "Merging corners").
     A loop here rather than in the compiled code: a compiled caller of the legs' objective costs
     seconds of a first compile, and a plan has a few merges to try."""
-    merged = True
-    while merged and len(points) > 3:
+    q = 1  # the pair points[q], points[q + 1]
+    while len(points) > 3 and q < len(points) - 2:
         merged = False
-        for q in range(1, len(points) - 2):
-            for origin, through, target in (
-                (points[q - 1], points[q], points[q + 2]),
-                (points[q + 2], points[q + 1], points[q - 1]),
-            ):
-                x, onto = ray_merge(origin, through, target, *columns)
-                if x[0] < 0:
-                    continue
-                middle = points[:0] if onto else x[None, :]
-                trial = np.ascontiguousarray(np.concatenate([points[:q], middle, points[q + 2 :]]))
-                if path_objective(trial, model) <= within:
-                    points, merged = trial, True
-                    break
-            if merged:
+        for origin, through, target in (
+            (points[q - 1], points[q], points[q + 2]),
+            (points[q + 2], points[q + 1], points[q - 1]),
+        ):
+            x, onto = ray_merge(origin, through, target, *columns)
+            if x[0] < 0:
+                continue
+            middle = points[:0] if onto else x[None, :]
+            trial = np.ascontiguousarray(np.concatenate([points[:q], middle, points[q + 2 :]]))
+            if path_objective(trial, model) <= within:
+                points, merged = trial, True
                 break
+        # After a merge only the pairs whose legs it changed are tried again: those before them
+        # have the same ends and rays as when they did not merge.
+        q = max(1, q - 2) if merged else q + 1
     return points
 
 
