@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from core.jit import jit, jit_ir_inline
 from core.windfield import NO_FIELD, FieldArrays, field_wind
 
 WIND_TRIANGLE = 0
@@ -23,7 +23,7 @@ FLIGHT_MODELS = {"wind_triangle": WIND_TRIANGLE, "paper": PAPER}
 MIN_GROUND_SPEED_MPS = 0.1
 
 
-@njit(cache=True)
+@jit
 def ground_speed(
     wx: float, wy: float, wz: float, ux: float, uy: float, uz: float, airspeed: float, model: int
 ) -> float:
@@ -51,7 +51,7 @@ def ground_speed(
     return v
 
 
-@njit(cache=True)
+@jit
 def limited_speed(
     wx: float,
     wy: float,
@@ -94,7 +94,7 @@ def limited_speed(
     return cap
 
 
-@njit(cache=True)
+@jit
 def vertical_time_bound(dz_m: float, max_climb_mps: float, max_descent_mps: float) -> float:
     """A lower bound in seconds on the time to change height by ``dz_m`` (m, up positive) under
     the climb and descent limits (m/s, ``inf`` for none): no step of :func:`limited_speed` climbs
@@ -105,7 +105,7 @@ def vertical_time_bound(dz_m: float, max_climb_mps: float, max_descent_mps: floa
     return -dz_m / max_descent_mps
 
 
-@njit(cache=True)
+@jit
 def wind_cost_term(wx: float, wy: float, wz: float, ux: float, uy: float, uz: float) -> float:
     """Eq. 8: ``|cos(Omega) - 1|`` between the wind and the unit step direction ``u``;
     0 in calm air."""
@@ -115,7 +115,7 @@ def wind_cost_term(wx: float, wy: float, wz: float, ux: float, uy: float, uz: fl
     return abs((wx * ux + wy * uy + wz * uz) / w - 1.0)
 
 
-@njit(cache=True)
+@jit
 def segment_at(seg_start_s: np.ndarray, t_s: float) -> int:
     """Index of the wind segment that holds at ``t_s`` (binary search)."""
     lo = 0
@@ -129,7 +129,7 @@ def segment_at(seg_start_s: np.ndarray, t_s: float) -> int:
     return lo
 
 
-@njit(cache=True)
+@jit
 def travel_time(
     seg_start_s: np.ndarray, speeds_mps: np.ndarray, segment: int, t0_s: float, length_m: float
 ) -> float:
@@ -162,7 +162,7 @@ def travel_time(
 
 # Inlined where the search calls it, once per neighbour pushed: a call there cost 10-20 % of the
 # time objective's search.
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def zermelo_time(
     rx: float,
     ry: float,
@@ -241,7 +241,7 @@ def speed_table(
 RELAXED_SPEED_SLACK = 1e-12
 
 
-@njit(cache=True)
+@jit
 def relaxed_speed(
     cx: float,
     cy: float,
@@ -317,7 +317,7 @@ def wind_cost_table(seg_wind: np.ndarray, unit_dirs: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@jit
 def leg_time(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -411,7 +411,7 @@ def fly_path(
     )
 
 
-@njit(cache=True)
+@jit
 def departure_winds(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -464,7 +464,7 @@ def departure_winds(
 NO_STEP_VOXELS = np.zeros((0, 3), dtype=np.int64)
 
 
-@njit(cache=True)
+@jit
 def fly_field_path(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,

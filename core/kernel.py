@@ -28,9 +28,9 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, vertical_time_bound, zermelo_time
+from core.jit import jit, jit_inline, jit_ir_inline
 from core.power import G_MPS2, CurveArrays, leg_energy_j, step_energy_j
 from core.windfield import FieldArrays
 
@@ -185,7 +185,7 @@ def band_table(base: np.ndarray, lo: np.ndarray, count: np.ndarray, nz: int) -> 
     return table
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _stored(band, nz, node):
     """The stored index of flat ``node``, or -1 where it lies outside its column's band."""
     if band.shape[0] == 0:
@@ -198,7 +198,7 @@ def _stored(band, nz, node):
     return band[c, 0] + k
 
 
-@njit(cache=True)
+@jit
 def monotonic_s() -> float:
     """``time.perf_counter()`` from inside compiled code."""
     with numba.objmode(now="float64"):
@@ -224,13 +224,13 @@ TRACK_TIE_M = 1e-9
 KEY_GRID_BITS = 34
 
 
-@njit(cache=True, inline="always")
+@jit_inline
 def _grid(scale):
     """A power of two about 2**-KEY_GRID_BITS times ``scale`` (>= 1)."""
     return 2.0 ** (np.floor(np.log2(max(scale, 1.0))) - KEY_GRID_BITS)
 
 
-@njit(cache=True, inline="always")
+@jit_inline
 def _snap(x, grid):
     # grid is a power of two, so 1 / grid is exact and multiplying by it rounds nothing.
     return np.floor(x * (1.0 / grid) + 0.5) * grid  # np.floor: stays a float (and inf stays inf)
@@ -250,7 +250,7 @@ def new_heap(capacity: int, banded: bool) -> np.ndarray:
     return aligned_rows(capacity, HEAP_COLUMNS_BANDED if banded else HEAP_COLUMNS_DENSE)
 
 
-@njit(cache=True)
+@jit
 def aligned_rows(capacity, columns):
     """An uninitialised float64 array of ``capacity`` rows of ``columns``, placed so that row 1
     starts a 64-byte cache line.  With 4 columns (32 bytes) the two children ``2i + 1, 2i + 2`` of
@@ -261,7 +261,7 @@ def aligned_rows(capacity, columns):
     return flat[skip : skip + capacity * columns].reshape((capacity, columns))
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _before(heap, a, f, second, track, node) -> bool | np.bool_:
     # (np.bool_: numpy scalars compare to one when the function runs uncompiled.)
     # Whether row a comes before the entry (f, second, track, node).  Keys never change while an
@@ -280,7 +280,7 @@ def _before(heap, a, f, second, track, node) -> bool | np.bool_:
     return heap[a, 3] < node
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _heap_put(heap, i, f, second, track, node, at):
     heap[i, 0] = f
     heap[i, 1] = second
@@ -290,7 +290,7 @@ def _heap_put(heap, i, f, second, track, node, at):
         heap[i, 4] = at
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _heap_move(heap, to, fro):
     for c in range(HEAP_COLUMNS_DENSE):
         heap[to, c] = heap[fro, c]
@@ -298,7 +298,7 @@ def _heap_move(heap, to, fro):
         heap[to, 4] = heap[fro, 4]
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _push(heap, size, f, second, track, node, at):
     one = np.uint64(1)
     i = np.uint64(size)  # unsigned: see _sift
@@ -312,7 +312,7 @@ def _push(heap, size, f, second, track, node, at):
     return size + 1
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _sift(heap, size, i):
     f, second, track, node = heap[i, 0], heap[i, 1], heap[i, 2], heap[i, 3]
     at = heap[i, 4] if heap.shape[1] != HEAP_COLUMNS_DENSE else node
@@ -338,7 +338,7 @@ def _sift(heap, size, i):
     _heap_put(heap, u, f, second, track, node, at)
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _pop(heap, size):
     size -= 1
     if size > 0:
@@ -347,25 +347,25 @@ def _pop(heap, size):
     return size
 
 
-@njit(cache=True)
+@jit
 def _heap_push(heap, size, f, second, track, node, at):
     """Add an entry; return the new size (the heap must have room)."""
     return _push(heap, size, f, second, track, node, at)
 
 
-@njit(cache=True)
+@jit
 def _sift_down(heap, size, i):
     """Move row ``i`` down to where it belongs among the first ``size``."""
     _sift(heap, size, i)
 
 
-@njit(cache=True)
+@jit
 def _heap_pop(heap, size):
     """Remove the root; return the new size.  The caller reads row 0 first."""
     return _pop(heap, size)
 
 
-@njit(cache=True)
+@jit
 def grown(rows, size):
     """``rows`` (a 2-D array) with twice the room, its first ``size`` rows kept.
 
@@ -379,7 +379,7 @@ def grown(rows, size):
     return bigger
 
 
-@njit(cache=True)
+@jit
 def grown_heap(heap, size):
     """The open list ``heap`` with twice the room (:func:`grown`), its rows placed as
     :func:`aligned_rows` places them."""
@@ -463,7 +463,7 @@ def pack_params(
     )
 
 
-@njit(cache=True, inline="always")
+@jit_inline
 def _param_values(p):
     """The float parameters (:func:`pack_params`) as a tuple, indexed by the ``P_*`` slots like the
     array.  A tuple's fields are values, not memory: the search keeps them in registers, where
@@ -491,7 +491,7 @@ class LatticeBound(NamedTuple):
 NO_LATTICE = LatticeBound(np.zeros((0, 3)), np.zeros((0, 1)), np.zeros((0, 2)))
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _lattice_distance(a, b, c, params):
     """The shortest lattice path in free space (m) over ``a``, ``b`` cells and ``c`` levels (each
     >= 0): the chain decomposition, which is the least for a submodular step length (model.md
@@ -506,7 +506,7 @@ def _lattice_distance(a, b, c, params):
     return q * params[P_LEN_XYZ] + (p - q) * params[P_LEN_XZ] + (c - p) * dz
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wind):
     """The free-space time bound (s) from the offset ``(rx, ry, rz)`` (m) at time ``t``: Zermelo's
     (with the straight-line floor under a strong wind) or the straight line at the fastest speed."""
@@ -518,7 +518,7 @@ def _free_space_time(kind, rx, ry, rz, t, params, seg_start, seg_wind, strong_wi
     return math.sqrt(rx * rx + ry * ry + rz * rz) / params[P_H_SPEED]
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _dual_max(duals, rx, ry, rz, floor):
     """The larger of ``floor`` and a move-count LP's value over the offset ``(rx, ry, rz)`` (m): the
     most ``y.R`` over the vertices ``y`` of its dual (``duals``, ``(V, 3)``)."""
@@ -530,7 +530,7 @@ def _dual_max(duals, rx, ry, rz, floor):
     return best
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
     """The lattice time bound (s), model.md "The lattice time bound", with ``free`` the free-space
     bound (s) from the same offset and time."""
@@ -558,13 +558,13 @@ def _lattice_time(rx, ry, rz, t, seg_start, free, lattice):
     return max(free, (t_last - t) + best)
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _reads_no_table(kind):
     """Whether the heuristic ``kind`` is a function of the offset alone (:func:`_tableless_bound`)."""
     return kind == H_WEIGHTED or kind == H_LATTICE or kind == H_EUCLIDEAN
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _tableless_bound(kind, ei, ej, ek, params):
     """The heuristics that read no array, from the offset ``(ei, ej, ek)`` (cells, levels): Eq. 9
     (weighted), the lattice distance or the straight line (m).  The search calls it apart from
@@ -583,7 +583,7 @@ def _tableless_bound(kind, ei, ej, ek, params):
     return math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _lattice_weighted(duals, ei, ej, ek, params):
     """The lattice weighted bound (model.md "The lattice weighted bound"), never below Eq. 9's, from
     the offset ``(ei, ej, ek)`` (cells, levels) and its LP's dual vertices ``duals``."""
@@ -591,7 +591,7 @@ def _lattice_weighted(duals, ei, ej, ek, params):
     return _dual_max(duals, ei * params[P_CELL], ej * params[P_CELL], ek * params[P_DZ], bound)
 
 
-@njit(cache=True, inline="always")
+@jit_ir_inline
 def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
     """Cost-to-go estimate from the offset ``(ei, ej, ek)`` (cells, levels) to the goal at time ``t`` (s).
 
@@ -618,7 +618,7 @@ def _heuristic(kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, fr
     return bound
 
 
-@njit(cache=True, inline="always")
+@jit_inline
 def _cost_to_go(objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice):
     """The search's heuristic in its objective's unit: :func:`_heuristic`, and for the energy
     objective ``P_min x (time bound) + m g x max(z_goal - z, 0)`` (J).  Every step draws at least
@@ -636,13 +636,13 @@ def _cost_to_go(objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, str
     return params[P_LEAST_POWER] * bound + lift
 
 
-@njit(cache=True)
+@jit
 def _cost_to_go_once(
     objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice
 ):
-    """:func:`_cost_to_go` not inlined, for the search's cold call sites (its start and the re-keying
-    of a resumed open list): numba inlines an ``inline="always"`` function's IR, and types it again,
-    at every call site, so each such site adds seconds to a first compile and nothing to the speed."""
+    """:func:`_cost_to_go` behind a call, for the search's cold call sites (its start and the
+    re-keying of a resumed open list): LLVM inlines :func:`_cost_to_go` wherever it is called, and a
+    copy at each cold site would add to a first compile and nothing to the speed."""
     return _cost_to_go(
         objective, kind, ei, ej, ek, t, params, seg_start, seg_wind, strong_wind, free_kind, lattice
     )
@@ -671,7 +671,7 @@ def run_search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, 
     return search(*args)
 
 
-@njit(cache=True, inline="always")
+@jit_inline
 def _second_key(objective, track, ei, ej, ek, params, any_tie):
     """The heap's second key from the offset ``(ei, ej, ek)`` (cells, levels) to the goal: the track
     plus the straight line to the goal, an admissible and consistent estimate of the final track.
@@ -687,7 +687,7 @@ def _second_key(objective, track, ei, ej, ek, params, any_tie):
     return track + math.sqrt(rx * rx + ry * ry + rz * rz)
 
 
-@njit(cache=True)
+@jit
 def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s):
     """Run an A* search on a banded voxel grid, or go on with one toward another goal.
 
@@ -1101,7 +1101,7 @@ def search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_
     return EXHAUSTED, expanded, infeasible, heap, size, peak, -1
 
 
-@njit(cache=True)
+@jit
 def trace_back(grid, meta, offsets, goal):
     """Flat indices of the path from start to goal, following the parent moves."""
     band, nz = grid.band, grid.nz
@@ -1119,7 +1119,7 @@ def trace_back(grid, meta, offsets, goal):
     return path
 
 
-@njit(cache=True)
+@jit
 def closed_in(grid, meta, generation, voxels):
     """Per ``(i, j, k)`` row of ``voxels``: whether the search of ``generation`` closed it.
 

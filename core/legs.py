@@ -32,9 +32,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
+from core.jit import jit
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
@@ -46,7 +46,7 @@ LEG_DISTANCE = 2
 LEG_ENERGY = 3
 
 
-@njit(cache=True)
+@jit
 def _slab(a: int, d: int, c: int) -> tuple[int, int, int, int]:
     """The parameters ``t`` where ``|a + t*d - c| <= 1/2`` on one axis, as the fractions
     ``(lo_num, lo_den, hi_num, hi_den)`` with positive denominators: ``[0, 1]`` or empty when
@@ -63,13 +63,13 @@ def _slab(a: int, d: int, c: int) -> tuple[int, int, int, int]:
     return n1, den, n2, den
 
 
-@njit(cache=True)
+@jit
 def _later(n1: int, d1: int, n2: int, d2: int) -> bool:
     """``n1/d1 > n2/d2`` for positive denominators, exactly."""
     return n1 * d2 > n2 * d1
 
 
-@njit(cache=True)
+@jit
 def _meet(
     lo_n: int, lo_d: int, hi_n: int, hi_d: int, a: int, d: int, c: int
 ) -> tuple[int, int, int, int, bool]:
@@ -83,7 +83,7 @@ def _meet(
     return lo_n, lo_d, hi_n, hi_d, not _later(lo_n, lo_d, hi_n, hi_d)
 
 
-@njit(cache=True)
+@jit
 def _cells(a: int, d: int, lo_n: int, lo_d: int, hi_n: int, hi_d: int) -> tuple[int, int]:
     """The cells along one axis that the segment touches for ``t`` in ``[lo, hi]`` (not empty),
     exactly: those ``c`` with ``|a + t*d - c| <= 1/2`` for some such ``t``.  The axis's position runs
@@ -98,7 +98,7 @@ def _cells(a: int, d: int, lo_n: int, lo_d: int, hi_n: int, hi_d: int) -> tuple[
     return first, last
 
 
-@njit(cache=True)
+@jit
 def _free(
     base: np.ndarray, lo: np.ndarray, count: np.ndarray, free: np.ndarray, ny: int, i: int, j: int, k: int
 ) -> bool:
@@ -110,7 +110,7 @@ def _free(
     return free[base[c] + level] != 0
 
 
-@njit(cache=True)
+@jit
 def _walk(
     a: np.ndarray,
     b: np.ndarray,
@@ -183,7 +183,7 @@ def segment_voxels(a: tuple[int, int, int], b: tuple[int, int, int]) -> np.ndarr
     return voxels
 
 
-@njit(cache=True)
+@jit
 def segment_clear(
     a: np.ndarray,
     b: np.ndarray,
@@ -216,7 +216,7 @@ def segment_clear(
 PROBE_DEPTH = 4
 
 
-@njit(cache=True)
+@jit
 def leg_wind_cost(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -268,7 +268,7 @@ def leg_wind_cost(
     return total
 
 
-@njit(cache=True)
+@jit
 def legs_wind_cost(
     points: np.ndarray,
     arrival_s: np.ndarray,
@@ -360,7 +360,7 @@ class LegModel(NamedTuple):
     least_power_w: float
 
 
-@njit(cache=True)
+@jit
 def substep_voxel(a: int, d: int, q: int, n: int) -> int:
     """Along one axis, the voxel nearest the start of sub-step ``q`` of ``n`` of a leg from voxel
     ``a`` over ``d`` voxels: ``a + q*d/n`` rounded, halves up, in integers (model.md "Straight
@@ -368,7 +368,7 @@ def substep_voxel(a: int, d: int, q: int, n: int) -> int:
     return a + (2 * q * d + n) // (2 * n)
 
 
-@njit(cache=True)
+@jit
 def leg_substeps(points: np.ndarray, cell_m: float, dz_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sub-steps that straight legs between the voxel centres ``points`` (``(m, 3)``) are flown
     as in a wind that varies with height (model.md "Straight legs"): each leg of ``(di, dj, dk)``
@@ -402,7 +402,7 @@ def leg_substeps(points: np.ndarray, cell_m: float, dz_m: float) -> tuple[np.nda
     return deltas, voxels, ends
 
 
-@njit(cache=True)
+@jit
 def _field_leg(
     m: LegModel,
     speeds: np.ndarray,
@@ -540,7 +540,7 @@ def _field_leg(
     return t, wind, energy
 
 
-@njit(cache=True)
+@jit
 def _leg_cost(
     m: LegModel, speeds: np.ndarray, powers: np.ndarray, a: np.ndarray, di: int, dj: int, dk: int, t0_s: float
 ) -> tuple[float, float]:
@@ -647,7 +647,7 @@ def _leg_cost(
     return dt, lambda1 * energy + lambda2 * wind
 
 
-@njit(cache=True)
+@jit
 def cost_to_go_floor(m: LegModel, a: np.ndarray, goal: np.ndarray) -> float:
     """At most the objective of any legs from voxel ``a`` to voxel ``goal``, whatever their
     departure time: the straight line's track (m) for ``LEG_DISTANCE``; λ1 times Eq. 7 of the
@@ -669,7 +669,7 @@ def cost_to_go_floor(m: LegModel, a: np.ndarray, goal: np.ndarray) -> float:
     return m.least_power_w * least_s + m.mass_kg * G_MPS2 * max(dz, 0.0)
 
 
-@njit(cache=True)
+@jit
 def path_objective(points: np.ndarray, m: LegModel) -> float:
     """The objective of straight legs between the voxel centres ``points`` (``(m, 3)``), leaving
     at t = 0, as :func:`shorten` counts it: a lattice path given voxel by voxel measures as the
@@ -711,7 +711,7 @@ def visibility_table(turning_points: int, lift: int) -> np.ndarray:
     return np.zeros((keys, keys) if keys <= VISIBILITY_TABLE_MAX else (0, 0), dtype=np.int8)
 
 
-@njit(cache=True)
+@jit
 def lifted_candidates(
     points: np.ndarray,
     base: np.ndarray,
@@ -743,7 +743,7 @@ def lifted_candidates(
     return out[:size], along[:size], up[:size]
 
 
-@njit(cache=True)
+@jit
 def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
     """Whether the label ``(c, t)`` beats ``(c_ref, t_ref)``: a lower cost, or within
     :data:`COST_TIE_RTOL` (sums of one path's steps in another order) the earlier arrival."""
@@ -753,7 +753,7 @@ def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
     return c < c_ref - tie or (abs(c - c_ref) <= tie and t < t_ref)
 
 
-@njit(cache=True)
+@jit
 def _fewest_legs(
     cand: np.ndarray,
     along: np.ndarray,
@@ -910,7 +910,7 @@ def _fewest_legs(
 MERGE_REACH = 64
 
 
-@njit(cache=True)
+@jit
 def ray_merge(
     origin: np.ndarray,
     through: np.ndarray,
@@ -952,7 +952,7 @@ def ray_merge(
     return x, False
 
 
-@njit(cache=True)
+@jit
 def shorten(
     points: np.ndarray,
     base: np.ndarray,

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from core.errors import InvalidRequest
 from core.flight import NO_STEP_VOXELS, WIND_TRIANGLE, limited_speed, segment_at, travel_time
+from core.jit import jit
 from core.windfield import NO_FIELD, FieldArrays, field_wind
 
 #: Standard gravity, m/s^2.
@@ -180,7 +180,7 @@ class PowerCurve:
         return float(level_power_w(kind, rotary, tv, tw, float(airspeed_mps)))
 
 
-@njit(cache=True)
+@jit
 def _interpolated(xs: np.ndarray, ys: np.ndarray, x: float) -> float:
     """``np.interp(x, xs, ys)`` for a scalar ``x`` and a short increasing table, by its arithmetic
     (held at the ends, the slope between the two neighbours otherwise).  numba's ``np.interp``
@@ -198,7 +198,7 @@ def _interpolated(xs: np.ndarray, ys: np.ndarray, x: float) -> float:
     return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (x - xs[j]) + ys[j]
 
 
-@njit(cache=True)
+@jit
 def level_power_w(kind: int, rotary: np.ndarray, table_v: np.ndarray, table_w: np.ndarray, v: float) -> float:
     """Level-flight power in W at airspeed ``v`` (m/s): Zeng et al.'s Eq. 12, or the table interpolated."""
     if kind == TABLE:
@@ -223,7 +223,7 @@ def level_power_w(kind: int, rotary: np.ndarray, table_v: np.ndarray, table_w: n
     return blade + induced + parasite
 
 
-@njit(cache=True)
+@jit
 def flown_airspeed(
     wx: float,
     wy: float,
@@ -248,7 +248,7 @@ def flown_airspeed(
     return min(math.sqrt(ax * ax + ay * ay + az * az), airspeed)
 
 
-@njit(cache=True)
+@jit
 def step_energy_j(
     seg_start_s: np.ndarray,
     speeds_mps: np.ndarray,
@@ -287,7 +287,7 @@ def step_energy_j(
         return energy + powers_w[s] * (remaining / v)
 
 
-@njit(cache=True)
+@jit
 def _speed_power(
     seg_wind: np.ndarray,
     s: int,
@@ -322,7 +322,7 @@ def _speed_power(
     return v, level_power_w(kind, rotary, table_v, table_w, flown)
 
 
-@njit(cache=True)
+@jit
 def leg_energy_j(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -442,7 +442,7 @@ def path_energy_j(
     )
 
 
-@njit(cache=True)
+@jit
 def path_field_energy_j(
     seg_start_s: np.ndarray,
     seg_wind: np.ndarray,
@@ -638,7 +638,7 @@ def power_table(
 LEAST_POWER_RTOL = 1e-7
 
 
-@njit(cache=True)
+@jit
 def _least_rotary_w(rotary: np.ndarray, lo: float, hi: float) -> float:
     """A lower bound (W) of Zeng et al.'s P(V) over ``[lo, hi]`` (m/s, ``0 <= lo <= hi``), within
     :data:`LEAST_POWER_RTOL` of the least value: branch and bound on sub-intervals ``[a, b]``,

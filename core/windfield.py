@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numba import njit
 
 from core.errors import InvalidWind, InvalidWindField
+from core.jit import jit
 
 ProfileLaw = Literal["power", "log"]
 #: Law codes of :func:`profile_scale` (``LAW_NONE``: the wind is the same at every height).
@@ -86,7 +86,7 @@ class HeightProfile:
 NO_PROFILE = (LAW_NONE, 0.0, DEFAULT_REF_HEIGHT_M)
 
 
-@njit(cache=True)
+@jit
 def profile_scale(law: int, parameter: float, ref_m: float, height_m: float) -> float:
     """The wind's scale (dimensionless) at ``height_m`` metres above the ground, for a profile's
     law code, parameter (``alpha``, or ``z0`` in m) and reference height (m); 1 for ``LAW_NONE``."""
@@ -98,7 +98,7 @@ def profile_scale(law: int, parameter: float, ref_m: float, height_m: float) -> 
     return math.log(h / parameter) / math.log(ref_m / parameter)
 
 
-@njit(cache=True)
+@jit
 def voxel_scale(
     law: int, parameter: float, ref_m: float, heights_m: np.ndarray, dz_m: float, i: int, j: int, k: int
 ) -> float:
@@ -110,7 +110,7 @@ def voxel_scale(
     return profile_scale(law, parameter, ref_m, k * dz_m - ground)
 
 
-@njit(cache=True)
+@jit
 def _stored_scales(
     law: int,
     parameter: float,
@@ -151,7 +151,7 @@ def stored_scales(terrain, profile: tuple[int, float, float]) -> np.ndarray:
     )
 
 
-@njit(cache=True)
+@jit
 def path_scales(
     law: int, parameter: float, ref_m: float, heights_m: np.ndarray, dz_m: float, voxels: np.ndarray
 ) -> np.ndarray:
@@ -201,7 +201,7 @@ NO_FIELD = FieldArrays(
 )
 
 
-@njit(cache=True)
+@jit
 def _bracket(x: float, size: int) -> tuple[int, float]:
     """``(lower index, weight of the upper)`` of the fractional index ``x`` in ``[0, size - 1]``."""
     if size == 1:
@@ -210,7 +210,7 @@ def _bracket(x: float, size: int) -> tuple[int, float]:
     return lower, x - lower
 
 
-@njit(cache=True)
+@jit
 def field_wind(field: FieldArrays, i: int, j: int, k: int, segment: int) -> tuple[float, float, float]:
     """The wind (east, north, up; m/s) at the centre of voxel ``(i, j, k)`` in wind segment
     ``segment``: trilinear in space over the field's grid (bilinear at the column's fractional
@@ -256,7 +256,7 @@ def field_wind(field: FieldArrays, i: int, j: int, k: int, segment: int) -> tupl
     return out[0], out[1], out[2]
 
 
-@njit(cache=True)
+@jit
 def field_extremes(field: FieldArrays, free_voxels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per wind segment, over the voxels ``free_voxels`` (``(n, 3)``): the least and the largest
     component of the field's wind (``(nseg, 3)`` each, m/s) and its largest speed (``(nseg,)``)."""
@@ -383,7 +383,7 @@ def place_on_terrain_frame(grid: WindGrid, shape: tuple[int, int], cell_m: float
     return place_on_columns(grid, x, y)
 
 
-@njit(cache=True)
+@jit
 def _stored_voxels(ny: int, base: np.ndarray, lo: np.ndarray, count: np.ndarray, total: int) -> np.ndarray:
     out = np.empty((total, 3), dtype=np.int64)
     for c in range(base.shape[0]):

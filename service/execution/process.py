@@ -146,33 +146,51 @@ _WARM_WIND = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0
 _WARM_PATH = np.array([[0, 0, 3], [1, 1, 3], [2, 2, 4], [2, 2, 3]])
 
 
-def _compile_search() -> None:
-    """The search kernel and its trace-back (the larger part of a first compile)."""
-    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
-    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, PlanOptions(objective="time"))
+def _compile_search(beside_others: bool = False) -> None:
+    """The flight along a path, the search kernel, its trace-back and the corners' merge.
 
-
-def _compile_measures() -> None:
-    """The flight along a path, its energy and its straight legs (no search)."""
+    This part waits for nothing, whether or not another compiles beside it (``beside_others``)."""
     terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
     options = PlanOptions(objective="time")
+    # The flight first: the other part's straight legs call its leg time (:func:`_compile_legs`).
     stats = SearchStats(neighborhood="forward17", main_axis=None, expanded=0, elapsed_ms=0.0, heap_peak=0)
     measured_plan(terrain.params, (0, 0, 3), (2, 2, 3), _WARM_WIND, options, _WARM_PATH, stats)
-    straight_legs(terrain, _WARM_PATH, _WARM_WIND, options)
+    search_path(terrain, (0, 0, 3), (2, 2, 3), _WARM_WIND, options)
+    # Last: by then the other part has cached the segments' traversal that the merge calls.
     _load_ray_merge(terrain)
+
+
+def _compile_legs(beside_others: bool = False) -> None:
+    """The straight legs: the segments' traversal, then their shortening (no search).
+
+    ``beside_others``: another process compiles :func:`_compile_search` at the same time.  This part
+    then waits, after the traversal, until that one has cached the flight along a path: the legs'
+    time and energy call its functions, and loading them rather than compiling them a second time
+    takes about 3 s off this part (a sixth)."""
+    terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
+    ends = np.ascontiguousarray(_WARM_PATH, dtype=np.int64)
+    legs.segment_clear(ends[0], ends[3], *_columns(terrain))
+    if beside_others:
+        _wait_until_on_disk((flight.fly_field_path,))
+    straight_legs(terrain, _WARM_PATH, _WARM_WIND, PlanOptions(objective="time"))
+
+
+def _columns(terrain: Terrain) -> tuple[Any, ...]:
+    """The stored columns of ``terrain`` as the straight legs' compiled functions take them."""
+    return (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
 
 
 def _load_ray_merge(terrain: Terrain) -> None:
     """The corners' merge of straight legs, which a path of three legs or fewer never reaches."""
     ends = np.ascontiguousarray(_WARM_PATH, dtype=np.int64)
-    columns = (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
-    legs.ray_merge(ends[0], ends[1], ends[3], *columns)
+    legs.ray_merge(ends[0], ends[1], ends[3], *_columns(terrain))
 
 
-#: The parts of a first compile, each with the compiled functions whose cache says it is done.
-COMPILE_PARTS: tuple[tuple[Callable[[], None], tuple[Any, ...]], ...] = (
-    (_compile_search, (kernel.search, kernel.trace_back)),
-    (_compile_measures, (legs.shorten, legs.ray_merge, flight.fly_field_path)),
+#: The parts of a first compile, each with the compiled functions whose cache says it is done.  Each
+#: is called with ``beside_others=True`` where the parts compile side by side (:func:`compile_share`).
+COMPILE_PARTS: tuple[tuple[Callable[..., None], tuple[Any, ...]], ...] = (
+    (_compile_search, (kernel.search, kernel.trace_back, flight.fly_field_path, legs.ray_merge)),
+    (_compile_legs, (legs.shorten,)),
 )
 
 
@@ -187,9 +205,15 @@ def compile_share(part: int) -> None:
     then wait (at most :data:`COMPILE_WAIT_S`) until every part is in numba's cache, so that the
     warm-up after it loads them rather than compiling them a second time."""
     if part < len(COMPILE_PARTS):
-        COMPILE_PARTS[part][0]()
+        COMPILE_PARTS[part][0](beside_others=True)
+    _wait_until_on_disk(tuple(d for _, marks in COMPILE_PARTS for d in marks))
+
+
+def _wait_until_on_disk(dispatchers: tuple[Any, ...]) -> None:
+    """Wait (at most :data:`COMPILE_WAIT_S`) until another process has put ``dispatchers`` in numba's
+    cache; past that this process compiles what it needs itself."""
     waited_until = time.monotonic() + COMPILE_WAIT_S
-    while not all(compiled_on_disk(d) for _, marks in COMPILE_PARTS for d in marks):
+    while not all(compiled_on_disk(d) for d in dispatchers):
         if time.monotonic() > waited_until:
             return
         time.sleep(0.1)
