@@ -43,7 +43,7 @@ def _log_warm_failure(ready: Future) -> None:
 
 
 #: About what a first compile takes on this project's shared 2-core machine, the two parts side by side
-#: (s; README "Set up", measured with benchmarks/startup.py: 10-11 s quiet, twice that under load).
+#: (s; README "Set up", measured with benchmarks/startup.py: 11-12 s quiet, 15-17 s under load).
 COMPILE_ESTIMATE_S = 15
 
 
