@@ -148,3 +148,41 @@ async def test_with_the_kernel_compiled_the_first_worker_loads_it_alone_and_the_
         assert all(slot.ready.result() > 0 for slot in pool._slots)  # each has loaded it
     finally:
         await pool.close()
+
+
+class _Clock:
+    """``process.time`` stand-in: a monotonic clock that moves only when the code sleeps."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.sleeps = 0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.sleeps += 1
+        self.now += seconds
+
+
+def _dispatcher_cached_at(path) -> object:
+    """An object that :func:`process.compiled_on_disk` reads as a dispatcher indexed at ``path``."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(_cache=SimpleNamespace(_cache_file=SimpleNamespace(_index_path=str(path))))
+
+
+def test_a_compile_part_waits_for_the_other_part_s_cache_until_it_is_there(monkeypatch, tmp_path):
+    clock = _Clock()
+    monkeypatch.setattr(process, "time", clock)
+    index = tmp_path / "fly.nbi"
+    index.write_bytes(b"")
+    process._wait_until_on_disk((_dispatcher_cached_at(index),))
+    assert clock.sleeps == 0  # cached already: no wait
+
+
+def test_a_compile_part_gives_up_waiting_after_the_bound_and_compiles_itself(monkeypatch, tmp_path):
+    clock = _Clock()
+    monkeypatch.setattr(process, "time", clock)
+    process._wait_until_on_disk((_dispatcher_cached_at(tmp_path / "never.nbi"),))
+    assert process.COMPILE_WAIT_S <= clock.now <= process.COMPILE_WAIT_S + 0.2
