@@ -664,7 +664,7 @@ def run_search(grid, start, goal, moves, wind, cost, labels, heap, resume_from, 
     compiles) before it runs: that time, seconds, is not the search's, so ``deadline_s`` (the
     ``time.perf_counter()`` at which the search gives up) moves by it."""
     args = (grid, start, goal, moves, wind, cost, labels, heap, resume_from, max_expansions, deadline_s)
-    if not search.signatures:
+    if not search.overloads:  # not .signatures, which lists them: 10 us a call, every search
         began = time.perf_counter()
         search.compile(tuple(search.typeof_pyval(a) for a in args))
         args = (*args[:-1], deadline_s + (time.perf_counter() - began))
