@@ -1520,7 +1520,7 @@ def _shortened(
     corners merged (:func:`_merged_corners`).  ``seen``, a :func:`core.legs.visibility_table` of the
     path that an earlier shortening of it filled (none: a new one)."""
     turn_points = np.ascontiguousarray(voxels[turns], dtype=np.int64)
-    columns = (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
+    columns = terrain.segment_columns()
     points, within = shorten(
         turn_points,
         *columns,

@@ -136,6 +136,11 @@ class Terrain:
         """The uint8 free mask of the stored voxels, in stored order (1 = free)."""
         raise NotImplementedError
 
+    def segment_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """``(base, lo, count, free, ny)``: :meth:`stored_columns`, :meth:`stored_free` and the
+        columns per row, as the straight legs' compiled walks of a segment take them (:mod:`core.legs`)."""
+        return (*self.stored_columns(), self.stored_free(), self.shape[1])
+
     def is_free(self, index: tuple[int, int, int]) -> bool:
         """Whether the UAV may occupy voxel ``index``."""
         raise NotImplementedError

@@ -143,7 +143,7 @@ COMPILE_WAIT_S = 300.0
 
 _WARM_PARAMS = VoxelParams(z_max_m=40)
 _WARM_WIND = WindSeries.from_samples([(0.0, (1.0, 0.5, 0.0)), (1.0, (0.0, 1.0, 0.0))])
-_WARM_PATH = np.array([[0, 0, 3], [1, 1, 3], [2, 2, 4], [2, 2, 3]])
+_WARM_PATH = np.array([[0, 0, 3], [1, 1, 3], [2, 2, 4], [2, 2, 3]], dtype=np.int64)
 
 
 def _compile_search(beside_others: bool = False) -> None:
@@ -168,22 +168,15 @@ def _compile_legs(beside_others: bool = False) -> None:
     time and energy call its functions, and loading them rather than compiling them a second time
     takes about 3 s off this part (a sixth)."""
     terrain = voxelise(np.zeros((3, 3)), _WARM_PARAMS)
-    ends = np.ascontiguousarray(_WARM_PATH, dtype=np.int64)
-    legs.segment_clear(ends[0], ends[3], *_columns(terrain))
+    legs.segment_clear(_WARM_PATH[0], _WARM_PATH[3], *terrain.segment_columns())
     if beside_others:
         _wait_until_on_disk((flight.fly_field_path,))
     straight_legs(terrain, _WARM_PATH, _WARM_WIND, PlanOptions(objective="time"))
 
 
-def _columns(terrain: Terrain) -> tuple[Any, ...]:
-    """The stored columns of ``terrain`` as the straight legs' compiled functions take them."""
-    return (*terrain.stored_columns(), terrain.stored_free(), terrain.shape[1])
-
-
 def _load_ray_merge(terrain: Terrain) -> None:
     """The corners' merge of straight legs, which a path of three legs or fewer never reaches."""
-    ends = np.ascontiguousarray(_WARM_PATH, dtype=np.int64)
-    legs.ray_merge(ends[0], ends[1], ends[3], *_columns(terrain))
+    legs.ray_merge(_WARM_PATH[0], _WARM_PATH[1], _WARM_PATH[3], *terrain.segment_columns())
 
 
 #: The parts of a first compile, each with the compiled functions whose cache says it is done.  Each
