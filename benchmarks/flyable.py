@@ -11,7 +11,9 @@ after, and the time the shortening adds against the search's (the kernel's, as
 time objective, once with the energy objective and once with the paper's classic A* (weighted,
 lambda = (1, 0)).  The targets:
 the legs' turning points (waypoints between the two ends) at most 1/4 of the lattice's, objective never worse,
-shortening at most 20 % of the search time.  A benchmark, not a test: it
+shortening at most 20 % of the search time.  Where a quarter of the lattice's turning points
+is less than one and the straight line is blocked, no legs reach the first target, and the row
+says so.  A benchmark, not a test: it
 reports PASS/FAIL and never asserts.
 
     taskset -c 0 python benchmarks/flyable.py              # every terrain
@@ -38,7 +40,8 @@ import numpy as np
 
 import core
 from benchmarks._terrains import TERRAINS
-from core.planner import legs_objective
+from core.legs import segment_clear
+from core.planner import Index, legs_objective
 from core.scenarios import (
     PAPER_FIXED_GOAL,
     PAPER_FIXED_START,
@@ -96,6 +99,12 @@ def _free_near(terrain: core.VoxelTerrain, index: tuple[int, int, int]) -> tuple
     free = np.argwhere(terrain.free[:, :, k])
     n = int(np.argmin(((free - (i, j)) ** 2).sum(axis=1)))
     return int(free[n, 0]), int(free[n, 1]), k
+
+
+def _line_of_sight(terrain: core.VoxelTerrain, start: Index, goal: Index) -> bool:
+    """Whether the straight leg from ``start`` to ``goal`` stays in free space (an exact traversal)."""
+    ends = np.asarray([start, goal], dtype=np.int64)
+    return bool(segment_clear(ends[0], ends[1], *terrain.segment_columns()))
 
 
 def turning_wind(seconds: float) -> core.WindSeries:
@@ -163,15 +172,12 @@ def main() -> None:
             "" if worse else "objective",
             "time" if ratio <= 0.20 else "",
         ]
-        verdict = (
-            "PASS"
-            if all(targets)
-            else "FAIL ("
-            + ", ".join(
-                t for t, ok in zip(("waypoints", "objective", "time"), targets, strict=True) if not ok
-            )
-            + ")"
-        )
+        failed = [t for t, ok in zip(("waypoints", "objective", "time"), targets, strict=True) if not ok]
+        few = len(result.waypoints) - 2 < 4
+        if "waypoints" in failed and few and not _line_of_sight(terrain, start, goal):
+            # a quarter of fewer than 4 turning points allows none, and only a clear straight line has none
+            failed[0] = "waypoints: unattainable, the straight line is blocked"
+        verdict = "PASS" if not failed else "FAIL (" + ", ".join(failed) + ")"
         print(
             f"| {name} | {objective} | {len(result.waypoints)} | {len(legs.points)} | {straight:.0f} "
             f"| {lattice.length_m:.0f} | {flown.length_m:.0f} "

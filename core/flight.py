@@ -521,3 +521,20 @@ def fly_field_path(
             wx, wy, wz = seg_wind[segment, 0], seg_wind[segment, 1], seg_wind[segment, 2]
         wind_cost += wind_cost_term(wx, wy, wz, dx / length, dy / length, dz / length)
     return arrival, wind_cost
+
+
+@jit
+def track_sums(deltas_m: np.ndarray) -> tuple[float, float, float, float]:
+    """What the straight steps ``deltas_m`` (``(n, 3)`` m) add up to, in m: the horizontal
+    ``|dx| + |dy|`` and vertical ``|dz|`` that Eq. 7 weighs, the climb and the descent (each
+    positive).  One compiled pass where numpy would make a call per sum."""
+    horizontal = vertical = climb = descent = 0.0
+    for step in range(deltas_m.shape[0]):
+        dx, dy, dz = deltas_m[step, 0], deltas_m[step, 1], deltas_m[step, 2]
+        horizontal += abs(dx) + abs(dy)
+        vertical += abs(dz)
+        if dz > 0.0:
+            climb += dz
+        elif dz < 0.0:
+            descent -= dz
+    return horizontal, vertical, climb, descent

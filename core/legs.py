@@ -155,6 +155,26 @@ def _walk(
     return True, out[:n]
 
 
+@jit
+def path_turns(voxels: np.ndarray) -> np.ndarray:
+    """Indices into the voxel path ``voxels`` (``(n, 3)``) of its start, its goal and every voxel
+    where the step direction changes: the ends of its runs of identical moves."""
+    n = voxels.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    size = 0
+    for q in range(n):
+        if (
+            q == 0
+            or q == n - 1
+            or voxels[q, 0] - voxels[q - 1, 0] != voxels[q + 1, 0] - voxels[q, 0]
+            or voxels[q, 1] - voxels[q - 1, 1] != voxels[q + 1, 1] - voxels[q, 1]
+            or voxels[q, 2] - voxels[q - 1, 2] != voxels[q + 1, 2] - voxels[q, 2]
+        ):
+            out[size] = q
+            size += 1
+    return out[:size]
+
+
 def segment_voxels(a: tuple[int, int, int], b: tuple[int, int, int]) -> np.ndarray:
     """Every voxel whose closed box the segment between the centres of voxels ``a`` and ``b`` touches.
 

@@ -30,6 +30,7 @@ from core.flight import (
     fly_field_path,
     relaxed_speed_table,
     speed_table,
+    track_sums,
     wind_cost_table,
 )
 from core.legs import (
@@ -41,6 +42,7 @@ from core.legs import (
     leg_substeps,
     legs_wind_cost,
     path_objective,
+    path_turns,
     ray_merge,
     shorten,
     visibility_table,
@@ -462,24 +464,32 @@ def _measure_steps(
         field_arrays,
         step_voxels,
     )
-    length = float(np.sqrt((deltas_m**2).sum(axis=1)).sum())
-    horizontal = float(np.abs(deltas_m[:, :2]).sum())
-    vertical = np.abs(deltas_m[:, 2])
     flight_time = float(arrival[-1])
     step_j = step_energies_j(
         deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
     )
     metrics = PathMetrics(
-        length_m=length,
         flight_time_s=flight_time,
-        distance_energy_j=aircraft.r1_j_per_m * horizontal + aircraft.r2_j_per_m * float(vertical.sum()),
         wind_cost=float(wind_cost),
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
-        climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
-        descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,  # + 0.0: no "-0.0"
         energy_wh=_energy_wh(step_j),
+        **_track(deltas_m, aircraft),
     )
     return metrics, arrival, step_j
+
+
+def _track(deltas_m: np.ndarray, aircraft: Aircraft) -> dict[str, float]:
+    """The :class:`PathMetrics` fields of the steps ``deltas_m`` (``(n, 3)`` m) that their geometry
+    alone gives: track length, Eq. 7's distance energy, climb and descent."""
+    horizontal, vertical, climb, descent = track_sums(deltas_m)
+    return {
+        # summed as numpy sums (pairwise), not in path order: the paper's terrains are calibrated
+        # by comparing tracks that tie to the last bit (core.scenarios.calibrate_terrain)
+        "length_m": float(np.sqrt((deltas_m**2).sum(axis=1)).sum()),
+        "distance_energy_j": aircraft.r1_j_per_m * horizontal + aircraft.r2_j_per_m * vertical,
+        "climb_m": climb,
+        "descent_m": descent,
+    }
 
 
 def step_energies_j(
@@ -529,11 +539,7 @@ def _energy_wh(step_j: np.ndarray | None) -> float | None:
 def turning_points(voxels: np.ndarray) -> np.ndarray:
     """Indices into ``voxels`` of the start, the goal, and every voxel where the
     step direction changes."""
-    if len(voxels) <= 2:
-        return np.arange(len(voxels))
-    steps = np.diff(voxels, axis=0)
-    turns = np.nonzero(np.any(steps[1:] != steps[:-1], axis=1))[0] + 1
-    return np.concatenate([[0], turns, [len(voxels) - 1]])
+    return path_turns(np.ascontiguousarray(np.asarray(voxels, dtype=np.int64).reshape(-1, 3)))
 
 
 def _waypoints(
@@ -1462,14 +1468,7 @@ def _measure_field_legs(
         else np.array([sub_j[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True)])
     )
     deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    metrics = replace(
-        metrics,
-        length_m=float(np.sqrt((deltas_m**2).sum(axis=1)).sum()),
-        distance_energy_j=aircraft.r1_j_per_m * float(np.abs(deltas_m[:, :2]).sum())
-        + aircraft.r2_j_per_m * float(np.abs(deltas_m[:, 2]).sum()),
-        climb_m=float(deltas_m[:, 2][deltas_m[:, 2] > 0].sum()),
-        descent_m=float(-deltas_m[:, 2][deltas_m[:, 2] < 0].sum()) + 0.0,
-    )
+    metrics = replace(metrics, **_track(np.ascontiguousarray(deltas_m, dtype=np.float64), aircraft))
     return metrics, sub_arrival[ends], leg_j
 
 
