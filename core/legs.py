@@ -133,11 +133,16 @@ def _walk(
             continue
         y_first, y_last = _cells(a[1], dy, xl_n, xl_d, xh_n, xh_d)
         for cy in range(y_first, y_last + 1):
-            yl_n, yl_d, yh_n, yh_d, ok = _meet(xl_n, xl_d, xh_n, xh_d, a[1], dy, cy)
-            if not ok:
-                continue
-            # Every level of the exact range is touched: the column's run of them, in one go.
-            z_first, z_last = _cells(a[2], dz, yl_n, yl_d, yh_n, yh_d)
+            if dz == 0:
+                # A level segment touches its own level only (|k - c| <= 1/2 for integers), and every
+                # column of the slab's exact run: no fractions to cut.
+                z_first = z_last = a[2]
+            else:
+                yl_n, yl_d, yh_n, yh_d, ok = _meet(xl_n, xl_d, xh_n, xh_d, a[1], dy, cy)
+                if not ok:
+                    continue
+                # Every level of the exact range is touched: the column's run of them, in one go.
+                z_first, z_last = _cells(a[2], dz, yl_n, yl_d, yh_n, yh_d)
             if collect:
                 for cz in range(z_first, z_last + 1):
                     if n == out.shape[0]:
