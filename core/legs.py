@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
-from core.jit import jit
+from core.jit import jit, jit_ir_inline
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
@@ -778,7 +778,7 @@ def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
     return c < c_ref - tie or (abs(c - c_ref) <= tie and t < t_ref)
 
 
-@jit
+@jit_ir_inline
 def _target_label(
     b: int,
     previous: int,
@@ -926,39 +926,12 @@ def _fewest_legs(
         previous, here = round_start[rounds - 1], round_start[rounds]
         # Target by target (_target_label), each round's labels set in candidate order.  The goal
         # first where the rounds may end early: if its label ends them, the other candidates'
-        # labels over as many legs are never needed.
+        # labels over as many legs are never needed; if not, it is set last, as costed first.
         early = stop_within != -np.inf
         goal_la, goal_c, goal_t = -1, np.inf, np.inf
-        if early:
-            goal_la, goal_c, goal_t = _target_label(
-                goal,
-                previous,
-                here,
-                ids,
-                vals,
-                cand,
-                along,
-                up,
-                base,
-                lo,
-                count,
-                free,
-                ny,
-                m,
-                speeds,
-                powers,
-                to_go,
-                beyond,
-                best_c,
-                pending,
-                pending_la,
-                seen,
-                stride,
-            )
-        # a goal label that ends the rounds is the only one this round needs
-        first = goal if goal_la >= 0 and goal_c <= stop_within else 1
-        for b in range(first, n_cand):
-            if b == goal and early:
+        for step in range(n_cand if early else n_cand - 1):
+            b = (goal if step == 0 else step) if early else step + 1
+            if early and step == n_cand - 1:
                 la, c, t = goal_la, goal_c, goal_t
             else:
                 la, c, t = _target_label(
@@ -986,6 +959,12 @@ def _fewest_legs(
                     seen,
                     stride,
                 )
+            ends = False
+            if early and step == 0:
+                goal_la, goal_c, goal_t = la, c, t
+                ends = la >= 0 and c <= stop_within
+                if not ends:
+                    continue
             if la < 0:
                 continue
             if size == ids.shape[0]:
@@ -994,6 +973,8 @@ def _fewest_legs(
             ids[size, 0], ids[size, 1] = b, la
             vals[size, 0], vals[size, 1] = c, t
             size += 1
+            if ends:
+                break
         for la in range(here, size):
             b = ids[la, 0]
             best_c[b] = vals[la, 0]
