@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from core.flight import leg_time, segment_at, travel_time, wind_cost_term
-from core.jit import jit, jit_ir_inline
+from core.jit import jit
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
@@ -778,100 +778,6 @@ def _better(c: float, t: float, c_ref: float, t_ref: float) -> bool:
     return c < c_ref - tie or (abs(c - c_ref) <= tie and t < t_ref)
 
 
-@jit_ir_inline
-def _target_label(
-    b: int,
-    previous: int,
-    here: int,
-    ids: np.ndarray,
-    vals: np.ndarray,
-    cand: np.ndarray,
-    along: np.ndarray,
-    up: np.ndarray,
-    base: np.ndarray,
-    lo: np.ndarray,
-    count: np.ndarray,
-    free: np.ndarray,
-    ny: int,
-    m: LegModel,
-    speeds: np.ndarray,
-    powers: np.ndarray,
-    to_go: np.ndarray,
-    beyond: float,
-    best_c: np.ndarray,
-    pending: np.ndarray,
-    pending_la: np.ndarray,
-    seen: np.ndarray,
-    stride: int,
-) -> tuple[int, float, float]:
-    """Candidate ``b``'s label over one leg more than the labels ``previous:here`` (the last
-    round's, in candidate order): the label it comes from, its cost and arrival (s); ``-1`` where
-    no leg to ``b`` sets one.  The legs to ``b`` are costed first (a few flops each), then walked
-    cheapest first until one is clear, so that a leg is walked only when it would set the label.
-    ``pending`` (``(n, 2)``) and ``pending_la`` are scratch.  A round of :func:`_fewest_legs`."""
-    tie_b = COST_TIE_RTOL * max(1.0, abs(best_c[b])) if best_c[b] != np.inf else 0.0
-    k = 0
-    la = previous
-    while la < here and ids[la, 0] < b:
-        a = ids[la, 0]
-        if along[b] == along[a] or (
-            cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
-        ):
-            la += 1
-            continue  # a lift of a turning point may be a later one (a vertical run)
-        # The leg's floor first (a few flops, where its cost walks the wind and power curve):
-        # a leg that could not keep its label is not costed.
-        lower = vals[la, 0] + cost_to_go_floor(m, cand[a], cand[b]) * (1.0 - COST_TIE_RTOL)
-        if lower + to_go[b] > beyond or (best_c[b] != np.inf and lower >= best_c[b] - tie_b):
-            la += 1
-            continue
-        dt, step_cost = _leg_cost(
-            m,
-            speeds,
-            powers,
-            cand[a],
-            cand[b, 0] - cand[a, 0],
-            cand[b, 1] - cand[a, 1],
-            cand[b, 2] - cand[a, 2],
-            vals[la, 1],
-        )
-        c = vals[la, 0] + step_cost
-        # An infeasible leg, or fewer legs do as well: they win a tie whatever its arrival.
-        if dt != np.inf and (best_c[b] == np.inf or c < best_c[b] - tie_b) and c + to_go[b] <= beyond:
-            pending[k, 0], pending[k, 1], pending_la[k] = c, vals[la, 1] + dt, la
-            k += 1
-        la += 1
-    chosen_q = -1
-    if k == 0:
-        return -1, np.inf, np.inf
-    table = seen.shape[0] != 0
-    for q in np.argsort(pending[:k, 0], kind="mergesort"):  # equal costs: the earlier label
-        c, t = pending[q, 0], pending[q, 1]
-        if chosen_q >= 0:
-            c_ref = pending[chosen_q, 0]
-            if c > c_ref + COST_TIE_RTOL * max(1.0, abs(c_ref)):
-                break  # every later one costs more: none can beat the chosen
-            if not _better(c, t, c_ref, pending[chosen_q, 1]):
-                continue
-        a = ids[pending_la[q], 0]
-        # A lattice run is allowed; any other leg must be clear.
-        if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):
-            if not table:
-                visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
-            else:
-                ka, kb = along[a] * stride + up[a], along[b] * stride + up[b]
-                if seen[ka, kb] == 0:
-                    clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
-                    seen[ka, kb] = 1 if clear else 2
-                visible = seen[ka, kb] == 1
-            if not visible:
-                continue
-        chosen_q = q
-    if chosen_q < 0:
-        return -1, np.inf, np.inf
-    return pending_la[chosen_q], pending[chosen_q, 0], pending[chosen_q, 1]
-
-
 @jit
 def _fewest_legs(
     cand: np.ndarray,
@@ -908,9 +814,11 @@ def _fewest_legs(
     to_go = np.empty(n_cand)
     for b in range(n_cand):
         to_go[b] = cost_to_go_floor(m, cand[b], cand[goal])
+    table = seen.shape[0] != 0
     best_c = np.full(n_cand, np.inf)  # the least cost over fewer legs than this round's
-    # the legs to one target from the last round's labels: (cost, arrival s), label
-    pending = np.empty((n_cand, 2))
+    # the legs to one target from the last round's labels: cost, arrival s, label
+    pending_c = np.empty(n_cand)
+    pending_t = np.empty(n_cand)
     pending_la = np.empty(n_cand, dtype=np.int64)
     # labels: (candidate, the label it came from) and (cost, arrival s)
     ids = np.empty((64, 2), dtype=np.int64)
@@ -924,57 +832,97 @@ def _fewest_legs(
     # Legs go forward in path order, so the lattice path's n - 1 runs are the most a chain needs.
     while round_start[rounds] > round_start[rounds - 1] and rounds < n_along:
         previous, here = round_start[rounds - 1], round_start[rounds]
-        # Target by target (_target_label), each round's labels set in candidate order.  The goal
-        # first where the rounds may end early: if its label ends them, the other candidates'
-        # labels over as many legs are never needed; if not, it is set last, as costed first.
+        # Target by target: the legs to ``b`` from every label of the last round are costed first
+        # (a few flops each), then walked cheapest first until one is clear, so that a leg is walked
+        # only when it would set b's label.  A round's labels are set in candidate order, so the
+        # labels before ``b`` are a run from ``previous``.  Where the rounds may end early the goal
+        # comes first: if its label ends them, the other candidates' labels over as many legs are
+        # never needed; if not, it is set last, as costed first.
         early = stop_within != -np.inf
         goal_la, goal_c, goal_t = -1, np.inf, np.inf
         for step in range(n_cand if early else n_cand - 1):
             b = (goal if step == 0 else step) if early else step + 1
-            if early and step == n_cand - 1:
-                la, c, t = goal_la, goal_c, goal_t
+            if early and step == n_cand - 1:  # the goal, costed first
+                if goal_la < 0:
+                    break
+                la_b, c_b, t_b = goal_la, goal_c, goal_t
             else:
-                la, c, t = _target_label(
-                    b,
-                    previous,
-                    here,
-                    ids,
-                    vals,
-                    cand,
-                    along,
-                    up,
-                    base,
-                    lo,
-                    count,
-                    free,
-                    ny,
-                    m,
-                    speeds,
-                    powers,
-                    to_go,
-                    beyond,
-                    best_c,
-                    pending,
-                    pending_la,
-                    seen,
-                    stride,
-                )
-            ends = False
-            if early and step == 0:
-                goal_la, goal_c, goal_t = la, c, t
-                ends = la >= 0 and c <= stop_within
-                if not ends:
+                tie_b = COST_TIE_RTOL * max(1.0, abs(best_c[b])) if best_c[b] != np.inf else 0.0
+                k = 0
+                la = previous
+                while la < here and ids[la, 0] < b:
+                    a = ids[la, 0]
+                    if along[b] == along[a] or (
+                        cand[b, 0] == cand[a, 0] and cand[b, 1] == cand[a, 1] and cand[b, 2] == cand[a, 2]
+                    ):
+                        la += 1
+                        continue  # a lift of a turning point may be a later one (a vertical run)
+                    # The leg's floor first (a few flops, where its cost walks the wind and power curve):
+                    # a leg that could not keep its label is not costed.
+                    lower = vals[la, 0] + cost_to_go_floor(m, cand[a], cand[b]) * (1.0 - COST_TIE_RTOL)
+                    if lower + to_go[b] > beyond or (best_c[b] != np.inf and lower >= best_c[b] - tie_b):
+                        la += 1
+                        continue
+                    dt, step_cost = _leg_cost(
+                        m,
+                        speeds,
+                        powers,
+                        cand[a],
+                        cand[b, 0] - cand[a, 0],
+                        cand[b, 1] - cand[a, 1],
+                        cand[b, 2] - cand[a, 2],
+                        vals[la, 1],
+                    )
+                    c = vals[la, 0] + step_cost
+                    # An infeasible leg, or fewer legs do as well: they win a tie whatever its arrival.
+                    if (
+                        dt != np.inf
+                        and (best_c[b] == np.inf or c < best_c[b] - tie_b)
+                        and c + to_go[b] <= beyond
+                    ):
+                        pending_c[k], pending_t[k], pending_la[k] = c, vals[la, 1] + dt, la
+                        k += 1
+                    la += 1
+                if k == 0:
                     continue
-            if la < 0:
-                continue
+                chosen_q = -1
+                for q in np.argsort(pending_c[:k], kind="mergesort"):  # equal costs: the earlier label
+                    c, t = pending_c[q], pending_t[q]
+                    if chosen_q >= 0:
+                        c_ref = pending_c[chosen_q]
+                        if c > c_ref + COST_TIE_RTOL * max(1.0, abs(c_ref)):
+                            break  # every later one costs more: none can beat the chosen
+                        if not _better(c, t, c_ref, pending_t[chosen_q]):
+                            continue
+                    a = ids[pending_la[q], 0]
+                    # A lattice run is allowed; any other leg must be clear.
+                    if not (up[a] == 0 and up[b] == 0 and along[b] == along[a] + 1):
+                        if not table:
+                            visible = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                        else:
+                            ka, kb = along[a] * stride + up[a], along[b] * stride + up[b]
+                            if seen[ka, kb] == 0:
+                                clear = segment_clear(cand[a], cand[b], base, lo, count, free, ny)
+                                seen[ka, kb] = 1 if clear else 2
+                            visible = seen[ka, kb] == 1
+                        if not visible:
+                            continue
+                    chosen_q = q
+                if chosen_q < 0:
+                    continue
+                la_b, c_b, t_b = pending_la[chosen_q], pending_c[chosen_q], pending_t[chosen_q]
+                if early and step == 0:
+                    goal_la, goal_c, goal_t = la_b, c_b, t_b
+                    if c_b > stop_within:
+                        continue  # set last, in candidate order
             if size == ids.shape[0]:
                 ids = grown(ids, size)
                 vals = grown(vals, size)
-            ids[size, 0], ids[size, 1] = b, la
-            vals[size, 0], vals[size, 1] = c, t
+            ids[size, 0], ids[size, 1] = b, la_b
+            vals[size, 0], vals[size, 1] = c_b, t_b
             size += 1
-            if ends:
-                break
+            if early and step == 0:
+                break  # the goal's label ends the rounds
         for la in range(here, size):
             b = ids[la, 0]
             best_c[b] = vals[la, 0]
