@@ -72,6 +72,20 @@ def test_traversal_is_every_touched_voxel(a, b):
     assert a in touched_by_brute_force(a, b) and b in touched_by_brute_force(a, b)
 
 
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(point, st.integers(0, 7), st.integers(0, 7), st.integers(0, 2**32 - 1))
+def test_a_level_segment_touches_and_needs_what_the_definition_says(a, bx, by, seed):
+    """A level segment's walk takes its columns without cutting fractions: the same voxels, and the
+    same verdict, as the closed boxes the segment meets."""
+    b = (bx, by, a[2])
+    touched = touched_by_brute_force(a, b)
+    assert {tuple(v) for v in segment_voxels(a, b).tolist()} == touched
+    assert all(c[2] == a[2] for c in touched)
+    free = np.random.default_rng(seed).random((8, 8, 6)) > 0.1
+    free[a] = free[b] = True
+    assert clear(free, a, b) == all(free[c] for c in touched)
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(point, point, st.integers(0, 2**32 - 1))
 def test_clear_iff_no_touched_voxel_is_blocked(a, b, seed):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core import (
     Aircraft,
@@ -20,6 +22,7 @@ from core import (
     plan,
     voxelise,
 )
+from core.flight import track_sums
 from core.planner import turning_points
 from core.scenarios import hilly_heights
 from tests.core import oracle
@@ -125,6 +128,33 @@ def test_waypoints_are_turning_points(paper_terrain):
         assert len({tuple(s) for s in np.diff(p.voxels[a : b + 1], axis=0)}) == 1
     everything = plan(paper_terrain, START, GOAL, DOWN, keep_all_voxels=True)
     assert len(everything.waypoints) == len(everything.voxels)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(-1, 1), st.integers(-1, 1), st.integers(-1, 1)), max_size=12))
+def test_turning_points_are_where_the_step_changes(steps):
+    """The compiled turning points against their definition: the ends, and every voxel whose step in
+    differs from its step out."""
+    voxels = np.cumsum(np.array([(0, 0, 0), *steps], dtype=np.int64).reshape(-1, 3), axis=0)
+    n = len(voxels)
+    expected = [
+        q
+        for q in range(n)
+        if q in (0, n - 1) or tuple(voxels[q] - voxels[q - 1]) != tuple(voxels[q + 1] - voxels[q])
+    ]
+    assert turning_points(voxels).tolist() == expected
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-500.0, 500.0, allow_nan=False)] * 3), max_size=12))
+def test_a_path_s_track_sums_are_numpy_s(steps):
+    deltas = np.array(steps, dtype=np.float64).reshape(-1, 3)
+    horizontal, vertical, climb, descent = track_sums(deltas)
+    assert horizontal == pytest.approx(float(np.abs(deltas[:, :2]).sum()), rel=1e-12, abs=1e-9)
+    assert vertical == pytest.approx(float(np.abs(deltas[:, 2]).sum()), rel=1e-12, abs=1e-9)
+    assert climb == pytest.approx(float(deltas[:, 2][deltas[:, 2] > 0].sum()), rel=1e-12, abs=1e-9)
+    assert descent == pytest.approx(float(-deltas[:, 2][deltas[:, 2] < 0].sum()), rel=1e-12, abs=1e-9)
+    assert climb >= 0.0 and descent >= 0.0
 
 
 def test_turning_points_by_hand():
