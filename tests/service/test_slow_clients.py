@@ -27,21 +27,36 @@ TERRAIN = json.dumps({"heights_m": [[0.0, 1.0], [2.0, 3.0]]}).encode()
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def service(tmp_path_factory):
+def _running(tmp_path_factory, **body_timers: str):
     s = ServiceProcess(
         tmp_path_factory.mktemp("slow-clients"),
-        DOWNWIND_BODY_TIMEOUT_S=str(BODY_TIMEOUT_S),
-        DOWNWIND_BODY_DEADLINE_S=str(BODY_DEADLINE_S),
         DOWNWIND_HEADER_TIMEOUT_S=str(HEADER_TIMEOUT_S),
         DOWNWIND_KEEP_ALIVE_S=str(KEEP_ALIVE_S),
         DOWNWIND_RATE_LIMIT="",  # 200 connections from one address are this test's, not an attack
+        **body_timers,
     )
     yield s
     try:
         s.terminate(timeout_s=30)
     finally:
         s.kill()
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    yield from _running(
+        tmp_path_factory,
+        DOWNWIND_BODY_TIMEOUT_S=str(BODY_TIMEOUT_S),
+        DOWNWIND_BODY_DEADLINE_S=str(BODY_DEADLINE_S),
+    )
+
+
+@pytest.fixture(scope="module")
+def busy_service(tmp_path_factory):
+    """The same timeouts for headers and keep-alive, the body's at their defaults: with 800 requests at
+    once on two shared cores, a body part can wait over a second to be read, and this module's 1 s body
+    timeout then answers 408, which is the body's timer and not the header timeout under test."""
+    yield from _running(tmp_path_factory)
 
 
 def post_head(length: int) -> bytes:
@@ -211,13 +226,13 @@ async def test_one_connection_is_kept_alive_across_many_requests_and_pauses(serv
     writer.close()
 
 
-async def test_kept_alive_connections_under_concurrent_load_all_succeed(service):
+async def test_kept_alive_connections_under_concurrent_load_all_succeed(busy_service):
     """20 httpx clients of at most 2 kept-alive connections each, 40 requests each, all at once: no
     request fails (each client's connections carry about 20 requests one after another)."""
 
     async def one_client() -> list[int]:
         transport = httpx.AsyncHTTPTransport(limits=httpx.Limits(max_connections=2))
-        async with httpx.AsyncClient(base_url=service.url, timeout=20, transport=transport) as c:
+        async with httpx.AsyncClient(base_url=busy_service.url, timeout=20, transport=transport) as c:
 
             async def one(i: int) -> int:
                 if i % 4 == 0:
