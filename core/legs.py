@@ -33,10 +33,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core.flight import leg_time, segment_at, travel_time, wind_cost_term
+from core.flight import (
+    departure_winds,
+    fly_field_path,
+    leg_time,
+    segment_at,
+    track_sums,
+    travel_time,
+    wind_cost_term,
+)
 from core.jit import jit
 from core.kernel import COST_TIE_RTOL, grown
-from core.power import G_MPS2, leg_energy_j
+from core.power import G_MPS2, leg_energy_j, path_field_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
@@ -342,6 +350,111 @@ def legs_wind_cost(
         )
         total += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival_s[n], 0.0)
     return total
+
+
+@jit
+def fly_legs(
+    points: np.ndarray,
+    cell_m: float,
+    dz_m: float,
+    seg_start_s: np.ndarray,
+    seg_wind: np.ndarray,
+    airspeed: float,
+    model: int,
+    max_climb_mps: float,
+    max_descent_mps: float,
+    with_energy: bool,
+    power_kind: int,
+    power_rotary: np.ndarray,
+    power_table_v: np.ndarray,
+    power_table_w: np.ndarray,
+    mass_kg: float,
+    no_field: FieldArrays,
+    no_step_voxels: np.ndarray,
+) -> tuple[
+    np.ndarray, np.ndarray, float, np.ndarray, tuple[float, float, float, float], np.ndarray, np.ndarray
+]:
+    """The straight legs between the voxels ``points`` (``(m, 3)``) flown in one wind everywhere,
+    in one compiled pass where the planner would make a call from Python for each part
+    (model.md "Straight legs").
+
+    Returns the legs (``(m - 1, 3)`` m), the arrival at each point (s, the wind triangle along each
+    leg across wind changes: :func:`core.flight.fly_field_path`), their Eq. 8 wind cost
+    (:func:`legs_wind_cost`), each leg's energy (J, :func:`core.power.path_field_energy_j`, given
+    ``with_energy``, the power curve's arrays and the mass in kg; empty without), their track sums
+    (:func:`core.flight.track_sums`, m) and the wind at each point on arrival with the ground speed
+    of the leg that leaves it (:func:`core.flight.departure_winds`, m/s).  ``no_field`` and
+    ``no_step_voxels`` are :data:`core.windfield.NO_FIELD` and :data:`core.flight.NO_STEP_VOXELS`,
+    passed rather than read as globals: numba freezes a global's arrays read-only, and the
+    functions called here would compile again for them."""
+    legs = points.shape[0] - 1
+    deltas_m = np.empty((legs, 3))
+    for n in range(legs):
+        deltas_m[n, 0] = (points[n + 1, 0] - points[n, 0]) * cell_m
+        deltas_m[n, 1] = (points[n + 1, 1] - points[n, 1]) * cell_m
+        deltas_m[n, 2] = (points[n + 1, 2] - points[n, 2]) * dz_m
+    unscaled = np.ones(legs + 1)
+    arrival, _ = fly_field_path(
+        seg_start_s,
+        seg_wind,
+        deltas_m,
+        unscaled,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        no_field,
+        no_step_voxels,
+    )
+    wind_cost = legs_wind_cost(
+        points,
+        arrival,
+        cell_m,
+        dz_m,
+        seg_start_s,
+        seg_wind,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+        no_field,
+    )
+    leg_j = np.zeros(0)
+    if with_energy:
+        leg_j = path_field_energy_j(
+            seg_start_s,
+            seg_wind,
+            deltas_m,
+            arrival,
+            airspeed,
+            model,
+            max_climb_mps,
+            max_descent_mps,
+            power_kind,
+            power_rotary,
+            power_table_v,
+            power_table_w,
+            mass_kg,
+            unscaled,
+            no_field,
+            no_step_voxels,
+        )
+    winds, speeds = departure_winds(
+        seg_start_s,
+        seg_wind,
+        points,
+        np.arange(legs + 1),
+        arrival,
+        unscaled,
+        no_field,
+        cell_m,
+        dz_m,
+        airspeed,
+        model,
+        max_climb_mps,
+        max_descent_mps,
+    )
+    return deltas_m, arrival, wind_cost, leg_j, track_sums(deltas_m), winds, speeds
 
 
 class LegModel(NamedTuple):

@@ -39,8 +39,8 @@ from core.legs import (
     LEG_TIME,
     LEG_WEIGHTED,
     LegModel,
+    fly_legs,
     leg_substeps,
-    legs_wind_cost,
     path_objective,
     path_turns,
     ray_merge,
@@ -464,24 +464,45 @@ def _measure_steps(
         field_arrays,
         step_voxels,
     )
-    flight_time = float(arrival[-1])
     step_j = step_energies_j(
         deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
     )
-    metrics = PathMetrics(
+    return (
+        _path_metrics(deltas_m, track_sums(deltas_m), arrival, wind_cost, step_j, aircraft),
+        arrival,
+        step_j,
+    )
+
+
+def _path_metrics(
+    deltas_m: np.ndarray,
+    sums: tuple[float, float, float, float],
+    arrival: np.ndarray,
+    wind_cost: float,
+    step_j: np.ndarray | None,
+    aircraft: Aircraft,
+) -> PathMetrics:
+    """The :class:`PathMetrics` of the steps ``deltas_m`` (``(n, 3)`` m) with their
+    :func:`core.flight.track_sums` ``sums`` (m), flown with the arrival times ``arrival`` (s) at
+    the Eq. 8 wind cost ``wind_cost`` and each step's energy ``step_j`` (J; none without an energy
+    model)."""
+    flight_time = float(arrival[-1])
+    return PathMetrics(
         flight_time_s=flight_time,
         wind_cost=float(wind_cost),
         energy_j=None if aircraft.power_w is None else aircraft.power_w * flight_time,
         energy_wh=_energy_wh(step_j),
-        **_track(deltas_m, aircraft),
+        **_track(deltas_m, sums, aircraft),
     )
-    return metrics, arrival, step_j
 
 
-def _track(deltas_m: np.ndarray, aircraft: Aircraft) -> dict[str, float]:
+def _track(
+    deltas_m: np.ndarray, sums: tuple[float, float, float, float], aircraft: Aircraft
+) -> dict[str, float]:
     """The :class:`PathMetrics` fields of the steps ``deltas_m`` (``(n, 3)`` m) that their geometry
-    alone gives: track length, Eq. 7's distance energy, climb and descent."""
-    horizontal, vertical, climb, descent = track_sums(deltas_m)
+    alone gives, with their :func:`core.flight.track_sums` ``sums`` (m): track length, Eq. 7's
+    distance energy, climb and descent."""
+    horizontal, vertical, climb, descent = sums
     return {
         # summed as numpy sums (pairwise), not in path order: the paper's terrains are calibrated
         # by comparing tracks that tie to the last bit (core.scenarios.calibrate_terrain)
@@ -573,10 +594,32 @@ def _waypoints(
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
     )
-    used_wh = None if energy_used_j is None else (energy_used_j[keep] / 3600.0).tolist()
+    return _waypoint_list(
+        params,
+        points[keep],
+        arrival[keep],
+        winds,
+        speeds,
+        None if energy_used_j is None else energy_used_j[keep],
+    )
+
+
+def _waypoint_list(
+    params: VoxelParams,
+    points: np.ndarray,
+    arrival: np.ndarray,
+    winds: np.ndarray,
+    speeds: np.ndarray,
+    energy_used_j: np.ndarray | None,
+) -> list[Waypoint]:
+    """The waypoints at the voxels ``points`` (``(m, 3)``), reached at ``arrival`` (s), with the
+    wind there (``(m, 3)`` m/s) and the ground speed leaving each (m/s, NaN at the goal) of
+    :func:`core.flight.departure_winds`, and the energy used on arrival (J; none without an
+    energy model)."""
+    used_wh = None if energy_used_j is None else (energy_used_j / 3600.0).tolist()
     out = []
     for n, ((i, j, k), t, speed, (wx, wy, wz)) in enumerate(
-        zip(points[keep].tolist(), arrival[keep].tolist(), speeds.tolist(), winds.tolist(), strict=True)
+        zip(points.tolist(), arrival.tolist(), speeds.tolist(), winds.tolist(), strict=True)
     ):
         index = (i, j, k)
         out.append(
@@ -1427,13 +1470,32 @@ def measure_legs(
     In a wind with a height profile (``heights_m``: the terrain's ground, m) a leg is flown as
     those steps, each in the wind of the voxel nearest its start (:func:`core.legs.leg_substeps`).
     """
+    metrics, arrival, leg_j, _ = _flown_legs(params, points, wind, aircraft, flight_model, heights_m)
+    return metrics, arrival, leg_j
+
+
+def _flown_legs(
+    params: VoxelParams,
+    points: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    heights_m: np.ndarray | None,
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None, list[Waypoint]]:
+    """:func:`measure_legs`, and the legs' waypoints.  In one wind everywhere the legs are flown in
+    one compiled call (:func:`core.legs.fly_legs`): a plan's legs are few, and the calls from
+    Python that measuring them part by part makes were most of their time."""
     if wind.profile_code[0] != LAW_NONE or wind.field is not None:
-        return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
-    metrics, arrival, leg_j = _measured(params, points, wind, aircraft, flight_model, None)
+        metrics, arrival, leg_j = _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
+        keep = np.arange(len(points))
+        used_j = _energy_used_j(leg_j)
+        waypoints = _waypoints(params, points, arrival, keep, wind, aircraft, flight_model, used_j, heights_m)
+        return metrics, arrival, leg_j, waypoints
+    points = np.ascontiguousarray(points, dtype=np.int64)
     seg_start, seg_wind = wind.segments()
-    wind_cost = legs_wind_cost(
-        np.ascontiguousarray(points, dtype=np.int64),
-        arrival,
+    kind, rotary, table_v, table_w = aircraft.power.arrays() if aircraft.power is not None else NO_CURVE
+    deltas_m, arrival, wind_cost, leg_j, sums, winds, speeds = fly_legs(
+        points,
         params.cell_m,
         params.dz_m,
         seg_start,
@@ -1441,9 +1503,19 @@ def measure_legs(
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
+        aircraft.has_energy_model,
+        kind,
+        rotary,
+        table_v,
+        table_w,
+        aircraft.mass_kg or 0.0,
         NO_FIELD,
+        NO_STEP_VOXELS,
     )
-    return replace(metrics, wind_cost=wind_cost), arrival, leg_j
+    step_j = leg_j if aircraft.has_energy_model else None
+    used_j = _energy_used_j(step_j)
+    metrics = _path_metrics(deltas_m, sums, arrival, wind_cost, step_j, aircraft)
+    return metrics, arrival, step_j, _waypoint_list(params, points, arrival, winds, speeds, used_j)
 
 
 def _measure_field_legs(
@@ -1468,7 +1540,8 @@ def _measure_field_legs(
         else np.array([sub_j[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True)])
     )
     deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    metrics = replace(metrics, **_track(np.ascontiguousarray(deltas_m, dtype=np.float64), aircraft))
+    deltas_m = np.ascontiguousarray(deltas_m, dtype=np.float64)
+    metrics = replace(metrics, **_track(deltas_m, track_sums(deltas_m), aircraft))
     return metrics, sub_arrival[ends], leg_j
 
 
@@ -1578,17 +1651,8 @@ def _legs_along(
     (its ground heights) and reported in the caller's, ``origin`` away; ``began`` is when the
     work on them began (``time.perf_counter``, s)."""
     p, a = terrain.params, options.aircraft
-    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
-    waypoints = _waypoints(
-        p,
-        points,
-        arrival,
-        np.arange(len(points)),
-        wind,
-        a,
-        options.flight_model,
-        _energy_used_j(leg_j),
-        terrain.heights_m,
+    metrics, arrival, leg_j, waypoints = _flown_legs(
+        p, points, wind, a, options.flight_model, terrain.heights_m
     )
     if any(origin):
         points = points + np.asarray(origin, dtype=np.int64)

@@ -19,7 +19,8 @@ from core.nofly import nofly_mask
 from core.planner import legs_objective
 from core.power import PROFILES
 from core.scenarios import PAPER_VARIABLE_GOAL, PAPER_VARIABLE_START, hilly_heights, paper_terrain
-from tests.core.oracle import step_time, wind_at, wind_cost
+from tests.core.energy_oracle import step_energy
+from tests.core.oracle import ground_speed, step_time, wind_at, wind_cost
 from tests.core.test_corridor import regions
 
 
@@ -278,6 +279,69 @@ def test_a_leg_time_is_the_wind_triangle_across_wind_changes():
         assert legs.arrival_s[n + 1] == pytest.approx(t, rel=1e-12)
     assert len(legs.points) < len(result.waypoints)
     assert legs.metrics.length_m < result.metrics.length_m
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), samples=winds, objective=st.sampled_from(["time", "weighted"]))
+def test_a_plan_s_legs_measure_and_waypoints_are_the_oracle_s(seed, samples, objective):
+    """Every figure of the legs in one wind everywhere, flown leg by leg by the oracle: arrival,
+    Eq. 8's wind cost (a leg's steps each in the wind at its start), energy, track, and each
+    waypoint's wind and the ground speed leaving it."""
+    rng = np.random.default_rng(seed)
+    terrain = voxelise(
+        hilly_heights(12, 12, float(rng.uniform(20, 60)), hills=3, seed=seed),
+        VoxelParams(dz_m=5.0, z_max_m=90),
+    )
+    free = np.argwhere(terrain.free)
+    a, b = tuple(free[rng.integers(len(free))]), tuple(free[rng.integers(len(free))])
+    times = sorted({round(t, 3) for t, _, _ in samples})
+    flown = [(t, (w[0], w[1], wz)) for t, (_, w, wz) in zip(times, samples, strict=False)]
+    zeng = PROFILES["zeng2019_quad"]
+    aircraft = Aircraft(airspeed_mps=8.0, mass_kg=zeng.mass_kg, power=zeng.power)
+    try:
+        result = plan(
+            terrain, a, b, WindSeries.from_samples(flown), PlanOptions(objective=objective, aircraft=aircraft)
+        )
+    except NoPath:
+        return
+    legs = result.legs
+    t = energy_j = cost = length = climb = descent = 0.0
+    for n, (p, q) in enumerate(itertools.pairwise(legs.points.tolist())):
+        delta = np.subtract(q, p) * (10.0, 10.0, 5.0)
+        at_start = wind_at(flown, t)
+        # no sample time within rounding of a leg's start or end, where the oracle's lookup is ambiguous
+        assume(all(abs(t - ts) > 1e-6 for ts, _ in flown[1:]))
+        waypoint = legs.waypoints[n]
+        assert waypoint.index == tuple(p) and waypoint.t_s == pytest.approx(t, rel=1e-12, abs=1e-12)
+        assert waypoint.wind_mps == pytest.approx(at_start, abs=1e-12)
+        u = delta / np.linalg.norm(delta)
+        assert waypoint.ground_speed_mps == pytest.approx(
+            ground_speed(at_start, u, 8.0, "wind_triangle"), rel=1e-12
+        )
+        assert waypoint.energy_wh == pytest.approx(energy_j / 3600.0, rel=1e-12, abs=1e-12)
+        steps = int(np.abs(np.subtract(q, p)).max())
+        for s in range(steps):
+            start = t + step_time(flown, t, delta * s / steps, 8.0, "wind_triangle") if s else t
+            assume(all(abs(start - ts) > 1e-6 for ts, _ in flown[1:]))
+            cost += wind_cost(wind_at(flown, start), delta)
+        e, dt = step_energy(flown, t, tuple(delta), 8.0, zeng.power.power_w(8.0), zeng.mass_kg)
+        assert legs.leg_energy_wh[n] == pytest.approx(e / 3600.0, rel=1e-9)
+        energy_j, t = energy_j + e, t + dt
+        assert legs.arrival_s[n + 1] == pytest.approx(t, rel=1e-12)
+        length += float(np.linalg.norm(delta))
+        climb, descent = climb + max(delta[2], 0.0), descent + max(-delta[2], 0.0)
+    assume(all(abs(t - ts) > 1e-6 for ts, _ in flown[1:]))
+    goal = legs.waypoints[-1]
+    assert (
+        goal.index == b
+        and goal.ground_speed_mps is None
+        and goal.wind_mps == pytest.approx(wind_at(flown, t))
+    )
+    m = legs.metrics
+    assert m.flight_time_s == pytest.approx(t, rel=1e-12)
+    assert m.wind_cost == pytest.approx(cost, rel=1e-9, abs=1e-9)
+    assert m.energy_wh == pytest.approx(energy_j / 3600.0, rel=1e-9)
+    assert (m.length_m, m.climb_m, m.descent_m) == pytest.approx((length, climb, descent), rel=1e-12)
 
 
 def test_climb_limits_slow_a_climb_and_forbid_what_cannot_be_flown():
