@@ -34,8 +34,6 @@ from typing import NamedTuple
 import numpy as np
 
 from core.flight import (
-    departure_winds,
-    fly_field_path,
     leg_time,
     segment_at,
     track_sums,
@@ -44,7 +42,7 @@ from core.flight import (
 )
 from core.jit import jit
 from core.kernel import COST_TIE_RTOL, grown
-from core.power import G_MPS2, leg_energy_j, path_field_energy_j
+from core.power import G_MPS2, leg_energy_j
 from core.windfield import LAW_NONE, FieldArrays, field_wind, voxel_scale
 
 #: Objectives of :func:`shorten` (model.md "Search").
@@ -302,9 +300,8 @@ def leg_wind_cost(
 
 
 @jit
-def legs_wind_cost(
+def fly_legs(
     points: np.ndarray,
-    arrival_s: np.ndarray,
     cell_m: float,
     dz_m: float,
     seg_start_s: np.ndarray,
@@ -314,28 +311,36 @@ def legs_wind_cost(
     max_climb_mps: float,
     max_descent_mps: float,
     no_field: FieldArrays,
-) -> float:
-    """Eq. 8's wind cost of the straight legs between the voxels ``points`` (``(m, 3)``), leg ``n``
-    left at ``arrival_s[n]`` (s), each as :func:`leg_wind_cost` counts it, as printed (one wind
-    everywhere; airspeed in m/s, the flight model's code, the climb and descent limits in m/s).
-    ``no_field`` is :data:`core.windfield.NO_FIELD`, passed rather than read as a global: numba
-    freezes a global's arrays read-only, and :func:`core.flight.leg_time` would compile again."""
+) -> tuple[np.ndarray, np.ndarray, float, tuple[float, float, float, float]]:
+    """The straight legs between the voxels ``points`` (``(m, 3)``) flown in one wind everywhere
+    (airspeed in m/s, the flight model's code, the climb and descent limits in m/s), in one pass.
+
+    Returns the legs (``(m - 1, 3)`` m), the arrival at each point (s: each leg's wind triangle
+    integrated across wind changes, as :func:`core.flight.fly_field_path` flies a step), their
+    Eq. 8 wind cost (each leg as :func:`leg_wind_cost` counts it, as printed) and their
+    :func:`core.flight.track_sums` (m).  ``no_field`` is :data:`core.windfield.NO_FIELD`, passed
+    rather than read as a global: numba freezes a global's arrays read-only, and
+    :func:`core.flight.leg_time` would compile again."""
+    legs = points.shape[0] - 1
+    deltas_m = np.empty((legs, 3))
+    arrival = np.zeros(legs + 1)
     speeds = np.zeros(seg_start_s.shape[0])
-    total = 0.0
-    for n in range(points.shape[0] - 1):
+    wind_cost = 0.0
+    for n in range(legs):
         di = points[n + 1, 0] - points[n, 0]
         dj = points[n + 1, 1] - points[n, 1]
         dk = points[n + 1, 2] - points[n, 2]
         dx, dy, dz = di * cell_m, dj * cell_m, dk * dz_m
-        # the leg's ground speeds in the segments it flies through, which the wind cost reads
-        leg_time(
+        deltas_m[n, 0], deltas_m[n, 1], deltas_m[n, 2] = dx, dy, dz
+        # the leg's time, and its ground speeds in the segments it flies through for the wind cost
+        arrival[n + 1] = arrival[n] + leg_time(
             seg_start_s,
             seg_wind,
             speeds,
             dx,
             dy,
             dz,
-            arrival_s[n],
+            arrival[n],
             airspeed,
             model,
             max_climb_mps,
@@ -348,113 +353,8 @@ def legs_wind_cost(
             points[n, 1],
             points[n, 2],
         )
-        total += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival_s[n], 0.0)
-    return total
-
-
-@jit
-def fly_legs(
-    points: np.ndarray,
-    cell_m: float,
-    dz_m: float,
-    seg_start_s: np.ndarray,
-    seg_wind: np.ndarray,
-    airspeed: float,
-    model: int,
-    max_climb_mps: float,
-    max_descent_mps: float,
-    with_energy: bool,
-    power_kind: int,
-    power_rotary: np.ndarray,
-    power_table_v: np.ndarray,
-    power_table_w: np.ndarray,
-    mass_kg: float,
-    no_field: FieldArrays,
-    no_step_voxels: np.ndarray,
-) -> tuple[
-    np.ndarray, np.ndarray, float, np.ndarray, tuple[float, float, float, float], np.ndarray, np.ndarray
-]:
-    """The straight legs between the voxels ``points`` (``(m, 3)``) flown in one wind everywhere,
-    in one compiled pass where the planner would make a call from Python for each part
-    (model.md "Straight legs").
-
-    Returns the legs (``(m - 1, 3)`` m), the arrival at each point (s, the wind triangle along each
-    leg across wind changes: :func:`core.flight.fly_field_path`), their Eq. 8 wind cost
-    (:func:`legs_wind_cost`), each leg's energy (J, :func:`core.power.path_field_energy_j`, given
-    ``with_energy``, the power curve's arrays and the mass in kg; empty without), their track sums
-    (:func:`core.flight.track_sums`, m) and the wind at each point on arrival with the ground speed
-    of the leg that leaves it (:func:`core.flight.departure_winds`, m/s).  ``no_field`` and
-    ``no_step_voxels`` are :data:`core.windfield.NO_FIELD` and :data:`core.flight.NO_STEP_VOXELS`,
-    passed rather than read as globals: numba freezes a global's arrays read-only, and the
-    functions called here would compile again for them."""
-    legs = points.shape[0] - 1
-    deltas_m = np.empty((legs, 3))
-    for n in range(legs):
-        deltas_m[n, 0] = (points[n + 1, 0] - points[n, 0]) * cell_m
-        deltas_m[n, 1] = (points[n + 1, 1] - points[n, 1]) * cell_m
-        deltas_m[n, 2] = (points[n + 1, 2] - points[n, 2]) * dz_m
-    unscaled = np.ones(legs + 1)
-    arrival, _ = fly_field_path(
-        seg_start_s,
-        seg_wind,
-        deltas_m,
-        unscaled,
-        airspeed,
-        model,
-        max_climb_mps,
-        max_descent_mps,
-        no_field,
-        no_step_voxels,
-    )
-    wind_cost = legs_wind_cost(
-        points,
-        arrival,
-        cell_m,
-        dz_m,
-        seg_start_s,
-        seg_wind,
-        airspeed,
-        model,
-        max_climb_mps,
-        max_descent_mps,
-        no_field,
-    )
-    leg_j = np.zeros(0)
-    if with_energy:
-        leg_j = path_field_energy_j(
-            seg_start_s,
-            seg_wind,
-            deltas_m,
-            arrival,
-            airspeed,
-            model,
-            max_climb_mps,
-            max_descent_mps,
-            power_kind,
-            power_rotary,
-            power_table_v,
-            power_table_w,
-            mass_kg,
-            unscaled,
-            no_field,
-            no_step_voxels,
-        )
-    winds, speeds = departure_winds(
-        seg_start_s,
-        seg_wind,
-        points,
-        np.arange(legs + 1),
-        arrival,
-        unscaled,
-        no_field,
-        cell_m,
-        dz_m,
-        airspeed,
-        model,
-        max_climb_mps,
-        max_descent_mps,
-    )
-    return deltas_m, arrival, wind_cost, leg_j, track_sums(deltas_m), winds, speeds
+        wind_cost += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival[n], 0.0)
+    return deltas_m, arrival, wind_cost, track_sums(deltas_m)
 
 
 class LegModel(NamedTuple):

@@ -467,11 +467,8 @@ def _measure_steps(
     step_j = step_energies_j(
         deltas_m, arrival, wind, aircraft, flight_model, scales, field_arrays, step_voxels
     )
-    return (
-        _path_metrics(deltas_m, track_sums(deltas_m), arrival, wind_cost, step_j, aircraft),
-        arrival,
-        step_j,
-    )
+    metrics = _path_metrics(deltas_m, track_sums(deltas_m), arrival, wind_cost, step_j, aircraft)
+    return metrics, arrival, step_j
 
 
 def _path_metrics(
@@ -482,9 +479,9 @@ def _path_metrics(
     step_j: np.ndarray | None,
     aircraft: Aircraft,
 ) -> PathMetrics:
-    """The :class:`PathMetrics` of the steps ``deltas_m`` (``(n, 3)`` m) with their
+    """The :class:`PathMetrics` of the steps ``deltas_m`` (``(n, 3)`` m) and their
     :func:`core.flight.track_sums` ``sums`` (m), flown with the arrival times ``arrival`` (s) at
-    the Eq. 8 wind cost ``wind_cost`` and each step's energy ``step_j`` (J; none without an energy
+    the Eq. 8 wind cost ``wind_cost``, each step drawing ``step_j`` (J; none without an energy
     model)."""
     flight_time = float(arrival[-1])
     return PathMetrics(
@@ -500,7 +497,7 @@ def _track(
     deltas_m: np.ndarray, sums: tuple[float, float, float, float], aircraft: Aircraft
 ) -> dict[str, float]:
     """The :class:`PathMetrics` fields of the steps ``deltas_m`` (``(n, 3)`` m) that their geometry
-    alone gives, with their :func:`core.flight.track_sums` ``sums`` (m): track length, Eq. 7's
+    alone gives, from their :func:`core.flight.track_sums` ``sums`` (m): track length, Eq. 7's
     distance energy, climb and descent."""
     horizontal, vertical, climb, descent = sums
     return {
@@ -594,32 +591,10 @@ def _waypoints(
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
     )
-    return _waypoint_list(
-        params,
-        points[keep],
-        arrival[keep],
-        winds,
-        speeds,
-        None if energy_used_j is None else energy_used_j[keep],
-    )
-
-
-def _waypoint_list(
-    params: VoxelParams,
-    points: np.ndarray,
-    arrival: np.ndarray,
-    winds: np.ndarray,
-    speeds: np.ndarray,
-    energy_used_j: np.ndarray | None,
-) -> list[Waypoint]:
-    """The waypoints at the voxels ``points`` (``(m, 3)``), reached at ``arrival`` (s), with the
-    wind there (``(m, 3)`` m/s) and the ground speed leaving each (m/s, NaN at the goal) of
-    :func:`core.flight.departure_winds`, and the energy used on arrival (J; none without an
-    energy model)."""
-    used_wh = None if energy_used_j is None else (energy_used_j / 3600.0).tolist()
+    used_wh = None if energy_used_j is None else (energy_used_j[keep] / 3600.0).tolist()
     out = []
     for n, ((i, j, k), t, speed, (wx, wy, wz)) in enumerate(
-        zip(points.tolist(), arrival.tolist(), speeds.tolist(), winds.tolist(), strict=True)
+        zip(points[keep].tolist(), arrival[keep].tolist(), speeds.tolist(), winds.tolist(), strict=True)
     ):
         index = (i, j, k)
         out.append(
@@ -1470,32 +1445,13 @@ def measure_legs(
     In a wind with a height profile (``heights_m``: the terrain's ground, m) a leg is flown as
     those steps, each in the wind of the voxel nearest its start (:func:`core.legs.leg_substeps`).
     """
-    metrics, arrival, leg_j, _ = _flown_legs(params, points, wind, aircraft, flight_model, heights_m)
-    return metrics, arrival, leg_j
-
-
-def _flown_legs(
-    params: VoxelParams,
-    points: np.ndarray,
-    wind: WindSeries,
-    aircraft: Aircraft,
-    flight_model: str,
-    heights_m: np.ndarray | None,
-) -> tuple[PathMetrics, np.ndarray, np.ndarray | None, list[Waypoint]]:
-    """:func:`measure_legs`, and the legs' waypoints.  In one wind everywhere the legs are flown in
-    one compiled call (:func:`core.legs.fly_legs`): a plan's legs are few, and the calls from
-    Python that measuring them part by part makes were most of their time."""
     if wind.profile_code[0] != LAW_NONE or wind.field is not None:
-        metrics, arrival, leg_j = _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
-        keep = np.arange(len(points))
-        used_j = _energy_used_j(leg_j)
-        waypoints = _waypoints(params, points, arrival, keep, wind, aircraft, flight_model, used_j, heights_m)
-        return metrics, arrival, leg_j, waypoints
-    points = np.ascontiguousarray(points, dtype=np.int64)
+        return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
     seg_start, seg_wind = wind.segments()
-    kind, rotary, table_v, table_w = aircraft.power.arrays() if aircraft.power is not None else NO_CURVE
-    deltas_m, arrival, wind_cost, leg_j, sums, winds, speeds = fly_legs(
-        points,
+    # one compiled pass for the legs' flight: a plan's legs are few, and calls from Python were most
+    # of their measure's time
+    deltas_m, arrival, wind_cost, sums = fly_legs(
+        np.ascontiguousarray(points, dtype=np.int64),
         params.cell_m,
         params.dz_m,
         seg_start,
@@ -1503,19 +1459,10 @@ def _flown_legs(
         aircraft.airspeed_mps,
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
-        aircraft.has_energy_model,
-        kind,
-        rotary,
-        table_v,
-        table_w,
-        aircraft.mass_kg or 0.0,
         NO_FIELD,
-        NO_STEP_VOXELS,
     )
-    step_j = leg_j if aircraft.has_energy_model else None
-    used_j = _energy_used_j(step_j)
-    metrics = _path_metrics(deltas_m, sums, arrival, wind_cost, step_j, aircraft)
-    return metrics, arrival, step_j, _waypoint_list(params, points, arrival, winds, speeds, used_j)
+    leg_j = step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)
+    return _path_metrics(deltas_m, sums, arrival, wind_cost, leg_j, aircraft), arrival, leg_j
 
 
 def _measure_field_legs(
@@ -1651,8 +1598,17 @@ def _legs_along(
     (its ground heights) and reported in the caller's, ``origin`` away; ``began`` is when the
     work on them began (``time.perf_counter``, s)."""
     p, a = terrain.params, options.aircraft
-    metrics, arrival, leg_j, waypoints = _flown_legs(
-        p, points, wind, a, options.flight_model, terrain.heights_m
+    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
+    waypoints = _waypoints(
+        p,
+        points,
+        arrival,
+        np.arange(len(points)),
+        wind,
+        a,
+        options.flight_model,
+        _energy_used_j(leg_j),
+        terrain.heights_m,
     )
     if any(origin):
         points = points + np.asarray(origin, dtype=np.int64)

@@ -161,7 +161,7 @@ def _compile_search(beside_others: bool = False) -> None:
 
 
 def _compile_legs(beside_others: bool = False) -> None:
-    """The straight legs: the segments' traversal, then their shortening (no search).
+    """The straight legs: the segments' traversal, then their shortening and their flight (no search).
 
     ``beside_others``: another process compiles :func:`_compile_search` at the same time.  This part
     then waits, after the traversal, until that one has cached the flight along a path: the legs'
