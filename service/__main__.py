@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
+import textwrap
 
 
 def configure_logging(level: str) -> None:
@@ -20,14 +22,48 @@ def configure_logging(level: str) -> None:
     root.propagate = False
 
 
-def main() -> None:
-    """Serve on DOWNWIND_HOST:DOWNWIND_PORT (default 127.0.0.1:8000)."""
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line: ``--host`` and ``--port`` over their ``DOWNWIND_*`` variables; ``--help``
+    lists every setting, from :class:`service.settings.Settings`."""
+    from service.settings import Settings
+
+    settings = "\n".join(
+        textwrap.fill(
+            f"DOWNWIND_{name.upper()}: {field.description}",
+            width=100,
+            initial_indent="  ",
+            subsequent_indent="    ",
+        )
+        for name, field in Settings.model_fields.items()
+    )
+    parser = argparse.ArgumentParser(
+        prog="python -m service",
+        description="Serve the Downwind planner (HTTP API v1) with its planner processes.",
+        epilog=f'Every setting is an environment variable (README.md "Settings"):\n{settings}',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--host", help="address to bind (default $DOWNWIND_HOST, else 127.0.0.1)")
+    parser.add_argument("--port", type=int, help="port to bind (default $DOWNWIND_PORT, else 8000)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Serve on DOWNWIND_HOST:DOWNWIND_PORT (default 127.0.0.1:8000), or the ``--host`` and
+    ``--port`` given."""
     # Imported here, not above: a planner process (spawned) runs this module's top level as its main
     # before it starts, and needs none of them.
+    from pydantic import ValidationError
+
     from service.execution.pool import PlannerPool
     from service.settings import Settings
 
-    settings = Settings()
+    args = parse_args(argv)
+    given = {"host": args.host, "port": args.port}
+    overrides = {name: value for name, value in given.items() if value is not None}
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        raise SystemExit(f"python -m service: invalid settings:\n{exc}") from None
     # The planner processes start first, from this thread (the event loop's: process.die_with_parent):
     # they import the core and load the kernel (a fresh install: compile it) while this process
     # imports the web framework and the routes, which is why those are imported only now.

@@ -257,19 +257,22 @@ def service_importable() -> str | None:
 
 
 @contextlib.contextmanager
-def live_service(env: dict[str, str] | None = None) -> Iterator[str]:
-    """Start ``python -m service`` on a free loopback port; yield its URL.
+def live_service(env: dict[str, str] | None = None, port: int | None = None) -> Iterator[str]:
+    """Start ``python -m service`` on a free loopback port (or on ``port``, given as ``--port`` on
+    its command line over a free ``DOWNWIND_PORT``); yield its URL.
 
     The embedded in-memory store is used (``DOWNWIND_REDIS_URL`` unset) and
     one worker, since the test machine has two cores shared with others.
     """
-    port = free_port()
+    args = [] if port is None else ["--port", str(port)]
+    env_port = free_port()
+    port = env_port if port is None else port
     full_env = {k: v for k, v in os.environ.items() if not k.startswith("DOWNWIND_")}
-    full_env.update({"DOWNWIND_HOST": "127.0.0.1", "DOWNWIND_PORT": str(port), "DOWNWIND_WORKERS": "1"})
+    full_env.update({"DOWNWIND_HOST": "127.0.0.1", "DOWNWIND_PORT": str(env_port), "DOWNWIND_WORKERS": "1"})
     full_env.update(env or {})
     full_env["PYTHONPATH"] = os.pathsep.join([str(REPO), full_env.get("PYTHONPATH", "")])
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service"],
+        [sys.executable, "-m", "service", *args],
         cwd=REPO,
         env=full_env,
         stdout=subprocess.PIPE,
