@@ -8,7 +8,7 @@ import numpy as np
 
 from core import PathMetrics, Plan, VoxelTerrain, WindSeries
 from core.geo import Georeference
-from core.planner import Aircraft
+from core.planner import Aircraft, savings_pct
 from core.power import BatteryCheck
 from core.terrain import Terrain
 
@@ -261,9 +261,11 @@ def plan(
         ]
         out["lattice"] = {"waypoints": int(legs.lattice_turning_points), "metrics": metrics(result.metrics)}
     if result.classic is not None:
+        # against the metrics reported: the legs' with path legs (the lattice path's savings are the core's)
+        saved = result.classic.savings_pct if legs is None else savings_pct(result.classic.metrics, flown)
         out["classic"] = {
             "metrics": metrics(result.classic.metrics),
-            "savings_pct": {k: None if v is None else _f(v) for k, v in result.classic.savings_pct.items()},
+            "savings_pct": {k: None if v is None else _f(v) for k, v in saved.items()},
         }
     return out
 

@@ -238,6 +238,23 @@ async def test_http_equals_core(app, paper_terrain, core_terrain, sid):
     assert out["classic"]["savings_pct"] == expected.classic.savings_pct
 
 
+@pytest.mark.parametrize("path", ["legs", "waypoints"])
+async def test_savings_against_the_classic_are_those_of_the_metrics_reported(app, paper_terrain, path):
+    """api.md "Plans": ``savings_pct`` is ``100 x (classic - plan) / classic`` of the plan's own
+    ``metrics``, the legs' with ``path: legs``, whose time the classic lattice path differs from."""
+    body = request_for(paper_terrain, "variable-lateral-l0.4", path=path, compare_classic=True)
+    body["objective"] = "time"
+    r = await app.client.post("/v1/plans", json=body)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    flown, classic = out["metrics"], out["classic"]["metrics"]
+    for saving, field in (("length", "length_m"), ("time", "flight_time_s"), ("energy", "distance_energy_j")):
+        expected = 100.0 * (classic[field] - flown[field]) / classic[field]
+        assert out["classic"]["savings_pct"][saving] == pytest.approx(expected, rel=1e-9, abs=1e-9), saving
+    if path == "legs":  # the case this is about: the legs fly faster than the lattice path
+        assert flown["flight_time_s"] < out["lattice"]["metrics"]["flight_time_s"]
+
+
 async def test_same_request_same_bytes(app, paper_terrain):
     """model.md: the same request always gives the same path (plan ids differ, nothing else but timing)."""
     body = request_for(paper_terrain, "variable-lateral-l0.4")
