@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -11,6 +11,9 @@ from core.geo import Georeference
 from core.planner import Aircraft, savings_pct
 from core.power import BatteryCheck
 from core.terrain import Terrain
+
+if TYPE_CHECKING:
+    from service.schemas import WindIn
 
 #: The DEM metadata (core.geo.GeoGrid.metadata) that a terrain's response carries.
 _GEO_KEYS = (
@@ -175,6 +178,26 @@ def point(
     return out
 
 
+def planned_wind(request_wind: WindIn | None, series: object) -> dict[str, Any] | None:
+    """A plan's ``wind`` (api.md "Plans"): the request's ``wind`` (a :class:`service.schemas.WindIn`,
+    none for calm) as planned, a series by :func:`wind` with the shear as requested, or its gridded
+    field; ``series`` is the :class:`~core.WindSeries` the samples gave."""
+    if request_wind is None:
+        return None
+    if request_wind.wind_id is not None:
+        return {
+            "interpolation": request_wind.interpolation,
+            "wind_id": request_wind.wind_id,
+            "depart_at": None if request_wind.depart_at is None else request_wind.depart_at.isoformat(),
+        }
+    assert isinstance(series, WindSeries)  # samples give a series, on a terrain as on the region
+    shear = request_wind.shear
+    return {
+        **wind(series),
+        "shear": None if shear is None else shear.model_dump(mode="json", exclude_unset=True),
+    }
+
+
 def wind(series: WindSeries) -> dict[str, Any]:
     """A wind series shaped like a plan request's ``wind``."""
     return {
@@ -198,10 +221,12 @@ def plan(
     georef: Georeference | None = None,
     region_id: str | None = None,
     corridor: dict[str, int] | None = None,
+    wind_planned: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """A plan's response body (api.md "Plans"); on a georeferenced terrain each point
     and waypoint also carries ``lonlat``.  A plan on the region has no ``terrain_id`` but the
-    ``region_id``, and its ``search.corridor`` says what it searched."""
+    ``region_id``, and its ``search.corridor`` says what it searched; ``wind_planned`` is its
+    ``wind`` (:func:`planned_wind`)."""
     s = result.search
     legs = result.legs if path == "legs" else None  # a region plan has none: its turning points stand in
     waypoints = result.waypoints if legs is None else legs.waypoints
@@ -246,6 +271,7 @@ def plan(
             "airspeed_mps": _f(result.options.aircraft.airspeed_mps),
             "default_airspeed_mps": _opt(result.options.aircraft.default_airspeed_mps),
         },
+        "wind": wind_planned,
     }
     if legs is not None:
         lengths = np.sqrt(((np.diff(legs.points, axis=0) * _scale(terrain)) ** 2).sum(axis=1))

@@ -940,6 +940,20 @@ class ClassicOut(_Model):
     savings_pct: SavingsOut
 
 
+class PlannedWindOut(_Model):
+    """The wind a plan flew, shaped like a request's `wind` (a plan request with it flies the same wind):
+    its samples as vectors whatever form they were given in, with their shear, or the gridded field."""
+
+    interpolation: Literal["step", "linear"]
+    samples: list[WindSample] | None = Field(
+        None,
+        description="The series' samples, each as `vector_mps`: the times its wind changes (none: a field).",
+    )
+    shear: WindShearIn | None = Field(None, description="The samples' growth with height, as requested.")
+    wind_id: str | None = Field(None, description="The gridded field planned in.")
+    depart_at: str | None = Field(None, description="Its departure time, as requested (ISO 8601).")
+
+
 class PlanOut(_Model):
     """A planned transit."""
 
@@ -959,6 +973,7 @@ class PlanOut(_Model):
     battery: BatteryOut | None = Field(None, description="With `battery_wh` and an energy model.")
     airspeeds: list[AirspeedRowOut] | None = Field(None, description="With several airspeeds: the table.")
     aircraft: AircraftOut | None = None
+    wind: PlannedWindOut | None = Field(None, description="The wind planned in; null for calm (none given).")
 
 
 # ------------------------------------------------------------------------------------------------ fleet

@@ -161,7 +161,8 @@ def wind_series_of(waypoints: list[dict[str, Any]], max_samples: int) -> dict[st
 def classic_request(plan: dict[str, Any], max_wind_samples: int) -> dict[str, Any]:
     """The request that re-plans ``plan``'s classic comparison: the paper's classic A* (weighted,
     λ = (1, 0), Eq. 9's heuristic; model.md "The weighted objective") between the same voxels, on
-    the same terrain, with the neighbourhood the plan used and the wind its waypoints met.
+    the same terrain, with the neighbourhood the plan used, in the wind it planned in (its ``wind``;
+    a plan stored without one: the wind its waypoints met, :func:`wind_series_of`).
 
     The plan does not keep its aircraft or flight model, so the defaults fly it.
     """
@@ -170,7 +171,7 @@ def classic_request(plan: dict[str, Any], max_wind_samples: int) -> dict[str, An
         **({} if plan.get("terrain_id") is None else {"terrain_id": plan["terrain_id"]}),
         "start": {"index": plan["start"]["index"]},
         "goal": {"index": plan["goal"]["index"]},
-        "wind": wind_series_of(plan["waypoints"], max_wind_samples),
+        "wind": plan.get("wind") or wind_series_of(plan["waypoints"], max_wind_samples),
         "objective": "weighted",
         "weights": {"lambda1": 1.0, "lambda2": 0.0},
         "heuristic": "paper",
@@ -188,8 +189,9 @@ def classic_note(plan: dict[str, Any], classic: dict[str, Any]) -> str | None:
 
     The classic A* weighs no wind (λ2 = 0), so the wind moves its path only where it makes a step
     infeasible; its track length and Eq. 7 energy then identify the path. Its flight time does
-    not: the rebuilt wind holds each change from the next waypoint on, so the page shows the
-    plan's own classic figures, and the re-plan gives only the path drawn.
+    not (a plan stored without its ``wind`` is re-planned in a wind rebuilt from its waypoints,
+    which holds each change from the next waypoint on), so the page shows the plan's own classic
+    figures, and the re-plan gives only the path drawn.
     """
     own = (plan.get("classic") or {}).get("metrics")
     if own is None:

@@ -93,6 +93,7 @@ class Planner:
             requested_start_m=start_m,
             requested_goal_m=goal_m,
             georef=self.georef,
+            wind_planned=formatter.planned_wind(request.wind, wind),
             **extra,
         )
         return PlanBody(body, result.search.elapsed_ms, result.search.expanded)

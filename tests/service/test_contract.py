@@ -255,6 +255,37 @@ async def test_savings_against_the_classic_are_those_of_the_metrics_reported(app
         assert flown["flight_time_s"] < out["lattice"]["metrics"]["flight_time_s"]
 
 
+async def test_a_plan_says_the_wind_it_planned_in_and_flies_the_same_in_it_again(app, paper_terrain):
+    """api.md "Plans": ``wind`` is the request's wind as planned, its samples as vectors (a forecast's
+    speed and direction converted), its shear as requested; a plan request with it is the same plan."""
+    shear = {"law": "power", "alpha": 0.14, "reference_height_m": 10.0}
+    body = {
+        "terrain_id": paper_terrain,
+        "start": {"index": [4, 4, 7]},
+        "goal": {"index": [19, 19, 14]},
+        "objective": "time",
+        "wind": {
+            "interpolation": "linear",
+            "samples": [{"t_s": 0, "speed_mps": 3, "from_deg": 270}, {"t_s": 20, "vector_mps": [-1, 1, 0]}],
+            "shear": shear,
+        },
+    }
+    r = await app.client.post("/v1/plans", json=body)
+    assert r.status_code == 200, r.text
+    first = r.json()
+    assert first["wind"]["interpolation"] == "linear" and first["wind"]["shear"] == shear
+    (t0, from_west), (t1, turned) = [(s["t_s"], s["vector_mps"]) for s in first["wind"]["samples"]]
+    assert (t0, t1) == (0.0, 20.0) and turned == [-1.0, 1.0, 0.0]
+    assert from_west == pytest.approx([3.0, 0.0, 0.0], abs=1e-12)  # from 270°: blowing east
+    assert (await app.client.get(f"/v1/plans/{first['plan_id']}")).json()["wind"] == first["wind"]
+    again = await app.client.post("/v1/plans", json={**body, "wind": first["wind"]})
+    assert again.status_code == 200, again.text
+    for field in ("metrics", "waypoints", "legs", "wind"):
+        assert again.json()[field] == first[field], field
+    calm = await app.client.post("/v1/plans", json={k: v for k, v in body.items() if k != "wind"})
+    assert calm.status_code == 200 and calm.json()["wind"] is None
+
+
 async def test_same_request_same_bytes(app, paper_terrain):
     """model.md: the same request always gives the same path (plan ids differ, nothing else but timing)."""
     body = request_for(paper_terrain, "variable-lateral-l0.4")

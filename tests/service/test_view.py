@@ -170,3 +170,14 @@ def test_wind_series_of_waypoints():
     many = [{"t_s": float(n), "wind_mps": [n, 0, 0]} for n in range(50)]
     capped = viewer.wind_series_of(many, 10)["samples"]
     assert len(capped) == 10 and capped[0]["t_s"] == 0 and capped[-1]["t_s"] == 49
+
+
+def test_the_classic_re_plan_flies_the_plan_s_own_wind():
+    wps = [{"t_s": 0.0, "wind_mps": [1, 1, 1]}, {"t_s": 24.0, "wind_mps": [-1, 1, 0]}]
+    stored = {"start": {"index": [0, 0, 3]}, "goal": {"index": [9, 9, 3]}, "path": "legs", "waypoints": wps}
+    stored["search"] = {"neighborhood": "forward17"}
+    turning = {"interpolation": "step", "samples": [{"t_s": 0.0, "vector_mps": [1, 1, 1]}]}
+    turning["samples"].append({"t_s": 20.0, "vector_mps": [-1, 1, 0]})
+    assert viewer.classic_request({**stored, "wind": turning}, 1000)["wind"] == turning
+    # a plan stored without its wind: the wind its waypoints met
+    assert viewer.classic_request(stored, 1000)["wind"] == viewer.wind_series_of(wps, 1000)

@@ -74,6 +74,8 @@ async def test_a_json_field_is_stored_by_content_and_planned_in(app):
     # A waypoint's wind is the field's at its voxel: at level 2 (20 m above the ground) u = -1.6.
     low = [w for w in in_field["waypoints"] if w["index"][2] == 2]
     assert low and low[0]["wind_mps"] == pytest.approx([-1.6, 0.0, 0.0], rel=1e-12)
+    # The plan says which field it flew, as a request names it.
+    assert in_field["wind"] == {"interpolation": "step", "wind_id": body["wind_id"], "depart_at": None}
 
     # A batch and a matrix take the wind_id too.
     batch = await app.client.post(

@@ -209,6 +209,8 @@ class Plan(TypedDict, total=False):
     battery: dict[str, Any] | None
     airspeeds: list[dict[str, Any]] | None
     aircraft: dict[str, Any]
+    #: The wind planned in, as a request's ``wind`` (samples as ``vector_mps``); None for calm.
+    wind: WindSeries | None
 
 
 class TelemetrySample(TypedDict):

@@ -72,9 +72,24 @@ def terrain_under(heights: np.ndarray, cell_m: float, xy_m: np.ndarray) -> np.nd
 
 def classic_request(plan: dict[str, Any]) -> dict[str, Any]:
     """A ``POST /v1/plans`` body for the paper's classic A* (weighted, λ = (1, 0)) between ``plan``'s
-    voxels, on its terrain and neighbourhood, in the wind its waypoints met (each waypoint's wind from
-    its arrival time on: a stored plan keeps no request). The classic A* weighs no wind, so this
-    re-plans the path that ``compare_classic`` compared against."""
+    voxels, on its terrain and neighbourhood, in the wind it planned in (its ``wind``; for a plan
+    without one, the wind its waypoints met, each waypoint's from its arrival time on). The classic
+    A* weighs no wind, so this re-plans the path that ``compare_classic`` compared against."""
+    neighborhood = (plan.get("search") or {}).get("neighborhood", "forward17")
+    return {
+        **({} if plan.get("terrain_id") is None else {"terrain_id": plan["terrain_id"]}),
+        "start": {"index": plan["start"]["index"]},
+        "goal": {"index": plan["goal"]["index"]},
+        "wind": plan.get("wind") or _wind_met(plan),
+        "objective": "weighted",
+        "weights": {"lambda1": 1.0, "lambda2": 0.0},
+        "neighborhood": "forward17" if neighborhood == "full26" else neighborhood,
+        "path": "waypoints",  # the classic A*'s lattice path, as the comparison measured it
+    }
+
+
+def _wind_met(plan: dict[str, Any]) -> dict[str, Any]:
+    """A step wind of the wind met at each waypoint, from its arrival time on."""
     samples: list[dict[str, Any]] = []
     for wp in plan["waypoints"]:
         vector = [float(v) for v in wp["wind_mps"]]
@@ -85,17 +100,33 @@ def classic_request(plan: dict[str, Any]) -> dict[str, Any]:
             samples[-1]["vector_mps"] = vector
             continue
         samples.append({"t_s": t, "vector_mps": vector})
-    neighborhood = (plan.get("search") or {}).get("neighborhood", "forward17")
-    return {
-        **({} if plan.get("terrain_id") is None else {"terrain_id": plan["terrain_id"]}),
-        "start": {"index": plan["start"]["index"]},
-        "goal": {"index": plan["goal"]["index"]},
-        "wind": {"interpolation": "step", "samples": samples[:1000]},
-        "objective": "weighted",
-        "weights": {"lambda1": 1.0, "lambda2": 0.0},
-        "neighborhood": "forward17" if neighborhood == "full26" else neighborhood,
-        "path": "waypoints",  # the classic A*'s lattice path, as the comparison measured it
-    }
+    return {"interpolation": "step", "samples": samples[:1000]}
+
+
+def wind_timeline(plan: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, str, np.ndarray]:
+    """The wind over the flight, for the timeline: times (s from departure to arrival), the wind
+    then (``(n, 3)`` m/s), how to draw between them (``"step"`` or ``"linear"``) and the times it
+    changes (s). From the series the plan planned in (its ``wind``), so a change shows when it
+    happens; for a plan without one, or a gridded field, the wind met at each waypoint, whose
+    changes show at the next waypoint."""
+    wps = plan["waypoints"]
+    arrival = float(wps[-1]["t_s"])
+    series = (plan.get("wind") or {}).get("samples")
+    if not series:
+        t = np.array([w["t_s"] for w in wps], dtype=float)
+        wind = np.array([w["wind_mps"] for w in wps], dtype=float)
+        changed = np.any(np.diff(wind, axis=0) != 0, axis=1)
+        return t, wind, "step", t[1:][changed]
+    t_samples = np.array([s["t_s"] for s in series], dtype=float)
+    vectors = np.array([s["vector_mps"] for s in series], dtype=float)
+    inside = (t_samples > 0) & (t_samples < arrival)
+    t = np.concatenate([[0.0], t_samples[inside], [arrival]])
+    how = plan["wind"].get("interpolation", "step")
+    if how == "linear":  # before the first sample the first holds, after the last the last
+        wind = np.column_stack([np.interp(t, t_samples, vectors[:, d]) for d in range(3)])
+    else:
+        wind = vectors[np.maximum(np.searchsorted(t_samples, t, side="right") - 1, 0)]
+    return t, wind, how, t_samples[inside]
 
 
 def speed_range(speeds: np.ndarray) -> tuple[float, float]:
@@ -282,17 +313,24 @@ def plot_plan(
         ax_energy.set_ylabel("energy used, Wh", color="#27ae60")
         ax_energy.legend(loc="lower right", fontsize="small")
 
-    # The wind met at each waypoint over time (a change between two waypoints shows at the later).
+    # The wind over time, changing when it changes (wind_timeline), and each leg's ground speed on
+    # leaving its waypoint.
+    t_wind, wind_then, how, changes = wind_timeline(plan)
+    style = "steps-post" if how == "step" else "default"
+    speed_then = np.hypot(wind_then[:, 0], wind_then[:, 1])
+    ax_wind.plot(t_wind, speed_then, drawstyle=style, color="#1565c0", label="wind speed")
+    ax_wind.plot(t_wind, wind_then[:, 0], drawstyle=style, color="#7cb342", linestyle=":", label="east")
+    ax_wind.plot(t_wind, wind_then[:, 1], drawstyle=style, color="#8e24aa", linestyle=":", label="north")
+    for n, t_change in enumerate(changes):
+        label = None if n else "wind changes"
+        ax_wind.axvline(t_change, color="0.45", linewidth=0.8, linestyle="--", label=label)
     t = np.array([w["t_s"] for w in wps], dtype=float)
-    ax_wind.step(t, np.hypot(wind[:, 0], wind[:, 1]), where="post", color="#1565c0", label="wind speed")
-    ax_wind.step(t, wind[:, 0], where="post", color="#7cb342", linestyle=":", label="east")
-    ax_wind.step(t, wind[:, 1], where="post", color="#8e24aa", linestyle=":", label="north")
     # The last leg's speed holds to the goal (the goal itself has none).
     ax_wind.step(t, np.append(speed, speed[-1]), where="post", color="#21918c", label="ground speed")
     ax_wind.set_xlabel("time since departure, s")
     ax_wind.set_ylabel("m/s")
     ax_wind.set_xlim(0, t[-1])
-    ax_wind.legend(loc="lower left", fontsize="x-small", ncols=4)
+    ax_wind.legend(loc="best", fontsize="x-small", ncols=3)
     ax_wind.grid(alpha=0.3)
     fig.tight_layout()
     out = Path(out)
