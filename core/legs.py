@@ -33,13 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core.flight import (
-    leg_time,
-    segment_at,
-    track_sums,
-    travel_time,
-    wind_cost_term,
-)
+from core.flight import leg_time, segment_at, track_sums, travel_time, wind_cost_term
 from core.jit import jit
 from core.kernel import COST_TIE_RTOL, grown
 from core.power import G_MPS2, leg_energy_j

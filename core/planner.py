@@ -1486,8 +1486,8 @@ def _measure_field_legs(
         if sub_j is None
         else np.array([sub_j[a:b].sum() for a, b in zip(ends[:-1], ends[1:], strict=True)])
     )
-    deltas_m = np.diff(points, axis=0) * np.array([params.cell_m, params.cell_m, params.dz_m])
-    deltas_m = np.ascontiguousarray(deltas_m, dtype=np.float64)
+    scale = np.array([params.cell_m, params.cell_m, params.dz_m])
+    deltas_m = np.ascontiguousarray(np.diff(points, axis=0) * scale, dtype=np.float64)
     metrics = replace(metrics, **_track(deltas_m, track_sums(deltas_m), aircraft))
     return metrics, sub_arrival[ends], leg_j
 
