@@ -112,6 +112,51 @@ def test_plan_objective_time_json(service_url: str) -> None:
     assert plan["objective"] == "time" and plan["search"]["neighborhood"] == "full26"
 
 
+def test_plan_at_the_best_airspeed_says_whether_it_fits_the_battery(service_url: str) -> None:
+    tid = upload_paper_terrain(service_url)
+    common = (
+        "plan",
+        "--terrain",
+        tid,
+        "--start",
+        "0,5,6",
+        "--goal",
+        "20,17,17",
+        "--wind",
+        "0:4@270;20:6@225",
+    )
+    asked = ("--profile", "spraying_hex_40kg", "--objective", "energy", "--battery-wh", "80")
+    plan = json.loads(downwind(service_url, *common, *asked, "--airspeed-mps", "6:12:2", "--json").stdout)
+    rows = plan["airspeeds"]
+    assert [r["airspeed_mps"] for r in rows] == [6.0, 8.0, 10.0, 12.0]
+    chosen = next(r for r in rows if r["chosen"])
+    assert chosen["energy_wh"] == min(r["energy_wh"] for r in rows) == plan["metrics"]["energy_wh"]
+    assert plan["battery"]["battery_wh"] == 80.0 and plan["battery"]["reserve_pct"] == 20.0
+    # the table says the same, in words, below the metrics
+    text = downwind(service_url, *common, *asked, "--airspeed-mps", "6:12:2").stdout
+    battery = plan["battery"]
+    said = "fits" if battery["feasible"] else "does NOT fit"
+    assert f"battery: {said}, {abs(battery['margin_wh']):.1f} Wh" in text
+    assert "airspeeds" in text and "chosen" in text and f"{plan['metrics']['energy_wh']:,.2f}" in text
+    # a short battery, a reserve and the least time of two airspeeds
+    short = (
+        "--battery-wh",
+        "20",
+        "--reserve-pct",
+        "30",
+        "--airspeed-mps",
+        "6,9",
+        "--airspeed-select",
+        "time",
+    )
+    plan = json.loads(downwind(service_url, *common, *asked[:2], *short, "--json").stdout)
+    assert plan["battery"]["feasible"] is False and plan["battery"]["reserve_pct"] == 30.0
+    chosen = next(r for r in plan["airspeeds"] if r["chosen"])
+    assert chosen["flight_time_s"] == min(r["flight_time_s"] for r in plan["airspeeds"])
+    bad = downwind(service_url, *common, "--airspeed-mps", "6:x", check=False)
+    assert bad.returncode == 2 and "a range 'MIN:MAX[:STEP]'" in bad.stderr
+
+
 def test_errors_exit_1(service_url: str) -> None:
     proc = downwind(
         service_url, "plan", "--terrain", "t_missing", "--start", "0,5,6", "--goal", "20,17,17", check=False

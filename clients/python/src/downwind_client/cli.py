@@ -48,6 +48,23 @@ def _lonlat(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
+def _airspeeds(text: str) -> float | list[float] | dict[str, float]:
+    """``--airspeed-mps``: one airspeed ``V``, a choice ``V1,V2,...`` or a range ``MIN:MAX[:STEP]``
+    (m/s), as the API's ``aircraft.airspeed_mps`` takes them."""
+    try:
+        if ":" in text:
+            bounds = [float(p) for p in text.split(":")]
+            if len(bounds) not in (2, 3):
+                raise ValueError
+            return dict(zip(("min_mps", "max_mps", "step_mps"), bounds, strict=False))
+        values = [float(p) for p in text.split(",")]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected an airspeed 'V', a choice 'V1,V2,...' or a range 'MIN:MAX[:STEP]' (m/s), got {text!r}"
+        ) from exc
+    return values[0] if len(values) == 1 else values
+
+
 def _lambdas(text: str) -> tuple[float, float]:
     parts = text.split(",")
     try:
@@ -120,7 +137,17 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
         "--neighborhood", choices=["forward17", "full26"], help="search moves (count of neighbours)"
     )
     p.add_argument("--flight-model", choices=["wind_triangle", "paper"], help="ground-speed model")
-    p.add_argument("--airspeed-mps", type=float, help="UAV airspeed, m/s (service default 6)")
+    p.add_argument(
+        "--airspeed-mps",
+        type=_airspeeds,
+        help="UAV airspeed, m/s (service default 6); a choice 'V1,V2,...' or a range 'MIN:MAX[:STEP]' "
+        "plans at each and keeps the best (--airspeed-select)",
+    )
+    p.add_argument(
+        "--airspeed-select",
+        choices=["energy", "time"],
+        help="with several airspeeds, keep the least energy (the default, with an energy model) or time",
+    )
     p.add_argument("--r1-j-per-m", type=float, help="horizontal distance energy, J/m (default 106)")
     p.add_argument("--r2-j-per-m", type=float, help="vertical distance energy, J/m (default 340)")
     p.add_argument("--power-w", type=float, help="UAV power draw, W; gives energy_j = power * time")
@@ -129,6 +156,15 @@ def _add_plan_flags(p: argparse.ArgumentParser, *, transit: bool = True) -> None
         choices=["zeng2019_quad", "spraying_hex_40kg"],
         help="a named aircraft (mass, power curve, cruise airspeed, climb limits); its energy model "
         "gives energy_wh and the energy objective",
+    )
+    p.add_argument(
+        "--battery-wh",
+        type=float,
+        help="the battery's energy left for the transit, Wh: the plan says whether it fits (with an "
+        "energy model, e.g. --profile)",
+    )
+    p.add_argument(
+        "--reserve-pct", type=float, help="share of --battery-wh to keep on arrival, %% (default 20)"
     )
     if not transit:
         return
@@ -404,6 +440,7 @@ METRIC_ROWS = [
     ("flight_time_s", "flight time", "s"),
     ("distance_energy_j", "distance energy", "J"),
     ("energy_j", "energy", "J"),
+    ("energy_wh", "energy", "Wh"),
     ("wind_cost", "wind cost", "-"),
     ("climb_m", "climb", "m"),
     ("descent_m", "descent", "m"),
@@ -438,6 +475,43 @@ def metrics_table(plan: Mapping[str, Any]) -> Any:
             row.append(_fmt(saving) if key in SAVINGS_KEYS else "")
         table.add_row(*row)
     return table
+
+
+def plan_notes(plan: Mapping[str, Any]) -> list[Any]:
+    """What a plan adds below its metrics: whether it fits the battery, and the table of airspeeds."""
+    out: list[Any] = []
+    battery = plan.get("battery")
+    if battery:
+        hover = battery.get("margin_hover_min")
+        minutes = "" if hover is None else f", {abs(hover):.1f} min of hover"
+        if battery["feasible"]:
+            out.append(
+                f"battery: fits, {battery['margin_wh']:.1f} Wh{minutes} to spare above the "
+                f"{battery['reserve_pct']:g} % reserve "
+                f"({battery['usable_wh']:.1f} of {battery['battery_wh']:.1f} Wh usable)"
+            )
+        else:
+            out.append(
+                f"battery: does NOT fit, {-battery['margin_wh']:.1f} Wh{minutes} short of the "
+                f"{battery['usable_wh']:.1f} Wh usable above the {battery['reserve_pct']:g} % reserve"
+            )
+    rows = plan.get("airspeeds")
+    if rows:
+        from rich.table import Table
+
+        table = Table(title="airspeeds")
+        for column in ("airspeed m/s", "flight time s", "energy Wh", "chosen saves %", ""):
+            table.add_column(column, justify="right")
+        for row in rows:
+            table.add_row(
+                _fmt(row["airspeed_mps"], 1),
+                _fmt(row.get("flight_time_s"), 1),
+                _fmt(row.get("energy_wh"), 2),
+                _fmt(row.get("saving_pct"), 1),
+                "chosen" if row.get("chosen") else (row.get("problem") or ""),
+            )
+        out.append(table)
+    return out
 
 
 def _client(args: argparse.Namespace) -> Client:
@@ -518,10 +592,25 @@ def _plan_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         r1_j_per_m=args.r1_j_per_m,
         r2_j_per_m=args.r2_j_per_m,
         power_w=args.power_w,
-        aircraft={"profile": args.profile} if args.profile else None,
+        aircraft=_aircraft_fields(args),
         compare_classic=True if getattr(args, "compare_classic", False) else None,
         path=getattr(args, "path", None),
     )
+
+
+def _aircraft_fields(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The ``aircraft`` fields the options give beside the airspeed and the distance energy's."""
+    fields = {
+        name: value
+        for name, value in (
+            ("profile", args.profile),
+            ("airspeed_select", args.airspeed_select),
+            ("battery_wh", args.battery_wh),
+            ("reserve_pct", args.reserve_pct),
+        )
+        if value is not None
+    }
+    return fields or None
 
 
 def _lonlat_point(lonlat: list[float], args: argparse.Namespace) -> dict[str, Any]:
@@ -567,7 +656,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        _console().print(metrics_table(result))
+        console = _console()
+        console.print(metrics_table(result))
+        for line in plan_notes(result):
+            console.print(line)
     return 0
 
 
