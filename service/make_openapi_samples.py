@@ -8,6 +8,7 @@ estimates a wind from two telemetry samples, and stores each response body under
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 from typing import Any
@@ -53,8 +54,10 @@ def generate() -> dict[str, dict[str, Any]]:
     return asyncio.run(_collect())
 
 
-def main() -> None:
-    """Write :data:`service.openapi_samples.SAMPLES_FILE`."""
+def main(argv: list[str] | None = None) -> None:
+    """Write :data:`service.openapi_samples.SAMPLES_FILE` (``--help``: say so, and write nothing)."""
+    parser = argparse.ArgumentParser(prog="python -m service.make_openapi_samples", description=__doc__)
+    parser.parse_args(argv)
     samples = generate()
     SAMPLES_FILE.write_text(json.dumps(samples, indent=1, ensure_ascii=False) + "\n")
     print(f"wrote {SAMPLES_FILE} ({', '.join(samples)})")
