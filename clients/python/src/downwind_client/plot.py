@@ -318,7 +318,10 @@ def plot_plan(
     t_wind, wind_then, how, changes = wind_timeline(plan)
     style = "steps-post" if how == "step" else "default"
     speed_then = np.hypot(wind_then[:, 0], wind_then[:, 1])
-    ax_wind.plot(t_wind, speed_then, drawstyle=style, color="#1565c0", label="wind speed")
+    shear = (plan.get("wind") or {}).get("shear")
+    # with a shear the samples are the wind at their reference height, and each voxel scales them
+    at = f" at {shear.get('reference_height_m', 10.0):g} m AGL" if shear else ""
+    ax_wind.plot(t_wind, speed_then, drawstyle=style, color="#1565c0", label=f"wind speed{at}")
     ax_wind.plot(t_wind, wind_then[:, 0], drawstyle=style, color="#7cb342", linestyle=":", label="east")
     ax_wind.plot(t_wind, wind_then[:, 1], drawstyle=style, color="#8e24aa", linestyle=":", label="north")
     for n, t_change in enumerate(changes):
