@@ -136,9 +136,9 @@ def wind_series_of(waypoints: list[dict[str, Any]], max_samples: int) -> dict[st
     """A plan request's ``wind`` rebuilt from a plan's waypoints: a step series holding each
     waypoint's wind (``wind_mps``, the wind at its arrival time) from that time on.
 
-    A stored plan keeps no request, only the wind met at each waypoint, so a change between two
-    waypoints moves to the later one. At most ``max_samples`` samples: past that, evenly spaced
-    changes are kept.
+    For a plan stored without its ``wind``, which keeps only the wind met at each waypoint: a
+    change between two waypoints moves to the later one. At most ``max_samples`` samples: past
+    that, evenly spaced changes are kept.
     """
     samples: list[dict[str, Any]] = []
     for wp in waypoints:

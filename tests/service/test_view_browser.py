@@ -248,6 +248,12 @@ def test_terrain_and_wind_drawn(viewer_session):
         assert "annotation-arrow" in dom or 'class="annotation' in dom, name  # the wind arrows
     geo = viewer_session["pages"]["geotiff"]
     assert "lon " in geo["dom"] or "lat" in geo["dom"]
+    # The classic page's wind turns at 20 s, between two waypoints: it is drawn turning then, from
+    # the plan's own wind, and the wind east goes from 1 to -1 m/s there.
+    classic = viewer_session["pages"]["classic"]["state"]
+    east = next(t for t in traces(classic, "wind", "wind") if t["name"] == "wind east")
+    assert 20.0 in east["x"] and east["y"][east["x"].index(20.0)] == -1.0 and east["y"][0] == 1.0
+    assert all(w["t_s"] != 20.0 for w in viewer_session["pages"]["classic"]["plan"]["waypoints"])
 
 
 def test_assets_served_by_the_service(viewer_session):

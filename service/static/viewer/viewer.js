@@ -71,10 +71,34 @@ document.addEventListener("DOMContentLoaded", function () {
     };
   }
 
+  /* The wind series the plan planned in (its `wind` with samples, docs/api.md "Plans"), or null: a
+   * gridded field, or a plan stored without it, whose wind is known at its waypoints only. With a
+   * shear the samples hold at their reference height, and each voxel scales them. */
+  var series = plan.wind && plan.wind.samples && plan.wind.samples.length ? plan.wind : null;
+  var seriesHeight = series && series.shear ? " at " + (series.shear.reference_height_m || 10) + " m above the ground" : "";
+
+  function seriesWind(t) {
+    var s = series.samples, n = 0;
+    while (n + 1 < s.length && s[n + 1].t_s <= t) n++;
+    if (series.interpolation !== "linear" || n + 1 >= s.length || t <= s[0].t_s) return s[n].vector_mps;
+    var a = s[n], b = s[n + 1], u = (t - a.t_s) / (b.t_s - a.t_s);
+    return a.vector_mps.map(function (v, k) { return v + u * (b.vector_mps[k] - v); });
+  }
+
+  /* The wind at time t: the series' (without a shear, the wind the UAV meets), else the wind met at
+   * the last waypoint reached. */
   function windAt(t) {
+    if (series && !series.shear) return seriesWind(t);
     var current = wps[0];
     for (var n = 0; n < wps.length && wps[n].t_s <= t; n++) current = wps[n];
-    return current;
+    return current.wind_mps;
+  }
+
+  /* The times the series' wind changes during the flight (s). */
+  function windChanges() {
+    if (!series) return [];
+    var end = plan.metrics.flight_time_s;
+    return series.samples.map(function (x) { return x.t_s; }).filter(function (t) { return t > 0 && t < end; });
   }
 
   function positionAt(t) {
@@ -337,31 +361,49 @@ document.addEventListener("DOMContentLoaded", function () {
   // -------------------------------------------------------------------------------------- wind
 
   function drawWind() {
-    var t = wps.map(function (w) { return w.t_s; });
-    function series(name, values, colour, dash) {
+    var tWp = wps.map(function (w) { return w.t_s; });
+    // The wind: the series' at its own times (a change shows when it happens), else the waypoints'.
+    var tWind = tWp, winds = wps.map(function (w) { return w.wind_mps; }), shape = "hv";
+    if (series) {
+      tWind = [0].concat(windChanges(), [plan.metrics.flight_time_s]);
+      winds = tWind.map(seriesWind);
+      shape = series.interpolation === "linear" ? "linear" : "hv";
+    }
+    function trace(name, t, values, colour, dash, lineShape) {
       return {
         type: "scatter", mode: "lines+markers", name: name, x: t, y: values, marker: { size: 4, color: colour },
-        line: { shape: "hv", color: colour, width: 2, dash: dash }, meta: { role: "wind" }
+        line: { shape: lineShape, color: colour, width: 2, dash: dash }, meta: { role: "wind" }
       };
     }
     var traces = [
-      series("wind speed (horizontal)", wps.map(function (w) { return Math.hypot(w.wind_mps[0], w.wind_mps[1]); }), WIND, "solid"),
-      series("wind east", wps.map(function (w) { return w.wind_mps[0]; }), "#7cb342", "dot"),
-      series("wind north", wps.map(function (w) { return w.wind_mps[1]; }), "#8e24aa", "dot"),
-      series("wind up", wps.map(function (w) { return w.wind_mps[2]; }), "#757575", "dot"),
-      series("ground speed", wps.map(function (w, n) { return w.ground_speed_mps !== null ? w.ground_speed_mps : (n ? wps[n - 1].ground_speed_mps : null); }), "#21918c", "solid")
+      trace("wind speed (horizontal)" + seriesHeight, tWind, winds.map(function (w) { return Math.hypot(w[0], w[1]); }), WIND, "solid", shape),
+      trace("wind east", tWind, winds.map(function (w) { return w[0]; }), "#7cb342", "dot", shape),
+      trace("wind north", tWind, winds.map(function (w) { return w[1]; }), "#8e24aa", "dot", shape),
+      trace("wind up", tWind, winds.map(function (w) { return w[2]; }), "#757575", "dot", shape),
+      trace("ground speed", tWp, wps.map(function (w, n) { return w.ground_speed_mps !== null ? w.ground_speed_mps : (n ? wps[n - 1].ground_speed_mps : null); }), "#21918c", "solid", "hv")
     ];
     var layout = {
-      // A plan keeps the wind met at each waypoint (its arrival time): a change between two waypoints
-      // shows at the later one, and the title says so.
-      title: { text: "wind and ground speed at the waypoints (a change shows at the next one)", font: { size: 13 }, x: 0.02, xanchor: "left" },
+      // Without the plan's series the wind is known at the waypoints only (each at its arrival time):
+      // a change between two waypoints then shows at the later one, and the title says so.
+      title: {
+        text: series ? "wind as planned (dashed where it changes), ground speed per leg"
+          : "wind and ground speed at the waypoints (a change shows at the next one)",
+        font: { size: 13 }, x: 0.02, xanchor: "left"
+      },
       margin: { l: 60, r: 10, t: 40, b: 45 },
       xaxis: { title: { text: "time since departure, s" }, range: [0, plan.metrics.flight_time_s] },
       yaxis: { title: { text: "m/s" } },
       legend: { orientation: "h", y: -0.3 },
-      shapes: [nowLine(0)]
+      shapes: windShapes(0)
     };
     return Plotly.newPlot("wind", traces, layout, CONFIG);
+  }
+
+  /* The wind plot's lines: one where the wind changes, and the time shown. */
+  function windShapes(t) {
+    return windChanges().map(function (c) {
+      return { type: "line", x0: c, x1: c, yref: "paper", y0: 0, y1: 1, line: { color: "#757575", width: 1, dash: "dash" } };
+    }).concat([nowLine(t)]);
   }
 
   function nowLine(t) {
@@ -382,12 +424,12 @@ document.addEventListener("DOMContentLoaded", function () {
     var map = document.getElementById("map"), prof = document.getElementById("profile");
     Plotly.restyle(map, { x: [[p[0]]], y: [[p[1]]] }, [roleIndex(map, "now")]);
     Plotly.restyle(prof, { x: [[s[n - 1] + u * (s[n] - s[n - 1])]], y: [[p[2]]] }, [roleIndex(prof, "now")]);
-    Plotly.relayout("wind", { shapes: [nowLine(t)] });
+    Plotly.relayout("wind", { shapes: windShapes(t) });
     document.getElementById("time-now").textContent = t.toFixed(1) + " s";
-    var speed = Math.hypot(w.wind_mps[0], w.wind_mps[1]);
+    var speed = Math.hypot(w[0], w[1]);
     document.getElementById("wind-now").textContent = speed > 0
-      ? "wind " + speed.toFixed(2) + " m/s toward " + compass(w.wind_mps).toFixed(0) + "° (from " +
-        ((compass(w.wind_mps) + 180) % 360).toFixed(0) + "°), up " + w.wind_mps[2].toFixed(2) + " m/s"
+      ? "wind " + speed.toFixed(2) + " m/s toward " + compass(w).toFixed(0) + "° (from " +
+        ((compass(w) + 180) % 360).toFixed(0) + "°), up " + w[2].toFixed(2) + " m/s"
       : "calm";
   }
 
