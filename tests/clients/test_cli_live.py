@@ -28,6 +28,10 @@ def downwind(url: str, *args: str, check: bool = True) -> subprocess.CompletedPr
     return proc
 
 
+#: The paper terrain's transit of these tests, as ``downwind plan`` takes it.
+PAPER_TRANSIT = ("--start", "0,5,6", "--goal", "20,17,17")
+
+
 def upload_paper_terrain(service_url: str) -> str:
     """``downwind terrain upload`` of the bundled paper terrain; its id."""
     proc = downwind(service_url, "terrain", "upload", str(CURL_DIR / "terrain-paper-21.json"))
@@ -114,17 +118,7 @@ def test_plan_objective_time_json(service_url: str) -> None:
 
 def test_plan_at_the_best_airspeed_says_whether_it_fits_the_battery(service_url: str) -> None:
     tid = upload_paper_terrain(service_url)
-    common = (
-        "plan",
-        "--terrain",
-        tid,
-        "--start",
-        "0,5,6",
-        "--goal",
-        "20,17,17",
-        "--wind",
-        "0:4@270;20:6@225",
-    )
+    common = ("plan", "--terrain", tid, *PAPER_TRANSIT, "--wind", "0:4@270;20:6@225")
     asked = ("--profile", "spraying_hex_40kg", "--objective", "energy", "--battery-wh", "80")
     plan = json.loads(downwind(service_url, *common, *asked, "--airspeed-mps", "6:12:2", "--json").stdout)
     rows = plan["airspeeds"]
