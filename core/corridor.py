@@ -755,6 +755,12 @@ def plan_many_corridor(
     """
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
+    if options.aircraft.airspeed_choices_mps:
+        # The choice is made on each pair's legs, which a single plan shortens on a corridor of its own.
+        raise InvalidRequest(
+            "a region's matrix plans at one airspeed: give aircraft.airspeed_mps as a number",
+            field="airspeed_mps",
+        )
     options.validate()
     winds = _RegionWind(wind, region_cells, params, georef)
     region = _Region(

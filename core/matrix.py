@@ -14,6 +14,7 @@ the straight legs the single plan flies instead of its lattice path
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,6 +30,9 @@ from core.planner import (
     Index,
     PathMetrics,
     PlanOptions,
+    airspeed_choices,
+    airspeed_rank,
+    at_airspeed,
     checked_endpoint,
     path_metrics,
     plan_legs,
@@ -56,6 +60,9 @@ class ManyResult:
     #: ``bounded`` accuracy only: per destination a proven lower bound (s) of the least flight time,
     #: at most the flight time of the path measured (its upper bound); None where there is no path.
     time_lower_s: list[float | None] | None = None
+    #: With a choice of airspeeds: per destination the airspeed its cell is measured at (m/s, the
+    #: single plan's best), None where there is no path.
+    airspeed_mps: list[float | None] | None = None
 
 
 #: The matrix accuracies: ``exact``, every cell the single plan's; ``bounded``, every cell the time of
@@ -112,6 +119,11 @@ def plan_many(
     ``path`` is ``waypoints`` (each cell the lattice path's metrics) or ``legs`` (the metrics of the
     straight legs :func:`core.planner.plan` returns for that pair, ``Plan.legs.metrics``; exact
     accuracy only: the bounded path is not always the single plan's, nor then its legs).
+
+    With a choice of airspeeds (``options.aircraft.airspeed_choices_mps``) every cell is the single
+    plan's at its best airspeed (:func:`core.planner.plan_best_airspeed`): the row is measured at
+    each airspeed, each cell keeps the one whose legs rank first (:func:`core.planner.airspeed_rank`),
+    and ``ManyResult.airspeed_mps`` says which (exact accuracy only: the choice is made on legs).
     """
     if method not in ("auto", "pairwise"):
         raise InvalidRequest(f"method must be auto or pairwise, got {method!r}", field="method")
@@ -128,33 +140,99 @@ def plan_many(
         raise InvalidRequest(
             "path legs measures the single plan's legs: it needs accuracy exact, got 'bounded'", field="path"
         )
+    if options.aircraft.airspeed_choices_mps and accuracy == "bounded":
+        raise InvalidRequest(
+            "several airspeeds are chosen between on the single plans' legs: they need accuracy exact, "
+            "got 'bounded'",
+            field="airspeed_mps",
+        )
     options.validate()
     wind = wind or WindSeries.constant()
     start = checked_endpoint(terrain, start, "start")
-    result = _Row(len(goals), searched, legs=path == "legs")
+    if options.aircraft.airspeed_choices_mps:
+        return _at_best_airspeeds(terrain, start, goals, wind, options, method, searched, path)
+    row = _searched_row(terrain, start, goals, wind, options, method, searched, accuracy, legs=path == "legs")
+    return row.result(row.legs_metrics(terrain, start, wind, options) if path == "legs" else row.metrics)
+
+
+def _searched_row(
+    terrain: Terrain,
+    start: Index,
+    goals: list[Index],
+    wind: WindSeries,
+    options: PlanOptions,
+    method: str,
+    searched: Callable[[], None] | None,
+    accuracy: str,
+    legs: bool,
+) -> _Row:
+    """The searches of :func:`plan_many` from the checked ``start`` at one airspeed: each goal's
+    lattice path measured (and with ``legs`` kept for :meth:`_Row.legs_metrics`), or its error."""
+    row = _Row(len(goals), searched, legs=legs)
     valid: list[tuple[int, Index]] = []
     for n, goal in enumerate(goals):
         try:
             valid.append((n, checked_endpoint(terrain, goal, "goal")))
         except PlanningError as exc:
-            result.errors[n] = exc
+            row.errors[n] = exc
     if accuracy == "bounded":
-        result.time_lower_s = [None] * len(goals)
+        row.time_lower_s = [None] * len(goals)
         for n, goal in valid:
-            result.bounded(terrain, start, n, goal, wind, options)
-        return result.done("pairwise", terrain, start, wind, options)
+            row.bounded(terrain, start, n, goal, wind, options)
+        return row
     if method == "pairwise" or not one_to_many_exact(options):
         for n, goal in valid:
-            result.pairwise(terrain, start, n, goal, wind, options)
-        return result.done("pairwise", terrain, start, wind, options)
+            row.pairwise(terrain, start, n, goal, wind, options)
+        return row
     # forward17's moves depend on the main axis toward the goal: one search per axis.
     groups: dict[tuple | None, list[tuple[int, Index]]] = {}
     for n, goal in valid:
         axis = main_axis(start, goal) if options.neighborhood == "forward17" else None
         groups.setdefault(axis, []).append((n, goal))
-    searched_many = [_one_to_many(terrain, start, group, wind, options, result) for group in groups.values()]
-    method = "one_to_many" if any(searched_many) else "pairwise"
-    return result.done(method, terrain, start, wind, options)
+    searched_many = [_one_to_many(terrain, start, group, wind, options, row) for group in groups.values()]
+    row.method = "one_to_many" if any(searched_many) else "pairwise"
+    return row
+
+
+def _at_best_airspeeds(
+    terrain: Terrain,
+    start: Index,
+    goals: list[Index],
+    wind: WindSeries,
+    options: PlanOptions,
+    method: str,
+    searched: Callable[[], None] | None,
+    path: str,
+) -> ManyResult:
+    """:func:`plan_many` with a choice of airspeeds: the row at each airspeed, in the order
+    :func:`core.planner.plan_best_airspeed` plans them, each cell keeping the airspeed whose legs
+    rank first and measured as ``path`` says; a cell with no path at any airspeed has the first
+    airspeed's error, as the single plan raises it.  ``method`` is ``one_to_many`` where any
+    airspeed's row ran so; ``searches`` and ``expanded`` count every airspeed's."""
+    n = len(goals)
+    ranks = [(math.inf, math.inf)] * n
+    metrics: list[PathMetrics | None] = [None] * n
+    chosen: list[float | None] = [None] * n
+    first_errors: list[PlanningError | None] = [None] * n
+    searches = expanded = 0
+    methods = set()
+    for v in airspeed_choices(options.aircraft):
+        single = at_airspeed(options, v)
+        row = _searched_row(terrain, start, goals, wind, single, method, searched, "exact", legs=True)
+        flown = row.legs_metrics(terrain, start, wind, single)
+        searches, expanded = searches + row.searches, expanded + row.expanded
+        methods.add(row.method)
+        for k, (cell, error) in enumerate(zip(flown, row.errors, strict=True)):
+            if cell is None:
+                first_errors[k] = first_errors[k] or error
+                continue
+            rank = airspeed_rank(cell, v, options.aircraft)
+            if rank < ranks[k]:
+                ranks[k], chosen[k] = rank, v
+                metrics[k] = cell if path == "legs" else row.metrics[k]
+    errors = [None if v is not None else error for v, error in zip(chosen, first_errors, strict=True)]
+    ran = "one_to_many" if "one_to_many" in methods else "pairwise"
+    return ManyResult(metrics, errors, ran, searches, expanded, airspeed_mps=chosen)
 
 
 class _Row:
@@ -170,6 +248,8 @@ class _Row:
         self.expanded = 0
         self.searched = searched
         self.time_lower_s: list[float | None] | None = None
+        #: ``one_to_many`` once a one-to-many search has served the row.
+        self.method = "pairwise"
 
     def search_ended(self) -> None:
         if self.searched is not None:
@@ -229,14 +309,21 @@ class _Row:
         assert upper is not None and self.time_lower_s is not None
         self.time_lower_s[n] = min(found_s, upper.flight_time_s) * (1.0 - BOUND_RTOL)
 
-    def done(
-        self, method: str, terrain: Terrain, start: Index, wind: WindSeries, options: PlanOptions
-    ) -> ManyResult:
-        """The row's result; with ``legs``, each cell measured on the single plan's straight legs."""
-        for n, voxels in (self.paths or {}).items():
+    def legs_metrics(
+        self, terrain: Terrain, start: Index, wind: WindSeries, options: PlanOptions
+    ) -> list[PathMetrics | None]:
+        """Each destination's metrics measured on the single plan's straight legs (the row must
+        keep its paths: ``legs``); None where it has no path."""
+        assert self.paths is not None
+        flown = list(self.metrics)
+        for n, voxels in self.paths.items():
             goal = cast(Index, tuple(int(v) for v in voxels[-1]))
-            self.metrics[n] = plan_legs(terrain, start, goal, voxels, wind, options).metrics
-        return ManyResult(self.metrics, self.errors, method, self.searches, self.expanded, self.time_lower_s)
+            flown[n] = plan_legs(terrain, start, goal, voxels, wind, options).metrics
+        return flown
+
+    def result(self, metrics: list[PathMetrics | None]) -> ManyResult:
+        """The row's result, each destination measured as ``metrics``."""
+        return ManyResult(metrics, self.errors, self.method, self.searches, self.expanded, self.time_lower_s)
 
 
 def _stored_index(grid: kernel.Grid, flat: int) -> int:

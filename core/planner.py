@@ -1687,15 +1687,13 @@ def plan_best_airspeed(
     time, measured on the legs; ties go to the lower airspeed.  An airspeed at which no path is
     found is listed with its problem; if none finds one, the first airspeed's error is raised.
     """
-    a = options.aircraft
     rows: list[AirspeedRow] = []
     best: Plan | None = None
-    best_key = (math.inf, math.inf)
+    best_rank = (math.inf, math.inf)
     first_error: PlanningError | None = None
-    by_energy = a.airspeed_select == "energy" and a.has_energy_model
-    for v in sorted(set(a.airspeed_choices_mps)):
-        single = replace(options, aircraft=replace(a, airspeed_mps=v, airspeed_choices_mps=()))
+    for v in airspeed_choices(options.aircraft):
         try:
+            single = at_airspeed(options, v)
             result = plan(terrain, start, goal, wind, single, compare_classic, keep_all_voxels)
         except (NoPath, SearchLimit) as exc:
             first_error = first_error or exc
@@ -1703,10 +1701,32 @@ def plan_best_airspeed(
             continue
         flown = result.legs.metrics if result.legs is not None else result.metrics
         rows.append(AirspeedRow(airspeed_mps=v, metrics=flown))
-        key = (flown.energy_wh if by_energy and flown.energy_wh is not None else flown.flight_time_s, v)
-        if key < best_key:
-            best, best_key = result, key
+        rank = airspeed_rank(flown, v, options.aircraft)
+        if rank < best_rank:
+            best, best_rank = result, rank
     if best is None:
         assert first_error is not None
         raise first_error
     return replace(best, airspeeds=rows)
+
+
+def airspeed_choices(aircraft: Aircraft) -> list[float]:
+    """The airspeeds of ``aircraft.airspeed_choices_mps`` (m/s) in the order they are planned:
+    ascending, each once."""
+    return sorted(set(aircraft.airspeed_choices_mps))
+
+
+def at_airspeed(options: PlanOptions, airspeed_mps: float) -> PlanOptions:
+    """``options`` with the aircraft at ``airspeed_mps`` (m/s) alone: one plan of a choice."""
+    return replace(
+        options, aircraft=replace(options.aircraft, airspeed_mps=airspeed_mps, airspeed_choices_mps=())
+    )
+
+
+def airspeed_rank(flown: PathMetrics, airspeed_mps: float, aircraft: Aircraft) -> tuple[float, float]:
+    """What the best airspeed of a choice has least (model.md "The best airspeed"): the energy of
+    the path flown ``flown`` in Wh (``airspeed_select: energy``, with an energy model) or its flight
+    time in s, then the airspeed ``airspeed_mps`` (m/s): ties go to the lower one."""
+    by_energy = aircraft.airspeed_select == "energy" and aircraft.has_energy_model
+    least = flown.energy_wh if by_energy and flown.energy_wh is not None else flown.flight_time_s
+    return least, airspeed_mps

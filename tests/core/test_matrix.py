@@ -3,6 +3,8 @@ path, on random terrains and winds, ties included; the figures agree with the in
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -370,3 +372,76 @@ def test_legs_refuse_the_bounded_accuracy_and_unknown_paths(paper_terrain):
     with pytest.raises(InvalidRequest) as unknown:
         plan_many(paper_terrain, start, [goal], None, time_options, path="voxels")
     assert unknown.value.figures["field"] == "path"
+
+
+choice_aircraft = st.builds(
+    lambda base, speeds, select: replace(
+        base, airspeed_choices_mps=tuple(speeds), airspeed_select=select, airspeed_mps=speeds[0]
+    ),
+    base=st.sampled_from([ENERGY_AIRCRAFT, Aircraft()]),  # with and without an energy model
+    speeds=st.lists(st.sampled_from([2.0, 4.0, 7.0, 10.0, 13.0]), min_size=2, max_size=4),
+    select=st.sampled_from(["energy", "time"]),
+)
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow]
+)
+@given(
+    case=terrains_with_points(),
+    samples=winds(),
+    aircraft=choice_aircraft,
+    objective=st.sampled_from(["time", "distance", "energy"]),
+    path=st.sampled_from(["waypoints", "legs"]),
+    method=st.sampled_from(["auto", "pairwise"]),
+)
+def test_a_choice_of_airspeeds_gives_every_cell_the_single_plan_s_best(
+    case, samples, aircraft, objective, path, method
+):
+    """With several airspeeds every cell is the single plan's with the same choice: its airspeed, and
+    its legs' or lattice path's metrics as ``path`` says; a pair with no path at any airspeed has the
+    error the single plan raises (its first airspeed's)."""
+    assume(objective != "energy" or aircraft.has_energy_model)
+    terrain, points = case
+    wind = WindSeries.from_samples(samples)
+    options = PlanOptions(objective=objective, aircraft=aircraft, neighborhood="full26")
+    start = points[0]
+    row = plan_many(terrain, start, points, wind, options, method=method, path=path)
+    assert row.airspeed_mps is not None
+    for goal, metrics, error, airspeed in zip(points, row.metrics, row.errors, row.airspeed_mps, strict=True):
+        try:
+            single = plan(terrain, start, goal, wind, options)
+        except PlanningError as exc:
+            assert type(error) is type(exc) and metrics is None and airspeed is None
+            assert error.code == exc.code and str(error) == str(exc)
+            continue
+        assert error is None and airspeed == single.options.aircraft.airspeed_mps
+        assert single.legs is not None
+        assert metrics == (single.legs.metrics if path == "legs" else single.metrics), f"{start} -> {goal}"
+
+
+def test_a_choice_of_airspeeds_needs_the_exact_accuracy(paper_terrain):
+    start, goal = _free_points(paper_terrain, 2, seed=3)
+    options = PlanOptions(objective="time", aircraft=Aircraft(airspeed_choices_mps=(6.0, 9.0)))
+    with pytest.raises(InvalidRequest) as bounded:
+        plan_many(paper_terrain, start, [goal], None, options, accuracy="bounded")
+    assert bounded.value.figures["field"] == "airspeed_mps"
+    assert (
+        plan_many(paper_terrain, start, [goal], None, replace(options, aircraft=Aircraft())).airspeed_mps
+        is None
+    )
+
+
+@pytest.mark.parametrize("method", ["auto", "pairwise"])
+def test_a_pair_no_airspeed_of_the_choice_can_fly_has_the_first_airspeed_s_error(method):
+    terrain = voxelise(np.zeros((6, 6)), VoxelParams(cell_m=CELL, dz_m=DZ, z_max_m=40.0))
+    wind = WindSeries.constant((5.0, 0.0, 0.0))  # faster than both airspeeds: only downwind moves fly
+    options = PlanOptions(objective="time", aircraft=Aircraft(airspeed_choices_mps=(4.0, 2.0)))
+    start, downwind, upwind = (3, 3, 2), (5, 3, 2), (0, 3, 2)
+    row = plan_many(terrain, start, [downwind, upwind], wind, options, method=method)
+    with pytest.raises(NoPath) as single:
+        plan(terrain, start, upwind, wind, options)
+    assert "2 m/s airspeed" in str(single.value)  # the first airspeed planned: the lower
+    assert row.metrics[1] is None and row.airspeed_mps == [4.0, None]
+    assert str(row.errors[1]) == str(single.value) and row.errors[1].code == single.value.code
+    assert row.metrics[0] == plan(terrain, start, downwind, wind, options).metrics
