@@ -17,6 +17,7 @@ from service.planning import PlanService
 from service.schemas import BatchRequest, MatrixRequest, PlanRequest, SearchFields
 from service.settings import Settings
 from service.terrains import TerrainService
+from service.translate import airspeeds_of
 
 
 class FleetService:
@@ -136,16 +137,26 @@ class FleetService:
                 "path legs is for uploaded terrains; a region's matrix measures the waypoints",
                 errors=[{"loc": ["body", "path"], "msg": "legs needs a terrain_id"}],
             )
+        airspeeds = len(set(airspeeds_of(req.aircraft.model_dump()["airspeed_mps"])))
+        if req.terrain_id is None and airspeeds > 1:
+            # The choice is made on each pair's legs, which a region's matrix does not measure.
+            raise ApiError(
+                "invalid_request",
+                "a region's matrix plans at one airspeed: give aircraft.airspeed_mps as a number",
+                errors=[{"loc": ["body", "aircraft", "airspeed_mps"], "msg": "one airspeed on a region"}],
+            )
         s = self._settings
         limit, setting = (
             (s.job_max_pairs, "DOWNWIND_JOB_MAX_PAIRS")
             if req.run_async
             else (s.matrix_max_pairs, "DOWNWIND_MATRIX_MAX_PAIRS")
         )
-        pairs = len(sources) * len(destinations)
+        # A choice of airspeeds plans every pair at each (docs/fleet.md "Limits").
+        pairs = len(sources) * len(destinations) * max(airspeeds, 1)
         if pairs > limit:
+            at = f" at {airspeeds} airspeeds" if airspeeds > 1 else ""
             raise too_large(
-                f"this matrix ({len(sources)} sources x {len(destinations)} destinations) has",
+                f"this matrix ({len(sources)} sources x {len(destinations)} destinations{at}) has",
                 pairs,
                 "pairs",
                 limit,

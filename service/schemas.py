@@ -1110,11 +1110,13 @@ class MatrixRequest(SearchFields):
     )
 
     @model_validator(mode="after")
-    def _one_airspeed(self) -> MatrixRequest:
-        if isinstance(self.aircraft.airspeed_mps, list | AirspeedRangeIn):
-            raise ValueError("a matrix plans at one airspeed: give aircraft.airspeed_mps as a number")
+    def _exact_for_legs(self) -> MatrixRequest:
         if self.path == "legs" and self.accuracy == "bounded":
             raise ValueError("path legs measures the single plan's legs: it needs accuracy exact")
+        if isinstance(self.aircraft.airspeed_mps, list | AirspeedRangeIn) and self.accuracy == "bounded":
+            raise ValueError(
+                "several airspeeds are chosen between on the single plans' legs: they need accuracy exact"
+            )
         return self
 
 
@@ -1153,6 +1155,12 @@ class MatrixOut(_Model):
         None,
         description="Where the aircraft has an energy model (mass and power curve): per pair the energy "
         "of the path measured (Wh), as a single plan's `energy_wh`; absent otherwise.",
+    )
+    airspeed_mps: list[list[float | None]] | None = Field(
+        None,
+        description="With several airspeeds (`aircraft.airspeed_mps` a list or a range): per pair the "
+        "airspeed its figures are planned at (m/s), the single plan's best by `airspeed_select`; absent "
+        "otherwise.",
     )
     unreachable: list[UnreachableOut]
     expanded: int = Field(description="Expansions of all searches.")

@@ -130,10 +130,15 @@ class Settings(BaseSettings):
     log_level: str = Field("info", description="Log level of the service's loggers.")
     batch_max_items: int = Field(500, gt=0, description="Most items in a synchronous `POST /v1/plans/batch`.")
     matrix_max_pairs: int = Field(
-        2500, gt=0, description="Most source x destination pairs in a synchronous `POST /v1/matrix`."
+        2500,
+        gt=0,
+        description="Most source x destination pairs in a synchronous `POST /v1/matrix` (times the "
+        "airspeeds, with several).",
     )
     job_max_items: int = Field(10_000, gt=0, description="Most items in an async batch job.")
-    job_max_pairs: int = Field(40_000, gt=0, description="Most pairs in an async matrix job.")
+    job_max_pairs: int = Field(
+        40_000, gt=0, description="Most pairs in an async matrix job (times the airspeeds, with several)."
+    )
     broker_url: str | None = Field(
         None,
         description="Redis URL of the job broker (dramatiq); unset means async jobs run on the in-process "

@@ -122,6 +122,8 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
         options = plan_options(unit.search)
         if options.aircraft.has_energy_model:  # as a single plan's energy_wh (api.md "Plans")
             row["energy_wh"] = [None] * n
+        if options.aircraft.airspeed_choices_mps:
+            row["airspeed_mps"] = [None] * n
         wind = planner.wind_series(unit.search.wind)
         many = planner.plan_many(start, goals, wind, options, unit.method, unit.accuracy, unit.path)
     except PlanningError as exc:  # the source itself is bad (out of bounds, blocked): the whole row
@@ -144,6 +146,9 @@ def _run_row(unit: MatrixRowUnit, planner: Planner) -> dict[str, Any]:
     if many.time_lower_s is not None:
         for j, lower in zip(columns, many.time_lower_s, strict=True):
             row["flight_time_lower_s"][j] = lower
+    if many.airspeed_mps is not None:
+        for j, airspeed in zip(columns, many.airspeed_mps, strict=True):
+            row["airspeed_mps"][j] = airspeed
     row["unreachable"].sort(key=lambda u: u["destination"])
     row.update(method=many.method, searches=many.searches, expanded=many.expanded)
     row["elapsed_ms"] = (time.perf_counter() - began) * 1000.0
@@ -174,9 +179,10 @@ def assemble(kind: str, context: dict[str, Any], results: list[dict[str, Any]]) 
         bounds = {}
         if accuracy == "bounded":
             bounds["flight_time_lower_s"] = [r["flight_time_lower_s"] for r in results]
-        if any("energy_wh" in r for r in results):  # every row has the same aircraft
-            n = len(results[0]["flight_time_s"])
-            bounds["energy_wh"] = [r.get("energy_wh", [None] * n) for r in results]
+        n = len(results[0]["flight_time_s"]) if results else 0
+        for per_aircraft in ("energy_wh", "airspeed_mps"):  # every row has the same aircraft
+            if any(per_aircraft in r for r in results):
+                bounds[per_aircraft] = [r.get(per_aircraft, [None] * n) for r in results]
         return {
             "terrain_id": context["terrain_id"],
             "method": method,

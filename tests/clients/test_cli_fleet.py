@@ -503,3 +503,31 @@ def test_live_matrix_csv_equals_single_plans(live, tmp_path: Path) -> None:
         tid, (0, 5, 6), (19, 19, 14), wind="0:1,1,1;20:-1,1,0", objective="time", path="waypoints"
     )
     assert body["flight_time_s"][0][1] == pytest.approx(single["metrics"]["flight_time_s"], rel=1e-9)
+
+
+def test_live_matrix_at_several_airspeeds_says_which_each_pair_chose(live, tmp_path: Path) -> None:
+    url, c, tid = live
+    src = write(tmp_path / "p.csv", "id,i,j,k\nA,0,5,6\nB,20,17,17\nD,19,19,14\n")
+    out = tmp_path / "m.csv"
+    fields = ["--wind", "0:1,1,1;20:-1,1,0", "--objective", "time", "--profile", "zeng2019_quad"]
+    proc = downwind(
+        url, "matrix", str(src), "--terrain", tid, *fields, "--airspeed-mps", "6:14:4", "--out", str(out)
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = read_csv(out.read_text())
+    assert list(rows[0]) == [*dw._tables.MATRIX_COLUMNS[:-1], "energy_wh", "airspeed_mps", "code"]
+    points = {"A": (0, 5, 6), "B": (20, 17, 17), "D": (19, 19, 14)}
+    for row in rows:
+        single = c.plan(
+            tid,
+            points[row["source"]],
+            points[row["destination"]],
+            wind="0:1,1,1;20:-1,1,0",
+            objective="time",
+            path="waypoints",
+            aircraft={"profile": "zeng2019_quad"},
+            airspeed_mps={"min_mps": 6, "max_mps": 14, "step_mps": 4},
+        )
+        assert float(row["airspeed_mps"]) == single["aircraft"]["airspeed_mps"], row
+        for key in ("flight_time_s", "energy_wh", "length_m"):
+            assert float(row[key]) == pytest.approx(single["metrics"][key], rel=1e-9, abs=1e-9), (row, key)

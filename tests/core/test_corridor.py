@@ -229,6 +229,18 @@ def test_a_row_widens_for_the_goals_behind_the_wall():
         assert stats.widenings > 0
 
 
+def test_a_region_s_row_plans_at_one_airspeed():
+    """A choice of airspeeds is made on each pair's legs, which a single region plan shortens on a
+    corridor of its own: a region's row refuses one, naming the field."""
+    region = wall_region(gap_at=34)
+    options = PlanOptions(objective="time", aircraft=Aircraft(airspeed_choices_mps=(6.0, 9.0)))
+    with pytest.raises(InvalidRequest) as refused:
+        plan_many_corridor(
+            region.tile, region.cells, region.size, region.params, (4, 6, 5), [(44, 6, 5)], None, options
+        )
+    assert refused.value.figures["field"] == "airspeed_mps"
+
+
 def wall_region(gap_at: int | None, nx: int = 48, ny: int = 40) -> Region:
     """Flat land with a wall across x = 20 that no band clears, open (if ``gap_at``) over rows
     gap_at .. gap_at + 2 only."""

@@ -244,3 +244,54 @@ async def test_matrix_legs_refuse_bounded_accuracy(app, paper_terrain):
     }
     refused = problem(await app.client.post("/v1/matrix", json=body), 422, "invalid_request")
     assert "path legs" in refused["detail"], refused
+
+
+@pytest.mark.parametrize("path", ["waypoints", "legs"])
+@pytest.mark.parametrize("select", ["energy", "time"])
+async def test_matrix_at_several_airspeeds_gives_each_pair_the_single_plan_s_best(
+    app, paper_terrain, path, select
+):
+    """With a range of airspeeds each cell is what POST /v1/plans with the same fields returns for the
+    pair: the airspeed it chose (`airspeed_mps`) and that plan's figures, for either path."""
+    specs = [{"index": p} for p in _free_points(3, seed=8)]
+    aircraft = {
+        "profile": "zeng2019_quad",
+        "airspeed_mps": {"min_mps": 4, "max_mps": 16, "step_mps": 4},
+        "airspeed_select": select,
+    }
+    fields = {"wind": WIND, "objective": "time", "aircraft": aircraft, "path": path}
+    r = await app.client.post("/v1/matrix", json={"terrain_id": paper_terrain, "points": specs, **fields})
+    assert r.status_code == 200, r.text
+    m = r.json()
+    chosen = set()
+    for i, a in enumerate(specs):
+        for j, b in enumerate(specs):
+            status, single = await _single(app, paper_terrain, start=a, goal=b, **fields)
+            assert status == 200, single
+            assert m["airspeed_mps"][i][j] == single["aircraft"]["airspeed_mps"], (i, j)
+            for key in ("flight_time_s", "distance_energy_j", "length_m", "energy_wh"):
+                assert m[key][i][j] == single["metrics"][key], (i, j, key)
+            if i != j:
+                chosen.add(m["airspeed_mps"][i][j])
+    assert len(chosen) > 1, chosen  # the pairs choose differently: each cell's choice is its own
+
+
+async def test_matrix_airspeed_choice_limits_and_refusals(app, paper_terrain, make_app):
+    p = [{"index": q} for q in _free_points(2, seed=6)]
+    several = {"profile": "zeng2019_quad", "airspeed_mps": [6, 8, 10]}
+    one = (await app.client.post("/v1/matrix", json={"terrain_id": paper_terrain, "points": p})).json()
+    assert "airspeed_mps" not in one
+    bounded = {"terrain_id": paper_terrain, "points": p, "objective": "time", "accuracy": "bounded"}
+    refused = problem(
+        await app.client.post("/v1/matrix", json={**bounded, "aircraft": several}), 422, "invalid_request"
+    )
+    assert "several airspeeds" in refused["detail"], refused
+    # every airspeed plans every pair: 2 x 2 pairs at 3 airspeeds are 12 against the limit
+    small = await make_app("memory", matrix_max_pairs=11)
+    tid = (await small.client.post("/v1/terrains", json={"heights_m": hilly_heights().tolist()})).json()
+    body = {"terrain_id": tid["terrain_id"], "points": p, "aircraft": several}
+    over = problem(await small.client.post("/v1/matrix", json=body), 413, "too_large")
+    assert (over["limit"], over["value"], over["setting"]) == (11, 12, "DOWNWIND_MATRIX_MAX_PAIRS")
+    assert "at 3 airspeeds" in over["detail"]
+    body["aircraft"] = {**several, "airspeed_mps": 6}
+    assert (await small.client.post("/v1/matrix", json=body)).status_code == 200

@@ -87,19 +87,6 @@ async def test_an_airspeed_range_returns_the_best_with_the_table(paper):
         )
 
 
-async def test_a_matrix_refuses_an_airspeed_list(paper):
-    app, tid = paper
-    r = await app.client.post(
-        "/v1/matrix",
-        json={
-            "terrain_id": tid,
-            "points": [{"index": [4, 4, 7]}, {"index": [19, 19, 14]}],
-            "aircraft": {"airspeed_mps": [6, 8]},
-        },
-    )
-    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
-
-
 async def test_a_custom_rotor_model_is_accepted_and_with_a_table_refused(paper):
     app, tid = paper
     rotor = {

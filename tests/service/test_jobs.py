@@ -233,7 +233,13 @@ async def test_local_job_over_http(app, paper_terrain):
 
 
 @pytest.mark.parametrize(
-    "extra", [{}, {"path": "legs", "aircraft": {"profile": "zeng2019_quad"}}], ids=["waypoints", "legs"]
+    "extra",
+    [
+        {},
+        {"path": "legs", "aircraft": {"profile": "zeng2019_quad"}},
+        {"aircraft": {"profile": "zeng2019_quad", "airspeed_mps": [6, 10]}},
+    ],
+    ids=["waypoints", "legs", "airspeeds"],
 )
 async def test_local_matrix_job_equals_sync(app, paper_terrain, extra):
     c = app.client
@@ -257,6 +263,8 @@ async def test_local_matrix_job_equals_sync(app, paper_terrain, extra):
     assert job["result"]["path"] == sync["path"] == extra.get("path", "waypoints")
     assert job["result"].get("energy_wh") == sync.get("energy_wh")
     assert ("energy_wh" in sync) is ("aircraft" in extra)
+    assert job["result"].get("airspeed_mps") == sync.get("airspeed_mps")
+    assert ("airspeed_mps" in sync) is ("airspeed_mps" in extra.get("aircraft", {}))
     assert job["result"]["unreachable"], "the blocked point should make pairs unreachable"
 
 

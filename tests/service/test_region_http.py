@@ -256,6 +256,11 @@ async def test_batch_and_matrix_on_the_region_equal_single_plans(region_app, reg
     legs = await app.client.post("/v1/matrix", json={"points": points, "wind": WIND, "path": "legs"})
     assert legs.status_code == 422 and legs.json()["code"] == "invalid_request", legs.text
     assert "path" in legs.json()["detail"]
+    # a choice of airspeeds is made on each pair's legs, which a region's matrix does not measure
+    several = {"points": points, "wind": WIND, "aircraft": {"airspeed_mps": [6, 9]}}
+    choice = await app.client.post("/v1/matrix", json=several)
+    assert choice.status_code == 422 and choice.json()["code"] == "invalid_request", choice.text
+    assert choice.json()["errors"][0]["loc"] == ["body", "aircraft", "airspeed_mps"]
 
 
 async def test_a_corridor_over_the_limit_says_how_long_a_transit_fits(region_app, region_tif, flushed):

@@ -302,6 +302,8 @@ class Matrix(TypedDict, total=False):
     path: str
     #: With an aircraft's energy model only: each pair's energy (Wh).
     energy_wh: list[list[float | None]]
+    #: With several airspeeds only: the airspeed each pair is planned at, its best (m/s).
+    airspeed_mps: list[list[float | None]]
     unreachable: list[Unreachable]
     expanded: int
     elapsed_ms: float

@@ -24,6 +24,7 @@ __all__ = [
     "OVERRIDE_COLUMNS",
     "TableError",
     "batch_rows",
+    "matrix_columns",
     "matrix_rows",
     "read_points",
     "read_transits",
@@ -316,17 +317,30 @@ def batch_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+#: The matrices a response has only for some requests, as the columns :func:`matrix_columns` adds:
+#: ``energy_wh`` with an aircraft's energy model, ``airspeed_mps`` with several airspeeds.
+_MATRIX_OPTIONAL = ("energy_wh", "airspeed_mps")
+
+
+def matrix_columns(matrix: Mapping[str, Any]) -> tuple[str, ...]:
+    """The long form's columns of ``matrix``: :data:`MATRIX_COLUMNS`, with ``energy_wh`` (Wh) and
+    ``airspeed_mps`` (m/s) before ``code`` where the response has them."""
+    extra = tuple(key for key in _MATRIX_OPTIONAL if key in matrix)
+    return MATRIX_COLUMNS[:-1] + extra + MATRIX_COLUMNS[-1:]
+
+
 def matrix_rows(
     matrix: Mapping[str, Any], source_ids: Sequence[str], destination_ids: Sequence[str]
 ) -> list[dict[str, Any]]:
-    """A matrix in long form, one row per (source, destination) pair, as :data:`MATRIX_COLUMNS`;
+    """A matrix in long form, one row per (source, destination) pair, as :func:`matrix_columns`;
     a pair without a result has empty figures and the code from ``unreachable``."""
     codes = {(u.get("source"), u.get("destination")): u.get("code") for u in matrix.get("unreachable") or []}
+    figures = [c for c in matrix_columns(matrix) if c not in ("source", "destination", "code")]
     out = []
     for s, source in enumerate(source_ids):
         for d, destination in enumerate(destination_ids):
             row: dict[str, Any] = {"source": source, "destination": destination}
-            for key in ("flight_time_s", "distance_energy_j", "length_m"):
+            for key in figures:
                 row[key] = matrix[key][s][d]
             row["code"] = codes.get((s, d))
             out.append(row)

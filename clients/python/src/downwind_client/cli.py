@@ -322,7 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
         "Columns: id (optional; default the row number) and i,j,k (voxel index), x_m,y_m,z_m (metres) or "
         "lon,lat,alt_m[,alt_ref] (degrees, metres, agl|amsl). The CSV output has one row per pair: "
         + ",".join(_tables.MATRIX_COLUMNS)
-        + " (s, J, m; empty figures and a code where a pair has no path).",
+        + " (s, J, m; empty figures and a code where a pair has no path), with energy_wh (Wh) "
+        "before code for an aircraft with an energy model and airspeed_mps (the one each pair chose) "
+        "for several airspeeds.",
     )
     mx.add_argument("file", type=Path, help="CSV of points: the sources (and the destinations)")
     mx.add_argument("--terrain", required=True, help="terrain id (t_...) from `downwind terrain upload`")
@@ -884,7 +886,7 @@ def _cmd_matrix(args: argparse.Namespace) -> int:
             job = dw.matrix(args.terrain, method=args.method, async_=True, extra=fields, **where)
             result = _wait(dw, job, args, "matrix")
     rows = _tables.matrix_rows(result, source_ids, destination_ids)
-    _emit(args, result, _tables.MATRIX_COLUMNS, rows, f"matrix on {args.terrain}")
+    _emit(args, result, _tables.matrix_columns(result), rows, f"matrix on {args.terrain}")
     missing = len(result.get("unreachable") or [])
     print(
         f"{len(source_ids)} x {len(destination_ids)} pairs, {missing} without a result; "
