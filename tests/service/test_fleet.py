@@ -42,6 +42,11 @@ async def test_batch_results_equal_single_plans_and_bad_items_fail_alone(app, pa
         for n, (a, b) in enumerate(zip(points[::2], points[1::2], strict=True))
     ]
     items[1]["objective"] = "distance"  # an override
+    # a choice of airspeeds: the item is the single plan at the best, with its table of airspeeds
+    items[2]["aircraft"] = {
+        "profile": "zeng2019_quad",
+        "airspeed_mps": {"min_mps": 6, "max_mps": 14, "step_mps": 4},
+    }
     items.insert(2, {"id": "blocked", "start": {"index": points[0]}, "goal": {"index": _blocked_point()}})
     items.insert(3, {"id": "invalid", "start": {"index": points[0]}, "goal": {"index": [1, 2]}})
     items.append(
@@ -78,6 +83,8 @@ async def test_batch_results_equal_single_plans_and_bad_items_fail_alone(app, pa
     assert body["results"][3]["errors"][0]["loc"][:3] == ["body", "items", 3]
     assert codes["nan-free but wrong"] == "invalid_request"
     assert body["failed"] == 3
+    chosen = next(res for res in body["results"] if res["id"] == "p2")
+    assert [row["airspeed_mps"] for row in chosen["airspeeds"]] == [6.0, 10.0, 14.0]
 
 
 async def test_batch_summary(app, paper_terrain):
