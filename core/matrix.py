@@ -31,7 +31,7 @@ from core.planner import (
     PathMetrics,
     PlanOptions,
     airspeed_choices,
-    airspeed_rank,
+    airspeed_figure,
     at_airspeed,
     checked_endpoint,
     path_metrics,
@@ -122,7 +122,7 @@ def plan_many(
 
     With a choice of airspeeds (``options.aircraft.airspeed_choices_mps``) every cell is the single
     plan's at its best airspeed (:func:`core.planner.plan_best_airspeed`): the row is measured at
-    each airspeed, each cell keeps the one whose legs rank first (:func:`core.planner.airspeed_rank`),
+    each airspeed, each cell keeps the one whose legs rank first (:func:`core.planner.airspeed_figure`),
     and ``ManyResult.airspeed_mps`` says which (exact accuracy only: the choice is made on legs).
     """
     if method not in ("auto", "pairwise"):
@@ -226,7 +226,7 @@ def _at_best_airspeeds(
             if cell is None:
                 first_errors[k] = first_errors[k] or error
                 continue
-            rank = airspeed_rank(cell, v, options.aircraft)
+            rank = (airspeed_figure(cell, options.aircraft), v)  # ties to the lower airspeed
             if rank < ranks[k]:
                 ranks[k], chosen[k] = rank, v
                 metrics[k] = cell if path == "legs" else row.metrics[k]

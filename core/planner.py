@@ -1701,7 +1701,7 @@ def plan_best_airspeed(
             continue
         flown = result.legs.metrics if result.legs is not None else result.metrics
         rows.append(AirspeedRow(airspeed_mps=v, metrics=flown))
-        rank = airspeed_rank(flown, v, options.aircraft)
+        rank = (airspeed_figure(flown, options.aircraft), v)  # ties to the lower airspeed
         if rank < best_rank:
             best, best_rank = result, rank
     if best is None:
@@ -1723,10 +1723,9 @@ def at_airspeed(options: PlanOptions, airspeed_mps: float) -> PlanOptions:
     )
 
 
-def airspeed_rank(flown: PathMetrics, airspeed_mps: float, aircraft: Aircraft) -> tuple[float, float]:
-    """What the best airspeed of a choice has least (model.md "The best airspeed"): the energy of
-    the path flown ``flown`` in Wh (``airspeed_select: energy``, with an energy model) or its flight
-    time in s, then the airspeed ``airspeed_mps`` (m/s): ties go to the lower one."""
+def airspeed_figure(flown: PathMetrics, aircraft: Aircraft) -> float:
+    """What the best airspeed of a choice has least (model.md "The best airspeed"), of the path flown
+    ``flown``: its energy in Wh (``airspeed_select: energy``, with an energy model) or its flight time
+    in s.  Of two airspeeds with the same figure the lower is the best."""
     by_energy = aircraft.airspeed_select == "energy" and aircraft.has_energy_model
-    least = flown.energy_wh if by_energy and flown.energy_wh is not None else flown.flight_time_s
-    return least, airspeed_mps
+    return flown.energy_wh if by_energy and flown.energy_wh is not None else flown.flight_time_s

@@ -8,7 +8,7 @@ import numpy as np
 
 from core import PathMetrics, Plan, VoxelTerrain, WindSeries
 from core.geo import Georeference
-from core.planner import Aircraft, savings_pct
+from core.planner import Aircraft, airspeed_figure, savings_pct
 from core.power import BatteryCheck
 from core.terrain import Terrain
 
@@ -108,16 +108,10 @@ def airspeed_table(result: Plan) -> list[dict[str, Any]] | None:
     if result.airspeeds is None:
         return None
     a = result.options.aircraft
-    flown = result.legs.metrics if result.legs is not None else result.metrics
-    by_energy = a.airspeed_select == "energy" and flown.energy_wh is not None
-
-    def key(m: PathMetrics) -> float | None:
-        return m.energy_wh if by_energy else m.flight_time_s
-
-    best = key(flown)
+    best = airspeed_figure(result.legs.metrics if result.legs is not None else result.metrics, a)
     rows = []
     for row in result.airspeeds:
-        value = None if row.metrics is None else key(row.metrics)
+        value = None if row.metrics is None else airspeed_figure(row.metrics, a)
         rows.append(
             {
                 "airspeed_mps": _f(row.airspeed_mps),
