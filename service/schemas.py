@@ -8,9 +8,9 @@ NaN, and Python's parser would otherwise let ``NaN``, ``Infinity`` and
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 from pydantic.config import JsonDict
 from pydantic.json_schema import SkipJsonSchema
 
@@ -614,6 +614,23 @@ class AirspeedRangeIn(_Model):
 Airspeed = Annotated[Finite, Field(ge=AIRSPEED_RANGE_MPS[0], le=AIRSPEED_RANGE_MPS[1])]
 
 
+def _airspeed_form(value: Any) -> str:
+    """Which form of ``aircraft.airspeed_mps`` ``value`` has: ``range`` (an object), ``list`` or
+    ``number``.  A bad value is then told what is wrong with it in its own form, not in all three."""
+    if isinstance(value, dict | AirspeedRangeIn):
+        return "range"
+    return "list" if isinstance(value, list | tuple) else "number"
+
+
+#: ``aircraft.airspeed_mps``: one airspeed, a list of them, or a range.
+AirspeedChoice = Annotated[
+    Annotated[Airspeed, Tag("number")]
+    | Annotated[list[Airspeed], Field(min_length=1, max_length=MAX_AIRSPEED_CHOICES), Tag("list")]
+    | Annotated[AirspeedRangeIn, Tag("range")],
+    Discriminator(_airspeed_form),
+]
+
+
 class AircraftIn(_Model):
     """The UAV: a named `profile` fills every field not given (docs/model.md "Energy and battery")."""
 
@@ -622,12 +639,7 @@ class AircraftIn(_Model):
         description="A named aircraft (mass, power curve, cruise airspeed, climb and descent limits); "
         "fields given here override it.",
     )
-    airspeed_mps: (
-        Airspeed
-        | Annotated[list[Airspeed], Field(min_length=1, max_length=MAX_AIRSPEED_CHOICES)]
-        | (AirspeedRangeIn)
-        | None
-    ) = Field(
+    airspeed_mps: AirspeedChoice | None = Field(
         None,
         description="Airspeed, m/s (default: the profile's cruise, else 6); a list or a range plans at "
         "each and returns the best by `airspeed_select`, with the table of the others.",

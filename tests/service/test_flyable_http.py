@@ -87,6 +87,28 @@ async def test_an_airspeed_range_returns_the_best_with_the_table(paper):
         )
 
 
+@pytest.mark.parametrize(
+    ("airspeed", "loc", "msg"),
+    [
+        ({"min_mps": 9, "max_mps": 6}, ["range"], "max_mps must be >= min_mps"),
+        ({"min_mps": 6}, ["range", "max_mps"], "Field required"),
+        ([6, "fast"], ["list", 1], "valid number"),
+        ([], ["list"], "at least 1 item"),
+        ("fast", ["number"], "valid number"),
+    ],
+)
+async def test_a_bad_airspeed_is_told_what_is_wrong_in_the_form_it_has(paper, airspeed, loc, msg):
+    """A range, a list or a number each get their own form's error, not the other forms' too."""
+    app, tid = paper
+    r = await app.client.post(
+        "/v1/plans", json={"terrain_id": tid, **PAPER_VARIABLE, "aircraft": {"airspeed_mps": airspeed}}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request", r.text
+    errors = r.json()["errors"]
+    assert [e["loc"] for e in errors] == [["body", "aircraft", "airspeed_mps", *loc]], errors
+    assert msg in errors[0]["msg"] and msg in r.json()["detail"]
+
+
 async def test_a_custom_rotor_model_is_accepted_and_with_a_table_refused(paper):
     app, tid = paper
     rotor = {
