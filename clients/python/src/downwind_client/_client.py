@@ -754,7 +754,9 @@ class Client(_BaseClient):
         equally fast ones, with a proven lower bound in ``flight_time_lower_s``).  ``path``:
         ``waypoints`` (each cell the lattice path's figures) or ``legs`` (the straight legs'
         figures, as :meth:`plan` with ``path="legs"`` reports; accuracy ``exact``).  With an
-        aircraft's energy model ``energy_wh`` holds each cell's energy (Wh).  Returns the
+        aircraft's energy model ``energy_wh`` holds each cell's energy (Wh).  ``airspeed_mps`` may
+        be a list or a range ``{"min_mps", "max_mps", "step_mps"}`` (m/s; accuracy ``exact``): each
+        pair is then planned at its own best, which ``airspeed_mps`` names per cell.  Returns the
         matrices (``None`` where a pair has no result, the reason in ``unreachable``), or with
         ``async_=True`` the queued job.
         """
