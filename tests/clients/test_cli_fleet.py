@@ -219,7 +219,10 @@ HEADER = "id,start_i,start_j,start_k,goal_i,goal_j,goal_k"
             "'fastest' is not one of weighted, time, distance",
         ),
         (HEADER + ",wind\na,0,5,6,20,17,17,1;2\n", "column 'wind': expected three comma-separated"),
-        (HEADER + ",airspeed_mps\na,0,5,6,20,17,17,fast\n", "column 'airspeed_mps': 'fast' is not a number"),
+        (
+            HEADER + ",airspeed_mps\na,0,5,6,20,17,17,fast\n",
+            "column 'airspeed_mps': expected an airspeed 'V', a choice 'V1,V2,...' or a range",
+        ),
         (HEADER + "\na,0,5,6,20,17,17,9\n", "row 1 (line 2) has 8 values, the header 7 columns"),
         (HEADER + "\n", "a header but no rows"),
         ("", "empty file"),
@@ -531,3 +534,44 @@ def test_live_matrix_at_several_airspeeds_says_which_each_pair_chose(live, tmp_p
         assert float(row["airspeed_mps"]) == single["aircraft"]["airspeed_mps"], row
         for key in ("flight_time_s", "energy_wh", "length_m"):
             assert float(row[key]) == pytest.approx(single["metrics"][key], rel=1e-9, abs=1e-9), (row, key)
+
+
+def test_live_batch_rows_choose_their_airspeed_and_say_which(live, tmp_path: Path) -> None:
+    """A row's airspeed_mps may be a quoted choice or a range, as --airspeed-mps: the item is planned
+    at its best, and the CSV gives the airspeed planned and the energy, each the single plan's."""
+    url, c, tid = live
+    src = write(
+        tmp_path / "t.csv",
+        "id,start_i,start_j,start_k,goal_i,goal_j,goal_k,airspeed_mps\n"
+        'choice,0,5,6,20,17,17,"6,10,14"\n'
+        "range,4,4,7,19,19,14,6:14:4\n"
+        "one,4,4,7,19,19,14,8\n"
+        "bad,4,4,7,19,19,14,6:fast\n",
+    )
+    flags = ["--terrain", tid, "--objective", "time", "--profile", "zeng2019_quad", "--wind", "1,1,1"]
+    refused = downwind(url, "batch", str(src), *flags)
+    assert refused.returncode == 2 and "airspeed_mps" in refused.stderr and "6:fast" in refused.stderr
+    src.write_text("\n".join(src.read_text().splitlines()[:-1]) + "\n")
+    out = tmp_path / "r.csv"
+    proc = downwind(url, "batch", str(src), *flags, "--sync", "--out", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = {r["id"]: r for r in read_csv(out.read_text())}
+    columns = list(dw._tables.BATCH_COLUMNS)
+    assert list(rows["one"]) == columns[:-2] + ["energy_wh", "airspeed_mps"] + columns[-2:]
+    asked = {
+        "choice": ((0, 5, 6), (20, 17, 17), [6, 10, 14]),
+        "range": ((4, 4, 7), (19, 19, 14), {"min_mps": 6, "max_mps": 14, "step_mps": 4}),
+        "one": ((4, 4, 7), (19, 19, 14), 8),
+    }
+    for item_id, (start, goal, airspeed) in asked.items():
+        single = c.plan(
+            tid,
+            start,
+            goal,
+            objective="time",
+            wind="1,1,1",
+            aircraft={"profile": "zeng2019_quad"},
+            airspeed_mps=airspeed,
+        )
+        assert float(rows[item_id]["airspeed_mps"]) == single["aircraft"]["airspeed_mps"], item_id
+        assert float(rows[item_id]["energy_wh"]) == pytest.approx(single["metrics"]["energy_wh"], rel=1e-12)

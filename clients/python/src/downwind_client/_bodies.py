@@ -51,6 +51,26 @@ def parse_triple(text: str, kind: type = int) -> list[Any]:
     return [kind(p) for p in parts]
 
 
+def parse_airspeeds(text: str) -> float | list[float] | dict[str, float]:
+    """One airspeed ``"V"``, a choice ``"V1,V2,..."`` or a range ``"MIN:MAX[:STEP]"`` (m/s) as the
+    API's ``aircraft.airspeed_mps`` takes them: ``9.0``, ``[6.0, 9.0]`` or ``{"min_mps": 6.0,
+    "max_mps": 12.0, "step_mps": 2.0}``."""
+    try:
+        if ":" in text:
+            bounds = [float(p) for p in text.split(":")]
+            if len(bounds) not in (2, 3):
+                raise ValueError
+            return dict(zip(("min_mps", "max_mps", "step_mps"), bounds, strict=False))
+        values = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"expected an airspeed 'V', a choice 'V1,V2,...' or a range 'MIN:MAX[:STEP]' (m/s), got {text!r}"
+        ) from None
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"airspeeds must be finite numbers (m/s), got {text!r}")
+    return values[0] if len(values) == 1 else values
+
+
 def parse_wind(text: str) -> list[dict[str, Any]]:
     """Parse the CLI's wind into api.md wind samples.
 

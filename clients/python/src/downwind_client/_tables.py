@@ -23,6 +23,7 @@ __all__ = [
     "MATRIX_COLUMNS",
     "OVERRIDE_COLUMNS",
     "TableError",
+    "batch_columns",
     "batch_rows",
     "matrix_columns",
     "matrix_rows",
@@ -220,7 +221,12 @@ def _overrides(row: _Row, defaults: Mapping[str, Any]) -> dict[str, Any]:
         l1 = 1.0 - l2 if l1 is None else l1  # type: ignore[operator]
         l2 = 1.0 - l1 if l2 is None else l2
         out["weights"] = {"lambda1": l1, "lambda2": l2}
-    aircraft = {name: row.number_of(name) for name in _AIRCRAFT if row.text(name)}
+    aircraft = {name: row.number_of(name) for name in _AIRCRAFT if row.text(name) and name != "airspeed_mps"}
+    if row.text("airspeed_mps"):  # one airspeed, a choice "V1,V2,..." or a range "MIN:MAX[:STEP]"
+        try:
+            aircraft["airspeed_mps"] = _bodies.parse_airspeeds(row.text("airspeed_mps"))
+        except ValueError as exc:
+            raise TableError(f"{row.where('airspeed_mps')}: {exc}") from None
     if aircraft:
         out["aircraft"] = {**(defaults.get("aircraft") or {}), **aircraft}
     default_wind = defaults.get("wind") or {}
@@ -297,8 +303,25 @@ def read_points(path: str | os.PathLike[str]) -> tuple[list[str], list[dict[str,
 
 
 # -- output ------------------------------------------------------------------------------------------
+def batch_columns(results: Mapping[str, Any]) -> tuple[str, ...]:
+    """The columns of a batch's results: :data:`BATCH_COLUMNS`, with ``energy_wh`` (Wh) where a
+    plan has an energy model and ``airspeed_mps`` (m/s, the one planned) where an item chose between
+    several, before ``code``."""
+    plans = [r for r in results.get("results") or [] if r.get("ok")]
+    extra = tuple(
+        name
+        for name, present in (
+            ("energy_wh", any((r.get("metrics") or {}).get("energy_wh") is not None for r in plans)),
+            ("airspeed_mps", any(r.get("airspeeds") for r in plans)),
+        )
+        if present
+    )
+    at = BATCH_COLUMNS.index("code")
+    return BATCH_COLUMNS[:at] + extra + BATCH_COLUMNS[at:]
+
+
 def batch_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """A batch's results as rows of :data:`BATCH_COLUMNS` (metrics in m, s, J)."""
+    """A batch's results as rows of :func:`batch_columns` (metrics in m, s, J, Wh)."""
     out = []
     for r in results.get("results") or []:
         metrics = r.get("metrics") or {}
@@ -310,6 +333,8 @@ def batch_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "length_m": metrics.get("length_m"),
                 "flight_time_s": metrics.get("flight_time_s"),
                 "distance_energy_j": metrics.get("distance_energy_j"),
+                "energy_wh": metrics.get("energy_wh"),
+                "airspeed_mps": (r.get("aircraft") or {}).get("airspeed_mps"),
                 "code": None if r.get("ok") else r.get("code"),
                 "detail": None if r.get("ok") else r.get("detail"),
             }

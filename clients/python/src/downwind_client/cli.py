@@ -49,20 +49,11 @@ def _lonlat(text: str) -> list[float]:
 
 
 def _airspeeds(text: str) -> float | list[float] | dict[str, float]:
-    """``--airspeed-mps``: one airspeed ``V``, a choice ``V1,V2,...`` or a range ``MIN:MAX[:STEP]``
-    (m/s), as the API's ``aircraft.airspeed_mps`` takes them."""
+    """``--airspeed-mps``: :func:`downwind_client._bodies.parse_airspeeds`."""
     try:
-        if ":" in text:
-            bounds = [float(p) for p in text.split(":")]
-            if len(bounds) not in (2, 3):
-                raise ValueError
-            return dict(zip(("min_mps", "max_mps", "step_mps"), bounds, strict=False))
-        values = [float(p) for p in text.split(",")]
+        return _bodies.parse_airspeeds(text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(
-            f"expected an airspeed 'V', a choice 'V1,V2,...' or a range 'MIN:MAX[:STEP]' (m/s), got {text!r}"
-        ) from exc
-    return values[0] if len(values) == 1 else values
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def _lambdas(text: str) -> tuple[float, float]:
@@ -301,7 +292,11 @@ def build_parser() -> argparse.ArgumentParser:
         "start_lon,start_lat,start_alt_m[,start_alt_ref] (degrees, metres, agl|amsl); the goal likewise "
         "with goal_; and optional per-row overrides named like the plan fields: "
         + ", ".join(_tables.OVERRIDE_COLUMNS)
-        + " (an empty cell takes the flag's default). Exit 0 when every item planned, 1 when some failed, "
+        + ' (an empty cell takes the flag\'s default; airspeed_mps a number, a quoted choice "V1,V2,..." '
+        "or a range MIN:MAX[:STEP], as --airspeed-mps). The CSV output has "
+        + ",".join(_tables.BATCH_COLUMNS)
+        + ", with energy_wh (Wh) and airspeed_mps (the one planned, where an item chose between several) "
+        "before code where the results have them. Exit 0 when every item planned, 1 when some failed, "
         "2 for a bad file (nothing is sent).",
     )
     ba.add_argument("file", type=Path, help="CSV file, one transit per row (see above)")
@@ -856,7 +851,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
             job = dw.plan_batch(args.terrain, items, defaults=defaults, detail=args.detail, async_=True)
             result = _wait(dw, job, args, "planning")
     rows = _tables.batch_rows(result)
-    _emit(args, result, _tables.BATCH_COLUMNS, rows, f"batch on {args.terrain}")
+    _emit(args, result, _tables.batch_columns(result), rows, f"batch on {args.terrain}")
     failed = [r for r in rows if not r["ok"]]
     print(f"{len(rows) - len(failed)} planned, {len(failed)} failed", file=sys.stderr)
     if not failed:
