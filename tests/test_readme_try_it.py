@@ -123,6 +123,10 @@ def test_try_it_runs_as_written(tmp_path: Path) -> None:
     assert all(r["code"] == "" and r["plan_id"].startswith("p_") for r in results), results
     with (tmp_path / "matrix.csv").open() as fh:
         assert len(list(csv.DictReader(fh))) == 4 * 4
+    with (tmp_path / "matrix-airspeeds.csv").open() as fh:
+        chosen = list(csv.DictReader(fh))
+    assert len(chosen) == 4 * 4 and {r["airspeed_mps"] for r in chosen} <= {"", "6.0", "10.0", "14.0", "18.0"}
+    assert all(float(r["energy_wh"]) > 0 for r in chosen if r["source"] != r["destination"]), chosen
     geojson = json.loads((tmp_path / "transit.geojson").read_text())
     assert geojson["type"] in ("Feature", "FeatureCollection")
     # The region's service answered its own requests, and was stopped by the block.
