@@ -1692,8 +1692,8 @@ def plan_best_airspeed(
     best_rank = (math.inf, math.inf)
     first_error: PlanningError | None = None
     for v in airspeed_choices(options.aircraft):
+        single = at_airspeed(options, v)
         try:
-            single = at_airspeed(options, v)
             result = plan(terrain, start, goal, wind, single, compare_classic, keep_all_voxels)
         except (NoPath, SearchLimit) as exc:
             first_error = first_error or exc
