@@ -118,9 +118,7 @@ def airspeed_table(result: Plan) -> list[dict[str, Any]] | None:
                 "flight_time_s": None if row.metrics is None else _f(row.metrics.flight_time_s),
                 "energy_wh": None if row.metrics is None else _opt(row.metrics.energy_wh),
                 "chosen": row.airspeed_mps == a.airspeed_mps,
-                "saving_pct": None
-                if value is None or value == 0
-                else _f(100.0 * (value - best) / value),
+                "saving_pct": None if value is None or value == 0 else _f(100.0 * (value - best) / value),
                 "problem": row.problem,
             }
         )

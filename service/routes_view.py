@@ -27,7 +27,9 @@ router = APIRouter(
         200: {
             "description": "An HTML page drawing the plan: the terrain as a hillshade with contours, the "
             "track coloured by ground speed, wind arrows, the altitude profile over the ground with the "
-            "clearance, the wind along the timeline and the plan's figures. Its scripts come from this "
+            "clearance, the wind along the timeline and the plan's figures (with an aircraft's energy "
+            "model the energy in Wh; with a battery whether the transit fits; the airspeed planned and a "
+            "choice's table). Its scripts come from this "
             "service (`/viewer/assets`), or are inlined with `standalone=true`.",
             "content": {"text/html": {"schema": {"type": "string"}}},
         },

@@ -69,7 +69,9 @@ with httpx.Client(base_url=url, timeout=120) as c:
     at = lambda f, g, alt: {"lonlat": [w + f * (e - w), s + g * (n - s)], "alt_m": alt}
     geo = c.post("/v1/plans", json={"terrain_id": dem["terrain_id"], "start": at(0.2, 0.15, 60),
                                     "goal": at(0.9, 0.85, 40),
-                                    "wind": {"samples": [{"t_s": 0, "speed_mps": 3, "from_deg": 250}]}})
+                                    "wind": {"samples": [{"t_s": 0, "speed_mps": 3, "from_deg": 250}]},
+                                    "aircraft": {"profile": "zeng2019_quad", "battery_wh": 10,
+                                                 "airspeed_mps": [6, 10, 14]}})
     geo = geo.raise_for_status().json()
 json.dump({"classic": classic, "geotiff": geo}, open(f"{work}/plans.json", "w"))
 """
@@ -254,6 +256,38 @@ def test_terrain_and_wind_drawn(viewer_session):
     east = next(t for t in traces(classic, "wind", "wind") if t["name"] == "wind east")
     assert 20.0 in east["x"] and east["y"][east["x"].index(20.0)] == -1.0 and east["y"][0] == 1.0
     assert all(w["t_s"] != 20.0 for w in viewer_session["pages"]["classic"]["plan"]["waypoints"])
+
+
+def figures(dom: str) -> dict[str, str]:
+    """The text of each box of the page's figures, by its ``data-metric``."""
+    boxes = re.findall(r'<div class="figure" data-metric="([^"]+)">(.*?)</div></div>', dom, re.S)
+    return {metric: html.unescape(re.sub(r"<[^>]+>", " | ", body)) for metric, body in boxes}
+
+
+def test_figures_give_the_energy_the_battery_and_the_airspeed(viewer_session):
+    """An operator reads the battery's energy, whether the transit fits and at what airspeed it is
+    planned, with the table of a choice, from the plan's own figures (the page computes none)."""
+    geo = viewer_session["pages"]["geotiff"]
+    plan, shown = geo["plan"], figures(geo["dom"])
+    assert f"{plan['metrics']['energy_wh']:.1f} Wh" in shown["energy_wh"], shown
+    battery = plan["battery"]
+    margin = battery["margin_wh"] if battery["feasible"] else -battery["margin_wh"]
+    assert ("fits," if battery["feasible"] else "does not fit,") in shown["battery"]
+    assert (
+        f"{margin:.1f} Wh" in shown["battery"] and f"{battery['usable_wh']:.1f} Wh usable" in shown["battery"]
+    )
+    chosen = plan["aircraft"]["airspeed_mps"]
+    assert f"{chosen:.1f} m/s" in shown["airspeed"] and "the best of 3" in shown["airspeed"], shown
+    for row in plan["airspeeds"]:
+        assert (
+            f"{row['airspeed_mps']:.1f} m/s: {row['flight_time_s']:.1f} s, {row['energy_wh']:.1f} Wh"
+            in shown["airspeed"]
+        )
+    # No energy model, no battery: the classic page shows neither, and its one airspeed plainly.
+    classic = figures(viewer_session["pages"]["classic"]["dom"])
+    assert "energy_wh" not in classic and "battery" not in classic
+    assert "6.0 m/s" in classic["airspeed"] and "best of" not in classic["airspeed"]
+    assert "classic A*" in classic["flight_time_s"]
 
 
 def test_assets_served_by_the_service(viewer_session):

@@ -122,6 +122,22 @@ document.addEventListener("DOMContentLoaded", function () {
 
   // ------------------------------------------------------------------------------------ header
 
+  /* One box of the figures above the plots: its label, its value and, if given, a line under it
+   * (class "classic" for the classic A*'s figure, "detail" otherwise). */
+  function figure(metric, label, value, under, underClass) {
+    var div = document.createElement("div");
+    div.className = "figure";
+    div.dataset.metric = metric;
+    [["label", label], ["value", value], [underClass || "detail", under]].forEach(function (part) {
+      if (part[1] === null || part[1] === undefined) return;
+      var span = document.createElement("div");
+      span.className = part[0];
+      span.textContent = part[1];
+      div.appendChild(span);
+    });
+    document.getElementById("figures").appendChild(div);
+  }
+
   function header() {
     document.getElementById("title").textContent = "Plan " + plan.plan_id;
     var where = plan.terrain_id ? "terrain " + plan.terrain_id : "region " + plan.region_id;
@@ -143,25 +159,36 @@ document.addEventListener("DOMContentLoaded", function () {
       ["climb / descent", null, 0, "m"],
       ["wind cost (Eq. 8)", "wind_cost", 3, ""]
     ];
-    var box = document.getElementById("figures");
+    // The battery's energy (the power curve × time + m g × climb), where the aircraft has a model.
+    if (m.energy_wh !== null && m.energy_wh !== undefined) rows.splice(1, 0, ["energy drawn", "energy_wh", 1, "Wh"]);
     rows.forEach(function (row) {
       var value = row[1] ? fmt(m[row[1]], row[2]) : fmt(m.climb_m, 0) + " / " + fmt(m.descent_m, 0);
-      var div = document.createElement("div");
-      div.className = "figure";
-      div.dataset.metric = row[1] || "climb_descent";
-      var html = '<div class="label">' + row[0] + '</div><div class="value">' + value + " " + row[3] + "</div>";
-      if (own && row[1]) html += '<div class="classic">classic A*: ' + fmt(own[row[1]], row[2]) + " " + row[3] + "</div>";
-      div.innerHTML = html;
-      box.appendChild(div);
+      var under = own && row[1] ? "classic A*: " + fmt(own[row[1]], row[2]) + " " + row[3] : null;
+      figure(row[1] || "climb_descent", row[0], value + " " + row[3], under, "classic");
     });
     if (plan.classic) {
       var sv = plan.classic.savings_pct;
-      var div = document.createElement("div");
-      div.className = "figure";
-      div.dataset.metric = "savings";
-      div.innerHTML = '<div class="label">saved against the classic A*</div><div class="value">' +
-        "time " + fmt(sv.time, 1) + " % · energy " + fmt(sv.energy, 1) + " % · length " + fmt(sv.length, 1) + " %</div>";
-      box.appendChild(div);
+      figure("savings", "saved against the classic A*",
+        "time " + fmt(sv.time, 1) + " % · energy " + fmt(sv.energy, 1) + " % · length " + fmt(sv.length, 1) + " %");
+    }
+    var b = plan.battery;
+    if (b) {
+      var hover = b.margin_hover_min === null ? "" : " (" + fmt(b.margin_hover_min, 1) + " min of hover)";
+      figure("battery", "battery", b.feasible ? "fits, " + fmt(b.margin_wh, 1) + " Wh to spare" + hover
+        : "does not fit, " + fmt(-b.margin_wh, 1) + " Wh short",
+        fmt(b.usable_wh, 1) + " Wh usable of " + fmt(b.battery_wh, 1) + " Wh, " + fmt(b.reserve_pct, 0) + " % reserve");
+    }
+    var a = plan.aircraft;
+    if (a) {
+      var cruise = a.default_airspeed_mps;
+      var choices = (plan.airspeeds || []).map(function (r) {
+        var what = r.problem ? r.problem : fmt(r.flight_time_s, 1) + " s, " + fmt(r.energy_wh, 1) + " Wh" +
+          (r.chosen ? " (chosen)" : ", the chosen saves " + fmt(r.saving_pct, 1) + " %");
+        return fmt(r.airspeed_mps, 1) + " m/s: " + what;
+      });
+      figure("airspeed", choices.length ? "airspeed, the best of " + choices.length : "airspeed",
+        fmt(a.airspeed_mps, 1) + " m/s" + (cruise !== null && cruise !== a.airspeed_mps ? " (cruise " + fmt(cruise, 1) + " m/s)" : ""),
+        choices.length ? choices.join(" · ") : null);
     }
     var note = classic && classic.note;
     if (note) {
