@@ -100,15 +100,29 @@ NOFLY_EXAMPLE: JsonDict = {
 }
 
 
-class PolygonGeometry(_Model):
-    """A GeoJSON (RFC 7946) Polygon or MultiPolygon."""
+class PolygonIn(_Model):
+    """A GeoJSON (RFC 7946) Polygon."""
 
-    type: Literal["Polygon", "MultiPolygon"]
-    coordinates: list[Ring] | list[Annotated[list[Ring], Field(min_length=1)]] = Field(
+    type: Literal["Polygon"]
+    coordinates: list[Ring] = Field(
         min_length=1,
-        description="Polygon: a list of linear rings (the first is the outside), each a closed list of "
-        "`[x, y]` positions; MultiPolygon: a list of those.",
+        description="A list of linear rings (the first is the outside), each a closed list of at least "
+        "4 `[x, y]` positions.",
     )
+
+
+class MultiPolygonIn(_Model):
+    """A GeoJSON (RFC 7946) MultiPolygon."""
+
+    type: Literal["MultiPolygon"]
+    coordinates: list[Annotated[list[Ring], Field(min_length=1)]] = Field(
+        min_length=1, description="A list of Polygons' coordinates: each a list of linear rings."
+    )
+
+
+#: A no-fly volume's outline: its ``type`` says how deep its coordinates are nested, so a bad one is
+#: told what is wrong in its own form.
+PolygonGeometry = Annotated[PolygonIn | MultiPolygonIn, Field(discriminator="type")]
 
 
 class NoFlyVolume(_Model):

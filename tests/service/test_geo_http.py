@@ -538,3 +538,26 @@ async def test_deeply_nested_nofly_field_is_422_not_500(app, lonlat_tif, depth):
     assert r.status_code == 422, r.text
     body = r.json()
     assert body["code"] == "invalid_request" and body["errors"][0]["loc"] == ["body", "nofly"]
+
+
+@pytest.mark.parametrize(
+    ("geometry", "loc"),
+    [
+        # a MultiPolygon holding a Polygon's coordinates: one level too shallow
+        ({"type": "MultiPolygon", "coordinates": [[[0, 0], [50, 0], [50, 50], [0, 0]]]}, ["MultiPolygon"]),
+        # a Polygon holding a MultiPolygon's: one level too deep
+        ({"type": "Polygon", "coordinates": [[[[0, 0], [50, 0], [50, 50], [0, 0]]]]}, ["Polygon"]),
+        ({"type": "Point", "coordinates": [0, 0]}, []),
+    ],
+)
+async def test_a_nofly_outline_is_read_by_its_type(make_app, geometry, loc):
+    """The geometry's ``type`` says how deep its coordinates nest: a mismatch is a 422 naming the type,
+    not the other type's errors too, nor a Python message from deeper down."""
+    app = await make_app("memory")
+    volume = {"geometry": geometry, "crs": "local", "floor_m": 0, "ceiling_m": 100}
+    body = {"heights_m": [[0, 0, 0], [0, 0, 0], [0, 0, 0]], "cell_m": 10, "z_max_m": 100, "nofly": [volume]}
+    r = await app.client.post("/v1/terrains", json=body)
+    problem(r, 422, "invalid_request")
+    errors = r.json()["errors"]
+    assert all(e["loc"][: 4 + len(loc)] == ["body", "nofly", 0, "geometry", *loc] for e in errors), errors
+    assert "iterable" not in r.text and "float()" not in r.text
