@@ -10,6 +10,9 @@ from typing import Any
 
 import numpy as np
 
+#: The usable battery's line over the energy used (``battery.usable_wh``).
+BATTERY_COLOUR = "#8e44ad"
+
 
 def load_heights(path: str | Path) -> np.ndarray:
     """A height field (metres, ``[j][i]``, row 0 south) from ``.npy``, ``.json``
@@ -310,6 +313,17 @@ def plot_plan(
     if energy and all(e is not None for e in energy):  # the energy used along the track (an energy model)
         ax_energy = ax_prof.twinx()
         ax_energy.plot(s_wp, energy, "-", color="#27ae60", linewidth=1.5, label="energy used")
+        battery = plan.get("battery")
+        if battery:  # what the battery may give before its reserve: the line the energy must stay under
+            usable = battery["usable_wh"]
+            ax_energy.axhline(
+                usable,
+                color=BATTERY_COLOUR,
+                linestyle="--",
+                linewidth=1.5,
+                label=f"usable battery, {usable:.1f} Wh",
+            )
+            ax_energy.set_ylim(0, 1.08 * max(usable, max(energy)))
         ax_energy.set_ylabel("energy used, Wh", color="#27ae60")
         ax_energy.legend(loc="lower right", fontsize="small")
 
