@@ -66,15 +66,13 @@ def main() -> int:
 
     matrix(one)  # compiled and loaded before timing
     walls: dict[str, list[float]] = {"one": [], "choice": []}
+    last: dict[str, list] = {}
     for _ in range(args.repeat):
         for name, options in (("one", one), ("choice", choice)):
             began = time.perf_counter()
-            rows = matrix(options)
+            last[name] = matrix(options)
             walls[name].append(time.perf_counter() - began)
-            if name == "one":
-                at_cruise = rows
-            else:
-                chosen = rows
+    at_cruise, chosen = last["one"], last["choice"]
 
     def figure(m: core.PathMetrics) -> float:
         return m.energy_wh if args.select == "energy" else m.flight_time_s

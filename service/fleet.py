@@ -8,6 +8,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from core.planner import airspeed_choices
 from service.auth import ANYONE, Caller
 from service.errors import ApiError, too_large, validation_problem
 from service.execution.local import run_units
@@ -17,7 +18,7 @@ from service.planning import PlanService
 from service.schemas import BatchRequest, MatrixRequest, PlanRequest, SearchFields
 from service.settings import Settings
 from service.terrains import TerrainService
-from service.translate import airspeeds_of
+from service.translate import aircraft_of
 
 
 class FleetService:
@@ -137,14 +138,22 @@ class FleetService:
                 "path legs is for uploaded terrains; a region's matrix measures the waypoints",
                 errors=[{"loc": ["body", "path"], "msg": "legs needs a terrain_id"}],
             )
-        airspeeds = len(set(airspeeds_of(req.aircraft.model_dump()["airspeed_mps"])))
-        if req.terrain_id is None and airspeeds > 1:
-            # The choice is made on each pair's legs, which a region's matrix does not measure.
+        # A choice of airspeeds is made on each pair's legs (docs/fleet.md): the aircraft as the rows plan it.
+        aircraft = aircraft_of(req.aircraft.model_dump())
+        if aircraft.airspeed_choices_mps and req.terrain_id is None:
+            # A region's matrix does not measure the single plans' legs.
             raise ApiError(
                 "invalid_request",
                 "a region's matrix plans at one airspeed: give aircraft.airspeed_mps as a number",
                 errors=[{"loc": ["body", "aircraft", "airspeed_mps"], "msg": "one airspeed on a region"}],
             )
+        if aircraft.airspeed_choices_mps and req.accuracy == "bounded":
+            raise ApiError(
+                "invalid_request",
+                "several airspeeds are chosen between on the single plans' legs: they need accuracy exact",
+                errors=[{"loc": ["body", "accuracy"], "msg": "several airspeeds need accuracy exact"}],
+            )
+        airspeeds = max(1, len(airspeed_choices(aircraft)))
         s = self._settings
         limit, setting = (
             (s.job_max_pairs, "DOWNWIND_JOB_MAX_PAIRS")
@@ -152,7 +161,7 @@ class FleetService:
             else (s.matrix_max_pairs, "DOWNWIND_MATRIX_MAX_PAIRS")
         )
         # A choice of airspeeds plans every pair at each (docs/fleet.md "Limits").
-        pairs = len(sources) * len(destinations) * max(airspeeds, 1)
+        pairs = len(sources) * len(destinations) * airspeeds
         if pairs > limit:
             at = f" at {airspeeds} airspeeds" if airspeeds > 1 else ""
             raise too_large(

@@ -1139,10 +1139,6 @@ class MatrixRequest(SearchFields):
     def _exact_for_legs(self) -> MatrixRequest:
         if self.path == "legs" and self.accuracy == "bounded":
             raise ValueError("path legs measures the single plan's legs: it needs accuracy exact")
-        if isinstance(self.aircraft.airspeed_mps, list | AirspeedRangeIn) and self.accuracy == "bounded":
-            raise ValueError(
-                "several airspeeds are chosen between on the single plans' legs: they need accuracy exact"
-            )
         return self
 
 

@@ -52,7 +52,8 @@ _CHOICES = {
     "path": ("legs", "waypoints", "voxels"),
     "interpolation": ("step", "linear"),
 }
-_AIRCRAFT = ("airspeed_mps", "r1_j_per_m", "r2_j_per_m", "power_w")
+#: The aircraft's number columns; ``airspeed_mps`` may also be a choice or a range.
+_AIRCRAFT_NUMBERS = ("r1_j_per_m", "r2_j_per_m", "power_w")
 _TRUE, _FALSE = ("true", "1", "yes", "y"), ("false", "0", "no", "n")
 
 #: Per-row override columns of ``downwind batch``, named like the plan fields (units as there).
@@ -60,7 +61,8 @@ OVERRIDE_COLUMNS = (
     *_CHOICES,
     "lambda1",
     "lambda2",
-    *_AIRCRAFT,
+    "airspeed_mps",
+    *_AIRCRAFT_NUMBERS,
     "wind",
     "compare_classic",
     "max_expansions",
@@ -221,7 +223,7 @@ def _overrides(row: _Row, defaults: Mapping[str, Any]) -> dict[str, Any]:
         l1 = 1.0 - l2 if l1 is None else l1  # type: ignore[operator]
         l2 = 1.0 - l1 if l2 is None else l2
         out["weights"] = {"lambda1": l1, "lambda2": l2}
-    aircraft = {name: row.number_of(name) for name in _AIRCRAFT if row.text(name) and name != "airspeed_mps"}
+    aircraft = {name: row.number_of(name) for name in _AIRCRAFT_NUMBERS if row.text(name)}
     if row.text("airspeed_mps"):  # one airspeed, a choice "V1,V2,..." or a range "MIN:MAX[:STEP]"
         try:
             aircraft["airspeed_mps"] = _bodies.parse_airspeeds(row.text("airspeed_mps"))
