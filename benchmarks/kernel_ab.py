@@ -11,7 +11,9 @@ the same path (length and expansions).  A benchmark, not a test.
     taskset -c 0 python benchmarks/kernel_ab.py --a /tmp/a --b . --rounds 5
 
 ``--energy`` adds the energy objective (the 40 kg spraying hexacopter, its climb limits) to the
-configurations, and ``--only`` keeps the configurations whose label starts with one of its words.
+configurations, ``--profile`` gives the wind a height profile (the power law's defaults: each step
+flies the wind of the voxel it leaves, model.md "Wind"), and ``--only`` keeps the configurations
+whose label starts with one of its words.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ TRANSITS = ("400x400x60 open", "400x400x60 hills")
 ENERGY_CONFIG = ("energy (hexacopter)", "energy", 1.0, 0.0, "paper")
 
 
-def worker(root: str, repeat: int, energy: bool, only: list[str]) -> None:
+def worker(root: str, repeat: int, energy: bool, profile: bool, only: list[str]) -> None:
     sys.path[:0] = [str(Path(root).resolve()), str(HERE)]
     from _terrains import TERRAINS
 
@@ -51,6 +53,10 @@ def worker(root: str, repeat: int, energy: bool, only: list[str]) -> None:
     ]
 
     wind = core.WindSeries.from_samples(WIND_SAMPLES)
+    if profile:
+        from core.windfield import HeightProfile
+
+        wind = wind.with_profile(HeightProfile())
     rows = {}
     terrain = None
     for name in TRANSITS:
@@ -76,8 +82,12 @@ def worker(root: str, repeat: int, energy: bool, only: list[str]) -> None:
     print("RESULT " + json.dumps(rows))
 
 
-def run(root: str, repeat: int, energy: bool, only: list[str]) -> dict:
-    flags = (["--energy"] if energy else []) + [arg for word in only for arg in ("--only", word)]
+def run(root: str, repeat: int, energy: bool, profile: bool, only: list[str]) -> dict:
+    flags = (
+        (["--energy"] if energy else [])
+        + (["--profile"] if profile else [])
+        + [arg for word in only for arg in ("--only", word)]
+    )
     proc = subprocess.run(
         [sys.executable, __file__, "--worker", root, "--repeat", str(repeat), *flags],
         capture_output=True,
@@ -97,18 +107,21 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--repeat", type=int, default=5, help="searches per configuration and child")
     parser.add_argument("--energy", action="store_true", help="also the energy objective")
+    parser.add_argument("--profile", action="store_true", help="a wind with a height profile")
     parser.add_argument(
         "--only", action="append", default=[], help="only configurations whose label starts with this word"
     )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(args.worker, args.repeat, args.energy, args.only)
+        worker(args.worker, args.repeat, args.energy, args.profile, args.only)
         return
     runs: dict[str, list[dict]] = {"a": [], "b": []}
     for r in range(args.rounds):
         for version in ("a", "b") if r % 2 == 0 else ("b", "a"):
-            runs[version].append(run(getattr(args, version), args.repeat, args.energy, args.only))
+            runs[version].append(
+                run(getattr(args, version), args.repeat, args.energy, args.profile, args.only)
+            )
             print(f"round {r + 1}/{args.rounds}: {version} done", file=sys.stderr)
     print(
         f"\nA = {args.a}, B = {args.b}; {args.rounds} rounds (ABBA...), median of {args.repeat} "
