@@ -305,22 +305,36 @@ def fly_legs(
     max_climb_mps: float,
     max_descent_mps: float,
     no_field: FieldArrays,
-) -> tuple[np.ndarray, np.ndarray, float, tuple[float, float, float, float]]:
+) -> tuple[np.ndarray, np.ndarray, float, tuple[float, float, float, float], np.ndarray, np.ndarray]:
     """The straight legs between the voxels ``points`` (``(m, 3)``) flown in one wind everywhere
     (airspeed in m/s, the flight model's code, the climb and descent limits in m/s), in one pass.
 
     Returns the legs (``(m - 1, 3)`` m), the arrival at each point (s: each leg's wind triangle
     integrated across wind changes, as :func:`core.flight.fly_field_path` flies a step), their
-    Eq. 8 wind cost (each leg as :func:`leg_wind_cost` counts it, as printed) and their
-    :func:`core.flight.track_sums` (m).  ``no_field`` is :data:`core.windfield.NO_FIELD`, passed
-    rather than read as a global: numba freezes a global's arrays read-only, and
-    :func:`core.flight.leg_time` would compile again."""
+    Eq. 8 wind cost (each leg as :func:`leg_wind_cost` counts it, as printed), their
+    :func:`core.flight.track_sums` (m), and at each point the wind on arrival (m/s, ``(m, 3)``) and
+    the ground speed of the leg that leaves it (m/s, NaN at the last), as
+    :func:`core.flight.departure_winds` gives them.  Their energy is not flown here: numba
+    optimises a compiled caller's callees again, and :func:`core.power.leg_energy_j` called from
+    here made a first compile about a second longer.  ``no_field`` is
+    :data:`core.windfield.NO_FIELD`, passed rather than read as a global: numba freezes a global's
+    arrays read-only, and :func:`core.flight.leg_time` would compile again."""
     legs = points.shape[0] - 1
     deltas_m = np.empty((legs, 3))
     arrival = np.zeros(legs + 1)
+    winds = np.empty((legs + 1, 3))
+    departure = np.full(legs + 1, np.nan)
     speeds = np.zeros(seg_start_s.shape[0])
     wind_cost = 0.0
-    for n in range(legs):
+    for n in range(legs + 1):
+        segment = segment_at(seg_start_s, arrival[n])
+        winds[n, 0], winds[n, 1], winds[n, 2] = (
+            seg_wind[segment, 0],
+            seg_wind[segment, 1],
+            seg_wind[segment, 2],
+        )
+        if n == legs:
+            break
         di = points[n + 1, 0] - points[n, 0]
         dj = points[n + 1, 1] - points[n, 1]
         dk = points[n + 1, 2] - points[n, 2]
@@ -347,8 +361,9 @@ def fly_legs(
             points[n, 1],
             points[n, 2],
         )
+        departure[n] = speeds[segment]  # the leg's ground speed as it leaves (leg_time leaves it there)
         wind_cost += leg_wind_cost(seg_start_s, seg_wind, speeds, di, dj, dk, cell_m, dz_m, arrival[n], 0.0)
-    return deltas_m, arrival, wind_cost, track_sums(deltas_m)
+    return deltas_m, arrival, wind_cost, track_sums(deltas_m), winds, departure
 
 
 class LegModel(NamedTuple):

@@ -591,10 +591,31 @@ def _waypoints(
         FLIGHT_MODELS[flight_model],
         *aircraft.limits_mps,
     )
-    used_wh = None if energy_used_j is None else (energy_used_j[keep] / 3600.0).tolist()
+    return _waypoint_list(
+        params,
+        points[keep],
+        arrival[keep],
+        speeds,
+        winds,
+        None if energy_used_j is None else energy_used_j[keep],
+    )
+
+
+def _waypoint_list(
+    params: VoxelParams,
+    points: np.ndarray,
+    arrival: np.ndarray,
+    speeds: np.ndarray,
+    winds: np.ndarray,
+    energy_used_j: np.ndarray | None,
+) -> list[Waypoint]:
+    """The waypoints at the voxels ``points`` (``(n, 3)``), reached at ``arrival`` (s), left at the
+    ground ``speeds`` (m/s; NaN at the goal) in the ``winds`` (``(n, 3)`` m/s), with the energy
+    used on arrival ``energy_used_j`` (J; none without an energy model)."""
+    used_wh = None if energy_used_j is None else (energy_used_j / 3600.0).tolist()
     out = []
     for n, ((i, j, k), t, speed, (wx, wy, wz)) in enumerate(
-        zip(points[keep].tolist(), arrival[keep].tolist(), speeds.tolist(), winds.tolist(), strict=True)
+        zip(points.tolist(), arrival.tolist(), speeds.tolist(), winds.tolist(), strict=True)
     ):
         index = (i, j, k)
         out.append(
@@ -1378,7 +1399,7 @@ def leg_model(
     kind, rotary, table_v, table_w = a.power.arrays() if a.power is not None else NO_CURVE
     # What bounds the objective to go (core.legs.cost_to_go_floor), known for one wind everywhere.
     uniform = law == LAW_NONE and wind.field is None
-    fastest = a.airspeed_mps + float(np.linalg.norm(seg_wind, axis=1).max()) if uniform else math.inf
+    fastest = a.airspeed_mps + wind.top_speed_mps if uniform else math.inf
     least_power = least_flown_power_w(options) if uniform and options.objective == "energy" else 0.0
     return LegModel(
         params.cell_m,
@@ -1445,12 +1466,27 @@ def measure_legs(
     In a wind with a height profile (``heights_m``: the terrain's ground, m) a leg is flown as
     those steps, each in the wind of the voxel nearest its start (:func:`core.legs.leg_substeps`).
     """
+    metrics, arrival, leg_j, _ = _flown_legs(params, points, wind, aircraft, flight_model, heights_m)
+    return metrics, arrival, leg_j
+
+
+def _flown_legs(
+    params: VoxelParams,
+    points: np.ndarray,
+    wind: WindSeries,
+    aircraft: Aircraft,
+    flight_model: str,
+    heights_m: np.ndarray | None,
+) -> tuple[PathMetrics, np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+    """:func:`measure_legs`, with, in one wind everywhere, the ground speed leaving each point (m/s,
+    NaN at the last) and the wind on arrival there (m/s) that its waypoints report (none in a wind
+    that varies with height or place, whose waypoints :func:`_waypoints` finds)."""
     if wind.profile_code[0] != LAW_NONE or wind.field is not None:
-        return _measure_field_legs(params, points, wind, aircraft, flight_model, heights_m)
+        return *_measure_field_legs(params, points, wind, aircraft, flight_model, heights_m), None
     seg_start, seg_wind = wind.segments()
-    # one compiled pass for the legs' flight: a plan's legs are few, and calls from Python were most
-    # of their measure's time
-    deltas_m, arrival, wind_cost, sums = fly_legs(
+    # One compiled pass for the legs' flight and their waypoints' winds: a plan's legs are few, and
+    # calls from Python were most of their measure's time.
+    deltas_m, arrival, wind_cost, sums, winds, speeds = fly_legs(
         np.ascontiguousarray(points, dtype=np.int64),
         params.cell_m,
         params.dz_m,
@@ -1462,7 +1498,8 @@ def measure_legs(
         NO_FIELD,
     )
     leg_j = step_energies_j(deltas_m, arrival, wind, aircraft, flight_model)
-    return _path_metrics(deltas_m, sums, arrival, wind_cost, leg_j, aircraft), arrival, leg_j
+    metrics = _path_metrics(deltas_m, sums, arrival, wind_cost, leg_j, aircraft)
+    return metrics, arrival, leg_j, (speeds, winds)
 
 
 def _measure_field_legs(
@@ -1598,18 +1635,23 @@ def _legs_along(
     (its ground heights) and reported in the caller's, ``origin`` away; ``began`` is when the
     work on them began (``time.perf_counter``, s)."""
     p, a = terrain.params, options.aircraft
-    metrics, arrival, leg_j = measure_legs(p, points, wind, a, options.flight_model, terrain.heights_m)
-    waypoints = _waypoints(
-        p,
-        points,
-        arrival,
-        np.arange(len(points)),
-        wind,
-        a,
-        options.flight_model,
-        _energy_used_j(leg_j),
-        terrain.heights_m,
+    metrics, arrival, leg_j, departures = _flown_legs(
+        p, points, wind, a, options.flight_model, terrain.heights_m
     )
+    if departures is None:
+        waypoints = _waypoints(
+            p,
+            points,
+            arrival,
+            np.arange(len(points)),
+            wind,
+            a,
+            options.flight_model,
+            _energy_used_j(leg_j),
+            terrain.heights_m,
+        )
+    else:
+        waypoints = _waypoint_list(p, points, arrival, *departures, _energy_used_j(leg_j))
     if any(origin):
         points = points + np.asarray(origin, dtype=np.int64)
         waypoints = [

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -160,7 +161,12 @@ class PowerCurve:
             )
 
     def arrays(self) -> CurveArrays:
-        """``(kind, rotary parameters, table airspeeds, table powers)`` for the numba functions."""
+        """``(kind, rotary parameters, table airspeeds, table powers)`` for the numba functions,
+        made once per curve (a plan asks for them several times; shared arrays, not to be written)."""
+        return self._arrays
+
+    @cached_property
+    def _arrays(self) -> CurveArrays:
         if self.rotary is not None:
             return CurveArrays(ROTARY, self.rotary.as_array(), np.zeros(1), np.zeros(1))
         v = np.array([p[0] for p in self.table], dtype=np.float64)

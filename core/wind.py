@@ -201,6 +201,11 @@ class WindSeries:
         return self._segments
 
     @cached_property
+    def top_speed_mps(self) -> float:
+        """The largest wind speed of :meth:`segments` (m/s), before any height profile or field."""
+        return float(np.linalg.norm(self._segments[1], axis=1).max())
+
+    @cached_property
     def _segments(self) -> tuple[np.ndarray, np.ndarray]:
         times, vectors = self.times_s, self.vectors_mps
         starts: list[float] = [0.0]
