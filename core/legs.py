@@ -328,11 +328,7 @@ def fly_legs(
     wind_cost = 0.0
     for n in range(legs + 1):
         segment = segment_at(seg_start_s, arrival[n])
-        winds[n, 0], winds[n, 1], winds[n, 2] = (
-            seg_wind[segment, 0],
-            seg_wind[segment, 1],
-            seg_wind[segment, 2],
-        )
+        winds[n] = seg_wind[segment]
         if n == legs:
             break
         di = points[n + 1, 0] - points[n, 0]

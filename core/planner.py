@@ -633,7 +633,7 @@ def _waypoint_list(
 
 def _heuristic_setup(
     options: PlanOptions,
-    seg_wind: np.ndarray,
+    fastest_segment_mps: float,
     bound: Bound,
     scale_range: tuple[float, float] = (1.0, 1.0),
     bounds: tuple[np.ndarray, float, float] | None = None,
@@ -641,6 +641,8 @@ def _heuristic_setup(
     """(kind, free-space floor, weighted scale, straight-line speed, Zermelo airspeed, strong wind)
     for the kernel; a lattice time bound still needs its tables (:func:`lattice_time_tables`).
 
+    ``fastest_segment_mps`` is the largest speed of the wind's segments (m/s,
+    :attr:`core.wind.WindSeries.fastest_segment_mps`);
     ``scale_range`` is the least and the largest factor any free voxel feels the wind with (a
     height profile's, model.md "The time heuristic in a wind that varies with height"); the
     Zermelo bound is then that of the wind times the range's middle, flown at the airspeed plus
@@ -652,8 +654,7 @@ def _heuristic_setup(
     """
     va = options.aircraft.airspeed_mps
     low, high = scale_range
-    sample_max = float(np.max(np.linalg.norm(seg_wind, axis=1)))
-    max_wind = sample_max * high
+    max_wind = fastest_segment_mps * high
     if bounds is not None:
         max_wind = bounds[2]
     straight_speed = va + max_wind  # no step is ever faster (either flight model)
@@ -674,8 +675,8 @@ def _heuristic_setup(
     if options.flight_model != "wind_triangle":
         return lattice or kernel.H_EUCLIDEAN_TIME, kernel.H_EUCLIDEAN_TIME, 1.0, straight_speed, va, False
     # A voxel's wind c*W with c in [low, high] is the middle wind plus at most half the range's spread.
-    relaxed_va = va + sample_max * (high - low) / 2.0
-    middle_wind = sample_max * (low + high) / 2.0
+    relaxed_va = va + fastest_segment_mps * (high - low) / 2.0
+    middle_wind = fastest_segment_mps * (low + high) / 2.0
     if bounds is not None:  # each voxel's wind lies within bounds[1] of the heuristic's wind
         relaxed_va = va + bounds[1]
         middle_wind = float(np.max(np.linalg.norm(bounds[0], axis=1)))
@@ -1021,7 +1022,7 @@ def prepare_search(
             bounds = field_bounds(field_arrays, free_voxels(terrain))
         h_wind = bounds[0]
     h_kind, free_kind, h_weight, h_speed, zermelo_va, strong_wind = _heuristic_setup(
-        options, seg_wind, bound, scale_range, bounds
+        options, wind.fastest_segment_mps, bound, scale_range, bounds
     )
     lattice = kernel.NO_LATTICE
     if h_kind == kernel.H_LATTICE_TIME:
@@ -1399,7 +1400,7 @@ def leg_model(
     kind, rotary, table_v, table_w = a.power.arrays() if a.power is not None else NO_CURVE
     # What bounds the objective to go (core.legs.cost_to_go_floor), known for one wind everywhere.
     uniform = law == LAW_NONE and wind.field is None
-    fastest = a.airspeed_mps + wind.top_speed_mps if uniform else math.inf
+    fastest = a.airspeed_mps + wind.fastest_segment_mps if uniform else math.inf
     least_power = least_flown_power_w(options) if uniform and options.objective == "energy" else 0.0
     return LegModel(
         params.cell_m,

@@ -201,8 +201,10 @@ class WindSeries:
         return self._segments
 
     @cached_property
-    def top_speed_mps(self) -> float:
-        """The largest wind speed of :meth:`segments` (m/s), before any height profile or field."""
+    def fastest_segment_mps(self) -> float:
+        """The largest wind speed of any of :meth:`segments` (m/s), before any height profile or
+        field: at most :attr:`max_speed_mps`, since a linear series' segments hold winds between
+        its samples."""
         return float(np.linalg.norm(self._segments[1], axis=1).max())
 
     @cached_property
