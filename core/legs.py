@@ -322,13 +322,17 @@ def fly_legs(
     legs = points.shape[0] - 1
     deltas_m = np.empty((legs, 3))
     arrival = np.zeros(legs + 1)
+    # Filled element by element: numba's np.full and a row assigned as a slice took 3 s more of a
+    # first compile here.
     winds = np.empty((legs + 1, 3))
-    departure = np.full(legs + 1, np.nan)
+    departure = np.empty(legs + 1)
+    departure[legs] = np.nan
     speeds = np.zeros(seg_start_s.shape[0])
     wind_cost = 0.0
     for n in range(legs + 1):
         segment = segment_at(seg_start_s, arrival[n])
-        winds[n] = seg_wind[segment]
+        for axis in range(3):
+            winds[n, axis] = seg_wind[segment, axis]
         if n == legs:
             break
         di = points[n + 1, 0] - points[n, 0]

@@ -183,7 +183,7 @@ def _load_ray_merge(terrain: Terrain) -> None:
 #: is called with ``beside_others=True`` where the parts compile side by side (:func:`compile_share`).
 COMPILE_PARTS: tuple[tuple[Callable[..., None], tuple[Any, ...]], ...] = (
     (_compile_search, (kernel.search, kernel.trace_back, flight.fly_field_path, legs.ray_merge)),
-    (_compile_legs, (legs.shorten,)),
+    (_compile_legs, (legs.shorten, legs.fly_legs)),
 )
 
 
